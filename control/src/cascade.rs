@@ -1,0 +1,97 @@
+//! The cascade shared by both controllers (SPEC section 4): a desired specific-thrust vector
+//! `a` (desired acceleration + g e) becomes a thrust and a desired tilt; the attitude law turns
+//! the tilt and heading into torques.
+
+use crate::AttitudeGains;
+use nalgebra::Vector3;
+use plant::rotation::wrap_angle;
+
+/// Tilt angles are clipped to this many radians.
+pub const MAX_TILT_RAD: f64 = 0.7;
+/// The thrust is divided by `max(c phi c theta, MIN_TILT_COSINE)` so it stays bounded.
+pub const MIN_TILT_COSINE: f64 = 0.5;
+
+/// Output of the translational part of the cascade.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ThrustAndTilt {
+    pub thrust_n: f64,
+    pub phi_d_rad: f64,
+    pub theta_d_rad: f64,
+}
+
+/// ```text
+/// f       = m^ a_z / max(c phi c theta, 0.5)          clipped to [1e-6, 4 m^ g]
+/// u_x     = m^ a_x / f,   u_y = m^ a_y / f
+/// phi_d   = asin(clip(u_x s psi - u_y c psi))
+/// theta_d = asin(clip((u_x c psi + u_y s psi) / c phi_d))
+/// ```
+/// `cos_phi_cos_theta`, `sin_psi`, `cos_psi` are of the vehicle's own measured attitude.
+#[inline]
+pub fn thrust_and_tilt(a: &Vector3<f64>, mass_kg: f64, gravity_mps2: f64, cos_phi_cos_theta: f64, sin_psi: f64, cos_psi: f64) -> ThrustAndTilt {
+    let thrust_n = (mass_kg * a[2] / cos_phi_cos_theta.max(MIN_TILT_COSINE)).clamp(1e-6, 4.0 * mass_kg * gravity_mps2);
+    let u_x = mass_kg * a[0] / thrust_n;
+    let u_y = mass_kg * a[1] / thrust_n;
+    let phi_d = (u_x * sin_psi - u_y * cos_psi).clamp(-1.0, 1.0).asin().clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
+    let theta_d = ((u_x * cos_psi + u_y * sin_psi) / phi_d.cos()).clamp(-1.0, 1.0).asin().clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
+    ThrustAndTilt { thrust_n, phi_d_rad: phi_d, theta_d_rad: theta_d }
+}
+
+/// Attitude errors `zeta~ = [phi_d - phi, theta_d - theta, wrap(psi_d - psi)]`.
+#[inline]
+pub fn attitude_error(zeta_d: &Vector3<f64>, zeta: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::new(zeta_d[0] - zeta[0], zeta_d[1] - zeta[1], wrap_angle(zeta_d[2] - zeta[2]))
+}
+
+/// `tau = K_zeta zeta~ + K_eta eta~ + G(eta)`, with `eta_d = 0` so `eta~ = -eta`. The `G` term
+/// cancels the gyroscopic torque at the measured rates and rotor residual.
+#[inline]
+pub fn attitude_torque(gains: &AttitudeGains, zeta_err: &Vector3<f64>, eta: &Vector3<f64>, omega_r_rad_s: f64, rotor_inertia_kg_m2: f64) -> Vector3<f64> {
+    gains.k_zeta.component_mul(zeta_err) - gains.k_eta.component_mul(eta) + plant::gyroscopic_torque(eta, omega_r_rad_s, rotor_inertia_kg_m2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn level_hover_needs_weight_and_no_tilt() {
+        let a = Vector3::new(0.0, 0.0, 9.81);
+        let out = thrust_and_tilt(&a, 0.5, 9.81, 1.0, 0.0, 1.0);
+        assert_relative_eq!(out.thrust_n, 4.905, epsilon = 1e-12);
+        assert_eq!((out.phi_d_rad, out.theta_d_rad), (0.0, 0.0));
+    }
+
+    #[test]
+    fn applied_force_equals_m_a_once_the_tilt_is_reached() {
+        // At the fixed point where the measured tilt equals the desired one, f R e = m a.
+        for psi in [0.0f64, 0.5, -2.0] {
+            let a = Vector3::new(1.2, -0.7, 9.81);
+            let mut cos_tilt = 1.0;
+            let mut out = thrust_and_tilt(&a, 0.5, 9.81, cos_tilt, psi.sin(), psi.cos());
+            for _ in 0..60 {
+                cos_tilt = out.phi_d_rad.cos() * out.theta_d_rad.cos();
+                out = thrust_and_tilt(&a, 0.5, 9.81, cos_tilt, psi.sin(), psi.cos());
+            }
+            let r = plant::rotation::rotation(&Vector3::new(out.phi_d_rad, out.theta_d_rad, psi));
+            let force = r.column(2).into_owned() * out.thrust_n;
+            assert_relative_eq!(force, a * 0.5, epsilon = 1e-9);
+        }
+    }
+
+    #[test]
+    fn tilt_and_thrust_are_clipped() {
+        let out = thrust_and_tilt(&Vector3::new(100.0, 0.0, 1.0), 0.5, 9.81, 1.0, 0.0, 1.0);
+        assert_eq!(out.theta_d_rad, MAX_TILT_RAD);
+        let out = thrust_and_tilt(&Vector3::new(0.0, 0.0, -5.0), 0.5, 9.81, 1.0, 0.0, 1.0);
+        assert_eq!(out.thrust_n, 1e-6);
+        let out = thrust_and_tilt(&Vector3::new(0.0, 0.0, 500.0), 0.5, 9.81, 1.0, 0.0, 1.0);
+        assert_eq!(out.thrust_n, 4.0 * 0.5 * 9.81);
+    }
+
+    #[test]
+    fn yaw_error_wraps() {
+        let e = attitude_error(&Vector3::new(0.0, 0.0, 3.1), &Vector3::new(0.0, 0.0, -3.1));
+        assert_relative_eq!(e[2], 6.2 - std::f64::consts::TAU, epsilon = 1e-12);
+    }
+}

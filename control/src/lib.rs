@@ -1,0 +1,21 @@
+//! Formation controllers: pure functions of (state, reference, gains) plus the little state a
+//! controller owns (the IBS integral). No I/O, no async; the Zenoh agent wraps this crate.
+//!
+//! # Layout
+//! - [`gains`]: H-infinity gains designed from gamma and W1..W4 by Theorem 2, or checked when
+//!   given; IBS gains; every violated condition is an error that names it and the axis.
+//! - [`formation`]: the follower target `p_Fd, v_Fd, a_Fd, psi_Fd` from the leader's sample
+//!   and `(d, rho, sigma)` (SPEC section 3), and named shapes for N followers.
+//! - [`cascade`]: desired specific thrust -> thrust and desired tilt; the attitude law
+//!   (SPEC section 4), shared by both controllers.
+//! - [`controller`]: the H-infinity and IBS translational laws and the [`Controller`] that
+//!   runs one of them at the control rate.
+
+pub mod cascade;
+pub mod controller;
+pub mod formation;
+pub mod gains;
+
+pub use controller::{ControlOutput, Controller, Law, NominalModel, Target};
+pub use formation::{follower_target, Geometry, LeaderSample};
+pub use gains::{AttitudeGains, GainError, HinfDesign, HinfGains, IbsGains, Violation};
