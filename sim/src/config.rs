@@ -1,0 +1,294 @@
+//! Run configuration: a TOML file (`deny_unknown_fields`), overridden field by field by
+//! command-line flags, then validated into a [`RunSpec`]. Nothing runs, and nothing is
+//! written, until validation has passed.
+//!
+//! ```toml
+//! scenario = "path2"            # path1 | path2 | square | helix | eight
+//! circumstance = "disturbed"    # nominal | disturbed | plus30 | minus30 | leader-only | mass20
+//! controller = "hinf"           # hinf | ibs, for every vehicle ...
+//! vehicle_controllers = ["hinf", "ibs"]  # ... or one per vehicle, leader first
+//! followers = 1
+//! duration_s = 120.0
+//! dt_s = 0.001
+//! delay_steps = 0               # leader -> follower communication delay
+//! exchange_every_steps = 1      # leader publishes every N steps (sample-and-hold)
+//! log_hz = 100.0
+//!
+//! [hinf]
+//! gamma = 2.0
+//! w1 = 12.0                     # a number for every axis, or [x, y, z]
+//! w2 = 3.0
+//! w3 = 4.0
+//! w4 = 0.01
+//! # gains = { k_p = 4.0, k_v = 4.0, k_zeta = 2.0, k_eta = [0.2, 0.2, 0.25] }  # checked by Theorem 2
+//!
+//! [ibs]
+//! b = 2.0
+//! c = 2.0
+//! k = 1.0
+//! ```
+
+use crate::mission::{ControllerKind, RunSpec};
+use crate::scenario::{Circumstance, Scenario, ScenarioError};
+use control::{GainError, HinfGains, IbsGains};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// One number for every axis, or one per axis.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Axes {
+    All(f64),
+    Each([f64; 3]),
+}
+
+impl Axes {
+    pub fn vector(self) -> Vector3<f64> {
+        match self {
+            Axes::All(x) => Vector3::repeat(x),
+            Axes::Each(v) => Vector3::from(v),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HinfGainsConfig {
+    pub k_p: Axes,
+    pub k_v: Axes,
+    pub k_zeta: Axes,
+    pub k_eta: Axes,
+}
+
+impl Default for Axes {
+    fn default() -> Self {
+        Axes::All(0.0)
+    }
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HinfConfig {
+    pub gamma: Option<f64>,
+    pub w1: Option<Axes>,
+    pub w2: Option<Axes>,
+    pub w3: Option<Axes>,
+    pub w4: Option<Axes>,
+    pub gains: Option<HinfGainsConfig>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IbsConfig {
+    pub b: Option<Axes>,
+    pub c: Option<Axes>,
+    pub k: Option<Axes>,
+}
+
+/// The raw configuration; every field optional so a file and flags can be layered.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    pub scenario: Option<String>,
+    pub circumstance: Option<String>,
+    pub controller: Option<String>,
+    pub vehicle_controllers: Option<Vec<String>>,
+    pub followers: Option<usize>,
+    pub duration_s: Option<f64>,
+    pub dt_s: Option<f64>,
+    pub delay_steps: Option<u64>,
+    pub exchange_every_steps: Option<u64>,
+    pub log_hz: Option<f64>,
+    pub hinf: Option<HinfConfig>,
+    pub ibs: Option<IbsConfig>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("configuration file: {0}")]
+    Parse(String),
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error("H-infinity gains: {0}")]
+    Gains(#[from] GainError),
+    #[error("IBS gains: {0}")]
+    IbsGains(GainError),
+    #[error("{field}: {reason}")]
+    Invalid { field: &'static str, reason: String },
+}
+
+fn invalid(field: &'static str, reason: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid { field, reason: reason.into() }
+}
+
+/// Output options that do not change the flight.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OutputOptions {
+    pub log_hz: f64,
+}
+
+pub const MAX_FOLLOWERS: usize = 256;
+
+impl RunConfig {
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))
+    }
+
+    /// `self` with every field that `over` sets replaced by `over`'s value.
+    #[must_use]
+    pub fn overridden_by(self, over: RunConfig) -> Self {
+        let hinf = match (self.hinf, over.hinf) {
+            (Some(a), Some(b)) => Some(HinfConfig {
+                gamma: b.gamma.or(a.gamma),
+                w1: b.w1.or(a.w1),
+                w2: b.w2.or(a.w2),
+                w3: b.w3.or(a.w3),
+                w4: b.w4.or(a.w4),
+                gains: b.gains.or(a.gains),
+            }),
+            (a, b) => b.or(a),
+        };
+        let ibs = match (self.ibs, over.ibs) {
+            (Some(a), Some(b)) => Some(IbsConfig { b: b.b.or(a.b), c: b.c.or(a.c), k: b.k.or(a.k) }),
+            (a, b) => b.or(a),
+        };
+        Self {
+            scenario: over.scenario.or(self.scenario),
+            circumstance: over.circumstance.or(self.circumstance),
+            controller: over.controller.or(self.controller),
+            vehicle_controllers: over.vehicle_controllers.or(self.vehicle_controllers),
+            followers: over.followers.or(self.followers),
+            duration_s: over.duration_s.or(self.duration_s),
+            dt_s: over.dt_s.or(self.dt_s),
+            delay_steps: over.delay_steps.or(self.delay_steps),
+            exchange_every_steps: over.exchange_every_steps.or(self.exchange_every_steps),
+            log_hz: over.log_hz.or(self.log_hz),
+            hinf,
+            ibs,
+        }
+    }
+
+    /// Validates everything and builds the run.
+    pub fn resolve(&self) -> Result<(RunSpec, OutputOptions), ConfigError> {
+        let scenario = Scenario::named(self.scenario.as_deref().unwrap_or("path1"))?;
+        let circumstance: Circumstance = self.circumstance.as_deref().unwrap_or("nominal").parse()?;
+        let followers = self.followers.unwrap_or(1);
+        if !(1..=MAX_FOLLOWERS).contains(&followers) {
+            return Err(invalid("followers", format!("must be between 1 and {MAX_FOLLOWERS}, got {followers}")));
+        }
+        let parse_kind = |s: &str| s.parse::<ControllerKind>().map_err(|e| invalid("controller", e));
+        let controllers = match &self.vehicle_controllers {
+            Some(list) => {
+                if list.len() != followers + 1 {
+                    return Err(invalid("vehicle_controllers", format!("needs {} entries (leader first), got {}", followers + 1, list.len())));
+                }
+                list.iter().map(|s| parse_kind(s)).collect::<Result<Vec<_>, _>>()?
+            }
+            None => vec![parse_kind(self.controller.as_deref().unwrap_or("hinf"))?; followers + 1],
+        };
+        let mut spec = RunSpec::new(scenario, circumstance, controllers[0], followers)?;
+        spec.controllers = controllers;
+        let positive = |field: &'static str, x: f64| {
+            if x.is_finite() && x > 0.0 {
+                Ok(x)
+            } else {
+                Err(invalid(field, format!("must be a finite number > 0, got {x}")))
+            }
+        };
+        if let Some(d) = self.duration_s {
+            spec.duration_s = positive("duration_s", d)?;
+        }
+        if let Some(dt) = self.dt_s {
+            spec.dt_s = positive("dt_s", dt)?;
+            if dt > 0.02 {
+                return Err(invalid("dt_s", format!("must be at most 0.02 s for a stable attitude loop, got {dt}")));
+            }
+        }
+        if spec.steps() == 0 {
+            return Err(invalid("duration_s", "is shorter than one step"));
+        }
+        spec.delay_steps = self.delay_steps.unwrap_or(0);
+        if spec.delay_steps > 100_000 {
+            return Err(invalid("delay_steps", format!("must be at most 100000, got {}", spec.delay_steps)));
+        }
+        spec.exchange_every_steps = self.exchange_every_steps.unwrap_or(1);
+        if spec.exchange_every_steps == 0 {
+            return Err(invalid("exchange_every_steps", "must be at least 1"));
+        }
+        let log_hz = positive("log_hz", self.log_hz.unwrap_or(100.0))?;
+        if let Some(h) = &self.hinf {
+            let d = &mut spec.hinf_design;
+            d.gamma = h.gamma.unwrap_or(d.gamma);
+            for (slot, value) in [(&mut d.w1, h.w1), (&mut d.w2, h.w2), (&mut d.w3, h.w3), (&mut d.w4, h.w4)] {
+                if let Some(v) = value {
+                    *slot = v.vector();
+                }
+            }
+            spec.hinf_gains = match &h.gains {
+                Some(g) => {
+                    let gains = HinfGains { k_p: g.k_p.vector(), k_v: g.k_v.vector(), k_zeta: g.k_zeta.vector(), k_eta: g.k_eta.vector() };
+                    spec.hinf_design.check(&gains, &spec.params.inertia_kg_m2)?;
+                    gains
+                }
+                None => spec.hinf_design.design(&spec.params.inertia_kg_m2)?,
+            };
+        }
+        if let Some(i) = &self.ibs {
+            let d = IbsGains::default();
+            spec.ibs_gains = IbsGains { b: i.b.map_or(d.b, Axes::vector), c: i.c.map_or(d.c, Axes::vector), k: i.k.map_or(d.k, Axes::vector) };
+            spec.ibs_gains.validate().map_err(ConfigError::IbsGains)?;
+        }
+        Ok((spec, OutputOptions { log_hz }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn documented_example_parses_and_resolves() {
+        let doc = include_str!("config.rs");
+        let example: String = doc
+            .lines()
+            .skip_while(|l| !l.starts_with("//! ```toml"))
+            .skip(1)
+            .take_while(|l| !l.starts_with("//! ```"))
+            .map(|l| l.trim_start_matches("//!").trim_start())
+            .collect::<Vec<_>>()
+            .join("\n");
+        let cfg = RunConfig::from_toml(&example).expect("documented example parses");
+        let (spec, out) = cfg.resolve().expect("documented example is valid");
+        assert_eq!(spec.scenario.name, "path2");
+        assert_eq!(spec.controllers, vec![ControllerKind::Hinf, ControllerKind::Ibs]);
+        assert_eq!(out.log_hz, 100.0);
+    }
+
+    #[test]
+    fn unknown_fields_and_names_are_errors() {
+        let err = RunConfig::from_toml("scenaro = \"path1\"").expect_err("typo");
+        assert!(err.to_string().contains("scenaro"), "{err}");
+        let bad = |toml: &str| RunConfig::from_toml(toml).expect("parses").resolve().expect_err("invalid").to_string();
+        assert!(bad("scenario = \"path9\"").contains("path9"));
+        assert!(bad("circumstance = \"windy\"").contains("windy"));
+        assert!(bad("controller = \"pid\"").contains("pid"));
+        assert!(bad("dt_s = -1.0").contains("dt_s"));
+        assert!(bad("[hinf]\ngamma = 1.0").contains("gamma"));
+        assert!(bad("[hinf]\nw3 = [4.0, 0.0, 4.0]").contains("W3 on y"));
+        assert!(bad("[ibs]\nc = -2.0").contains("c on x"));
+        let weak = "[hinf]\ngains = { k_p = 4.0, k_v = [4.0, 3.1, 4.0], k_zeta = 2.0, k_eta = [0.2, 0.2, 0.25] }";
+        assert_eq!(bad(weak), "H-infinity gains: K_v on y: 3.1 < 4 required by (17)");
+    }
+
+    #[test]
+    fn flags_override_the_file() {
+        let file = RunConfig::from_toml("scenario = \"path2\"\nfollowers = 3\n[hinf]\ngamma = 3.0").expect("parses");
+        let flags = RunConfig { scenario: Some("path1".into()), hinf: Some(HinfConfig { w1: Some(Axes::All(20.0)), ..Default::default() }), ..Default::default() };
+        let merged = file.overridden_by(flags);
+        let (spec, _) = merged.resolve().expect("valid");
+        assert_eq!(spec.scenario.name, "path1");
+        assert_eq!(spec.followers(), 3);
+        assert_eq!(spec.hinf_design.gamma, 3.0);
+        assert_eq!(spec.hinf_design.w1, Vector3::repeat(20.0));
+    }
+}

@@ -1,0 +1,136 @@
+//! One simulated agent (vehicle + controller + disturbances) and the leader link that hands the
+//! leader's samples to followers with a delay and a sample-and-hold exchange period.
+//!
+//! The distributed agent of the runtime steps exactly this type, so a lockstep run and the
+//! offline runner perform the same floating-point operations in the same order.
+
+use control::{follower_target, ControlOutput, Controller, Geometry, LeaderSample, Target};
+use plant::{Disturbance, DisturbanceModel, State, StepRecord, Vehicle};
+use std::collections::VecDeque;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Role {
+    Leader,
+    Follower(Geometry),
+}
+
+/// Everything one control step produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutcome {
+    /// State at `t_k`, the one the controller saw.
+    pub state: State,
+    pub target: Target,
+    pub output: ControlOutput,
+    pub record: StepRecord,
+    pub disturbance: Disturbance,
+}
+
+impl StepOutcome {
+    /// What this vehicle publishes when it leads: state at `t_k` with its true acceleration
+    /// and yaw derivatives at `t_k`.
+    pub fn leader_sample(&self) -> LeaderSample {
+        LeaderSample {
+            p: self.state.p,
+            v: self.state.v,
+            a: self.record.derivative.v,
+            psi_rad: self.state.zeta[2],
+            psi_rate_rad_s: self.state.eta[2],
+            psi_acc_rad_s2: self.record.derivative.eta[2],
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Agent {
+    pub vehicle: Vehicle,
+    pub controller: Controller,
+    pub disturbance: DisturbanceModel,
+    pub role: Role,
+}
+
+impl Agent {
+    /// One step at index `k`: sample the disturbance, run the controller on the state at
+    /// `t_k` against `target`, and integrate over `dt_s`.
+    #[inline]
+    pub fn step(&mut self, k: u64, target: &Target, dt_s: f64) -> StepOutcome {
+        let state = self.vehicle.state;
+        let disturbance = self.disturbance.sample(k, dt_s);
+        let output = self.controller.update(&state, target, self.vehicle.last.omega_r_rad_s);
+        let record = self.vehicle.step(k, &output.command, &disturbance, dt_s);
+        StepOutcome { state, target: *target, output, record, disturbance }
+    }
+
+    /// The follower's target from the leader sample it holds, or a hover where it stands
+    /// before any sample has arrived.
+    pub fn follower_target(geometry: &Geometry, leader: Option<&LeaderSample>, hold: &Target) -> Target {
+        leader.map_or(*hold, |l| follower_target(geometry, l))
+    }
+}
+
+/// Delivers leader samples: the follower at step `k` holds the newest sample of a step
+/// `j <= k - delay` with `j` a multiple of `exchange_every` (the leader publishes every
+/// `exchange_every` steps; the network takes `delay` steps).
+#[derive(Debug, Clone)]
+pub struct LeaderLink {
+    delay_steps: u64,
+    exchange_every: u64,
+    in_flight: VecDeque<(u64, LeaderSample)>,
+    held: Option<LeaderSample>,
+}
+
+impl LeaderLink {
+    pub fn new(delay_steps: u64, exchange_every: u64) -> Self {
+        Self { delay_steps, exchange_every: exchange_every.max(1), in_flight: VecDeque::new(), held: None }
+    }
+
+    /// The leader's sample of step `j`; dropped unless `j` is a publishing step.
+    pub fn publish(&mut self, j: u64, sample: LeaderSample) {
+        if j % self.exchange_every == 0 {
+            self.in_flight.push_back((j, sample));
+        }
+    }
+
+    /// The sample the follower holds at step `k`.
+    pub fn at(&mut self, k: u64) -> Option<&LeaderSample> {
+        while let Some(&(j, s)) = self.in_flight.front() {
+            if j + self.delay_steps > k {
+                break;
+            }
+            self.held = Some(s);
+            self.in_flight.pop_front();
+        }
+        self.held.as_ref()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn sample(x: f64) -> LeaderSample {
+        LeaderSample { p: Vector3::new(x, 0.0, 0.0), ..LeaderSample::default() }
+    }
+
+    #[test]
+    fn zero_delay_sees_the_same_step() {
+        let mut link = LeaderLink::new(0, 1);
+        link.publish(0, sample(0.0));
+        assert_eq!(link.at(0).map(|s| s.p[0]), Some(0.0));
+    }
+
+    #[test]
+    fn delay_and_exchange_period_compose() {
+        let mut link = LeaderLink::new(1, 10);
+        let mut seen = Vec::new();
+        for k in 0..25u64 {
+            seen.push(link.at(k).map(|s| s.p[0] as u64));
+            link.publish(k, sample(k as f64));
+        }
+        assert_eq!(seen[0], None);
+        assert_eq!(seen[1], Some(0));
+        assert_eq!(seen[10], Some(0));
+        assert_eq!(seen[11], Some(10));
+        assert_eq!(seen[21], Some(20));
+    }
+}

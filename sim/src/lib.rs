@@ -1,0 +1,31 @@
+//! The offline study: scenarios, the runner, metrics, logs, figures and the report.
+//!
+//! # Layout
+//! - [`reference`]: leader references (the paper's climbing circles; smooth segment chains
+//!   for the flight tests).
+//! - [`scenario`]: named scenarios and circumstances (SPEC section 7).
+//! - [`mission`]: [`RunSpec`], a fully resolved run, and the agents it builds.
+//! - [`fleet`]: one agent (vehicle + controller + disturbance) and the delayed,
+//!   sample-and-hold leader link; shared with the distributed runtime.
+//! - [`runner`]: the step loop and the [`runner::Observer`] hook.
+//! - [`metrics`]: streaming metrics of SPEC section 8.
+//! - [`log`]: the CSV log, decimated to a chosen rate.
+//! - [`figures`]: SVG figures (3-D path, yaw, distance).
+//! - [`output`]: one run written to a directory (log, metrics, figures), atomically.
+//! - [`config`]: the TOML run configuration, validated into a [`RunSpec`].
+//! - [`study`]: `swarm reproduce`, the whole matrix in parallel, and REPORT.md.
+
+pub mod config;
+pub mod figures;
+pub mod fleet;
+pub mod log;
+pub mod metrics;
+pub mod mission;
+pub mod output;
+pub mod reference;
+pub mod runner;
+pub mod scenario;
+pub mod study;
+
+pub use mission::{ControllerKind, RunSpec};
+pub use scenario::{Circumstance, Scenario};

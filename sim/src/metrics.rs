@@ -1,0 +1,316 @@
+//! Streaming metrics of SPEC section 8, updated on every step whatever the log rate.
+//!
+//! Per vehicle, the tracked error is `|p_Ld - p_L|` for the leader and `|p_Fd - p_F|` for a
+//! follower, where `p_Fd` comes from the leader's *true* state at the same step (so delay and
+//! sample-and-hold show up as error). Definitions:
+//! - `rmse_m`, `rmse_after_m`: RMS over the run / after the transient;
+//! - `peak_after_m`: the largest error after the transient;
+//! - `overshoot_m`: the largest error in the transient after the error first fell below 10 %
+//!   of its initial value (None if it never did);
+//! - `distance_rmse_m`: RMS of `||p_L - p_F| - d|` (followers);
+//! - `yaw_rmse_rad`: RMS of `psi_Ld - psi_L` (leader) or `psi_L - psi_F` (followers), wrapped;
+//! - effort: RMS of `f - m^ g` and of `|tau|`;
+//! - `l2_gain`: `sqrt(sum |z - z_twin|^2 / sum |d|^2)` with `z = [sqrt(W1) p~, sqrt(W2) zeta~,
+//!   sqrt(W3) v~, sqrt(W4) eta~, u_t, u_r]`, `d = [d_v/m^, d_eta]`, against the undisturbed twin;
+//! - per force pulse: the peak tracked error until the next pulse, and the recovery time from
+//!   the pulse onset until the *pulse response* is back under [`RECOVERY_BAND_M`] for
+//!   [`RECOVERY_HOLD_S`]. The pulse response is the distance between the vehicle and its
+//!   pulse-free twin (same run, same attitude disturbance and wind, no pulses), so recovery
+//!   is not confused with the steady wobble that the other disturbances cause.
+
+use crate::fleet::{Role, StepOutcome};
+use crate::runner::{Frame, Observer};
+use control::{follower_target, HinfDesign, LeaderSample};
+use nalgebra::{SVector, Vector3};
+use plant::rotation::wrap_angle;
+use plant::E3;
+use serde::Serialize;
+
+pub const TRANSIENT_S: f64 = 10.0;
+pub const RECOVERY_BAND_M: f64 = 0.01;
+pub const RECOVERY_HOLD_S: f64 = 1.0;
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Rms {
+    sum_sq: f64,
+    n: u64,
+}
+
+impl Rms {
+    fn add(&mut self, x: f64) {
+        self.sum_sq += x * x;
+        self.n += 1;
+    }
+    fn value(&self) -> f64 {
+        if self.n == 0 {
+            0.0
+        } else {
+            (self.sum_sq / self.n as f64).sqrt()
+        }
+    }
+}
+
+/// Error statistics of one signal.
+#[derive(Debug, Clone, Copy, Default)]
+struct ErrorStats {
+    all: Rms,
+    after: Rms,
+    peak_after: f64,
+    initial: Option<f64>,
+    settled: bool,
+    overshoot: Option<f64>,
+}
+
+impl ErrorStats {
+    fn add(&mut self, t_s: f64, e: f64) {
+        self.all.add(e);
+        let e0 = *self.initial.get_or_insert(e);
+        if t_s >= TRANSIENT_S {
+            self.after.add(e);
+            self.peak_after = self.peak_after.max(e);
+        } else {
+            if !self.settled && e <= 0.1 * e0 {
+                self.settled = true;
+            }
+            if self.settled {
+                self.overshoot = Some(self.overshoot.map_or(e, |o: f64| o.max(e)));
+            }
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct PulseMetrics {
+    pub start_s: f64,
+    /// Largest tracked error from the onset to the next pulse.
+    pub peak_m: f64,
+    /// Largest distance to the pulse-free twin in the same window.
+    pub response_peak_m: f64,
+    /// From the pulse onset; None if the error never settled before the next pulse or the end.
+    pub recovery_s: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct PulseTracker {
+    start_s: f64,
+    end_s: f64,
+    window_end_s: f64,
+    peak: f64,
+    response_peak: f64,
+    below_since: Option<f64>,
+    recovered_at: Option<f64>,
+}
+
+impl PulseTracker {
+    /// `e` is the tracked error (for the peak), `response` the pulse response.
+    fn add(&mut self, t: f64, e: f64, response: f64) {
+        if t < self.start_s || t >= self.window_end_s {
+            return;
+        }
+        self.peak = self.peak.max(e);
+        self.response_peak = self.response_peak.max(response);
+        let e = response;
+        if self.recovered_at.is_some() || t < self.end_s {
+            return;
+        }
+        if e <= RECOVERY_BAND_M {
+            let since = *self.below_since.get_or_insert(t);
+            if t - since >= RECOVERY_HOLD_S {
+                self.recovered_at = Some(since);
+            }
+        } else {
+            self.below_since = None;
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct VehicleMetrics {
+    pub role: &'static str,
+    pub rmse_m: f64,
+    pub rmse_after_m: f64,
+    pub peak_after_m: f64,
+    pub overshoot_m: Option<f64>,
+    pub distance_rmse_m: Option<f64>,
+    pub distance_rmse_after_m: Option<f64>,
+    pub distance_peak_after_m: Option<f64>,
+    pub yaw_rmse_rad: f64,
+    pub yaw_rmse_after_rad: f64,
+    pub thrust_rms_n: f64,
+    pub torque_rms_nm: f64,
+    pub l2_gain: Option<f64>,
+    pub pulses: Vec<PulseMetrics>,
+}
+
+/// The metrics of one run; `leader_rmse_m` and `formation_rmse_m` (worst follower) repeat the
+/// headline numbers of the per-vehicle entries.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunMetrics {
+    pub leader_rmse_m: f64,
+    pub leader_rmse_after_m: f64,
+    pub formation_rmse_m: f64,
+    pub formation_rmse_after_m: f64,
+    pub distance_rmse_m: f64,
+    pub distance_rmse_after_m: f64,
+    pub vehicles: Vec<VehicleMetrics>,
+    pub steps: u64,
+    pub finite: bool,
+}
+
+struct Track {
+    role: Role,
+    err: ErrorStats,
+    dist: ErrorStats,
+    yaw_all: Rms,
+    yaw_after: Rms,
+    thrust: Rms,
+    torque: Rms,
+    l2_num: f64,
+    l2_den: f64,
+    pulses: Vec<PulseTracker>,
+}
+
+pub struct MetricsObserver {
+    tracks: Vec<Track>,
+    sqrt_w: [Vector3<f64>; 4],
+    mass_kg: f64,
+    gravity_mps2: f64,
+    steps: u64,
+    finite: bool,
+}
+
+impl MetricsObserver {
+    /// `roles[0]` is the leader; `pulse_starts_s` are the force pulses of the run (0.25 s each).
+    pub fn new(roles: &[Role], design: &HinfDesign, mass_kg: f64, gravity_mps2: f64, pulse_starts_s: &[f64], end_s: f64) -> Self {
+        let mut starts = pulse_starts_s.to_vec();
+        starts.sort_by(f64::total_cmp);
+        let pulses: Vec<PulseTracker> = starts
+            .iter()
+            .enumerate()
+            .map(|(i, &s)| PulseTracker {
+                start_s: s,
+                end_s: s + 0.25,
+                window_end_s: starts.get(i + 1).copied().unwrap_or(end_s),
+                peak: 0.0,
+                response_peak: 0.0,
+                below_since: None,
+                recovered_at: None,
+            })
+            .collect();
+        let tracks = roles
+            .iter()
+            .map(|&role| Track {
+                role,
+                err: ErrorStats::default(),
+                dist: ErrorStats::default(),
+                yaw_all: Rms::default(),
+                yaw_after: Rms::default(),
+                thrust: Rms::default(),
+                torque: Rms::default(),
+                l2_num: 0.0,
+                l2_den: 0.0,
+                pulses: pulses.clone(),
+            })
+            .collect();
+        let sqrt_w = [design.w1.map(f64::sqrt), design.w2.map(f64::sqrt), design.w3.map(f64::sqrt), design.w4.map(f64::sqrt)];
+        Self { tracks, sqrt_w, mass_kg, gravity_mps2, steps: 0, finite: true }
+    }
+
+}
+
+/// The performance output `z` of one vehicle at one step.
+fn performance_output(sqrt_w: &[Vector3<f64>; 4], mass_kg: f64, gravity_mps2: f64, o: &StepOutcome) -> SVector<f64, 18> {
+    {
+        let [w1, w2, w3, w4] = sqrt_w;
+        let x = &o.state;
+        let dir = plant::rotation::rotation(&x.zeta).column(2).into_owned();
+        let u_t = o.target.a + E3 * gravity_mps2 - dir * (o.record.applied.thrust_n / mass_kg);
+        let g = plant::gyroscopic_torque(&x.eta, o.record.applied.omega_r_rad_s, plant::VehicleParams::TABLE_I.rotor_inertia_kg_m2);
+        let u_r = g - o.record.applied.torque_nm;
+        let parts = [w1.component_mul(&o.output.p_err), w2.component_mul(&o.output.zeta_err), w3.component_mul(&o.output.v_err), w4.component_mul(&(-x.eta)), u_t, u_r];
+        SVector::<f64, 18>::from_iterator(parts.iter().flat_map(|p| p.iter().copied()))
+    }
+}
+
+impl MetricsObserver {
+    pub fn finish(self) -> RunMetrics {
+        let vehicles: Vec<VehicleMetrics> = self
+            .tracks
+            .iter()
+            .map(|t| {
+                let follower = matches!(t.role, Role::Follower(_));
+                VehicleMetrics {
+                    role: if follower { "follower" } else { "leader" },
+                    rmse_m: t.err.all.value(),
+                    rmse_after_m: t.err.after.value(),
+                    peak_after_m: t.err.peak_after,
+                    overshoot_m: t.err.overshoot,
+                    distance_rmse_m: follower.then(|| t.dist.all.value()),
+                    distance_rmse_after_m: follower.then(|| t.dist.after.value()),
+                    distance_peak_after_m: follower.then_some(t.dist.peak_after),
+                    yaw_rmse_rad: t.yaw_all.value(),
+                    yaw_rmse_after_rad: t.yaw_after.value(),
+                    thrust_rms_n: t.thrust.value(),
+                    torque_rms_nm: t.torque.value(),
+                    l2_gain: (t.l2_den > 0.0).then(|| (t.l2_num / t.l2_den).sqrt()),
+                    pulses: t.pulses.iter().map(|p| PulseMetrics { start_s: p.start_s, peak_m: p.peak, response_peak_m: p.response_peak, recovery_s: p.recovered_at.map(|r| r - p.start_s) }).collect(),
+                }
+            })
+            .collect();
+        let worst = |f: fn(&VehicleMetrics) -> Option<f64>| vehicles.iter().filter_map(f).fold(0.0, f64::max);
+        RunMetrics {
+            leader_rmse_m: vehicles.first().map_or(0.0, |v| v.rmse_m),
+            leader_rmse_after_m: vehicles.first().map_or(0.0, |v| v.rmse_after_m),
+            formation_rmse_m: worst(|v| (v.role == "follower").then_some(v.rmse_m)),
+            formation_rmse_after_m: worst(|v| (v.role == "follower").then_some(v.rmse_after_m)),
+            distance_rmse_m: worst(|v| v.distance_rmse_m),
+            distance_rmse_after_m: worst(|v| v.distance_rmse_after_m),
+            vehicles,
+            steps: self.steps,
+            finite: self.finite,
+        }
+    }
+}
+
+impl Observer for MetricsObserver {
+    fn observe(&mut self, frame: &Frame<'_>) {
+        self.steps += 1;
+        let t = frame.t_s;
+        let lead = &frame.outcomes[0];
+        let leader_now: LeaderSample = lead.leader_sample();
+        let hover = self.mass_kg * self.gravity_mps2;
+        for (i, (track, o)) in self.tracks.iter_mut().zip(frame.outcomes).enumerate() {
+            let x = &o.state;
+            self.finite &= x.is_finite();
+            let (err, yaw_err) = match track.role {
+                Role::Leader => ((o.target.p - x.p).norm(), wrap_angle(o.target.psi_rad - x.zeta[2])),
+                Role::Follower(g) => {
+                    let want = follower_target(&g, &leader_now);
+                    let d = ((leader_now.p - x.p).norm() - g.d_m).abs();
+                    track.dist.add(t, d);
+                    ((want.p - x.p).norm(), wrap_angle(leader_now.psi_rad - x.zeta[2]))
+                }
+            };
+            track.err.add(t, err);
+            track.yaw_all.add(yaw_err);
+            if t >= TRANSIENT_S {
+                track.yaw_after.add(yaw_err);
+            }
+            track.thrust.add(o.record.applied.thrust_n - hover);
+            track.torque.add(o.record.applied.torque_nm.norm());
+            if let Some(pf) = frame.pulse_free {
+                let response = (x.p - pf[i].state.p).norm();
+                for p in &mut track.pulses {
+                    p.add(t, err, response);
+                }
+            }
+            if let Some(twin) = frame.twin {
+                let z = performance_output(&self.sqrt_w, self.mass_kg, self.gravity_mps2, o);
+                let zn = performance_output(&self.sqrt_w, self.mass_kg, self.gravity_mps2, &twin[i]);
+                track.l2_num += (z - zn).norm_squared();
+                let d = &o.disturbance;
+                track.l2_den += (d.force_n / self.mass_kg).norm_squared() + d.torque_nm.norm_squared();
+            }
+        }
+    }
+}

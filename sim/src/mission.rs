@@ -1,0 +1,128 @@
+//! A fully resolved run: scenario, circumstance, controllers and gains, timing. Built from a
+//! validated [`crate::config::RunConfig`]; turned into agents by [`RunSpec::agents`].
+
+use crate::fleet::{Agent, Role};
+use crate::scenario::{Circumstance, Scenario};
+use control::{AttitudeGains, Controller, HinfDesign, HinfGains, IbsGains, Law, NominalModel};
+use plant::{State, Vehicle, VehicleParams};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::str::FromStr;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerKind {
+    Hinf,
+    Ibs,
+}
+
+impl FromStr for ControllerKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "hinf" => Ok(Self::Hinf),
+            "ibs" => Ok(Self::Ibs),
+            other => Err(format!("unknown controller {other:?} (expected hinf or ibs)")),
+        }
+    }
+}
+
+impl fmt::Display for ControllerKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::Hinf => "hinf",
+            Self::Ibs => "ibs",
+        })
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSpec {
+    pub scenario: Scenario,
+    pub circumstance: Circumstance,
+    /// One per vehicle; index 0 is the leader.
+    pub controllers: Vec<ControllerKind>,
+    pub hinf_design: HinfDesign,
+    /// Designed from `hinf_design`, or given and checked against it.
+    pub hinf_gains: HinfGains,
+    pub ibs_gains: IbsGains,
+    pub duration_s: f64,
+    pub dt_s: f64,
+    /// Steps between the leader publishing a sample and a follower holding it.
+    pub delay_steps: u64,
+    /// The leader publishes every this many steps; followers sample-and-hold in between.
+    pub exchange_every_steps: u64,
+    /// Nominal parameters: the controllers' model, and the plant's before the circumstance.
+    pub params: VehicleParams,
+}
+
+impl RunSpec {
+    /// The default study setup for a scenario: SPEC gains, 1 kHz, no delay, one follower.
+    pub fn new(scenario: Scenario, circumstance: Circumstance, controller: ControllerKind, followers: usize) -> Result<Self, control::GainError> {
+        let params = VehicleParams::TABLE_I;
+        let hinf_design = HinfDesign::default();
+        let hinf_gains = hinf_design.design(&params.inertia_kg_m2)?;
+        Ok(Self {
+            duration_s: scenario.duration_s,
+            scenario,
+            circumstance,
+            controllers: vec![controller; followers + 1],
+            hinf_design,
+            hinf_gains,
+            ibs_gains: IbsGains::default(),
+            dt_s: 1e-3,
+            delay_steps: 0,
+            exchange_every_steps: 1,
+            params,
+        })
+    }
+
+    /// Onsets of the force pulses of this run's circumstance (empty when there are none).
+    pub fn pulse_starts_s(&self) -> Vec<f64> {
+        if self.circumstance.has_disturbance_signal() {
+            self.scenario.pulse_times_s.to_vec()
+        } else {
+            Vec::new()
+        }
+    }
+
+    pub fn followers(&self) -> usize {
+        self.controllers.len() - 1
+    }
+
+    pub fn steps(&self) -> u64 {
+        (self.duration_s / self.dt_s).round() as u64
+    }
+
+    pub fn attitude_gains(&self) -> AttitudeGains {
+        self.hinf_gains.attitude()
+    }
+
+    pub fn law(&self, kind: ControllerKind) -> Law {
+        match kind {
+            ControllerKind::Hinf => Law::Hinf(self.hinf_gains),
+            ControllerKind::Ibs => Law::Ibs(self.ibs_gains),
+        }
+    }
+
+    /// The agents of this run; `disturbed = false` builds the undisturbed twin (same true
+    /// parameters, no disturbance signals) used for the empirical L2 gain.
+    pub fn agents(&self, disturbed: bool) -> Vec<Agent> {
+        let mut starts = vec![(Role::Leader, self.scenario.leader_start)];
+        starts.extend(self.scenario.followers(self.followers()).into_iter().map(|(g, p)| (Role::Follower(g), p)));
+        starts
+            .into_iter()
+            .zip(&self.controllers)
+            .map(|((role, start), kind)| {
+                let cond = self.circumstance.for_vehicle(&self.scenario, role == Role::Leader);
+                let truth = self.params.scaled(cond.body_factor).with_mass_factor(cond.mass_factor);
+                Agent {
+                    vehicle: Vehicle::new(truth, State::at_rest(start, 0.0)),
+                    controller: Controller::new(self.law(*kind), self.attitude_gains(), NominalModel::from(&self.params), self.dt_s),
+                    disturbance: if disturbed { cond.disturbance } else { Default::default() },
+                    role,
+                }
+            })
+            .collect()
+    }
+}

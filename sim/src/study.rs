@@ -1,0 +1,252 @@
+//! `swarm reproduce`: the paper's whole study, run in parallel on every core, and REPORT.md.
+//!
+//! The matrix: both paths x {nominal, disturbed, plus30, minus30} x both controllers; the
+//! leader-only case on both paths x both controllers; the three flight tests x {nominal,
+//! disturbed, mass20} x both controllers.
+
+use crate::config::OutputOptions;
+use crate::metrics::RunMetrics;
+use crate::mission::{ControllerKind, RunSpec};
+use crate::output::{run_to_dir, OutputError};
+use crate::scenario::{Circumstance, Scenario};
+use std::fmt::Write as _;
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Case {
+    pub scenario: &'static str,
+    pub circumstance: Circumstance,
+    pub controller: ControllerKind,
+}
+
+impl Case {
+    pub fn dir_name(&self) -> String {
+        format!("{}-{}-{}", self.scenario, self.circumstance, self.controller)
+    }
+}
+
+/// Every case of the study, H-infinity and IBS side by side.
+pub fn matrix() -> Vec<Case> {
+    use Circumstance::*;
+    let mut pairs: Vec<(&'static str, Circumstance)> = Vec::new();
+    for s in ["path1", "path2"] {
+        for c in [Nominal, Disturbed, Plus30, Minus30, LeaderOnly] {
+            pairs.push((s, c));
+        }
+    }
+    for s in ["square", "helix", "eight"] {
+        for c in [Nominal, Disturbed, Mass20] {
+            pairs.push((s, c));
+        }
+    }
+    pairs
+        .into_iter()
+        .flat_map(|(scenario, circumstance)| [ControllerKind::Hinf, ControllerKind::Ibs].map(|controller| Case { scenario, circumstance, controller }))
+        .collect()
+}
+
+pub struct CaseResult {
+    pub case: Case,
+    pub metrics: RunMetrics,
+}
+
+/// Runs the cases on `threads` threads, writing each into `out/<case>/`; `progress` is told
+/// after each finished case (done, total, case).
+pub fn run_matrix(cases: &[Case], out: &Path, log_hz: f64, threads: usize, progress: &(dyn Fn(usize, usize, &Case) + Sync)) -> Result<Vec<CaseResult>, OutputError> {
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Result<RunMetrics, OutputError>>>> = Mutex::new((0..cases.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(case) = cases.get(i) else { break };
+                let r = run_case(case, out, log_hz);
+                // A poisoned lock only means another worker panicked; its slot stays None.
+                if let Ok(mut slots) = results.lock() {
+                    slots[i] = Some(r);
+                }
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, cases.len(), case);
+            });
+        }
+    });
+    let slots = results.into_inner().unwrap_or_else(|p| p.into_inner());
+    cases
+        .iter()
+        .zip(slots)
+        .map(|(case, r)| match r {
+            Some(Ok(metrics)) => Ok(CaseResult { case: *case, metrics }),
+            Some(Err(e)) => Err(e),
+            None => Err(OutputError::Io { path: out.join(case.dir_name()), source: std::io::Error::other("worker thread panicked") }),
+        })
+        .collect()
+}
+
+fn run_case(case: &Case, out: &Path, log_hz: f64) -> Result<RunMetrics, OutputError> {
+    let scenario = Scenario::named(case.scenario).map_err(|e| OutputError::Io { path: out.into(), source: std::io::Error::other(e.to_string()) })?;
+    let spec = RunSpec::new(scenario, case.circumstance, case.controller, 1).map_err(|e| OutputError::Io { path: out.into(), source: std::io::Error::other(e.to_string()) })?;
+    let title = format!("{} {} {}", case.scenario, case.circumstance, case.controller);
+    run_to_dir(&spec, &OutputOptions { log_hz }, &out.join(case.dir_name()), &title)
+}
+
+fn fmt_m(x: f64) -> String {
+    if x >= 0.1 {
+        format!("{x:.3}")
+    } else {
+        format!("{:.2} mm", x * 1000.0).replace(" mm", "e-3")
+    }
+}
+
+fn worst_recovery(m: &RunMetrics) -> Option<Option<f64>> {
+    let pulses: Vec<Option<f64>> = m.vehicles.iter().flat_map(|v| v.pulses.iter().map(|p| p.recovery_s)).collect();
+    if pulses.is_empty() {
+        return None;
+    }
+    Some(pulses.iter().try_fold(0.0f64, |acc, r| r.map(|r| acc.max(r))))
+}
+
+fn recovery_text(r: Option<Option<f64>>) -> String {
+    match r {
+        None => "-".into(),
+        Some(None) => "not recovered".into(),
+        Some(Some(s)) => format!("{s:.2} s"),
+    }
+}
+
+fn l2_text(m: &RunMetrics) -> String {
+    let gains: Vec<String> = m.vehicles.iter().filter_map(|v| v.l2_gain).map(|g| format!("{g:.3}")).collect();
+    if gains.is_empty() {
+        "-".into()
+    } else {
+        gains.join(" / ")
+    }
+}
+
+/// REPORT.md: gains, the metrics table, figures, and what the numbers say about the paper's
+/// claim that H-infinity has smaller errors and rejects disturbances faster than IBS.
+pub fn report(results: &[CaseResult], spec: &RunSpec, wall_s: f64) -> String {
+    let mut r = String::new();
+    let g = &spec.hinf_gains;
+    let d = &spec.hinf_design;
+    let v3 = |v: &nalgebra::Vector3<f64>| format!("[{:.4}, {:.4}, {:.4}]", v[0], v[1], v[2]);
+    let _ = writeln!(r, "# Reproduction of the H-infinity vs IBS formation study\n");
+    let _ = writeln!(r, "Generated by `swarm reproduce` ({} runs, {wall_s:.2} s wall). All numbers below are computed by this code on every 1 ms step; nothing is copied from the paper. Errors are in metres unless marked; `e-3` means millimetres.\n", results.len());
+    let _ = writeln!(r, "## Gains\n");
+    let _ = writeln!(r, "H-infinity, designed by Theorem 2 from gamma = {}, W1 = {}, W2 = {}, W3 = {}, W4 = {}:\n", d.gamma, v3(&d.w1), v3(&d.w2), v3(&d.w3), v3(&d.w4));
+    let _ = writeln!(r, "| gain | x | y | z |\n|---|---|---|---|");
+    for (name, v) in [("K_p", g.k_p), ("K_v", g.k_v), ("K_zeta", g.k_zeta), ("K_eta", g.k_eta)] {
+        let _ = writeln!(r, "| {name} | {:.4} | {:.4} | {:.4} |", v[0], v[1], v[2]);
+    }
+    let i = &spec.ibs_gains;
+    let _ = writeln!(r, "\nIBS: b = {}, c = {}, k = {}; attitude law K_zeta, K_eta as above for both controllers.\n", v3(&i.b), v3(&i.c), v3(&i.k));
+    let _ = writeln!(r, "## Metrics\n");
+    let _ = writeln!(r, "After the {} s transient. `leader` = RMS |p_Ld - p_L|, `formation` = RMS |p_Fd - p_F|, `distance` = RMS ||p_L - p_F| - d|, `peak` = largest formation error, `recovery` = worst time from a pulse onset until every vehicle is back within {} cm of its pulse-free twin for {} s, `L2` = empirical L2 gain leader / follower against the undisturbed twin (Theorem 2 bounds the H-infinity loop by gamma = {}).\n", crate::metrics::TRANSIENT_S, crate::metrics::RECOVERY_BAND_M * 100.0, crate::metrics::RECOVERY_HOLD_S, d.gamma);
+    let _ = writeln!(r, "| case | ctrl | leader | formation | distance | peak | overshoot | recovery | L2 |\n|---|---|---|---|---|---|---|---|---|");
+    for res in results {
+        let m = &res.metrics;
+        let f = m.vehicles.get(1);
+        let _ = writeln!(
+            r,
+            "| {} {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            res.case.scenario,
+            res.case.circumstance,
+            res.case.controller,
+            fmt_m(m.leader_rmse_after_m),
+            fmt_m(m.formation_rmse_after_m),
+            fmt_m(m.distance_rmse_after_m),
+            f.map_or("-".into(), |f| fmt_m(f.peak_after_m)),
+            f.and_then(|f| f.overshoot_m).map_or("-".into(), fmt_m),
+            recovery_text(worst_recovery(m)),
+            l2_text(m)
+        );
+    }
+    r.push_str(&verdict(results, d.gamma));
+    let _ = writeln!(r, "\n## Figures\n");
+    let _ = writeln!(r, "Every case directory holds `path3d.svg`, `yaw.svg`, `distance.svg`, `metrics.json` and `log.csv`. The paper's figures 2-17 and 22 correspond to:\n");
+    for res in results.iter().filter(|x| matches!(x.case.circumstance, Circumstance::Nominal | Circumstance::LeaderOnly | Circumstance::Disturbed)) {
+        let dir = res.case.dir_name();
+        let _ = writeln!(r, "- {dir}: [path]({dir}/path3d.svg), [yaw]({dir}/yaw.svg), [distance]({dir}/distance.svg)");
+    }
+    r
+}
+
+/// The plain statement: per comparable pair, who has the smaller error and who recovers faster.
+fn verdict(results: &[CaseResult], gamma: f64) -> String {
+    let mut smaller = (0, 0, Vec::new());
+    let mut faster = (0, 0, Vec::new());
+    let mut l2 = Vec::new();
+    for h in results.iter().filter(|x| x.case.controller == ControllerKind::Hinf) {
+        let Some(b) = results.iter().find(|x| x.case.controller == ControllerKind::Ibs && x.case.scenario == h.case.scenario && x.case.circumstance == h.case.circumstance) else { continue };
+        let name = format!("{} {}", h.case.scenario, h.case.circumstance);
+        let (eh, eb) = (h.metrics.formation_rmse_after_m.max(h.metrics.leader_rmse_after_m), b.metrics.formation_rmse_after_m.max(b.metrics.leader_rmse_after_m));
+        smaller.1 += 1;
+        if eh < eb {
+            smaller.0 += 1;
+        } else {
+            smaller.2.push(format!("{name} (H-inf {}, IBS {})", fmt_m(eh), fmt_m(eb)));
+        }
+        if let (Some(rh), Some(rb)) = (worst_recovery(&h.metrics), worst_recovery(&b.metrics)) {
+            faster.1 += 1;
+            let better = match (rh, rb) {
+                (Some(x), Some(y)) => x < y,
+                (Some(_), None) => true,
+                _ => false,
+            };
+            if better {
+                faster.0 += 1;
+            } else {
+                faster.2.push(format!("{name} (H-inf {}, IBS {})", recovery_text(Some(rh)), recovery_text(Some(rb))));
+            }
+        }
+        for v in &h.metrics.vehicles {
+            if let Some(g) = v.l2_gain {
+                l2.push((name.clone(), v.role, g));
+            }
+        }
+    }
+    let mut s = String::from("\n## What the numbers say\n\n");
+    let _ = writeln!(s, "The paper claims that H-infinity has smaller errors than IBS and rejects disturbances faster.\n");
+    let _ = writeln!(s, "- **Smaller error after the transient** (worse of leader and formation RMSE): H-infinity is smaller in {} of {} cases.{}", smaller.0, smaller.1, list_exceptions(&smaller.2));
+    let _ = writeln!(s, "- **Faster recovery after force pulses**: H-infinity recovers faster in {} of {} disturbed cases.{}", faster.0, faster.1, list_exceptions(&faster.2));
+    let above: Vec<String> = l2.iter().filter(|(_, _, g)| *g > gamma).map(|(n, r, g)| format!("{n} {r} {g:.3}")).collect();
+    let max = l2.iter().map(|x| x.2).fold(0.0, f64::max);
+    let _ = writeln!(
+        s,
+        "- **L2 gain of the H-infinity loop**: largest measured {max:.3} against gamma = {gamma}; {}",
+        if above.is_empty() { "every measured gain is within the Theorem 2 bound.".to_string() } else { format!("above the bound in: {}. The cascade and attitude loop are outside the theorem.", above.join("; ")) }
+    );
+    let half = |(yes, total, _): &(usize, usize, Vec<String>)| match (*yes, *total) {
+        (_, 0) => "was not measured",
+        (y, t) if y == t => "holds in every case",
+        (y, t) if 2 * y > t => "holds in most cases, not all",
+        _ => "does not hold",
+    };
+    let verdict = format!("In this reproduction, \"H-infinity has smaller errors\" {}; \"H-infinity rejects disturbances faster\" {}.", half(&smaller), half(&faster));
+    let _ = writeln!(s, "\n{verdict}");
+    s
+}
+
+fn list_exceptions(v: &[String]) -> String {
+    if v.is_empty() {
+        String::new()
+    } else {
+        format!(" Not in: {}.", v.join("; "))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matrix_has_every_case_once() {
+        let m = matrix();
+        assert_eq!(m.len(), 2 * (2 * 5 + 3 * 3));
+        let mut names: Vec<String> = m.iter().map(Case::dir_name).collect();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), m.len());
+    }
+}

@@ -1,0 +1,80 @@
+//! Published by every agent: its state (read by followers, the coordinator, monitors) and, in
+//! lockstep mode, the acknowledgement of each clock tick.
+
+use serde::{Deserialize, Serialize};
+
+use crate::common::Role;
+use crate::ids::AgentId;
+
+/// What an agent is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Mode {
+    /// 0: running, no assignment yet.
+    Idle,
+    /// 1: assigned, waiting for the mission to start (first tick, or start time).
+    Waiting,
+    /// 2: flying the assignment.
+    Flying,
+    /// 3: holding position because its leader's state is too old.
+    Hold,
+    /// 4: mission over for this agent.
+    Done,
+}
+
+/// An agent's view of its own link health; counters are totals since the agent started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Health {
+    /// Payloads received that did not decode (see [`crate::DecodeStats`]).
+    pub decode_errors: u64,
+    /// Control steps that could not run on time.
+    pub missed_deadlines: u64,
+    /// Age of the newest leader sample when this state was taken; `None` for the leader, or a
+    /// follower that never heard from its leader.
+    pub leader_age_ms: Option<u32>,
+}
+
+/// One sample of an agent's state, published every `publish_every_steps` control steps on
+/// `swarm/{prefix}/agent/{id}/state`. A follower's controller needs exactly this from its
+/// leader (SPEC section 3: state, true acceleration, yaw rate and yaw acceleration).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentState {
+    pub agent: AgentId,
+    pub mission: u64,
+    /// Publication counter of this agent, +1 per message; gaps are lost samples.
+    pub seq: u64,
+    /// Control step index `k`; the sample is the state at `t_k = k dt`.
+    pub step: u64,
+    /// Mission time `t_k` (s).
+    pub time_s: f64,
+    /// `p` (m, world, z up), `v` (m/s), `zeta = (phi, theta, psi)` (rad, ZYX Euler),
+    /// `eta` = Euler-angle rates (rad/s), in that order.
+    pub state: [f64; 12],
+    /// True acceleration `v'` (m/s^2), world frame.
+    pub accel_mps2: [f64; 3],
+    /// `psi'` (rad/s).
+    pub yaw_rate_rad_s: f64,
+    /// `psi''` (rad/s^2).
+    pub yaw_accel_rad_s2: f64,
+    /// Collective thrust applied over the step (N).
+    pub thrust_n: f64,
+    /// Body torque applied over the step (N m).
+    pub torque_nm: [f64; 3],
+    pub mode: Mode,
+    pub health: Health,
+    pub role: Role,
+    /// Assignment epoch this state was computed under.
+    pub epoch: u64,
+    /// `|p_Fd - p_F|` (m) for a follower; `None` for the leader or when not flying.
+    pub formation_error_m: Option<f64>,
+}
+
+/// Sent by an agent on `swarm/{prefix}/agent/{id}/ack` once it has computed `step` in lockstep
+/// mode (and published its state for it, if that step publishes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct TickAck {
+    pub mission: u64,
+    pub agent: AgentId,
+    pub step: u64,
+}
+
+crate::codec::wire_messages!(AgentState => "AgentState", TickAck => "TickAck");

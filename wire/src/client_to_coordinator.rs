@@ -1,0 +1,92 @@
+//! The coordinator's queryable on `swarm/{prefix}/command`: a client sends a
+//! [`MissionRequest`] as the query payload and gets one [`MissionReply`] back.
+
+use serde::{Deserialize, Serialize};
+
+use crate::agent_to_all::Mode;
+use crate::common::{ClockMode, Geometry, Lifecycle, Role};
+use crate::ids::AgentId;
+
+/// What a client asks of the coordinator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum MissionRequest {
+    /// 0: start a mission with the given spec.
+    Start(MissionSpec),
+    /// 1: stop (abort) a mission.
+    Stop { mission: u64 },
+    /// 2: report a mission; `None` means the current (or most recent) one.
+    Status { mission: Option<u64> },
+}
+
+/// A mission as a client describes it. Names are resolved and checked by the coordinator,
+/// which refuses what it does not know.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MissionSpec {
+    /// Named scenario, e.g. `"path1"`.
+    pub scenario: String,
+    /// `"hinf"` or `"ibs"`.
+    pub controller: String,
+    /// H-infinity attenuation level (> 1); `None` for the default design.
+    pub gamma: Option<f64>,
+    pub formation: FormationSpec,
+    /// Number of followers (agents beyond the leader).
+    pub followers: u32,
+    /// Preferred leader; `None` lets the coordinator choose.
+    pub leader: Option<AgentId>,
+    pub clock: ClockMode,
+    /// `None` for the scenario's own duration.
+    pub duration_s: Option<f64>,
+    /// Named circumstance, e.g. `"nominal"`.
+    pub circumstance: String,
+    /// Sample-and-hold exchange period in control steps (>= 1).
+    pub publish_every_steps: u32,
+}
+
+/// How followers are placed around the leader.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum FormationSpec {
+    /// 0: a named shape (`"line"`, `"v"`, `"column"`, `"ring"`) with this spacing (m).
+    Shape { name: String, spacing_m: f64 },
+    /// 1: one geometry per follower, in order.
+    Explicit(Vec<Geometry>),
+}
+
+/// The coordinator's answer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum MissionReply {
+    /// 0: mission started with this number, first epoch and leader.
+    Accepted {
+        mission: u64,
+        epoch: u64,
+        leader: AgentId,
+    },
+    /// 1: request refused; the reason says what is wrong.
+    Refused { reason: String },
+    /// 2: the state of a mission.
+    Status(StatusReport),
+    /// 3: the mission is stopped (answer to `Stop`).
+    Stopped { mission: u64 },
+}
+
+/// A mission as the coordinator sees it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StatusReport {
+    pub mission: u64,
+    pub lifecycle: Lifecycle,
+    pub epoch: u64,
+    /// `None` before a leader is chosen.
+    pub leader: Option<AgentId>,
+    pub agents: Vec<AgentStatus>,
+}
+
+/// One agent in a [`StatusReport`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AgentStatus {
+    pub agent: AgentId,
+    pub role: Role,
+    pub mode: Mode,
+    /// Time since the coordinator last received the agent's state (ms).
+    pub last_seen_ms: u64,
+}
+
+crate::codec::wire_messages!(MissionRequest => "MissionRequest", MissionReply => "MissionReply");

@@ -1,0 +1,55 @@
+//! Small types shared by messages of several directions.
+//!
+//! Enum variants are encoded by their position: never reorder them, only append (and bump
+//! [`crate::SCHEMA_VERSION`]).
+
+use serde::{Deserialize, Serialize};
+
+/// An agent's role in the formation for the current epoch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Role {
+    /// 0: tracks the scenario's reference path.
+    Leader,
+    /// 1: tracks a geometry relative to the leader's published state.
+    Follower,
+    /// 2: known to the coordinator but not part of the running formation.
+    Unassigned,
+}
+
+/// How simulated time advances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum ClockMode {
+    /// 0: agents step only on the coordinator's `ClockTick` and acknowledge each one
+    /// (`TickAck`); reproducible, and reproducible offline with the matching delay.
+    Lockstep,
+    /// 1: agents step on their own wall-clock timer at `dt_s`.
+    Realtime,
+}
+
+/// Lifecycle of a mission, as the coordinator sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Lifecycle {
+    /// 0: accepted, not yet handed out.
+    Created,
+    /// 1: assignments published, waiting for every agent to report.
+    Assigning,
+    /// 2: flying.
+    Running,
+    /// 3: ran for its whole duration.
+    Completed,
+    /// 4: stopped by a request or lost beyond recovery.
+    Aborted,
+}
+
+/// Where a follower flies relative to its leader (SPEC section 3):
+/// `delta = d [cos rho cos sigma, cos rho sin sigma, sin rho]`, `p_Fd = p_L - Rz(psi_L) delta`.
+/// `delta` points from the follower to the leader, so `rho < 0` puts the follower above.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Geometry {
+    /// Distance follower to leader (m).
+    pub d_m: f64,
+    /// Elevation of `delta` above the leader's heading plane (rad).
+    pub rho_rad: f64,
+    /// Azimuth of `delta` from the leader's heading (rad).
+    pub sigma_rad: f64,
+}

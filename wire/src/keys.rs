@@ -1,0 +1,300 @@
+//! Every Zenoh key expression of the system, typed: [`Key`] for concrete keys (build, print,
+//! parse back), [`Pattern`] for the wildcard subscriptions.
+//!
+//! | key | payload | who declares it |
+//! |---|---|---|
+//! | `swarm/{prefix}/agent/{id}/state` | `AgentState` | agent publishes |
+//! | `swarm/{prefix}/agent/{id}/assignment` | `Assignment` | coordinator publishes |
+//! | `swarm/{prefix}/agent/{id}/ack` | `TickAck` | agent publishes |
+//! | `swarm/{prefix}/clock` | `ClockTick` | coordinator publishes |
+//! | `swarm/{prefix}/event` | `Event` | coordinator publishes |
+//! | `swarm/{prefix}/command` | `MissionRequest` -> `MissionReply` | coordinator queryable |
+//! | `swarm/{prefix}/presence/agent/{id}` | none (liveliness token) | agent |
+//! | `swarm/{prefix}/presence/coordinator` | none (liveliness token) | coordinator |
+//!
+//! ```
+//! use wire::keys::Key;
+//! use wire::{AgentId, Prefix};
+//!
+//! let prefix: Prefix = "fleet-1".parse().unwrap();
+//! let key = Key::state(&prefix, AgentId(3));
+//! assert_eq!(key.to_string(), "swarm/fleet-1/agent/3/state");
+//! assert_eq!("swarm/fleet-1/agent/3/state".parse::<Key>().unwrap(), key);
+//! ```
+
+use std::fmt;
+use std::str::FromStr;
+
+use zenoh::key_expr::KeyExpr;
+
+use crate::ids::{AgentId, IdError, Prefix};
+
+/// First segment of every key of the system.
+pub const ROOT: &str = "swarm";
+
+/// Why a string is not a key of the system, or zenoh refused one.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum KeyError {
+    #[error("{key:?} is not a key of the swarm protocol")]
+    Unknown { key: String },
+    #[error("in key {key:?}: {source}")]
+    Id { key: String, source: IdError },
+    /// Zenoh refused a key built from validated parts: a bug in this crate, reported rather
+    /// than panicking.
+    #[error("zenoh rejected key expression {key:?}: {reason}")]
+    Zenoh { key: String, reason: String },
+}
+
+/// A concrete key (no wildcard) of the system.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub enum Key {
+    /// `swarm/{prefix}/agent/{id}/state`: `AgentState`, published by the agent.
+    State { prefix: Prefix, agent: AgentId },
+    /// `swarm/{prefix}/agent/{id}/assignment`: `Assignment`, published by the coordinator.
+    Assignment { prefix: Prefix, agent: AgentId },
+    /// `swarm/{prefix}/agent/{id}/ack`: `TickAck`, published by the agent in lockstep mode.
+    Ack { prefix: Prefix, agent: AgentId },
+    /// `swarm/{prefix}/clock`: `ClockTick`, published by the coordinator in lockstep mode.
+    Clock { prefix: Prefix },
+    /// `swarm/{prefix}/event`: `Event`, published by the coordinator.
+    Event { prefix: Prefix },
+    /// `swarm/{prefix}/command`: the coordinator's queryable, `MissionRequest` -> `MissionReply`.
+    Command { prefix: Prefix },
+    /// `swarm/{prefix}/presence/agent/{id}`: the agent's liveliness token.
+    AgentPresence { prefix: Prefix, agent: AgentId },
+    /// `swarm/{prefix}/presence/coordinator`: the coordinator's liveliness token.
+    CoordinatorPresence { prefix: Prefix },
+}
+
+impl Key {
+    #[must_use]
+    pub fn state(prefix: &Prefix, agent: AgentId) -> Self {
+        Self::State {
+            prefix: prefix.clone(),
+            agent,
+        }
+    }
+    #[must_use]
+    pub fn assignment(prefix: &Prefix, agent: AgentId) -> Self {
+        Self::Assignment {
+            prefix: prefix.clone(),
+            agent,
+        }
+    }
+    #[must_use]
+    pub fn ack(prefix: &Prefix, agent: AgentId) -> Self {
+        Self::Ack {
+            prefix: prefix.clone(),
+            agent,
+        }
+    }
+    #[must_use]
+    pub fn clock(prefix: &Prefix) -> Self {
+        Self::Clock {
+            prefix: prefix.clone(),
+        }
+    }
+    #[must_use]
+    pub fn event(prefix: &Prefix) -> Self {
+        Self::Event {
+            prefix: prefix.clone(),
+        }
+    }
+    #[must_use]
+    pub fn command(prefix: &Prefix) -> Self {
+        Self::Command {
+            prefix: prefix.clone(),
+        }
+    }
+    #[must_use]
+    pub fn agent_presence(prefix: &Prefix, agent: AgentId) -> Self {
+        Self::AgentPresence {
+            prefix: prefix.clone(),
+            agent,
+        }
+    }
+    #[must_use]
+    pub fn coordinator_presence(prefix: &Prefix) -> Self {
+        Self::CoordinatorPresence {
+            prefix: prefix.clone(),
+        }
+    }
+
+    /// The deployment prefix the key lives under.
+    #[must_use]
+    pub fn prefix(&self) -> &Prefix {
+        match self {
+            Self::State { prefix, .. }
+            | Self::Assignment { prefix, .. }
+            | Self::Ack { prefix, .. }
+            | Self::Clock { prefix }
+            | Self::Event { prefix }
+            | Self::Command { prefix }
+            | Self::AgentPresence { prefix, .. }
+            | Self::CoordinatorPresence { prefix } => prefix,
+        }
+    }
+
+    /// The agent the key is about, if any.
+    #[must_use]
+    pub fn agent(&self) -> Option<AgentId> {
+        match self {
+            Self::State { agent, .. }
+            | Self::Assignment { agent, .. }
+            | Self::Ack { agent, .. }
+            | Self::AgentPresence { agent, .. } => Some(*agent),
+            Self::Clock { .. }
+            | Self::Event { .. }
+            | Self::Command { .. }
+            | Self::CoordinatorPresence { .. } => None,
+        }
+    }
+
+    /// The key as a zenoh key expression. Never fails for keys built from validated ids; the
+    /// error exists so that a bug here is reported instead of panicking.
+    pub fn to_keyexpr(&self) -> Result<KeyExpr<'static>, KeyError> {
+        to_keyexpr(self.to_string())
+    }
+}
+
+impl fmt::Display for Key {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let p = self.prefix();
+        match self {
+            Self::State { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/state"),
+            Self::Assignment { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/assignment"),
+            Self::Ack { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/ack"),
+            Self::Clock { .. } => write!(f, "{ROOT}/{p}/clock"),
+            Self::Event { .. } => write!(f, "{ROOT}/{p}/event"),
+            Self::Command { .. } => write!(f, "{ROOT}/{p}/command"),
+            Self::AgentPresence { agent, .. } => write!(f, "{ROOT}/{p}/presence/agent/{agent}"),
+            Self::CoordinatorPresence { .. } => write!(f, "{ROOT}/{p}/presence/coordinator"),
+        }
+    }
+}
+
+impl FromStr for Key {
+    type Err = KeyError;
+
+    /// Parses exactly the strings [`Display`](fmt::Display) writes (what a received sample's
+    /// key expression reads as).
+    fn from_str(key: &str) -> Result<Self, Self::Err> {
+        let segments: Vec<&str> = key.split('/').collect();
+        let [root, prefix, rest @ ..] = segments.as_slice() else {
+            return Err(KeyError::Unknown {
+                key: key.to_owned(),
+            });
+        };
+        if *root != ROOT {
+            return Err(KeyError::Unknown {
+                key: key.to_owned(),
+            });
+        }
+        let id_error = |source| KeyError::Id {
+            key: key.to_owned(),
+            source,
+        };
+        let prefix = Prefix::new(*prefix).map_err(id_error)?;
+        let agent = |id: &str| id.parse::<AgentId>().map_err(id_error);
+        Ok(match rest {
+            ["agent", id, "state"] => Self::State {
+                prefix,
+                agent: agent(id)?,
+            },
+            ["agent", id, "assignment"] => Self::Assignment {
+                prefix,
+                agent: agent(id)?,
+            },
+            ["agent", id, "ack"] => Self::Ack {
+                prefix,
+                agent: agent(id)?,
+            },
+            ["clock"] => Self::Clock { prefix },
+            ["event"] => Self::Event { prefix },
+            ["command"] => Self::Command { prefix },
+            ["presence", "agent", id] => Self::AgentPresence {
+                prefix,
+                agent: agent(id)?,
+            },
+            ["presence", "coordinator"] => Self::CoordinatorPresence { prefix },
+            _ => {
+                return Err(KeyError::Unknown {
+                    key: key.to_owned(),
+                })
+            }
+        })
+    }
+}
+
+impl TryFrom<&Key> for KeyExpr<'static> {
+    type Error = KeyError;
+    fn try_from(key: &Key) -> Result<Self, Self::Error> {
+        key.to_keyexpr()
+    }
+}
+
+/// A wildcard key expression to subscribe with (or to query liveliness with).
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub enum Pattern {
+    /// `swarm/{prefix}/agent/*/state`: every agent's state under one prefix.
+    States { prefix: Prefix },
+    /// `swarm/{prefix}/agent/*/ack`: every agent's tick acknowledgement under one prefix.
+    Acks { prefix: Prefix },
+    /// `swarm/{prefix}/presence/agent/*`: every agent's liveliness token under one prefix.
+    AgentPresence { prefix: Prefix },
+    /// `swarm/{prefix}/presence/**`: agents' and the coordinator's liveliness tokens.
+    AllPresence { prefix: Prefix },
+    /// `swarm/*/agent/*/state`: every agent's state under every prefix (monitoring).
+    StatesEverywhere,
+}
+
+impl Pattern {
+    /// Whether `key` is one of the keys the pattern covers. Agrees with zenoh's intersection
+    /// of the two key expressions (tested).
+    #[must_use]
+    pub fn matches(&self, key: &Key) -> bool {
+        match (self, key) {
+            (Self::States { prefix }, Key::State { prefix: p, .. })
+            | (Self::Acks { prefix }, Key::Ack { prefix: p, .. })
+            | (Self::AgentPresence { prefix }, Key::AgentPresence { prefix: p, .. })
+            | (Self::AllPresence { prefix }, Key::AgentPresence { prefix: p, .. })
+            | (Self::AllPresence { prefix }, Key::CoordinatorPresence { prefix: p }) => p == prefix,
+            (Self::StatesEverywhere, Key::State { .. }) => true,
+            _ => false,
+        }
+    }
+
+    /// The pattern as a zenoh key expression; see [`Key::to_keyexpr`] about the error.
+    pub fn to_keyexpr(&self) -> Result<KeyExpr<'static>, KeyError> {
+        to_keyexpr(self.to_string())
+    }
+}
+
+impl fmt::Display for Pattern {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::States { prefix } => write!(f, "{ROOT}/{prefix}/agent/*/state"),
+            Self::Acks { prefix } => write!(f, "{ROOT}/{prefix}/agent/*/ack"),
+            Self::AgentPresence { prefix } => write!(f, "{ROOT}/{prefix}/presence/agent/*"),
+            Self::AllPresence { prefix } => write!(f, "{ROOT}/{prefix}/presence/**"),
+            Self::StatesEverywhere => write!(f, "{ROOT}/*/agent/*/state"),
+        }
+    }
+}
+
+impl TryFrom<&Pattern> for KeyExpr<'static> {
+    type Error = KeyError;
+    fn try_from(pattern: &Pattern) -> Result<Self, Self::Error> {
+        pattern.to_keyexpr()
+    }
+}
+
+fn to_keyexpr(key: String) -> Result<KeyExpr<'static>, KeyError> {
+    KeyExpr::try_from(key.clone()).map_err(|e| KeyError::Zenoh {
+        key,
+        reason: e.to_string(),
+    })
+}
+
+#[cfg(test)]
+mod tests;

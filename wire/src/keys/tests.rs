@@ -1,0 +1,150 @@
+//! Keys: spelling, text and zenoh round trips, pattern matching against zenoh.
+
+use super::*;
+
+fn prefix(s: &str) -> Prefix {
+    Prefix::new(s).unwrap()
+}
+
+fn all_keys(p: &Prefix, agent: AgentId) -> Vec<Key> {
+    vec![
+        Key::state(p, agent),
+        Key::assignment(p, agent),
+        Key::ack(p, agent),
+        Key::clock(p),
+        Key::event(p),
+        Key::command(p),
+        Key::agent_presence(p, agent),
+        Key::coordinator_presence(p),
+    ]
+}
+
+fn all_patterns(p: &Prefix) -> Vec<Pattern> {
+    vec![
+        Pattern::States { prefix: p.clone() },
+        Pattern::Acks { prefix: p.clone() },
+        Pattern::AgentPresence { prefix: p.clone() },
+        Pattern::AllPresence { prefix: p.clone() },
+        Pattern::StatesEverywhere,
+    ]
+}
+
+#[test]
+fn every_key_has_the_documented_spelling() {
+    let p = prefix("t1");
+    let spelled: Vec<String> = all_keys(&p, AgentId(5))
+        .iter()
+        .map(Key::to_string)
+        .collect();
+    assert_eq!(
+        spelled,
+        [
+            "swarm/t1/agent/5/state",
+            "swarm/t1/agent/5/assignment",
+            "swarm/t1/agent/5/ack",
+            "swarm/t1/clock",
+            "swarm/t1/event",
+            "swarm/t1/command",
+            "swarm/t1/presence/agent/5",
+            "swarm/t1/presence/coordinator",
+        ]
+    );
+}
+
+#[test]
+fn every_key_round_trips_through_text_and_zenoh() {
+    for p in [
+        prefix("a"),
+        prefix("Run_2024-07-01"),
+        prefix(&"z".repeat(64)),
+    ] {
+        for agent in [AgentId(0), AgentId(17), AgentId(u32::MAX)] {
+            for key in all_keys(&p, agent) {
+                let text = key.to_string();
+                assert_eq!(text.parse::<Key>(), Ok(key.clone()));
+                let ke = key.to_keyexpr().unwrap();
+                assert_eq!(ke.as_str(), text);
+                assert_eq!(ke.as_str().parse::<Key>(), Ok(key.clone()));
+            }
+        }
+    }
+}
+
+#[test]
+fn accessors_report_prefix_and_agent() {
+    let p = prefix("x");
+    assert_eq!(Key::ack(&p, AgentId(9)).agent(), Some(AgentId(9)));
+    assert_eq!(Key::clock(&p).agent(), None);
+    assert!(all_keys(&p, AgentId(1)).iter().all(|k| k.prefix() == &p));
+}
+
+#[test]
+fn foreign_and_malformed_keys_are_errors() {
+    let unknown = [
+        "",
+        "swarm",
+        "swarm/p",
+        "other/p/clock",
+        "swarm/p/agent/1",
+        "swarm/p/agent/1/state/extra",
+        "swarm/p/agent/1/status",
+        "swarm/p/presence",
+        "swarm/p/presence/agent",
+        "swarm/p/clock/",
+    ];
+    for key in unknown {
+        assert!(
+            matches!(key.parse::<Key>(), Err(KeyError::Unknown { .. })),
+            "{key:?}"
+        );
+    }
+    for key in [
+        "swarm/*/clock",
+        "swarm//clock",
+        "swarm/p/agent/*/state",
+        "swarm/p/agent/01/ack",
+    ] {
+        assert!(
+            matches!(key.parse::<Key>(), Err(KeyError::Id { .. })),
+            "{key:?}"
+        );
+    }
+}
+
+#[test]
+fn patterns_have_the_documented_spelling() {
+    let spelled: Vec<String> = all_patterns(&prefix("t1"))
+        .iter()
+        .map(|p| p.to_string())
+        .collect();
+    assert_eq!(
+        spelled,
+        [
+            "swarm/t1/agent/*/state",
+            "swarm/t1/agent/*/ack",
+            "swarm/t1/presence/agent/*",
+            "swarm/t1/presence/**",
+            "swarm/*/agent/*/state",
+        ]
+    );
+}
+
+#[test]
+fn pattern_matching_agrees_with_zenoh_intersection() {
+    let (a, b) = (prefix("a"), prefix("b"));
+    let keys: Vec<Key> = [&a, &b]
+        .into_iter()
+        .flat_map(|p| all_keys(p, AgentId(3)))
+        .collect();
+    for pattern in all_patterns(&a) {
+        let pe = pattern.to_keyexpr().unwrap();
+        for key in &keys {
+            let ke = key.to_keyexpr().unwrap();
+            assert_eq!(
+                pattern.matches(key),
+                pe.intersects(&ke),
+                "{pattern} vs {key}"
+            );
+        }
+    }
+}

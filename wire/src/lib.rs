@@ -1,0 +1,60 @@
+//! The wire protocol of the swarm: every Zenoh key expression and every message, typed, with
+//! one encode/decode entry point. Depends on no other workspace crate (plain `f64` arrays), so
+//! outside clients can follow it from `WIRE.md` alone.
+//!
+//! # Layout
+//! - [`ids`]: validated newtypes [`AgentId`] and [`Prefix`] (the deployment namespace).
+//! - [`keys`]: [`Key`] (concrete keys: build, print, parse) and [`Pattern`] (wildcards), both
+//!   convertible to a zenoh `KeyExpr`.
+//! - [`codec`]: [`SCHEMA_VERSION`], [`encode`], [`decode`], [`DecodeError`], the sealed
+//!   [`WireMessage`] trait.
+//! - [`stats`]: [`DecodeStats`], the per-kind decode-failure counters every receiver bumps.
+//! - [`common`]: types shared by several directions ([`Role`], [`ClockMode`], [`Lifecycle`],
+//!   [`Geometry`]).
+//! - Messages, one module per direction of flow:
+//!   - [`agent_to_all`]: [`AgentState`] (with [`Mode`], [`Health`]) and [`TickAck`].
+//!   - [`coordinator_to_agent`]: [`Assignment`] (with [`ControllerSpec`]) and [`ClockTick`].
+//!   - [`coordinator_to_all`]: [`Event`] and [`EventKind`].
+//!   - [`client_to_coordinator`]: [`MissionRequest`] / [`MissionReply`] on the command
+//!     queryable.
+//!
+//! Payload = `[SCHEMA_VERSION, postcard body...]`. A payload that does not decode is counted
+//! ([`DecodeStats`]) and logged, never a crash. Units are SI and in the field names.
+//!
+//! ```
+//! use wire::{decode, encode, AgentId, TickAck};
+//!
+//! let ack = TickAck { mission: 1, agent: AgentId(2), step: 3 };
+//! let bytes = encode(&ack);
+//! assert_eq!(bytes, [1, 1, 2, 3]);
+//! assert_eq!(decode::<TickAck>(&bytes), Ok(ack));
+//! ```
+
+pub mod agent_to_all;
+pub mod client_to_coordinator;
+pub mod codec;
+pub mod common;
+pub mod coordinator_to_agent;
+pub mod coordinator_to_all;
+pub mod ids;
+pub mod keys;
+pub mod stats;
+
+#[cfg(test)]
+mod golden_tests;
+#[cfg(test)]
+mod roundtrip_tests;
+#[cfg(test)]
+mod samples;
+
+pub use agent_to_all::{AgentState, Health, Mode, TickAck};
+pub use client_to_coordinator::{
+    AgentStatus, FormationSpec, MissionReply, MissionRequest, MissionSpec, StatusReport,
+};
+pub use codec::{decode, encode, DecodeError, WireMessage, SCHEMA_VERSION};
+pub use common::{ClockMode, Geometry, Lifecycle, Role};
+pub use coordinator_to_agent::{Assignment, ClockTick, ControllerSpec};
+pub use coordinator_to_all::{Event, EventKind};
+pub use ids::{AgentId, IdError, Prefix, PREFIX_MAX_LEN};
+pub use keys::{Key, KeyError, Pattern};
+pub use stats::{DecodeCounts, DecodeStats};

@@ -1,0 +1,280 @@
+//! Test fixtures: one representative value of every message (and variant).
+
+use crate::*;
+
+/// The `AgentState` whose encoding is the worked example of `WIRE.md`. Values are chosen to be
+/// exact in binary so the hex reads easily; `seq` and `step` need two varint bytes.
+pub fn golden_state() -> AgentState {
+    AgentState {
+        agent: AgentId(7),
+        mission: 1,
+        seq: 300,
+        step: 1000,
+        time_s: 1.0,
+        state: [
+            2.0, 0.0, 1.5, 0.5, 0.0, 0.25, 0.0, 0.0, -0.5, 0.0, 0.0, 0.125,
+        ],
+        accel_mps2: [0.0, 0.0, -9.75],
+        yaw_rate_rad_s: 0.125,
+        yaw_accel_rad_s2: 0.0,
+        thrust_n: 4.875,
+        torque_nm: [0.0, 0.0, 0.0],
+        mode: Mode::Flying,
+        health: Health {
+            decode_errors: 0,
+            missed_deadlines: 2,
+            leader_age_ms: Some(20),
+        },
+        role: Role::Follower,
+        epoch: 1,
+        formation_error_m: Some(0.125),
+    }
+}
+
+pub fn agent_states() -> Vec<AgentState> {
+    let leader = AgentState {
+        agent: AgentId(u32::MAX),
+        mission: u64::MAX,
+        seq: 0,
+        step: 0,
+        time_s: 0.0,
+        state: [
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            -0.0,
+            1e-300,
+            3.0,
+            -4.0,
+            0.1,
+            0.2,
+            0.3,
+            0.4,
+            0.5,
+            0.6,
+        ],
+        accel_mps2: [1.0, 2.0, 3.0],
+        yaw_rate_rad_s: -0.1,
+        yaw_accel_rad_s2: 0.01,
+        thrust_n: 0.0,
+        torque_nm: [1e-3, -1e-3, 0.0],
+        mode: Mode::Idle,
+        health: Health {
+            decode_errors: u64::MAX,
+            missed_deadlines: 0,
+            leader_age_ms: None,
+        },
+        role: Role::Leader,
+        epoch: 0,
+        formation_error_m: None,
+    };
+    let modes = [Mode::Waiting, Mode::Hold, Mode::Done];
+    let mut all = vec![golden_state(), leader];
+    all.extend(modes.into_iter().map(|mode| AgentState {
+        mode,
+        role: Role::Unassigned,
+        ..golden_state()
+    }));
+    all
+}
+
+pub fn tick_acks() -> Vec<TickAck> {
+    vec![
+        TickAck {
+            mission: 0,
+            agent: AgentId(0),
+            step: 0,
+        },
+        TickAck {
+            mission: 9,
+            agent: AgentId(300),
+            step: u64::MAX,
+        },
+    ]
+}
+
+pub fn assignments() -> Vec<Assignment> {
+    let follower = Assignment {
+        mission: 3,
+        epoch: 2,
+        agent: AgentId(1),
+        leader: AgentId(0),
+        role: Role::Follower,
+        geometry: Some(Geometry {
+            d_m: 2.0,
+            rho_rad: -std::f64::consts::FRAC_PI_6,
+            sigma_rad: std::f64::consts::FRAC_PI_6,
+        }),
+        controller: ControllerSpec::Hinf {
+            k_p: [4.0; 3],
+            k_v: [4.0; 3],
+            k_zeta: [2.0; 3],
+            k_eta: [0.1918, 0.1918, 0.2455],
+        },
+        scenario: "path1".into(),
+        start_position_m: [0.5, 0.0, 0.0],
+        start_yaw_rad: 0.0,
+        duration_s: 160.0,
+        dt_s: 0.001,
+        clock: ClockMode::Lockstep,
+        publish_every_steps: 1,
+        circumstance: "nominal".into(),
+        leader_timeout_ms: 200,
+    };
+    let leader = Assignment {
+        agent: AgentId(0),
+        role: Role::Leader,
+        geometry: None,
+        controller: ControllerSpec::Ibs {
+            b: [2.0; 3],
+            c: [2.0; 3],
+            k: [1.0; 3],
+            k_zeta: [2.0; 3],
+            k_eta: [0.2; 3],
+        },
+        scenario: "path2 \u{1F681}".into(),
+        clock: ClockMode::Realtime,
+        publish_every_steps: 10,
+        circumstance: String::new(),
+        ..follower.clone()
+    };
+    vec![follower, leader]
+}
+
+pub fn clock_ticks() -> Vec<ClockTick> {
+    vec![
+        ClockTick {
+            mission: 1,
+            epoch: 1,
+            step: 0,
+        },
+        ClockTick {
+            mission: 1,
+            epoch: 4,
+            step: 160_000,
+        },
+    ]
+}
+
+pub fn events() -> Vec<Event> {
+    let kinds = vec![
+        EventKind::MissionState(Lifecycle::Created),
+        EventKind::MissionState(Lifecycle::Assigning),
+        EventKind::MissionState(Lifecycle::Running),
+        EventKind::MissionState(Lifecycle::Completed),
+        EventKind::MissionState(Lifecycle::Aborted),
+        EventKind::LeaderChanged {
+            old: None,
+            new: AgentId(0),
+        },
+        EventKind::LeaderChanged {
+            old: Some(AgentId(0)),
+            new: AgentId(2),
+        },
+        EventKind::AgentJoined(AgentId(1)),
+        EventKind::AgentLost(AgentId(1)),
+        EventKind::Hold(AgentId(3)),
+        EventKind::Resumed(AgentId(3)),
+        EventKind::Completed {
+            metrics_json: r#"{"leader_rmse":0.01}"#.into(),
+        },
+    ];
+    kinds
+        .into_iter()
+        .map(|kind| Event {
+            mission: 5,
+            epoch: 1,
+            time_s: 12.5,
+            kind,
+        })
+        .collect()
+}
+
+pub fn mission_spec() -> MissionSpec {
+    MissionSpec {
+        scenario: "path1".into(),
+        controller: "hinf".into(),
+        gamma: Some(2.0),
+        formation: FormationSpec::Shape {
+            name: "v".into(),
+            spacing_m: 2.0,
+        },
+        followers: 4,
+        leader: Some(AgentId(0)),
+        clock: ClockMode::Lockstep,
+        duration_s: Some(20.0),
+        circumstance: "disturbed".into(),
+        publish_every_steps: 5,
+    }
+}
+
+pub fn mission_requests() -> Vec<MissionRequest> {
+    let explicit = MissionSpec {
+        controller: "ibs".into(),
+        gamma: None,
+        formation: FormationSpec::Explicit(vec![
+            Geometry {
+                d_m: 2.0,
+                rho_rad: 0.0,
+                sigma_rad: 0.5,
+            },
+            Geometry {
+                d_m: 3.0,
+                rho_rad: -0.5,
+                sigma_rad: -0.5,
+            },
+        ]),
+        leader: None,
+        clock: ClockMode::Realtime,
+        duration_s: None,
+        ..mission_spec()
+    };
+    vec![
+        MissionRequest::Start(mission_spec()),
+        MissionRequest::Start(explicit),
+        MissionRequest::Stop { mission: 7 },
+        MissionRequest::Status { mission: None },
+        MissionRequest::Status { mission: Some(7) },
+    ]
+}
+
+pub fn mission_replies() -> Vec<MissionReply> {
+    let agents = vec![
+        AgentStatus {
+            agent: AgentId(0),
+            role: Role::Leader,
+            mode: Mode::Flying,
+            last_seen_ms: 3,
+        },
+        AgentStatus {
+            agent: AgentId(1),
+            role: Role::Follower,
+            mode: Mode::Hold,
+            last_seen_ms: 250,
+        },
+    ];
+    vec![
+        MissionReply::Accepted {
+            mission: 7,
+            epoch: 1,
+            leader: AgentId(0),
+        },
+        MissionReply::Refused {
+            reason: "unknown scenario \"path9\"".into(),
+        },
+        MissionReply::Status(StatusReport {
+            mission: 7,
+            lifecycle: Lifecycle::Running,
+            epoch: 2,
+            leader: Some(AgentId(0)),
+            agents,
+        }),
+        MissionReply::Status(StatusReport {
+            mission: 8,
+            lifecycle: Lifecycle::Created,
+            epoch: 0,
+            leader: None,
+            agents: vec![],
+        }),
+        MissionReply::Stopped { mission: 7 },
+    ]
+}
