@@ -31,8 +31,11 @@ pub fn thrust_and_tilt(a: &Vector3<f64>, mass_kg: f64, gravity_mps2: f64, cos_ph
     let thrust_n = (mass_kg * a[2] / cos_phi_cos_theta.max(MIN_TILT_COSINE)).clamp(1e-6, 4.0 * mass_kg * gravity_mps2);
     let u_x = mass_kg * a[0] / thrust_n;
     let u_y = mass_kg * a[1] / thrust_n;
-    let phi_d = (u_x * sin_psi - u_y * cos_psi).clamp(-1.0, 1.0).asin().clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
-    let theta_d = ((u_x * cos_psi + u_y * sin_psi) / phi_d.cos()).clamp(-1.0, 1.0).asin().clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
+    let s_phi = (u_x * sin_psi - u_y * cos_psi).clamp(-1.0, 1.0);
+    let phi_d = s_phi.asin();
+    // cos(asin(s)) = sqrt(1 - s^2), cheaper than a cosine; past the tilt limit use the limit's.
+    let (phi_d, cos_phi_d) = if phi_d.abs() <= MAX_TILT_RAD { (phi_d, (1.0 - s_phi * s_phi).sqrt()) } else { (phi_d.signum() * MAX_TILT_RAD, MAX_TILT_RAD.cos()) };
+    let theta_d = ((u_x * cos_psi + u_y * sin_psi) / cos_phi_d).clamp(-1.0, 1.0).asin().clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
     ThrustAndTilt { thrust_n, phi_d_rad: phi_d, theta_d_rad: theta_d }
 }
 

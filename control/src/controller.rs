@@ -9,7 +9,7 @@
 use crate::cascade::{attitude_error, attitude_torque, thrust_and_tilt};
 use crate::{AttitudeGains, HinfGains, IbsGains};
 use nalgebra::Vector3;
-use plant::{Command, State, VehicleParams};
+use plant::{Command, EulerTrig, State, VehicleParams};
 use serde::{Deserialize, Serialize};
 
 /// What a vehicle is asked to track at one instant: position, velocity, acceleration, heading.
@@ -91,6 +91,12 @@ impl Controller {
     /// One control update on the measured state `x` with the rotor residual the rotors spin at.
     #[inline]
     pub fn update(&mut self, x: &State, target: &Target, omega_r_rad_s: f64) -> ControlOutput {
+        self.update_with(x, &EulerTrig::of(&x.zeta), target, omega_r_rad_s)
+    }
+
+    /// [`Controller::update`] with the trig of `x.zeta` supplied (shared with the plant step).
+    #[inline]
+    pub fn update_with(&mut self, x: &State, trig: &EulerTrig, target: &Target, omega_r_rad_s: f64) -> ControlOutput {
         let p_err = target.p - x.p;
         let v_err = target.v - x.v;
         let g = self.model.gravity_mps2;
@@ -108,8 +114,8 @@ impl Controller {
         };
         a[2] += g;
 
-        let (sp, cp) = x.zeta[2].sin_cos();
-        let cos_tilt = x.zeta[0].cos() * x.zeta[1].cos();
+        let (sp, cp) = (trig.sin[2], trig.cos[2]);
+        let cos_tilt = trig.cos[0] * trig.cos[1];
         let tt = thrust_and_tilt(&a, self.model.mass_kg, g, cos_tilt, sp, cp);
         let zeta_d = Vector3::new(tt.phi_d_rad, tt.theta_d_rad, target.psi_rad);
         let zeta_err = attitude_error(&zeta_d, &x.zeta);

@@ -17,15 +17,83 @@ pub fn gyroscopic_torque(eta: &Vector3<f64>, omega_r_rad_s: f64, rotor_inertia_k
     Vector3::new(k * eta[1], -k * eta[0], 0.0)
 }
 
+/// Sines and cosines of the Euler angles, computed once per step and carried through the
+/// RK4 stages by angle addition (the stages move the angles by `h * eta`, a few milliradians).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EulerTrig {
+    pub sin: Vector3<f64>,
+    pub cos: Vector3<f64>,
+}
+
+/// Above this shift the stage falls back to `sin_cos`; below it the series below are exact to
+/// well under one ulp (the first omitted term is `x^9/9!` resp. `x^10/10!`).
+const SMALL_ANGLE_RAD: f64 = 0.05;
+
+#[inline]
+fn small_sin_cos(x: f64) -> (f64, f64) {
+    let x2 = x * x;
+    let s = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0))));
+    let c = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0)));
+    (s, c)
+}
+
+impl EulerTrig {
+    #[inline]
+    pub fn of(zeta: &Vector3<f64>) -> Self {
+        let (s0, c0) = zeta[0].sin_cos();
+        let (s1, c1) = zeta[1].sin_cos();
+        let (s2, c2) = zeta[2].sin_cos();
+        Self { sin: Vector3::new(s0, s1, s2), cos: Vector3::new(c0, c1, c2) }
+    }
+
+    /// The trig of `zeta + delta` from the trig of `zeta`.
+    #[inline]
+    pub fn shifted(&self, zeta: &Vector3<f64>, delta: &Vector3<f64>) -> Self {
+        if delta.amax() > SMALL_ANGLE_RAD {
+            return Self::of(&(zeta + delta));
+        }
+        let mut out = *self;
+        for i in 0..3 {
+            let (sd, cd) = small_sin_cos(delta[i]);
+            out.sin[i] = self.sin[i] * cd + self.cos[i] * sd;
+            out.cos[i] = self.cos[i] * cd - self.sin[i] * sd;
+        }
+        out
+    }
+}
+
 /// State derivative under an actuation and a disturbance that are both held constant.
 #[inline]
 pub fn derivative(x: &State, act: &Actuation, dist: &Disturbance, params: &VehicleParams) -> StateDot {
-    let (sf, cf) = x.zeta[0].sin_cos();
-    let (st, ct) = x.zeta[1].sin_cos();
-    let (sp, cp) = x.zeta[2].sin_cos();
-    let m = params.mass_kg;
-    let dir = thrust_direction(sf, cf, st, ct, sp, cp);
-    let mut v_dot = dir * (act.thrust_n / m) + dist.force_n / m;
+    derivative_with(x, &EulerTrig::of(&x.zeta), act, dist, params)
+}
+
+/// [`derivative`] with the sines and cosines of `x.zeta` supplied.
+#[inline]
+pub fn derivative_with(x: &State, trig: &EulerTrig, act: &Actuation, dist: &Disturbance, params: &VehicleParams) -> StateDot {
+    derivative_fast(x, trig, act, dist, &Inverses::of(params), params)
+}
+
+/// Reciprocals of the mass and inertia, computed once per step: the four RK4 stages would
+/// otherwise spend most of their time dividing.
+#[derive(Debug, Clone, Copy)]
+struct Inverses {
+    mass: f64,
+    inertia: Vector3<f64>,
+}
+
+impl Inverses {
+    #[inline]
+    fn of(params: &VehicleParams) -> Self {
+        Self { mass: 1.0 / params.mass_kg, inertia: params.inertia_kg_m2.map(|j| 1.0 / j) }
+    }
+}
+
+#[inline]
+fn derivative_fast(x: &State, trig: &EulerTrig, act: &Actuation, dist: &Disturbance, inv: &Inverses, params: &VehicleParams) -> StateDot {
+    let (s, c) = (&trig.sin, &trig.cos);
+    let dir = thrust_direction(s[0], c[0], s[1], c[1], s[2], c[2]);
+    let mut v_dot = (dir * act.thrust_n + dist.force_n) * inv.mass;
     v_dot[2] -= params.gravity_mps2;
 
     let j = &params.inertia_kg_m2;
@@ -33,8 +101,7 @@ pub fn derivative(x: &State, act: &Actuation, dist: &Disturbance, params: &Vehic
     let j_eta = j.component_mul(eta);
     let rhs = act.torque_nm - eta.cross(&j_eta) - gyroscopic_torque(eta, act.omega_r_rad_s, params.rotor_inertia_kg_m2)
         + dist.torque_nm;
-    let eta_dot = rhs.component_div(j);
-    StateDot { p: x.v, v: v_dot, zeta: x.eta, eta: eta_dot }
+    StateDot { p: x.v, v: v_dot, zeta: x.eta, eta: rhs.component_mul(&inv.inertia) }
 }
 
 /// One classical RK4 step of length `dt_s` with actuation and disturbance zero-order held.
@@ -42,10 +109,23 @@ pub fn derivative(x: &State, act: &Actuation, dist: &Disturbance, params: &Vehic
 /// would report at `t_k`), which callers publish without recomputing it.
 #[inline]
 pub fn rk4_step(x: &State, act: &Actuation, dist: &Disturbance, params: &VehicleParams, dt_s: f64) -> (State, StateDot) {
-    let k1 = derivative(x, act, dist, params);
-    let k2 = derivative(&x.advanced(&k1, 0.5 * dt_s), act, dist, params);
-    let k3 = derivative(&x.advanced(&k2, 0.5 * dt_s), act, dist, params);
-    let k4 = derivative(&x.advanced(&k3, dt_s), act, dist, params);
+    rk4_step_with(x, &EulerTrig::of(&x.zeta), act, dist, params, dt_s)
+}
+
+/// [`rk4_step`] with the trig of `x.zeta` supplied (the controller already computed it).
+#[inline]
+pub fn rk4_step_with(x: &State, trig: &EulerTrig, act: &Actuation, dist: &Disturbance, params: &VehicleParams, dt_s: f64) -> (State, StateDot) {
+    let trig = *trig;
+    let inv = Inverses::of(params);
+    let stage = |d: &StateDot, h: f64| {
+        let next = x.advanced(d, h);
+        let t = trig.shifted(&x.zeta, &(d.zeta * h));
+        derivative_fast(&next, &t, act, dist, &inv, params)
+    };
+    let k1 = derivative_fast(x, &trig, act, dist, &inv, params);
+    let k2 = stage(&k1, 0.5 * dt_s);
+    let k3 = stage(&k2, 0.5 * dt_s);
+    let k4 = stage(&k3, dt_s);
     let w = dt_s / 6.0;
     let next = State {
         p: x.p + (k1.p + (k2.p + k3.p) * 2.0 + k4.p) * w,
@@ -103,6 +183,21 @@ mod tests {
         let fine = distance(&integrate(0.01), &reference);
         let ratio = coarse / fine;
         assert!((13.0..19.0).contains(&ratio), "error ratio {ratio} (coarse {coarse:e}, fine {fine:e})");
+    }
+
+    #[test]
+    fn shifted_trig_matches_libm_to_an_ulp() {
+        let zeta = Vector3::new(0.3, -1.2, 2.9);
+        let base = EulerTrig::of(&zeta);
+        for d in [1e-9, -3e-4, 2e-3, -0.049, 0.049, 0.2] {
+            let delta = Vector3::new(d, -d, 0.5 * d);
+            let got = base.shifted(&zeta, &delta);
+            let want = EulerTrig::of(&(zeta + delta));
+            for i in 0..3 {
+                assert!((got.sin[i] - want.sin[i]).abs() <= 4.0 * f64::EPSILON, "sin {i} d={d}");
+                assert!((got.cos[i] - want.cos[i]).abs() <= 4.0 * f64::EPSILON, "cos {i} d={d}");
+            }
+        }
     }
 
     #[test]

@@ -21,7 +21,7 @@ pub mod state;
 pub mod vehicle;
 
 pub use disturbance::{Axis, Disturbance, DisturbanceModel, ForcePulse, Sinusoid, Wind};
-pub use dynamics::{derivative, gyroscopic_torque, rk4_step};
+pub use dynamics::{derivative, derivative_with, gyroscopic_torque, rk4_step, rk4_step_with, EulerTrig};
 pub use mixer::{mix, Actuation, Command};
 pub use params::VehicleParams;
 pub use state::{State, StateDot};

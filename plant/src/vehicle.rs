@@ -1,7 +1,7 @@
 //! A simulated vehicle: its true parameters, its state, and the rotor residual it carries from
 //! one step to the next.
 
-use crate::{mix, rk4_step, Actuation, Command, Disturbance, State, StateDot, VehicleParams};
+use crate::{mix, rk4_step_with, Actuation, Command, Disturbance, EulerTrig, State, StateDot, VehicleParams};
 use serde::{Deserialize, Serialize};
 
 /// A change of the true mass at a given time (payload picked up or dropped).
@@ -46,6 +46,12 @@ impl Vehicle {
     /// Applies `cmd` through the mixer and advances the state by `dt_s`. `k` is the step index,
     /// used only for scheduled parameter changes.
     pub fn step(&mut self, k: u64, cmd: &Command, dist: &Disturbance, dt_s: f64) -> StepRecord {
+        let trig = EulerTrig::of(&self.state.zeta);
+        self.step_with(k, &trig, cmd, dist, dt_s)
+    }
+
+    /// [`Vehicle::step`] with the trig of the current attitude supplied.
+    pub fn step_with(&mut self, k: u64, trig: &EulerTrig, cmd: &Command, dist: &Disturbance, dt_s: f64) -> StepRecord {
         if let Some((at, factor)) = self.mass_change {
             if k == at {
                 self.params = self.params.with_mass_factor(factor);
@@ -53,7 +59,7 @@ impl Vehicle {
             }
         }
         let applied = mix(cmd, &self.params);
-        let (next, derivative) = rk4_step(&self.state, &applied, dist, &self.params, dt_s);
+        let (next, derivative) = rk4_step_with(&self.state, trig, &applied, dist, &self.params, dt_s);
         self.state = next;
         self.last = applied;
         StepRecord { applied, derivative }

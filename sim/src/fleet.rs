@@ -55,8 +55,9 @@ impl Agent {
     pub fn step(&mut self, k: u64, target: &Target, dt_s: f64) -> StepOutcome {
         let state = self.vehicle.state;
         let disturbance = self.disturbance.sample(k, dt_s);
-        let output = self.controller.update(&state, target, self.vehicle.last.omega_r_rad_s);
-        let record = self.vehicle.step(k, &output.command, &disturbance, dt_s);
+        let trig = plant::EulerTrig::of(&state.zeta);
+        let output = self.controller.update_with(&state, &trig, target, self.vehicle.last.omega_r_rad_s);
+        let record = self.vehicle.step_with(k, &trig, &output.command, &disturbance, dt_s);
         StepOutcome { state, target: *target, output, record, disturbance }
     }
 

@@ -1,20 +1,121 @@
 //! Closed-loop behaviour of both controllers on the paper's scenarios.
 
+use sim::config::OutputOptions;
 use sim::metrics::RunMetrics;
+use sim::output::run_to_dir;
 use sim::runner::evaluate;
 use sim::{Circumstance, ControllerKind, RunSpec, Scenario};
 
-pub fn fly(scenario: &str, circumstance: Circumstance, controller: ControllerKind) -> RunMetrics {
-    let spec = RunSpec::new(Scenario::named(scenario).expect("known"), circumstance, controller, 1).expect("valid gains");
-    evaluate(&spec, &mut [])
+fn spec(scenario: &str, circumstance: Circumstance, controller: ControllerKind) -> RunSpec {
+    RunSpec::new(Scenario::named(scenario).expect("known"), circumstance, controller, 1).expect("valid gains")
+}
+
+fn fly(scenario: &str, circumstance: Circumstance, controller: ControllerKind) -> RunMetrics {
+    evaluate(&spec(scenario, circumstance, controller), &mut [])
 }
 
 #[test]
 fn path1_nominal_both_controllers_hold_formation_under_5_cm() {
     for c in [ControllerKind::Hinf, ControllerKind::Ibs] {
         let m = fly("path1", Circumstance::Nominal, c);
-        println!("{c}: {}", serde_json::to_string_pretty(&m).unwrap());
         assert!(m.finite);
         assert!(m.vehicles[1].peak_after_m < 0.05, "{c}: peak formation error after transient {}", m.vehicles[1].peak_after_m);
+        assert!(m.vehicles[0].peak_after_m < 0.05, "{c}: peak leader error after transient {}", m.vehicles[0].peak_after_m);
+    }
+}
+
+/// Stated recovery times (to within 1 cm of the pulse-free twin, held 1 s): H-infinity within
+/// 5 s of each pulse onset, IBS within 9 s. Measured: about 3.4 s and 7.7 s.
+#[test]
+fn path1_disturbed_both_recover_after_every_pulse() {
+    for (c, limit_s) in [(ControllerKind::Hinf, 5.0), (ControllerKind::Ibs, 9.0)] {
+        let m = fly("path1", Circumstance::Disturbed, c);
+        for v in &m.vehicles {
+            assert_eq!(v.pulses.len(), 3);
+            for p in &v.pulses {
+                let r = p.recovery_s.unwrap_or(f64::INFINITY);
+                assert!(r < limit_s, "{c} {} pulse at {} s: recovery {r} s", v.role, p.start_s);
+                assert!(p.response_peak_m > 0.05, "the pulse must visibly push the vehicle");
+            }
+        }
+    }
+}
+
+#[test]
+fn model_error_shows_the_missing_integral_of_h_infinity() {
+    // +30 % mass under a PD law settles 0.3 g / K_p = 0.736 m low; IBS integrates it away.
+    let h = fly("path1", Circumstance::Plus30, ControllerKind::Hinf);
+    let b = fly("path1", Circumstance::Plus30, ControllerKind::Ibs);
+    assert!((h.leader_rmse_after_m - 0.3 * 9.81 / 4.0).abs() < 1e-3, "{}", h.leader_rmse_after_m);
+    assert!(b.leader_rmse_after_m < 0.01, "{}", b.leader_rmse_after_m);
+}
+
+#[test]
+fn more_followers_fly_collision_free_and_in_formation() {
+    let mut s = spec("path2", Circumstance::Nominal, ControllerKind::Hinf);
+    s.controllers = vec![ControllerKind::Hinf; 5];
+    s.duration_s = 40.0;
+    let m = evaluate(&s, &mut []);
+    assert_eq!(m.vehicles.len(), 5);
+    for v in &m.vehicles[1..] {
+        assert!(v.peak_after_m < 0.05, "{}", v.peak_after_m);
+    }
+}
+
+#[test]
+fn two_runs_give_bit_identical_logs() {
+    let dir = std::env::temp_dir().join(format!("swarm-determinism-{}", std::process::id()));
+    let mut s = spec("path2", Circumstance::Disturbed, ControllerKind::Ibs);
+    s.duration_s = 25.0;
+    s.delay_steps = 3;
+    let opts = OutputOptions { log_hz: 1000.0 };
+    run_to_dir(&s, &opts, &dir.join("a"), "a").expect("first run");
+    run_to_dir(&s, &opts, &dir.join("b"), "b").expect("second run");
+    let a = std::fs::read(dir.join("a/log.csv")).expect("log a");
+    let b = std::fs::read(dir.join("b/log.csv")).expect("log b");
+    assert_eq!(a.iter().filter(|&&c| c == b'\n').count(), 25_001, "one header and a row per step");
+    assert!(a == b, "logs differ");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn golden_metrics_do_not_drift() {
+    let m = fly("path1", Circumstance::Disturbed, ControllerKind::Hinf);
+    let got = serde_json::to_value(&m).expect("serialisable");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/path1-disturbed-hinf.json");
+    if std::env::var_os("UPDATE_GOLDEN").is_some() {
+        std::fs::write(&path, serde_json::to_string_pretty(&got).expect("json") + "\n").expect("write golden");
+    }
+    let want: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).expect("golden file (UPDATE_GOLDEN=1 writes it)")).expect("json");
+    let mut diffs = Vec::new();
+    compare("", &got, &want, &mut diffs);
+    assert!(diffs.is_empty(), "metrics drifted from {}:\n{}", path.display(), diffs.join("\n"));
+}
+
+/// Numbers agree to a relative 1e-9 (or 1e-12 absolute); everything else exactly.
+fn compare(at: &str, got: &serde_json::Value, want: &serde_json::Value, diffs: &mut Vec<String>) {
+    use serde_json::Value::*;
+    match (got, want) {
+        (Number(a), Number(b)) => {
+            let (a, b) = (a.as_f64().unwrap_or(f64::NAN), b.as_f64().unwrap_or(f64::NAN));
+            if (a - b).abs() > 1e-12 + 1e-9 * b.abs() {
+                diffs.push(format!("{at}: {a} != {b}"));
+            }
+        }
+        (Object(a), Object(b)) => {
+            for (k, v) in b {
+                match a.get(k) {
+                    Some(g) => compare(&format!("{at}.{k}"), g, v, diffs),
+                    None => diffs.push(format!("{at}.{k}: missing")),
+                }
+            }
+        }
+        (Array(a), Array(b)) if a.len() == b.len() => {
+            for (i, (g, w)) in a.iter().zip(b).enumerate() {
+                compare(&format!("{at}[{i}]"), g, w, diffs);
+            }
+        }
+        (a, b) if a == b => {}
+        (a, b) => diffs.push(format!("{at}: {a} != {b}")),
     }
 }

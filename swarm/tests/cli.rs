@@ -1,0 +1,70 @@
+//! The `swarm sim` / `swarm reproduce` command line: outputs, and clean refusals.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn swarm() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_swarm"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("swarm-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn sim_writes_log_metrics_and_figures() {
+    let out = scratch("sim");
+    let status = swarm()
+        .args(["sim", "--scenario", "path2", "--controller", "ibs", "--circumstance", "disturbed", "--duration-s", "12", "--log-hz", "50", "--out"])
+        .arg(&out)
+        .status()
+        .expect("runs");
+    assert!(status.success());
+    for f in ["log.csv", "metrics.json", "path3d.svg", "yaw.svg", "distance.svg"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let log = std::fs::read_to_string(out.join("log.csv")).expect("log");
+    assert_eq!(log.lines().count(), 1 + 12 * 50, "header + 50 Hz for 12 s");
+    assert!(log.lines().next().is_some_and(|h| h.starts_with("t_s,v0_x,v0_y,v0_z") && h.ends_with("v1_ref_psi")));
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).expect("metrics")).expect("json");
+    assert!(m["vehicles"][1]["l2_gain"].as_f64().is_some());
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn bad_configuration_exits_2_and_writes_nothing() {
+    let dir = scratch("bad");
+    std::fs::create_dir_all(&dir).expect("mkdir");
+    let cfg = dir.join("run.toml");
+    let cases: [(&str, &[&str], &str); 6] = [
+        ("scenario = \"path1\"\nfolowers = 2\n", &[], "folowers"),
+        ("scenario = \"path7\"\n", &[], "path7"),
+        ("[hinf]\ngamma = 0.9\n", &[], "gamma"),
+        ("[hinf]\ngains = { k_p = 4.0, k_v = [4.0, 3.1, 4.0], k_zeta = 2.0, k_eta = 0.25 }\n", &[], "K_v on y: 3.1 < 4 required by (17)"),
+        ("", &["--dt-s", "NaN"], "dt_s"),
+        ("", &["--circumstance", "storm"], "storm"),
+    ];
+    for (toml, flags, expect) in cases {
+        std::fs::write(&cfg, toml).expect("write config");
+        let out = dir.join("out");
+        let o = swarm().args(["sim", "--config"]).arg(&cfg).args(flags).arg("--out").arg(&out).output().expect("runs");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{toml:?} {flags:?}: {stderr}");
+        assert!(stderr.contains(expect), "{toml:?}: stderr {stderr:?} lacks {expect:?}");
+        assert!(!out.exists(), "{toml:?}: output written");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn reproduce_writes_the_report() {
+    let out = scratch("reproduce");
+    let o = swarm().args(["reproduce", "--log-hz", "1", "--out"]).arg(&out).output().expect("runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = std::fs::read_to_string(out.join("REPORT.md")).expect("report");
+    assert!(report.contains("## What the numbers say") && report.contains("| path2 disturbed | ibs |"));
+    assert!(out.join("eight-mass20-hinf/path3d.svg").is_file());
+    let _ = std::fs::remove_dir_all(&out);
+}
