@@ -1,0 +1,215 @@
+//! `/api/missions...`: start, list, inspect, stop, re-form, report.
+
+use axum::body::Bytes;
+use axum::extract::{Path, State};
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use wire::{MissionReply, MissionRequest};
+
+use super::body::{CoordinatorView, FormationChangeBody, MissionAgent, MissionBody, MissionCreated, MissionDetail, MissionSummary, Report, Stopped};
+use super::{AppState, Authorized};
+use crate::bus::LinkError;
+use crate::error::{AppError, Problem};
+use crate::registry::MissionRecord;
+use crate::telemetry::frame::{lifecycle_name, mode_name, role_name};
+use crate::telemetry::MissionSnapshot;
+use crate::{report as figures, validate};
+
+const IDEMPOTENCY_KEY: &str = "idempotency-key";
+
+fn link_error(e: LinkError) -> AppError {
+    AppError::Unavailable(e.to_string())
+}
+
+/// A mission id from the path; a 400 naming `id` instead of axum's plain-text rejection.
+pub fn mission_id(raw: &str) -> Result<u64, AppError> {
+    raw.parse().map_err(|_| AppError::Malformed { field: "id".into(), reason: format!("{raw:?} is not a mission number") })
+}
+
+fn created(c: &MissionCreated) -> Response {
+    let mut response = (StatusCode::CREATED, Json(c.clone())).into_response();
+    if let Ok(location) = c.location.parse() {
+        response.headers_mut().insert(header::LOCATION, location);
+    }
+    response
+}
+
+fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, AppError> {
+    let Some(raw) = headers.get(IDEMPOTENCY_KEY) else { return Ok(None) };
+    let bad = |reason: &str| AppError::Malformed { field: "Idempotency-Key".into(), reason: reason.into() };
+    let key = raw.to_str().map_err(|_| bad("must be visible ASCII"))?;
+    if key.is_empty() || key.len() > 255 {
+        return Err(bad("must be 1 to 255 characters"));
+    }
+    Ok(Some(key.to_string()))
+}
+
+/// Start a mission.
+#[utoipa::path(post, path = "/api/missions", tag = "missions", request_body = MissionBody,
+    params(("Idempotency-Key" = Option<String>, Header, description = "A retried request with the same key and body gets the first answer; never two missions")),
+    responses(
+        (status = 201, description = "Started", body = MissionCreated, headers(("Location" = String, description = "/api/missions/{id}"))),
+        (status = 400, description = "Malformed body or unknown field", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid value, refused by the coordinator, or not supported by the runtime yet", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The coordinator did not answer", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = [])))]
+pub async fn create(_auth: Authorized, State(app): State<AppState>, headers: HeaderMap, body: Bytes) -> Result<Response, AppError> {
+    let request: MissionBody = validate::parse(&body)?;
+    let key = idempotency_key(&headers)?;
+    let _one_at_a_time = app.create_lock.lock().await;
+    if let Some(key) = &key {
+        if let Some(first) = app.registry.by_key(key) {
+            if first.body == request {
+                return Ok(created(&first.created));
+            }
+            return Err(AppError::invalid("Idempotency-Key", "was already used for a different request body"));
+        }
+    }
+    let roster = app.telemetry.known_agents().await?;
+    let spec = validate::mission(&request, &roster)?;
+    let (scenario, followers) = (spec.scenario.clone(), spec.followers);
+    match app.link.request(MissionRequest::Start(spec)).await.map_err(link_error)? {
+        MissionReply::Accepted { mission, epoch, leader } => {
+            let c = MissionCreated { id: mission, epoch, leader: leader.0, location: format!("/api/missions/{mission}") };
+            app.registry.insert(MissionRecord { created: c.clone(), body: request, scenario, followers }, key);
+            Ok(created(&c))
+        }
+        MissionReply::Refused { reason } => Err(AppError::Refused(reason)),
+        other => Err(AppError::Unavailable(format!("unexpected reply to Start: {other:?}"))),
+    }
+}
+
+fn summary(id: u64, record: Option<&MissionRecord>, snap: Option<&MissionSnapshot>) -> MissionSummary {
+    MissionSummary {
+        id,
+        lifecycle: snap.and_then(|s| s.lifecycle).map(str::to_string),
+        epoch: snap.map_or_else(|| record.map_or(0, |r| r.created.epoch), |s| s.epoch),
+        leader: snap.and_then(|s| s.leader).map(|a| a.0).or(record.map(|r| r.created.leader)),
+        scenario: record.map(|r| r.scenario.clone()),
+        created_here: record.is_some(),
+        agents: snap.map_or(0, |s| s.agents.len()),
+        live: snap.map(|s| s.live).unwrap_or_default(),
+    }
+}
+
+/// List the missions started here or seen on the telemetry.
+#[utoipa::path(get, path = "/api/missions", tag = "missions", responses((status = 200, body = Vec<MissionSummary>)))]
+pub async fn list(State(app): State<AppState>) -> Result<Json<Vec<MissionSummary>>, AppError> {
+    let snaps = app.telemetry.missions().await?;
+    let records = app.registry.all();
+    let mut ids: Vec<u64> = records.iter().map(|r| r.created.id).chain(snaps.iter().map(|s| s.id)).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    Ok(Json(ids.into_iter().map(|id| summary(id, records.iter().find(|r| r.created.id == id), snaps.iter().find(|s| s.id == id))).collect()))
+}
+
+/// What is known of a mission; 404 if neither this service, the telemetry nor the
+/// coordinator knows it.
+struct Known {
+    record: Option<MissionRecord>,
+    snap: Option<MissionSnapshot>,
+    status: Result<Option<wire::StatusReport>, LinkError>,
+}
+
+async fn known(app: &AppState, id: u64, ask_coordinator: bool) -> Result<Known, AppError> {
+    let record = app.registry.get(id);
+    let snap = app.telemetry.mission(id).await?;
+    let status = if ask_coordinator || (record.is_none() && snap.is_none()) {
+        match app.link.request(MissionRequest::Status { mission: Some(id) }).await {
+            Ok(MissionReply::Status(r)) if r.mission == id => Ok(Some(r)),
+            Ok(_) => Ok(None),
+            Err(e) => Err(e),
+        }
+    } else {
+        Ok(None)
+    };
+    if record.is_none() && snap.is_none() && !matches!(status, Ok(Some(_))) {
+        return Err(AppError::MissionNotFound(id));
+    }
+    Ok(Known { record, snap, status })
+}
+
+/// One mission: lifecycle, epoch, leader, per-agent mode, live and final metrics.
+#[utoipa::path(get, path = "/api/missions/{id}", tag = "missions", params(("id" = u64, Path, description = "Mission number")),
+    responses((status = 200, body = MissionDetail), (status = 400, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json")))]
+pub async fn get_one(State(app): State<AppState>, Path(id): Path<String>) -> Result<Json<MissionDetail>, AppError> {
+    let id = mission_id(&id)?;
+    let k = known(&app, id, true).await?;
+    let (coordinator, coordinator_error) = match k.status {
+        Ok(Some(r)) => (
+            Some(CoordinatorView {
+                lifecycle: lifecycle_name(r.lifecycle).into(),
+                epoch: r.epoch,
+                leader: r.leader.map(|a| a.0),
+                agents: r.agents.iter().map(|a| MissionAgent { id: a.agent.0, role: role_name(a.role).into(), mode: mode_name(a.mode).into(), formation_error_m: None, leader_distance_m: None, last_seen_ms: a.last_seen_ms }).collect(),
+            }),
+            None,
+        ),
+        Ok(None) => (None, Some("the coordinator does not know this mission".into())),
+        Err(e) => (None, Some(e.to_string())),
+    };
+    let mut s = summary(id, k.record.as_ref(), k.snap.as_ref());
+    if s.lifecycle.is_none() {
+        s.lifecycle = coordinator.as_ref().map(|c| c.lifecycle.clone());
+    }
+    Ok(Json(MissionDetail {
+        summary: s,
+        request: k.record.map(|r| r.body),
+        agents: k.snap.as_ref().map(|s| s.agents.clone()).unwrap_or_default(),
+        final_metrics: k.snap.and_then(|s| s.final_metrics),
+        coordinator,
+        coordinator_error,
+    }))
+}
+
+/// Stop (abort) a mission.
+#[utoipa::path(post, path = "/api/missions/{id}/stop", tag = "missions", params(("id" = u64, Path, description = "Mission number")),
+    responses((status = 200, body = Stopped), (status = 401, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 409, description = "The coordinator refused (e.g. already over)", body = Problem, content_type = "application/problem+json"), (status = 503, body = Problem, content_type = "application/problem+json")),
+    security((), ("bearer" = [])))]
+pub async fn stop(_auth: Authorized, State(app): State<AppState>, Path(id): Path<String>) -> Result<Json<Stopped>, AppError> {
+    let id = mission_id(&id)?;
+    known(&app, id, false).await?;
+    match app.link.request(MissionRequest::Stop { mission: id }).await.map_err(link_error)? {
+        MissionReply::Stopped { mission } => Ok(Json(Stopped { mission, stopped: true })),
+        MissionReply::Refused { reason } => Err(AppError::Conflict(reason)),
+        other => Err(AppError::Unavailable(format!("unexpected reply to Stop: {other:?}"))),
+    }
+}
+
+/// Change the geometry or the leader mid-flight. Validated fully; then refused with 422
+/// because the wire protocol has no request for it yet.
+#[utoipa::path(post, path = "/api/missions/{id}/formation", tag = "missions", params(("id" = u64, Path, description = "Mission number")), request_body = FormationChangeBody,
+    responses((status = 200, description = "Applied (once the runtime supports it)", body = MissionSummary), (status = 400, body = Problem, content_type = "application/problem+json"), (status = 401, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 422, body = Problem, content_type = "application/problem+json")),
+    security((), ("bearer" = [])))]
+pub async fn change_formation(_auth: Authorized, State(app): State<AppState>, Path(id): Path<String>, body: Bytes) -> Result<Json<MissionSummary>, AppError> {
+    let id = mission_id(&id)?;
+    let request: FormationChangeBody = validate::parse(&body)?;
+    let k = known(&app, id, false).await?;
+    let followers = match (&k.record, &k.snap) {
+        (Some(r), _) => r.followers,
+        (None, Some(s)) => u32::try_from(s.agents.len().saturating_sub(1)).unwrap_or(u32::MAX),
+        (None, None) => 0,
+    };
+    let scenario = k.record.as_ref().map_or_else(|| "path1".to_string(), |r| r.scenario.clone());
+    let roster = app.telemetry.known_agents().await?;
+    validate::formation_change(&request, &scenario, followers, &roster)?;
+    Ok(Json(summary(id, k.record.as_ref(), k.snap.as_ref())))
+}
+
+/// Metrics and SVG figures of a finished mission.
+#[utoipa::path(get, path = "/api/missions/{id}/report", tag = "missions", params(("id" = u64, Path, description = "Mission number")),
+    responses((status = 200, body = Report), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 409, description = "Still running", body = Problem, content_type = "application/problem+json")))]
+pub async fn report(State(app): State<AppState>, Path(id): Path<String>) -> Result<Json<Report>, AppError> {
+    let id = mission_id(&id)?;
+    let record = app.registry.get(id);
+    let Some(history) = app.telemetry.history(id).await? else {
+        return Err(if record.is_some() { AppError::Conflict(format!("mission {id} has no telemetry yet")) } else { AppError::MissionNotFound(id) });
+    };
+    if !history.snapshot.finished {
+        return Err(AppError::Conflict(format!("mission {id} is still running; its report is ready once it has completed or been aborted")));
+    }
+    Ok(Json(figures::build(&history, record.as_ref().map(|r| r.scenario.as_str()))))
+}

@@ -1,0 +1,145 @@
+//! The HTTP surface: [`AppState`], the router with its OpenAPI document, bearer-token auth for
+//! mutating endpoints, CORS, and the problem-document fallback.
+
+pub mod body;
+pub mod catalog;
+pub mod missions;
+
+use std::sync::Arc;
+
+use axum::extract::FromRequestParts;
+use axum::http::request::Parts;
+use axum::http::{header, HeaderValue, Method};
+use axum::response::IntoResponse;
+use axum::{Json, Router};
+use tower_http::cors::{AllowOrigin, CorsLayer};
+use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+use utoipa::{Modify, OpenApi};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use crate::bus::CommandLink;
+use crate::error::AppError;
+use crate::registry::Registry;
+use crate::telemetry::TelemetryHandle;
+use crate::{dashboard, ws};
+
+/// What every handler shares.
+pub struct Shared {
+    /// The coordinator's command queryable (a fake in tests).
+    pub link: Arc<dyn CommandLink>,
+    pub telemetry: TelemetryHandle,
+    pub registry: Registry,
+    /// Bearer token required by mutating endpoints; `None` leaves them open (local demo).
+    pub token: Option<String>,
+    /// Origins allowed by CORS; empty means no CORS headers at all.
+    pub cors_origins: Vec<HeaderValue>,
+    /// Serialises mission creation, so that two retries with one `Idempotency-Key` cannot both
+    /// start a mission. A tokio lock, because it is held across the coordinator round trip.
+    pub create_lock: tokio::sync::Mutex<()>,
+}
+
+/// Handler state: cheap to clone.
+#[derive(Clone)]
+pub struct AppState(pub Arc<Shared>);
+
+impl AppState {
+    #[must_use]
+    pub fn new(link: Arc<dyn CommandLink>, telemetry: TelemetryHandle, token: Option<String>, cors_origins: Vec<HeaderValue>) -> Self {
+        Self(Arc::new(Shared { link, telemetry, registry: Registry::default(), token, cors_origins, create_lock: tokio::sync::Mutex::new(()) }))
+    }
+}
+
+impl std::ops::Deref for AppState {
+    type Target = Shared;
+    fn deref(&self) -> &Shared {
+        &self.0
+    }
+}
+
+/// Proof that the request carried the configured bearer token (or that none is configured).
+/// Taken as the first argument of every mutating handler, so auth fails before parsing.
+pub struct Authorized;
+
+/// Compares without an early exit, so the time taken does not reveal a matching prefix.
+fn same_secret(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+impl FromRequestParts<AppState> for Authorized {
+    type Rejection = AppError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
+        let Some(token) = &state.token else { return Ok(Self) };
+        let given = parts.headers.get(header::AUTHORIZATION).and_then(|v| v.to_str().ok()).and_then(|v| v.strip_prefix("Bearer "));
+        match given {
+            Some(given) if same_secret(given.as_bytes(), token.as_bytes()) => Ok(Self),
+            _ => Err(AppError::Unauthorized),
+        }
+    }
+}
+
+struct SecurityAddon;
+
+impl Modify for SecurityAddon {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        let components = openapi.components.get_or_insert_with(Default::default);
+        components.add_security_scheme("bearer", SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()));
+    }
+}
+
+#[derive(OpenApi)]
+#[openapi(
+    info(title = "swarm web API", description = "Start and control formation-flight missions, read the roster and reports, stream telemetry. Errors are application/problem+json documents naming the field."),
+    modifiers(&SecurityAddon),
+    tags((name = "missions"), (name = "agents"), (name = "telemetry"))
+)]
+struct ApiDoc;
+
+/// The documented API routes and their OpenAPI document, from the same handler attributes.
+#[must_use]
+pub fn api_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
+    OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .routes(routes!(missions::list, missions::create))
+        .routes(routes!(missions::get_one))
+        .routes(routes!(missions::stop))
+        .routes(routes!(missions::change_formation))
+        .routes(routes!(missions::report))
+        .routes(routes!(catalog::agents))
+        .routes(routes!(catalog::scenarios))
+        .routes(routes!(ws::all_missions))
+        .routes(routes!(ws::one_mission))
+        .split_for_parts()
+}
+
+async fn not_found() -> AppError {
+    AppError::NotFound("no such endpoint".into())
+}
+
+fn cors(origins: &[HeaderValue]) -> CorsLayer {
+    CorsLayer::new()
+        .allow_origin(AllowOrigin::list(origins.iter().cloned()))
+        .allow_methods([Method::GET, Method::POST])
+        .allow_headers([header::CONTENT_TYPE, header::AUTHORIZATION, header::HeaderName::from_static("idempotency-key")])
+        .expose_headers([header::LOCATION])
+}
+
+/// The whole service: API, OpenAPI document, WebSocket streams and the dashboard.
+pub fn app(state: AppState) -> Router {
+    let (api, doc) = api_routes();
+    let doc = Arc::new(doc);
+    let openapi = move || {
+        let doc = Arc::clone(&doc);
+        async move { Json((*doc).clone()).into_response() }
+    };
+    let origins = state.cors_origins.clone();
+    let router = api.route("/api/openapi.json", axum::routing::get(openapi)).merge(dashboard::routes()).fallback(not_found).with_state(state);
+    if origins.is_empty() {
+        router
+    } else {
+        router.layer(cors(&origins))
+    }
+}
+
+
+

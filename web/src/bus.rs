@@ -1,0 +1,123 @@
+//! Everything Zenoh: the session config, the command link to the coordinator's queryable, and
+//! the pump that turns state, event and presence samples into [`telemetry::Input`]s.
+//!
+//! Handlers never touch Zenoh directly: they hold a [`CommandLink`], which tests replace with
+//! a recording fake, so "nothing is sent before validation passes" is checkable.
+
+use std::future::Future;
+use std::pin::Pin;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use tokio::sync::mpsc;
+use wire::keys::{Key, Pattern};
+use wire::{AgentState, DecodeStats, Event, MissionReply, MissionRequest, Prefix};
+use zenoh::sample::SampleKind;
+use zenoh::Session;
+
+use crate::telemetry::Input;
+
+/// Why a command did not get an answer.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LinkError {
+    #[error("no reply within {0:?} (is the coordinator running on this prefix?)")]
+    NoReply(Duration),
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    #[error("undecodable reply: {0}")]
+    Decode(String),
+}
+
+/// A future answering one command.
+pub type ReplyFuture<'a> = Pin<Box<dyn Future<Output = Result<MissionReply, LinkError>> + Send + 'a>>;
+
+/// Sends a [`MissionRequest`] to the coordinator and waits for its [`MissionReply`].
+pub trait CommandLink: Send + Sync + 'static {
+    fn request(&self, request: MissionRequest) -> ReplyFuture<'_>;
+}
+
+/// A zenoh client config: explicit `connect` endpoints, multicast scouting off (every config
+/// of this system must say so), peer mode so that a test can listen in another session.
+pub fn session_config(connect: &[String], listen: &[String]) -> Result<zenoh::Config, zenoh::Error> {
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", "\"peer\"")?;
+    config.insert_json5("scouting/multicast/enabled", "false")?;
+    config.insert_json5("scouting/gossip/enabled", "false")?;
+    config.insert_json5("connect/endpoints", &serde_json::to_string(connect).map_err(|e| e.to_string())?)?;
+    config.insert_json5("listen/endpoints", &serde_json::to_string(listen).map_err(|e| e.to_string())?)?;
+    Ok(config)
+}
+
+/// The command link over a zenoh session.
+pub struct ZenohLink {
+    session: Session,
+    prefix: Prefix,
+    /// How long to wait for the coordinator's reply.
+    timeout: Duration,
+}
+
+impl ZenohLink {
+    #[must_use]
+    pub fn new(session: Session, prefix: Prefix, timeout: Duration) -> Self {
+        Self { session, prefix, timeout }
+    }
+}
+
+impl CommandLink for ZenohLink {
+    fn request(&self, request: MissionRequest) -> ReplyFuture<'_> {
+        Box::pin(async move {
+            let key = Key::command(&self.prefix).to_keyexpr().map_err(|e| LinkError::Zenoh(e.to_string()))?;
+            let replies = self
+                .session
+                .get(key)
+                .payload(wire::encode(&request))
+                .timeout(self.timeout)
+                .await
+                .map_err(|e| LinkError::Zenoh(e.to_string()))?;
+            let reply = tokio::time::timeout(self.timeout + Duration::from_millis(200), replies.recv_async())
+                .await
+                .map_err(|_| LinkError::NoReply(self.timeout))?
+                .map_err(|_| LinkError::NoReply(self.timeout))?;
+            match reply.result() {
+                Ok(sample) => wire::decode::<MissionReply>(&sample.payload().to_bytes()).map_err(|e| LinkError::Decode(e.to_string())),
+                Err(e) => Err(LinkError::Zenoh(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned())),
+            }
+        })
+    }
+}
+
+/// Subscribes to every agent's state, the coordinator's events and the agents' presence
+/// tokens under `prefix`, and forwards them, decoded, to the telemetry task until the
+/// channel closes. Undecodable payloads are counted in `stats` and dropped.
+pub async fn pump(session: Session, prefix: Prefix, tx: mpsc::Sender<Input>, stats: Arc<DecodeStats>) -> Result<(), zenoh::Error> {
+    let states_ke = Pattern::States { prefix: prefix.clone() }.to_keyexpr()?;
+    let event_ke = Key::event(&prefix).to_keyexpr()?;
+    let presence_ke = Pattern::AgentPresence { prefix: prefix.clone() }.to_keyexpr()?;
+    let states = session.declare_subscriber(states_ke).await?;
+    let events = session.declare_subscriber(event_ke).await?;
+    let presence = session.liveliness().declare_subscriber(presence_ke).history(true).await?;
+    loop {
+        let input = tokio::select! {
+            s = states.recv_async() => {
+                let Ok(s) = s else { break };
+                let Some(state) = stats.decode::<AgentState>(s.key_expr().as_str(), &s.payload().to_bytes()) else { continue };
+                Input::State(Box::new(state), Instant::now())
+            }
+            s = events.recv_async() => {
+                let Ok(s) = s else { break };
+                let Some(event) = stats.decode::<Event>(s.key_expr().as_str(), &s.payload().to_bytes()) else { continue };
+                Input::Event(event)
+            }
+            s = presence.recv_async() => {
+                let Ok(s) = s else { break };
+                let Ok(key) = s.key_expr().as_str().parse::<Key>() else { continue };
+                let Some(agent) = key.agent() else { continue };
+                Input::Presence { agent, present: s.kind() == SampleKind::Put }
+            }
+        };
+        if tx.send(input).await.is_err() {
+            break;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,89 @@
+//! The mission API and live dashboard of the swarm: an axum service that starts and controls
+//! missions over REST, streams telemetry over WebSocket and serves a dashboard. It talks to
+//! the coordinator and the agents only through Zenoh, like any other client (`WIRE.md`).
+//!
+//! # Layout
+//! - [`api`]: [`AppState`], [`app`] (the router, OpenAPI document via `utoipa-axum`, bearer
+//!   auth, CORS); handlers in [`api::missions`] and [`api::catalog`]; JSON types in
+//!   [`api::body`].
+//! - [`validate`]: request bodies to wire `MissionSpec`s, reusing the core's rules
+//!   (`sim::config::RunConfig::resolve`, Theorem 2, `control::formation`).
+//! - [`error`]: [`AppError`], rendered as `application/problem+json`.
+//! - [`bus`]: the Zenoh session config, the [`bus::CommandLink`] to the coordinator's
+//!   queryable, and the pump of states, events and presence into the telemetry task.
+//! - [`telemetry`]: the task that owns all telemetry state and publishes frame batches;
+//!   [`telemetry::state`] is its plain-data core, [`telemetry::frame`] the JSON frames.
+//! - [`ws`]: the WebSocket streams (per-client rate, drop counting).
+//! - [`registry`]: missions started here and their `Idempotency-Key`s.
+//! - [`report`]: metrics and SVG figures of a finished mission.
+//! - [`dashboard`]: the embedded page (`static/`).
+//! - [`launch`]: wires it all to a real Zenoh session; `main.rs` adds flags and signals.
+
+pub mod api;
+pub mod bus;
+pub mod dashboard;
+pub mod error;
+pub mod registry;
+pub mod report;
+pub mod telemetry;
+pub mod validate;
+pub mod ws;
+
+use std::future::Future;
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::http::HeaderValue;
+use tokio::sync::mpsc;
+use wire::{DecodeStats, Prefix};
+
+pub use api::{app, AppState};
+pub use error::AppError;
+
+/// How the service is set up (the binary's flags).
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Zenoh endpoints to connect to, e.g. `tcp/127.0.0.1:7447`.
+    pub connect: Vec<String>,
+    pub prefix: Prefix,
+    /// Bearer token for mutating endpoints; `None` leaves them open.
+    pub token: Option<String>,
+    /// Origins allowed by CORS.
+    pub cors_origins: Vec<HeaderValue>,
+    /// Telemetry batches per second.
+    pub frame_hz: f64,
+    /// How long to wait for the coordinator's reply.
+    pub command_timeout: Duration,
+}
+
+/// Why the service could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchError {
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    #[error("frame rate must be in (0, 1000] Hz, got {0}")]
+    FrameRate(f64),
+}
+
+/// Opens the Zenoh session, starts the pump and the telemetry task, and returns the state to
+/// build [`app`] from. Both tasks stop when `shutdown` resolves.
+pub async fn launch(options: &Options, shutdown: impl Future<Output = ()> + Send + 'static) -> Result<AppState, LaunchError> {
+    if !(options.frame_hz.is_finite() && options.frame_hz > 0.0 && options.frame_hz <= 1000.0) {
+        return Err(LaunchError::FrameRate(options.frame_hz));
+    }
+    let zerr = |e: zenoh::Error| LaunchError::Zenoh(e.to_string());
+    let config = bus::session_config(&options.connect, &[]).map_err(zerr)?;
+    let session = zenoh::open(config).await.map_err(zerr)?;
+    let (tx, rx) = mpsc::channel(4096);
+    let stats = Arc::new(DecodeStats::new());
+    let pump_session = session.clone();
+    let prefix = options.prefix.clone();
+    tokio::spawn(async move {
+        if let Err(e) = bus::pump(pump_session, prefix, tx, stats).await {
+            tracing::error!(error = %e, "telemetry subscriptions failed");
+        }
+    });
+    let (telemetry, _task) = telemetry::spawn(rx, Duration::from_secs_f64(1.0 / options.frame_hz), shutdown);
+    let link = bus::ZenohLink::new(session, options.prefix.clone(), options.command_timeout);
+    Ok(AppState::new(Arc::new(link), telemetry, options.token.clone(), options.cors_origins.clone()))
+}

@@ -1,0 +1,225 @@
+//! Request bodies to wire messages, refusing exactly what the flight core refuses: every rule
+//! lives in `control` / `sim` ([`sim::config::RunConfig::resolve`], Theorem 2 checks,
+//! [`control::formation`]); this module only maps their errors onto request field paths.
+//!
+//! Order: parse (400 on shape errors), then every value check (422), and only then the
+//! "not supported by the runtime yet" refusals, so a client learns about a bad value first.
+
+use control::formation::{check_separation, shape, Geometry, GeometryError};
+use control::GainError;
+use sim::config::{ConfigError, HinfConfig, HinfGainsConfig, IbsConfig, RunConfig};
+use sim::scenario::{Scenario, ScenarioError};
+use wire::{AgentId, ClockMode, FormationSpec, MissionSpec};
+
+use crate::api::body::{ClockBody, FormationBody, FormationChangeBody, GeometryBody, MissionBody, WaypointReference};
+use crate::error::AppError;
+
+/// Closest two followers may be placed (m); the same minimum the formation tests of
+/// `control` use for every named shape.
+pub const MIN_SEPARATION_M: f64 = 0.5;
+/// Spacing of a named shape when the body gives none (m).
+pub const DEFAULT_SPACING_M: f64 = 2.0;
+/// Default exchange period: 50 Hz at the core's 1 ms step.
+pub const DEFAULT_PUBLISH_EVERY_STEPS: u32 = 20;
+
+/// Parses a JSON body, naming the offending field on failure (400).
+pub fn parse<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError> {
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        let reason = e.inner().to_string();
+        let mut field = if path == "." { String::new() } else { path };
+        if let Some(rest) = reason.strip_prefix("unknown field `") {
+            // The path already ends with the unknown name, except at the top level.
+            let name = rest.split('`').next().unwrap_or_default();
+            if field.is_empty() {
+                field = name.to_string();
+            }
+        }
+        if field.is_empty() {
+            field = "body".into();
+        }
+        AppError::Malformed { field, reason }
+    })?;
+    de.end().map_err(|e| AppError::Malformed { field: "body".into(), reason: e.to_string() })?;
+    Ok(value)
+}
+
+fn config_error(e: ConfigError) -> AppError {
+    match e {
+        ConfigError::Scenario(ScenarioError::UnknownScenario(_)) => AppError::invalid("scenario", e),
+        ConfigError::Scenario(ScenarioError::UnknownCircumstance(_)) => AppError::invalid("circumstance", e),
+        ConfigError::Gains(g) => gain_error(g, "gains"),
+        ConfigError::IbsGains(g) => gain_error(g, "ibs"),
+        ConfigError::Invalid { field, reason } => AppError::invalid(field, reason),
+        ConfigError::Parse(reason) => AppError::Malformed { field: "body".into(), reason },
+    }
+}
+
+fn gain_error(e: GainError, group: &str) -> AppError {
+    let field = match &e {
+        GainError::Gamma(_) => "gamma".to_string(),
+        GainError::NotFinite { name, .. } | GainError::NotPositive { name, .. } => match *name {
+            "W1" | "W2" | "W3" | "W4" => format!("weights.{}", name.to_lowercase()),
+            "J" => "inertia".to_string(),
+            n => format!("{group}.{}", n.to_lowercase()),
+        },
+        GainError::Violated(_) => group.to_string(),
+    };
+    AppError::invalid(field, e)
+}
+
+fn geometry_error(e: GeometryError, field: &str) -> AppError {
+    let field = match &e {
+        GeometryError::Distance(_) => format!("{field}.d_m"),
+        GeometryError::Angle { name, .. } => format!("{field}.{name}_rad"),
+        GeometryError::UnknownShape(_) => format!("{field}.shape"),
+        GeometryError::Spacing(_) => format!("{field}.spacing_m"),
+        GeometryError::TooClose { .. } => field.to_string(),
+    };
+    AppError::invalid(field, e)
+}
+
+fn check_reference(r: &WaypointReference) -> Result<(), AppError> {
+    if r.waypoints.len() < 2 {
+        return Err(AppError::invalid("reference.waypoints", format!("needs at least 2 points, got {}", r.waypoints.len())));
+    }
+    for (i, p) in r.waypoints.iter().enumerate() {
+        if let Some(x) = p.iter().find(|x| !x.is_finite()) {
+            return Err(AppError::invalid(format!("reference.waypoints[{i}]"), format!("must be finite, got {x}")));
+        }
+    }
+    if !(r.speed_mps.is_finite() && r.speed_mps > 0.0) {
+        return Err(AppError::invalid("reference.speed_mps", format!("must be a finite speed > 0 m/s, got {}", r.speed_mps)));
+    }
+    Ok(())
+}
+
+/// Validates a formation for `followers` followers into its wire form.
+pub fn formation(body: Option<&FormationBody>, scenario: &str, followers: u32) -> Result<FormationSpec, AppError> {
+    let n = followers as usize;
+    let (spec, geometries) = match body {
+        Some(FormationBody { shape: Some(_), geometry: Some(_), .. }) => {
+            return Err(AppError::invalid("formation", "give either shape (with spacing_m) or geometry, not both"));
+        }
+        Some(FormationBody { geometry: Some(_), spacing_m: Some(_), .. }) => {
+            return Err(AppError::invalid("formation.spacing_m", "only applies to a named shape"));
+        }
+        Some(FormationBody { shape: Some(name), spacing_m, .. }) => {
+            let spacing_m = spacing_m.unwrap_or(DEFAULT_SPACING_M);
+            let gs = shape(name, n, spacing_m).map_err(|e| geometry_error(e, "formation"))?;
+            (FormationSpec::Shape { name: name.clone(), spacing_m }, gs)
+        }
+        Some(FormationBody { geometry: Some(list), .. }) => {
+            if list.len() != n {
+                return Err(AppError::invalid("formation.geometry", format!("needs one geometry per follower: {n}, got {}", list.len())));
+            }
+            let gs: Vec<Geometry> = list.iter().map(|g: &GeometryBody| Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad }).collect();
+            for (i, g) in gs.iter().enumerate() {
+                g.validate().map_err(|e| geometry_error(e, &format!("formation.geometry[{i}]")))?;
+            }
+            (explicit(&gs), gs)
+        }
+        Some(FormationBody { spacing_m: Some(_), .. }) => {
+            return Err(AppError::invalid("formation.shape", "is required with spacing_m"));
+        }
+        None | Some(FormationBody { .. }) => {
+            let scenario = Scenario::named(scenario).map_err(|e| AppError::invalid("scenario", e))?;
+            let gs: Vec<Geometry> = scenario.followers(n).into_iter().map(|(g, _)| g).collect();
+            (explicit(&gs), gs)
+        }
+    };
+    check_separation(&geometries, MIN_SEPARATION_M).map_err(|e| geometry_error(e, "formation"))?;
+    Ok(spec)
+}
+
+fn explicit(gs: &[Geometry]) -> FormationSpec {
+    FormationSpec::Explicit(gs.iter().map(|g| wire::Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad }).collect())
+}
+
+fn check_leader(leader: Option<u32>, roster: &[AgentId]) -> Result<Option<AgentId>, AppError> {
+    let Some(id) = leader else { return Ok(None) };
+    let id = AgentId(id);
+    if roster.contains(&id) {
+        return Ok(Some(id));
+    }
+    let known: Vec<String> = roster.iter().map(ToString::to_string).collect();
+    let known = if known.is_empty() { "none".to_string() } else { known.join(", ") };
+    Err(AppError::invalid("leader", format!("unknown agent {id} (known agents: {known})")))
+}
+
+/// Validates a mission request against the core's rules and the current roster.
+pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, AppError> {
+    if body.scenario.is_some() && body.reference.is_some() {
+        return Err(AppError::invalid("reference", "give either scenario or reference, not both"));
+    }
+    if let Some(r) = &body.reference {
+        check_reference(r)?;
+    }
+    let scenario = body.scenario.clone().unwrap_or_else(|| "path1".into());
+    let controller = body.controller.clone().unwrap_or_else(|| "hinf".into());
+    let circumstance = body.circumstance.clone().unwrap_or_else(|| "nominal".into());
+    let followers = body.followers.unwrap_or(1);
+    let weights = body.weights.clone().unwrap_or_default();
+    let hinf = (body.gamma.is_some() || body.weights.is_some() || body.gains.is_some()).then(|| HinfConfig {
+        gamma: body.gamma,
+        w1: weights.w1.map(Into::into),
+        w2: weights.w2.map(Into::into),
+        w3: weights.w3.map(Into::into),
+        w4: weights.w4.map(Into::into),
+        gains: body.gains.as_ref().map(|g| HinfGainsConfig { k_p: g.k_p.into(), k_v: g.k_v.into(), k_zeta: g.k_zeta.into(), k_eta: g.k_eta.into() }),
+    });
+    let ibs = body.ibs.as_ref().map(|i| IbsConfig { b: i.b.map(Into::into), c: i.c.map(Into::into), k: i.k.map(Into::into) });
+    let config = RunConfig {
+        scenario: Some(scenario.clone()),
+        circumstance: Some(circumstance.clone()),
+        controller: Some(controller.clone()),
+        followers: Some(followers as usize),
+        duration_s: body.duration_s,
+        hinf,
+        ibs,
+        ..RunConfig::default()
+    };
+    config.resolve().map_err(config_error)?;
+    let formation = formation(body.formation.as_ref(), &scenario, followers)?;
+    let leader = check_leader(body.leader, roster)?;
+    let publish_every_steps = body.publish_every_steps.unwrap_or(DEFAULT_PUBLISH_EVERY_STEPS);
+    if publish_every_steps == 0 {
+        return Err(AppError::invalid("publish_every_steps", "must be at least 1"));
+    }
+    // Valid so far; now what the wire cannot carry.
+    if body.reference.is_some() {
+        return Err(AppError::not_supported("reference", "a waypoint reference"));
+    }
+    if body.gains.is_some() {
+        return Err(AppError::not_supported("gains", "explicit H-infinity gains"));
+    }
+    if body.weights.is_some() {
+        return Err(AppError::not_supported("weights", "custom H-infinity weights"));
+    }
+    if body.ibs.is_some() {
+        return Err(AppError::not_supported("ibs", "explicit IBS gains"));
+    }
+    let clock = match body.clock.unwrap_or(ClockBody::Realtime) {
+        ClockBody::Lockstep => ClockMode::Lockstep,
+        ClockBody::Realtime => ClockMode::Realtime,
+    };
+    Ok(MissionSpec { scenario, controller, gamma: body.gamma, formation, followers, leader, clock, duration_s: body.duration_s, circumstance, publish_every_steps })
+}
+
+/// Validates a formation change for a mission with `followers` followers, then refuses it:
+/// the wire protocol has no request for it yet.
+pub fn formation_change(body: &FormationChangeBody, scenario: &str, followers: u32, roster: &[AgentId]) -> Result<(), AppError> {
+    if body.formation.is_none() && body.leader.is_none() {
+        return Err(AppError::invalid("formation", "give a formation, a leader, or both"));
+    }
+    if let Some(f) = &body.formation {
+        formation(Some(f), scenario, followers)?;
+    }
+    check_leader(body.leader, roster)?;
+    let field = if body.formation.is_some() { "formation" } else { "leader" };
+    Err(AppError::not_supported(field, "changing the formation or the leader mid-flight"))
+}
+
+#[cfg(test)]
+mod tests;

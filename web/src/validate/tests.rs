@@ -1,0 +1,44 @@
+use super::*;
+
+#[test]
+fn the_default_body_flies_path1_in_the_scenarios_own_geometry() {
+    let spec = mission(&MissionBody::default(), &[]).unwrap();
+    assert_eq!(spec.scenario, "path1");
+    assert_eq!(spec.controller, "hinf");
+    assert_eq!(spec.followers, 1);
+    assert_eq!(spec.clock, ClockMode::Realtime);
+    assert_eq!(spec.publish_every_steps, DEFAULT_PUBLISH_EVERY_STEPS);
+    let FormationSpec::Explicit(gs) = spec.formation else { panic!("explicit expected") };
+    let s = Scenario::named("path1").unwrap();
+    assert_eq!(gs, vec![wire::Geometry { d_m: s.geometry.d_m, rho_rad: s.geometry.rho_rad, sigma_rad: s.geometry.sigma_rad }]);
+}
+
+#[test]
+fn the_core_messages_come_through_unchanged() {
+    let body = MissionBody { gamma: Some(1.0), ..MissionBody::default() };
+    let AppError::Invalid { field, reason } = mission(&body, &[]).unwrap_err() else { panic!() };
+    assert_eq!(field, "gamma");
+    assert_eq!(reason, GainError::Gamma(1.0).to_string());
+}
+
+#[test]
+fn a_known_leader_and_a_named_shape_pass() {
+    let body = MissionBody {
+        leader: Some(3),
+        followers: Some(4),
+        formation: Some(FormationBody { shape: Some("ring".into()), spacing_m: Some(3.0), geometry: None }),
+        clock: Some(ClockBody::Lockstep),
+        ..MissionBody::default()
+    };
+    let spec = mission(&body, &[AgentId(3)]).unwrap();
+    assert_eq!(spec.leader, Some(AgentId(3)));
+    assert_eq!(spec.formation, FormationSpec::Shape { name: "ring".into(), spacing_m: 3.0 });
+    assert_eq!(spec.clock, ClockMode::Lockstep);
+}
+
+#[test]
+fn parse_names_nested_unknown_fields() {
+    let e = parse::<MissionBody>(br#"{"formation":{"shape":"v","spacng_m":1}}"#).unwrap_err();
+    let AppError::Malformed { field, .. } = e else { panic!() };
+    assert_eq!(field, "formation.spacng_m");
+}

@@ -1,0 +1,129 @@
+//! WebSocket telemetry: `GET /api/telemetry` (every mission) and
+//! `GET /api/missions/{id}/telemetry`, JSON [`Outgoing`] frames, at most `?hz=` per second.
+//!
+//! Each client has its own task reading the shared `broadcast` of batches. Frames skipped to
+//! honour the client's rate are merged (their events are carried by the next frame sent);
+//! frames lost because the client is too slow to take them are counted in `dropped`. A slow
+//! client only ever delays itself.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::{Path, RawQuery, State};
+use axum::response::Response;
+use tokio::sync::broadcast::{self, error::RecvError};
+use tokio::time::Instant;
+
+use crate::api::missions::mission_id;
+use crate::api::AppState;
+use crate::error::AppError;
+use crate::telemetry::{Batch, EventFrame, Outgoing};
+
+/// Highest rate a client may ask for (Hz); the telemetry task's own rate caps it anyway.
+pub const MAX_HZ: f64 = 1000.0;
+
+/// The `hz` query parameter; `None` means every frame.
+pub fn rate(query: Option<&str>) -> Result<Option<Duration>, AppError> {
+    let Some(query) = query else { return Ok(None) };
+    let mut rate = None;
+    for pair in query.split('&').filter(|p| !p.is_empty()) {
+        let (name, value) = pair.split_once('=').unwrap_or((pair, ""));
+        if name != "hz" {
+            return Err(AppError::Malformed { field: name.to_string(), reason: "unknown query parameter (only hz is accepted)".into() });
+        }
+        let hz: f64 = value.parse().map_err(|_| AppError::Malformed { field: "hz".into(), reason: format!("{value:?} is not a number") })?;
+        if !(hz.is_finite() && hz > 0.0 && hz <= MAX_HZ) {
+            return Err(AppError::invalid("hz", format!("must be a rate in (0, {MAX_HZ}] Hz, got {hz}")));
+        }
+        rate = Some(Duration::from_secs_f64(1.0 / hz));
+    }
+    Ok(rate)
+}
+
+/// Telemetry of every mission.
+#[utoipa::path(get, path = "/api/telemetry", tag = "telemetry", params(("hz" = Option<f64>, Query, description = "Frames per second at most")),
+    responses((status = 101, description = "WebSocket of JSON frames: seq, mission, built_unix_ms, oldest_sample_unix_ms, dropped, agents[], events[]"), (status = 400, body = crate::error::Problem, content_type = "application/problem+json")))]
+pub async fn all_missions(State(app): State<AppState>, RawQuery(query): RawQuery, ws: WebSocketUpgrade) -> Result<Response, AppError> {
+    let min_interval = rate(query.as_deref())?;
+    let rx = app.telemetry.subscribe();
+    Ok(ws.on_upgrade(move |socket| client(socket, rx, None, min_interval)))
+}
+
+/// Telemetry of one mission.
+#[utoipa::path(get, path = "/api/missions/{id}/telemetry", tag = "telemetry", params(("id" = u64, Path, description = "Mission number"), ("hz" = Option<f64>, Query, description = "Frames per second at most")),
+    responses((status = 101, description = "WebSocket of JSON frames of this mission"), (status = 400, body = crate::error::Problem, content_type = "application/problem+json"), (status = 404, body = crate::error::Problem, content_type = "application/problem+json")))]
+pub async fn one_mission(State(app): State<AppState>, Path(id): Path<String>, RawQuery(query): RawQuery, ws: WebSocketUpgrade) -> Result<Response, AppError> {
+    let id = mission_id(&id)?;
+    let min_interval = rate(query.as_deref())?;
+    if app.registry.get(id).is_none() && app.telemetry.mission(id).await?.is_none() {
+        return Err(AppError::MissionNotFound(id));
+    }
+    let rx = app.telemetry.subscribe();
+    Ok(ws.on_upgrade(move |socket| client(socket, rx, Some(id), min_interval)))
+}
+
+/// One client's loop; ends when the client goes away or the telemetry stops.
+async fn client(mut socket: WebSocket, mut rx: broadcast::Receiver<Arc<Batch>>, mission: Option<u64>, min_interval: Option<Duration>) {
+    let min_interval = min_interval.unwrap_or(Duration::ZERO);
+    let mut dropped = 0u64;
+    let mut events: Vec<EventFrame> = Vec::new();
+    let mut pending: Option<Arc<Batch>> = None;
+    let mut next_send = Instant::now();
+    loop {
+        let waiting = pending.is_some();
+        tokio::select! {
+            received = rx.recv() => match received {
+                Ok(batch) => {
+                    let Some(frame) = batch.for_stream(mission) else { continue };
+                    events.extend(frame.events.iter().cloned());
+                    pending = Some(batch);
+                }
+                Err(RecvError::Lagged(n)) => {
+                    dropped += n;
+                    continue;
+                }
+                Err(RecvError::Closed) => break,
+            },
+            () = tokio::time::sleep_until(next_send), if waiting => {}
+            incoming = socket.recv() => match incoming {
+                None | Some(Err(_) | Ok(Message::Close(_))) => break,
+                Some(Ok(_)) => continue,
+            },
+        }
+        let Some(batch) = pending.as_ref() else { continue };
+        if Instant::now() < next_send {
+            continue;
+        }
+        let Some(frame) = batch.for_stream(mission) else { continue };
+        let out = Outgoing { seq: frame.seq, mission: frame.mission, built_unix_ms: frame.built_unix_ms, oldest_sample_unix_ms: frame.oldest_sample_unix_ms, dropped, agents: &frame.agents, events: &events };
+        let text = match serde_json::to_string(&out) {
+            Ok(t) => t,
+            Err(e) => {
+                tracing::error!(error = %e, "telemetry frame did not serialise");
+                break;
+            }
+        };
+        if socket.send(Message::Text(text.into())).await.is_err() {
+            break;
+        }
+        events.clear();
+        pending = None;
+        next_send = Instant::now() + min_interval;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rate_accepts_hz_and_refuses_the_rest() {
+        assert_eq!(rate(None).unwrap(), None);
+        assert_eq!(rate(Some("hz=20")).unwrap(), Some(Duration::from_millis(50)));
+        assert!(matches!(rate(Some("hz=0")), Err(AppError::Invalid { .. })));
+        assert!(matches!(rate(Some("hz=NaN")), Err(AppError::Invalid { .. })));
+        assert!(matches!(rate(Some("hz=fast")), Err(AppError::Malformed { .. })));
+        assert!(matches!(rate(Some("rate=3")), Err(AppError::Malformed { .. })));
+    }
+}

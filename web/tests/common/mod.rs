@@ -1,0 +1,114 @@
+//! Test fixtures: a recording fake coordinator link, an app fed by a test-held input channel,
+//! and sample wire messages.
+#![allow(dead_code)]
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use axum::Router;
+use http_body_util::BodyExt;
+use tokio::sync::mpsc;
+use tower::ServiceExt;
+use web::bus::{CommandLink, ReplyFuture};
+use web::telemetry::{self, Input};
+use wire::{AgentId, AgentState, Health, Lifecycle, MissionReply, MissionRequest, Mode, Role, StatusReport};
+
+/// Answers like a coordinator and records every request it got.
+#[derive(Default)]
+pub struct FakeLink {
+    pub sent: Mutex<Vec<MissionRequest>>,
+    next: AtomicU64,
+}
+
+impl FakeLink {
+    pub fn sent(&self) -> Vec<MissionRequest> {
+        self.sent.lock().unwrap().clone()
+    }
+    pub fn starts(&self) -> usize {
+        self.sent().iter().filter(|r| matches!(r, MissionRequest::Start(_))).count()
+    }
+}
+
+impl CommandLink for FakeLink {
+    fn request(&self, request: MissionRequest) -> ReplyFuture<'_> {
+        self.sent.lock().unwrap().push(request.clone());
+        let reply = match request {
+            MissionRequest::Start(spec) => {
+                let mission = self.next.fetch_add(1, Ordering::SeqCst) + 1;
+                MissionReply::Accepted { mission, epoch: 1, leader: spec.leader.unwrap_or(AgentId(0)) }
+            }
+            MissionRequest::Stop { mission } => MissionReply::Stopped { mission },
+            MissionRequest::Status { mission: Some(m) } if m <= self.next.load(Ordering::SeqCst) => {
+                MissionReply::Status(StatusReport { mission: m, lifecycle: Lifecycle::Running, epoch: 1, leader: Some(AgentId(0)), agents: vec![] })
+            }
+            MissionRequest::Status { .. } => MissionReply::Refused { reason: "unknown mission".into() },
+        };
+        Box::pin(async move { Ok(reply) })
+    }
+}
+
+pub struct TestApp {
+    pub app: Router,
+    pub link: Arc<FakeLink>,
+    pub inputs: mpsc::Sender<Input>,
+    pub state: web::AppState,
+}
+
+pub fn test_app(token: Option<&str>, cors: &[&str]) -> TestApp {
+    let link = Arc::new(FakeLink::default());
+    let (tx, rx) = mpsc::channel(1024);
+    let (handle, _task) = telemetry::spawn(rx, Duration::from_millis(20), std::future::pending());
+    let state = web::AppState::new(link.clone(), handle, token.map(str::to_string), cors.iter().map(|c| c.parse().unwrap()).collect());
+    TestApp { app: web::app(state.clone()), link, inputs: tx, state }
+}
+
+pub fn sample(agent: u32, mission: u64, role: Role, p: [f64; 3], time_s: f64, err: Option<f64>) -> AgentState {
+    let mut state = [0.0; 12];
+    state[..3].copy_from_slice(&p);
+    AgentState {
+        agent: AgentId(agent),
+        mission,
+        seq: 0,
+        step: (time_s * 1000.0) as u64,
+        time_s,
+        state,
+        accel_mps2: [0.0; 3],
+        yaw_rate_rad_s: 0.0,
+        yaw_accel_rad_s2: 0.0,
+        thrust_n: 4.9,
+        torque_nm: [0.0; 3],
+        mode: Mode::Flying,
+        health: Health { decode_errors: 0, missed_deadlines: 0, leader_age_ms: if role == Role::Leader { None } else { Some(3) } },
+        role,
+        epoch: 1,
+        formation_error_m: err,
+    }
+}
+
+pub async fn feed(t: &TestApp, s: AgentState) {
+    t.inputs.send(Input::State(Box::new(s), Instant::now())).await.unwrap();
+}
+
+pub async fn present(t: &TestApp, agent: u32) {
+    t.inputs.send(Input::Presence { agent: AgentId(agent), present: true }).await.unwrap();
+}
+
+/// Sends a request; returns status, headers and the JSON body (Null when empty or not JSON).
+pub async fn call(app: &Router, req: Request<Body>) -> (StatusCode, axum::http::HeaderMap, serde_json::Value) {
+    let resp = app.clone().oneshot(req).await.unwrap();
+    let status = resp.status();
+    let headers = resp.headers().clone();
+    let bytes = resp.into_body().collect().await.unwrap().to_bytes();
+    (status, headers, serde_json::from_slice(&bytes).unwrap_or(serde_json::Value::Null))
+}
+
+pub fn post(uri: &str, body: &str) -> Request<Body> {
+    Request::post(uri).header("content-type", "application/json").body(Body::from(body.to_string())).unwrap()
+}
+
+pub fn get(uri: &str) -> Request<Body> {
+    Request::get(uri).body(Body::empty()).unwrap()
+}
