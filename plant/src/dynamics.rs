@@ -29,11 +29,20 @@ pub struct EulerTrig {
 /// well under one ulp (the first omitted term is `x^9/9!` resp. `x^10/10!`).
 const SMALL_ANGLE_RAD: f64 = 0.05;
 
+/// Below this shift two fewer terms suffice: the first omitted relative term, `x^6/7!` for
+/// the sine and `x^6/6!` for the cosine, is under 1e-19 at 2e-3 rad.
+const TINY_ANGLE_RAD: f64 = 2e-3;
+
 #[inline]
 fn small_sin_cos(x: f64) -> (f64, f64) {
     let x2 = x * x;
-    let s = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0))));
-    let c = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0)));
+    if x.abs() < TINY_ANGLE_RAD {
+        let s = x * (1.0 - x2 * (1.0 / 6.0) * (1.0 - x2 * (1.0 / 20.0)));
+        let c = 1.0 - x2 * 0.5 * (1.0 - x2 * (1.0 / 12.0));
+        return (s, c);
+    }
+    let s = x * (1.0 - x2 * (1.0 / 6.0) * (1.0 - x2 * (1.0 / 20.0) * (1.0 - x2 * (1.0 / 42.0) * (1.0 - x2 * (1.0 / 72.0)))));
+    let c = 1.0 - x2 * 0.5 * (1.0 - x2 * (1.0 / 12.0) * (1.0 - x2 * (1.0 / 30.0) * (1.0 - x2 * (1.0 / 56.0))));
     (s, c)
 }
 
@@ -189,7 +198,7 @@ mod tests {
     fn shifted_trig_matches_libm_to_an_ulp() {
         let zeta = Vector3::new(0.3, -1.2, 2.9);
         let base = EulerTrig::of(&zeta);
-        for d in [1e-9, -3e-4, 2e-3, -0.049, 0.049, 0.2] {
+        for d in [1e-9, -3e-4, 1.9e-3, 2e-3, -0.049, 0.049, 0.2] {
             let delta = Vector3::new(d, -d, 0.5 * d);
             let got = base.shifted(&zeta, &delta);
             let want = EulerTrig::of(&(zeta + delta));
