@@ -17,10 +17,12 @@
 //! - [`registry`]: missions started here and their `Idempotency-Key`s.
 //! - [`report`]: metrics and SVG figures of a finished mission.
 //! - [`dashboard`]: the embedded page (`static/`).
+//! - [`client`]: a minimal HTTP client for this API (bench, tests, process harness).
 //! - [`launch`]: wires it all to a real Zenoh session; `main.rs` adds flags and signals.
 
 pub mod api;
 pub mod bus;
+pub mod client;
 pub mod dashboard;
 pub mod error;
 pub mod registry;

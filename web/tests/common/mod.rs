@@ -112,3 +112,9 @@ pub fn post(uri: &str, body: &str) -> Request<Body> {
 pub fn get(uri: &str) -> Request<Body> {
     Request::get(uri).body(Body::empty()).unwrap()
 }
+
+/// A real HTTP request to a running service: status and JSON body.
+pub async fn http(addr: std::net::SocketAddr, method: &str, path: &str, body: &str) -> (u16, serde_json::Value) {
+    let a = web::client::request(addr, method, path, body, &[], Duration::from_secs(10)).await.unwrap();
+    (a.status, a.json())
+}
