@@ -5,6 +5,21 @@ use control::Target;
 use nalgebra::Vector3;
 use std::f64::consts::TAU;
 
+/// The fastest cruise a waypoint reference may ask for [m/s].
+pub const MAX_CRUISE_MPS: f64 = 5.0;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WaypointError {
+    #[error("a waypoint reference needs at least 2 points, got {0}")]
+    TooFew(usize),
+    #[error("waypoint {0} is not finite")]
+    NotFinite(usize),
+    #[error("cruise speed must be in (0, {MAX_CRUISE_MPS}] m/s, got {0}")]
+    Speed(f64),
+    #[error("heading must be finite, got {0}")]
+    Heading(f64),
+}
+
 /// A climbing circle: `x = r cos(w t)`, `y = r sin(w t)`, `z = z0 + climb t`, fixed heading.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Circle {
@@ -121,6 +136,30 @@ impl Reference {
         }
     }
 
+    /// A chain of straight legs through `points` (the first is the start), each leg timed so
+    /// its peak speed is `cruise_mps` (a minimum-jerk leg peaks at 15/8 of its mean speed),
+    /// with 2 s at rest at the start.
+    pub fn through_waypoints(points: &[Vector3<f64>], cruise_mps: f64, psi_rad: f64) -> Result<Self, WaypointError> {
+        if points.len() < 2 {
+            return Err(WaypointError::TooFew(points.len()));
+        }
+        if let Some(i) = points.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
+            return Err(WaypointError::NotFinite(i));
+        }
+        if !(cruise_mps.is_finite() && cruise_mps > 0.0 && cruise_mps <= MAX_CRUISE_MPS) {
+            return Err(WaypointError::Speed(cruise_mps));
+        }
+        if !psi_rad.is_finite() {
+            return Err(WaypointError::Heading(psi_rad));
+        }
+        let mut segments = vec![Segment::Hold { at: points[0], duration_s: 2.0 }];
+        for w in points.windows(2) {
+            let length = (w[1] - w[0]).norm();
+            segments.push(Segment::Move { from: w[0], to: w[1], duration_s: (1.875 * length / cruise_mps).max(0.5) });
+        }
+        Ok(Reference::Segments { segments, psi_rad })
+    }
+
     /// Total length of a segment chain (None for the open-ended circle).
     pub fn natural_duration_s(&self) -> Option<f64> {
         match self {
@@ -163,6 +202,21 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn waypoints_are_visited_in_order_and_validated() {
+        let pts = [Vector3::new(0.0, 0.0, 1.0), Vector3::new(2.0, 0.0, 1.0), Vector3::new(2.0, 2.0, 2.0)];
+        let r = Reference::through_waypoints(&pts, 1.0, 0.3).expect("valid");
+        check_derivatives(&r, r.natural_duration_s().expect("finite"));
+        let end = r.natural_duration_s().expect("finite");
+        assert_relative_eq!(r.sample(end + 1.0).p, pts[2]);
+        assert_relative_eq!(r.sample(2.0 + 1.875 * 2.0).p, pts[1], epsilon = 1e-12);
+        let peak = (0..2000).map(|i| r.sample(2.0 + i as f64 * 0.002).v.norm()).fold(0.0, f64::max);
+        assert!((peak - 1.0).abs() < 1e-3, "peak speed {peak}");
+        assert_eq!(Reference::through_waypoints(&pts[..1], 1.0, 0.0), Err(WaypointError::TooFew(1)));
+        assert!(Reference::through_waypoints(&pts, 0.0, 0.0).is_err());
+        assert!(Reference::through_waypoints(&[pts[0], Vector3::new(f64::NAN, 0.0, 0.0)], 1.0, 0.0).is_err());
     }
 
     #[test]

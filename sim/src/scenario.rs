@@ -124,6 +124,15 @@ impl Scenario {
         Ok(s)
     }
 
+    /// A scenario flying through `points` at `cruise_mps` (see [`Reference::through_waypoints`]):
+    /// the leader starts on the first point, followers on their spots at its height.
+    pub fn through_waypoints(points: &[Vector3<f64>], cruise_mps: f64, geometry: Geometry) -> Result<Self, crate::reference::WaypointError> {
+        let reference = Reference::through_waypoints(points, cruise_mps, 0.0)?;
+        let mut s = Self::flight_test("waypoints", reference, geometry);
+        s.duration_s += 4.0;
+        Ok(s)
+    }
+
     /// Flight tests start both vehicles at 0.5 m, the follower on its formation spot's x, y.
     fn flight_test(name: &'static str, reference: Reference, geometry: Geometry) -> Self {
         let leader_start = reference.sample(0.0).p;
