@@ -2,10 +2,16 @@
 //!
 //! - `swarm sim`: one offline run (log, metrics, figures) from a TOML file and/or flags.
 //! - `swarm reproduce`: the paper's whole study and REPORT.md.
+//! - `swarm mission start|stop|status`: drive a running coordinator over Zenoh.
+//! - `swarm watch`: live decoded telemetry of a deployment.
+//! - `swarm demo`: coordinator (router) + leader + followers as processes on loopback.
 //!
 //! Bad configuration exits with code 2 before anything is written; run-time failures exit 1.
 
+mod demo;
 mod offline;
+mod remote;
+mod watch;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -23,6 +29,13 @@ enum Command {
     Sim(offline::SimArgs),
     /// Run the paper's whole study (both controllers, every case) and write REPORT.md.
     Reproduce(offline::ReproduceArgs),
+    /// Start, stop or query a mission on a running coordinator (exit 2 when refused).
+    Mission(remote::MissionArgs),
+    /// Print live telemetry of a deployment, decoded.
+    Watch(watch::WatchArgs),
+    /// Fly path1 with H-infinity in realtime on loopback: a coordinator process (also the
+    /// zenoh router) and one agent process per quadrotor.
+    Demo(demo::DemoArgs),
 }
 
 fn main() -> ExitCode {
@@ -30,6 +43,9 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Sim(args) => offline::sim(args),
         Command::Reproduce(args) => offline::reproduce(args),
+        Command::Mission(args) => remote::mission(args),
+        Command::Watch(args) => watch::watch(args),
+        Command::Demo(args) => demo::demo(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

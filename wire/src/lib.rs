@@ -9,6 +9,8 @@
 //! - [`codec`]: [`SCHEMA_VERSION`], [`encode`], [`decode`], [`DecodeError`], the sealed
 //!   [`WireMessage`] trait.
 //! - [`stats`]: [`DecodeStats`], the per-kind decode-failure counters every receiver bumps.
+//! - [`session`]: zenoh configurations (client, router; multicast scouting and gossip off)
+//!   and the command round trip [`session::request`].
 //! - [`common`]: types shared by several directions ([`Role`], [`ClockMode`], [`Lifecycle`],
 //!   [`Geometry`]).
 //! - Messages, one module per direction of flow:
@@ -38,6 +40,7 @@ pub mod coordinator_to_agent;
 pub mod coordinator_to_all;
 pub mod ids;
 pub mod keys;
+pub mod session;
 pub mod stats;
 
 #[cfg(test)]

@@ -1,0 +1,119 @@
+//! Command line and configuration file, validated into [`Settings`]. The file is optional;
+//! command-line flags override it.
+//!
+//! ```toml
+//! # agent.toml: every key optional
+//! connect = ["tcp/127.0.0.1:7447"]   # zenoh endpoints (usually the coordinator as router)
+//! prefix = "fleet-1"                 # deployment prefix, swarm/{prefix}/...
+//! outbox_capacity = 1024             # queued outgoing messages before drops are counted
+//! heartbeat_ms = 200                 # state period while not flying
+//! lockstep_wait_ms = 2000            # longest wait for a leader sample in lockstep
+//! ```
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::Deserialize;
+use wire::{AgentId, Prefix};
+
+use crate::stepper::Timing;
+use crate::AgentError;
+
+#[derive(Debug, Clone, clap::Parser)]
+#[command(name = "agent", version, about = "One quadrotor of the swarm: flies its assignment over Zenoh")]
+pub struct Args {
+    /// This agent's id (u32, unique under the prefix).
+    #[arg(long)]
+    pub id: AgentId,
+    /// Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable).
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Deployment prefix: keys live under swarm/{prefix}/.
+    #[arg(long)]
+    pub prefix: Option<Prefix>,
+    /// TOML configuration file (see the `args` module docs); flags override it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+/// The configuration file, as written.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ConfigFile {
+    pub connect: Vec<String>,
+    pub prefix: Option<String>,
+    pub outbox_capacity: usize,
+    pub heartbeat_ms: u64,
+    pub lockstep_wait_ms: u64,
+}
+
+impl Default for ConfigFile {
+    fn default() -> Self {
+        Self { connect: Vec::new(), prefix: None, outbox_capacity: 1024, heartbeat_ms: 200, lockstep_wait_ms: 2000 }
+    }
+}
+
+impl ConfigFile {
+    pub fn load(path: &Path) -> Result<Self, AgentError> {
+        let text = std::fs::read_to_string(path).map_err(|e| AgentError::Config { path: path.to_owned(), reason: e.to_string() })?;
+        toml::from_str(&text).map_err(|e| AgentError::Config { path: path.to_owned(), reason: e.to_string() })
+    }
+}
+
+/// Everything the agent runs with, validated.
+#[derive(Debug, Clone)]
+pub struct Settings {
+    pub id: AgentId,
+    pub connect: Vec<String>,
+    pub prefix: Prefix,
+    pub outbox_capacity: usize,
+    pub timing: Timing,
+}
+
+impl Args {
+    pub fn settings(&self) -> Result<Settings, AgentError> {
+        let file = match &self.config {
+            Some(path) => ConfigFile::load(path)?,
+            None => ConfigFile::default(),
+        };
+        let connect = if self.connect.is_empty() { file.connect } else { self.connect.clone() };
+        if connect.is_empty() {
+            return Err(AgentError::Usage("no endpoint: give --connect tcp/HOST:PORT (or `connect` in the config file)".into()));
+        }
+        let prefix = match (&self.prefix, file.prefix) {
+            (Some(p), _) => p.clone(),
+            (None, Some(p)) => p.parse().map_err(|e| AgentError::Usage(format!("prefix in the config file: {e}")))?,
+            (None, None) => return Err(AgentError::Usage("no prefix: give --prefix P (or `prefix` in the config file)".into())),
+        };
+        Ok(Settings {
+            id: self.id,
+            connect,
+            prefix,
+            outbox_capacity: file.outbox_capacity.max(16),
+            timing: Timing { heartbeat: Duration::from_millis(file.heartbeat_ms.max(10)), lockstep_wait: Duration::from_millis(file.lockstep_wait_ms) },
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[test]
+    fn the_shipped_example_config_parses() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("agent.example.toml");
+        let file = ConfigFile::load(&path).expect("example config");
+        assert_eq!(file.prefix.as_deref(), Some("fleet-1"));
+    }
+
+    #[test]
+    fn flags_override_the_file_and_unknown_keys_are_refused() {
+        let args = Args::parse_from(["agent", "--id", "3", "--connect", "tcp/127.0.0.1:1", "--prefix", "p"]);
+        let s = args.settings().expect("settings");
+        assert_eq!((s.id, s.prefix.as_str()), (AgentId(3), "p"));
+        assert!(toml::from_str::<ConfigFile>("colour = 1").is_err());
+        let missing = Args::parse_from(["agent", "--id", "3"]);
+        assert!(missing.settings().is_err());
+    }
+}

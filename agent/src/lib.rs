@@ -1,0 +1,92 @@
+//! One quadrotor of the swarm as its own process: it announces itself, waits for an
+//! assignment from the coordinator, flies its own plant and controller (the flight core of
+//! `sim::fleet::Agent`) and publishes its state over Zenoh.
+//!
+//! # Layout
+//! - [`args`]: command line and TOML configuration, validated into [`Settings`].
+//! - [`flight`]: an [`wire::Assignment`] turned into the flight core's agent, built exactly as
+//!   the offline runner builds it.
+//! - [`link`]: the non-blocking hand-offs between network and control loop: the latest-value
+//!   [`link::LeaderSlot`] and the bounded [`link::Outbox`].
+//! - [`stepper`]: the stepping thread (lockstep and realtime clocks, sample-and-hold, hold).
+//! - [`telemetry`]: the published `AgentState` built from a step.
+//! - [`net`]: the zenoh adapter (subscriptions, liveliness token, publisher task).
+//!
+//! The control loop runs in a dedicated std thread and never waits on the network: incoming
+//! messages reach it through a channel and the latest-value slot, outgoing ones leave through
+//! `try_send` on a bounded queue. Everything async is in [`run`].
+
+pub mod args;
+pub mod flight;
+pub mod link;
+pub mod net;
+pub mod stepper;
+pub mod telemetry;
+
+use std::future::Future;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+pub use args::{Args, Settings};
+use wire::keys::Key;
+use wire::DecodeStats;
+
+/// Why the agent stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    #[error("{0}")]
+    Usage(String),
+    #[error("config file {path}: {reason}")]
+    Config { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Session(#[from] wire::session::SessionError),
+    #[error(transparent)]
+    Key(#[from] wire::KeyError),
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    #[error("the stepping thread could not start: {0}")]
+    Thread(String),
+}
+
+/// Runs the agent until `shutdown` resolves (or the session fails). Waits for the router if
+/// it is not up yet (the client config retries forever).
+pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> Result<(), AgentError> {
+    tokio::pin!(shutdown);
+    let config = wire::session::client_config(&settings.connect)?;
+    let session = tokio::select! {
+        () = &mut shutdown => return Ok(()),
+        s = wire::session::open(config) => s?,
+    };
+    let (id, prefix) = (settings.id, settings.prefix.clone());
+    tracing::info!(agent = %id, %prefix, "connected");
+
+    let decode = Arc::new(DecodeStats::new());
+    let slot = Arc::new(link::LeaderSlot::default());
+    let (commands, commands_rx) = std::sync::mpsc::channel();
+    let (outbox, outbox_rx) = link::Outbox::new(settings.outbox_capacity);
+    let pubs = net::Publishers::declare(&session, &prefix, id).await?;
+    // Subscriptions before the token: once the coordinator sees the token, the assignment
+    // subscription already exists at the router (same link, in order).
+    let subs = net::command_subscribers(&session, &prefix, id, &commands, &decode).await?;
+    let token = session
+        .liveliness()
+        .declare_token(Key::agent_presence(&prefix, id).to_keyexpr()?)
+        .await
+        .map_err(|e| AgentError::Zenoh(e.to_string()))?;
+
+    let stepper = stepper::Stepper::new(id, commands_rx, slot.clone(), outbox, decode.clone(), settings.timing);
+    let thread = std::thread::Builder::new()
+        .name(format!("agent-{id}-step"))
+        .spawn(move || stepper.run())
+        .map_err(|e| AgentError::Thread(e.to_string()))?;
+
+    let result = net::publish_loop(&session, &prefix, pubs, outbox_rx, slot, decode, shutdown).await;
+    let _ = commands.send(stepper::Command::Shutdown);
+    // The thread exits within one command wait; join it off the async runtime.
+    let _ = tokio::task::spawn_blocking(move || thread.join()).await;
+    drop(subs);
+    let _ = token.undeclare().await;
+    let _ = session.close().await;
+    tracing::info!(agent = %id, "stopped");
+    result
+}

@@ -1,0 +1,357 @@
+//! The stepping thread: owns the simulated vehicle and steps it, never touching the network.
+//! It reads commands (assignments, ticks, lifecycle events) from a std channel, leader samples
+//! from the [`LeaderSlot`], and queues what it publishes in the [`Outbox`] with `try_send`.
+//!
+//! - **Lockstep**: a `ClockTick { step: s }` means "compute every step up to `s`". A follower at
+//!   step `k` uses the leader sample of the newest publishing step `j <= k - 1` (offline:
+//!   `LeaderLink::new(1, publish_every)`) and waits for it (bounded by `lockstep_wait`), which
+//!   makes the run deterministic.
+//! - **Realtime**: steps run on the wall clock from the moment the mission's `Running` event
+//!   arrives. The thread wakes once per exchange period (`publish_every_steps` control steps)
+//!   and catches up every control step that is due, holding the newest leader sample over the
+//!   wake (sample-and-hold between exchanges, as the offline runner models it). Waking at the
+//!   exchange rate rather than at 1 kHz is what lets 100 agents share two cores.
+//! - **Hold** (realtime followers): leader sample older than `leader_timeout_ms` (or none that
+//!   long after the start or the last assignment) -> hover where the follower is, `Mode::Hold`,
+//!   an `EventKind::Hold` event; a fresh sample or a new assignment resumes.
+
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use control::Target;
+use sim::fleet::{Agent, Role as SimRole, StepOutcome};
+use wire::{
+    AgentId, Assignment, ClockMode, ClockTick, DecodeStats, Event, EventKind, Health, Lifecycle,
+    Mode, Role, TickAck,
+};
+
+use crate::flight::Plan;
+use crate::link::{LeaderSlot, Outbox, Outgoing, Received};
+use crate::telemetry::{self, Header};
+
+/// What the network side hands the stepping thread, in arrival order.
+#[derive(Debug, Clone)]
+pub enum Command {
+    Assign(Box<Assignment>),
+    Tick(ClockTick),
+    Lifecycle { mission: u64, state: Lifecycle },
+    Shutdown,
+}
+
+/// Timing knobs of the stepping thread.
+#[derive(Debug, Clone, Copy)]
+pub struct Timing {
+    /// Heartbeat period while not flying.
+    pub heartbeat: Duration,
+    /// Longest wait for a leader sample in lockstep before stepping without it.
+    pub lockstep_wait: Duration,
+}
+
+/// One mission being flown.
+struct Flight {
+    plan: Plan,
+    agent: Agent,
+    next_k: u64,
+    mode: Mode,
+    /// Hover target used before any leader sample, and while holding.
+    hold: Target,
+    /// Realtime: when step 0 was due.
+    started: Option<Instant>,
+    /// Start of the current epoch, for the leader age before any sample arrived.
+    since: Instant,
+    /// Lockstep: whether to wait for leader samples (false after a leader change until the new
+    /// leader's first sample arrived).
+    wait_for_leader: bool,
+    last: Option<StepOutcome>,
+}
+
+impl Flight {
+    fn is_follower(&self) -> bool {
+        matches!(self.agent.role, SimRole::Follower(_))
+    }
+    fn dt(&self) -> f64 {
+        self.plan.assignment.dt_s
+    }
+}
+
+pub struct Stepper {
+    id: AgentId,
+    commands: Receiver<Command>,
+    slot: Arc<LeaderSlot>,
+    outbox: Outbox,
+    decode: Arc<DecodeStats>,
+    timing: Timing,
+    flight: Option<Flight>,
+    /// Newest `(mission, epoch)` accepted, so older assignments are ignored.
+    newest: (u64, u64),
+    seq: u64,
+    missed: u64,
+    leader_age_ms: Option<u32>,
+    last_heartbeat: Option<Instant>,
+}
+
+impl Stepper {
+    pub fn new(id: AgentId, commands: Receiver<Command>, slot: Arc<LeaderSlot>, outbox: Outbox, decode: Arc<DecodeStats>, timing: Timing) -> Self {
+        Self { id, commands, slot, outbox, decode, timing, flight: None, newest: (0, 0), seq: 0, missed: 0, leader_age_ms: None, last_heartbeat: None }
+    }
+
+    /// Runs until `Command::Shutdown` or until the command channel closes.
+    pub fn run(mut self) {
+        loop {
+            let now = Instant::now();
+            let wait = self.next_wake(now).saturating_duration_since(now);
+            match self.commands.recv_timeout(wait) {
+                Ok(Command::Shutdown) | Err(RecvTimeoutError::Disconnected) => break,
+                Ok(cmd) => self.handle(cmd),
+                Err(RecvTimeoutError::Timeout) => {}
+            }
+            self.realtime(Instant::now());
+            self.heartbeat(Instant::now());
+        }
+        tracing::info!(agent = %self.id, dropped = self.outbox.dropped(), "stepping thread stopped");
+    }
+
+    fn handle(&mut self, cmd: Command) {
+        match cmd {
+            Command::Assign(a) => self.assign(*a),
+            Command::Tick(t) => self.tick(t),
+            Command::Lifecycle { mission, state } => self.lifecycle(mission, state),
+            Command::Shutdown => {}
+        }
+    }
+
+    fn next_wake(&self, now: Instant) -> Instant {
+        let beat = self.last_heartbeat.map_or(now, |t| t + self.timing.heartbeat);
+        match &self.flight {
+            Some(f) if matches!(f.mode, Mode::Flying | Mode::Hold) => match f.started {
+                Some(t0) => {
+                    let e = f.plan.publish_every;
+                    let wake_step = f.next_k.div_ceil(e) * e;
+                    t0 + Duration::from_secs_f64(wake_step as f64 * f.dt())
+                }
+                None => now + self.timing.heartbeat,
+            },
+            _ => beat,
+        }
+    }
+
+    fn header(&mut self, f: Option<&Flight>) -> Header {
+        self.seq += 1;
+        let health = Health { decode_errors: self.decode.snapshot().total(), missed_deadlines: self.missed, leader_age_ms: self.leader_age_ms };
+        match f {
+            Some(f) => Header { agent: self.id, mission: f.plan.assignment.mission, epoch: f.plan.assignment.epoch, seq: self.seq, role: f.plan.assignment.role, mode: f.mode, health },
+            None => Header { agent: self.id, mission: 0, epoch: 0, seq: self.seq, role: Role::Unassigned, mode: Mode::Idle, health },
+        }
+    }
+
+    fn event(&self, f: &Flight, kind: EventKind) {
+        let a = &f.plan.assignment;
+        self.outbox.send(Outgoing::Event(Event { mission: a.mission, epoch: a.epoch, time_s: f.next_k as f64 * a.dt_s, kind }));
+    }
+
+    fn assign(&mut self, a: Assignment) {
+        if a.agent != self.id || (a.mission, a.epoch) <= self.newest {
+            tracing::debug!(mission = a.mission, epoch = a.epoch, "ignoring an older or foreign assignment");
+            return;
+        }
+        let plan = match Plan::new(&a) {
+            Ok(plan) => plan,
+            Err(error) => {
+                tracing::warn!(%error, mission = a.mission, "cannot fly assignment");
+                return;
+            }
+        };
+        self.newest = (a.mission, a.epoch);
+        let now = Instant::now();
+        let same_mission = self.flight.as_ref().is_some_and(|f| f.plan.assignment.mission == a.mission);
+        let flight = match self.flight.take() {
+            Some(mut f) if same_mission => {
+                if let Err(error) = plan.retarget(&mut f.agent) {
+                    tracing::warn!(%error, "cannot retarget");
+                    self.flight = Some(f);
+                    return;
+                }
+                let s = f.agent.vehicle.state;
+                if f.mode == Mode::Hold {
+                    f.mode = Mode::Flying;
+                    self.event(&f, EventKind::Resumed(self.id));
+                }
+                f.hold = Target::hold(s.p, s.zeta[2]);
+                f.plan = plan;
+                f.since = now;
+                f.wait_for_leader = false;
+                f
+            }
+            _ => match plan.fresh_agent() {
+                Ok(agent) => {
+                    let s = agent.vehicle.state;
+                    Flight { plan, agent, next_k: 0, mode: Mode::Waiting, hold: Target::hold(s.p, s.zeta[2]), started: None, since: now, wait_for_leader: true, last: None }
+                }
+                Err(error) => {
+                    tracing::warn!(%error, "cannot build the agent");
+                    return;
+                }
+            },
+        };
+        tracing::info!(mission = a.mission, epoch = a.epoch, role = ?a.role, leader = %a.leader, "assignment");
+        let follow = (a.role == Role::Follower).then_some((a.leader, a.mission));
+        self.slot.follow(follow);
+        // Through the outbox, so the subscription is declared before the state below goes out:
+        // the coordinator starts the mission only once it saw this epoch reported.
+        self.outbox.send(Outgoing::Follow(follow.map(|(leader, _)| leader)));
+        self.flight = Some(flight);
+        self.last_heartbeat = None;
+        self.heartbeat(now);
+    }
+
+    fn lifecycle(&mut self, mission: u64, state: Lifecycle) {
+        let Some(f) = self.flight.as_mut().filter(|f| f.plan.assignment.mission == mission) else { return };
+        match state {
+            Lifecycle::Running if f.mode == Mode::Waiting => {
+                f.mode = Mode::Flying;
+                f.since = Instant::now();
+                if f.plan.assignment.clock == ClockMode::Realtime {
+                    f.started = Some(f.since);
+                }
+                tracing::info!(mission, "running");
+            }
+            Lifecycle::Completed | Lifecycle::Aborted if f.mode != Mode::Done => {
+                f.mode = Mode::Done;
+                self.slot.follow(None);
+                self.outbox.send(Outgoing::Follow(None));
+                self.last_heartbeat = None;
+                tracing::info!(mission, ?state, "mission over");
+            }
+            _ => {}
+        }
+    }
+
+    fn tick(&mut self, t: ClockTick) {
+        let Some(mut f) = self.flight.take() else { return };
+        let a = &f.plan.assignment;
+        if t.mission != a.mission || a.clock != ClockMode::Lockstep || f.mode == Mode::Done {
+            self.flight = Some(f);
+            return;
+        }
+        if f.mode == Mode::Waiting {
+            f.mode = Mode::Flying;
+        }
+        let last = t.step.min(f.plan.steps.saturating_sub(1));
+        while f.next_k <= last && f.next_k < f.plan.steps {
+            let k = f.next_k;
+            let target = self.lockstep_target(&mut f, k);
+            self.step(&mut f, k, &target);
+        }
+        self.flight = Some(f);
+        self.outbox.send(Outgoing::Ack(TickAck { mission: t.mission, agent: self.id, step: t.step }));
+    }
+
+    /// The follower's target at lockstep step `k`: the sample of the newest publishing step
+    /// `j <= k - 1`, waited for when it has not arrived yet.
+    fn lockstep_target(&mut self, f: &mut Flight, k: u64) -> Target {
+        let SimRole::Follower(g) = f.agent.role else {
+            return f.plan.scenario.reference.sample(k as f64 * f.dt());
+        };
+        if k == 0 {
+            return Agent::follower_target(&g, None, &f.hold);
+        }
+        let need = (k - 1) / f.plan.publish_every * f.plan.publish_every;
+        if !f.wait_for_leader && self.slot.latest().is_some() {
+            f.wait_for_leader = true;
+        }
+        let got: Option<Received> = if f.wait_for_leader {
+            let got = self.slot.wait_for(need, k - 1, self.timing.lockstep_wait);
+            if got.is_none() {
+                self.missed += 1;
+                tracing::warn!(k, need, "leader sample did not arrive in time");
+            }
+            got.or_else(|| self.slot.newest_up_to(k - 1))
+        } else {
+            self.slot.newest_up_to(k - 1)
+        };
+        self.leader_age_ms = got.map(|r| ((k - r.step) as f64 * f.dt() * 1e3) as u32);
+        Agent::follower_target(&g, got.as_ref().map(|r| &r.sample), &f.hold)
+    }
+
+    fn step(&mut self, f: &mut Flight, k: u64, target: &Target) {
+        let dt = f.dt();
+        let outcome = f.agent.step(k, target, dt);
+        f.next_k = k + 1;
+        if k % f.plan.publish_every == 0 {
+            let h = self.header(Some(f));
+            self.outbox.send(Outgoing::State(Box::new(telemetry::from_outcome(&h, k, dt, &outcome))));
+        }
+        f.last = Some(outcome);
+        if f.next_k >= f.plan.steps {
+            f.mode = Mode::Done;
+            self.last_heartbeat = None;
+        }
+    }
+
+    /// Realtime: catch up every control step due by `now`.
+    fn realtime(&mut self, now: Instant) {
+        let Some(mut f) = self.flight.take() else { return };
+        let (Some(t0), true) = (f.started, matches!(f.mode, Mode::Flying | Mode::Hold)) else {
+            self.flight = Some(f);
+            return;
+        };
+        let dt = f.dt();
+        let elapsed = now.saturating_duration_since(t0).as_secs_f64();
+        let due = ((elapsed / dt).floor() as u64 + 1).min(f.plan.steps);
+        if due > f.next_k {
+            let period = f.plan.publish_every as f64 * dt;
+            if elapsed - f.next_k as f64 * dt > 2.0 * period {
+                self.missed += 1;
+            }
+            let target = if f.is_follower() { self.realtime_target(&mut f, now) } else { None };
+            for k in f.next_k..due {
+                let target = target.unwrap_or_else(|| f.plan.scenario.reference.sample(k as f64 * dt));
+                self.step(&mut f, k, &target);
+            }
+        }
+        self.flight = Some(f);
+    }
+
+    /// Realtime follower target for one wake, with the hold logic.
+    fn realtime_target(&mut self, f: &mut Flight, now: Instant) -> Option<Target> {
+        let SimRole::Follower(g) = f.agent.role else { return None };
+        let latest = self.slot.latest();
+        let age = latest.map_or(now.saturating_duration_since(f.since), |r| now.saturating_duration_since(r.at));
+        self.leader_age_ms = latest.map(|_| age.as_millis().min(u128::from(u32::MAX)) as u32);
+        let timeout = Duration::from_millis(u64::from(f.plan.assignment.leader_timeout_ms));
+        if age > timeout {
+            if f.mode != Mode::Hold {
+                let s = f.agent.vehicle.state;
+                f.mode = Mode::Hold;
+                f.hold = Target::hold(s.p, s.zeta[2]);
+                tracing::warn!(age_ms = age.as_millis(), "leader state too old: holding");
+                self.event(f, EventKind::Hold(self.id));
+            }
+            return Some(f.hold);
+        }
+        if f.mode == Mode::Hold {
+            f.mode = Mode::Flying;
+            tracing::info!("fresh leader state: resuming");
+            self.event(f, EventKind::Resumed(self.id));
+        }
+        Some(Agent::follower_target(&g, latest.as_ref().map(|r| &r.sample), &f.hold))
+    }
+
+    /// Heartbeat state while not stepping, so the coordinator sees the agent and its epoch.
+    fn heartbeat(&mut self, now: Instant) {
+        let stepping = self.flight.as_ref().is_some_and(|f| matches!(f.mode, Mode::Flying | Mode::Hold));
+        if stepping || self.last_heartbeat.is_some_and(|t| now < t + self.timing.heartbeat) {
+            return;
+        }
+        self.last_heartbeat = Some(now);
+        let flight = self.flight.take();
+        let h = self.header(flight.as_ref());
+        let msg = match &flight {
+            Some(f) => telemetry::heartbeat(&h, f.next_k, f.dt(), &f.agent.vehicle.state),
+            None => telemetry::heartbeat(&h, 0, 1e-3, &plant::State::default()),
+        };
+        self.flight = flight;
+        self.outbox.send(Outgoing::State(Box::new(msg)));
+    }
+}

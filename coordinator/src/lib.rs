@@ -1,0 +1,85 @@
+//! The coordinator: keeps the roster from liveliness, answers mission commands, assigns the
+//! leader and the followers' geometry, re-elects on leader loss, and in lockstep drives the
+//! clock. With `--listen` it is also the zenoh router, so a local run needs nothing else.
+//!
+//! # Layout
+//! - [`plan`]: mission validation (refusals with a reason) and formation planning.
+//! - [`mission`]: one mission: lifecycle, epoch, members, lockstep clock, metrics.
+//! - [`events`]: the [`events::Event`] enum and the zenoh sources merged into one channel.
+//! - [`handlers`]: the [`handlers::Coordinator`] state and one handler per event; the
+//!   election rule is documented there.
+//!
+//! One task owns all state and loops over the merged events ([`run`]).
+
+pub mod events;
+pub mod handlers;
+pub mod mission;
+pub mod plan;
+
+use std::future::Future;
+use std::sync::Arc;
+use std::time::Duration;
+
+use wire::{DecodeStats, Prefix};
+
+/// Why the coordinator stopped or a handler failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CoordinatorError {
+    #[error("{0}")]
+    Usage(String),
+    #[error(transparent)]
+    Session(#[from] wire::session::SessionError),
+    #[error(transparent)]
+    Key(#[from] wire::KeyError),
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+}
+
+#[derive(Debug, Clone, clap::Parser)]
+#[command(name = "coordinator", version, about = "Swarm coordinator: roster, mission lifecycle, leader election, lockstep clock")]
+pub struct Args {
+    /// Deployment prefix: keys live under swarm/{prefix}/.
+    #[arg(long)]
+    pub prefix: Prefix,
+    /// Run as the zenoh router listening here, e.g. tcp/127.0.0.1:7447.
+    #[arg(long)]
+    pub listen: Option<String>,
+    /// Zenoh endpoint to connect to (a router), repeatable; with --listen, other routers.
+    #[arg(long)]
+    pub connect: Vec<String>,
+}
+
+/// Period of the housekeeping timer (re-sends, timeouts, realtime completion).
+const TIMER: Duration = Duration::from_millis(50);
+/// Events queued before the zenoh callbacks start dropping (and counting) them.
+const EVENT_QUEUE: usize = 1 << 16;
+
+/// Runs the coordinator until `shutdown` resolves.
+pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<(), CoordinatorError> {
+    let config = match &args.listen {
+        Some(listen) => wire::session::router_config(std::slice::from_ref(listen), &args.connect)?,
+        None if args.connect.is_empty() => return Err(CoordinatorError::Usage("give --listen ENDPOINT (router) or --connect ENDPOINT".into())),
+        None => wire::session::client_config(&args.connect)?,
+    };
+    let session = wire::session::open(config).await?;
+    tracing::info!(prefix = %args.prefix, listen = ?args.listen, "coordinator up");
+    let decode = Arc::new(DecodeStats::new());
+    let (sink, mut events) = events::EventSink::new(EVENT_QUEUE);
+    let mut coordinator = handlers::Coordinator::new(session.clone(), args.prefix.clone()).await?;
+    let sources = events::declare(&session, &args.prefix, &sink, &decode).await?;
+    let mut timer = tokio::time::interval(TIMER);
+    timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    tokio::pin!(shutdown);
+    loop {
+        tokio::select! {
+            () = &mut shutdown => break,
+            Some(event) = events.recv() => coordinator.handle(event).await,
+            _ = timer.tick() => coordinator.handle(events::Event::Timer).await,
+        }
+    }
+    coordinator.shutdown().await;
+    drop(sources);
+    let _ = session.close().await;
+    tracing::info!(decode_errors = decode.snapshot().total(), "coordinator stopped");
+    Ok(())
+}

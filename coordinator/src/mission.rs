@@ -1,0 +1,223 @@
+//! One mission as the coordinator runs it: lifecycle, epoch, current leader and followers,
+//! the lockstep clock, and the formation metrics accumulated from the agents' states.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::time::Instant;
+
+use serde::Serialize;
+use wire::{AgentId, AgentState, Assignment, ClockMode, Geometry, Lifecycle, Role};
+
+use crate::plan::{MissionPlan, DT_S};
+
+/// Leader state older than this makes a follower hold (SPEC default, WIRE.md).
+pub const LEADER_TIMEOUT_MS: u32 = 500;
+/// Metrics skip the first seconds of the mission (SPEC section 8).
+pub const TRANSIENT_S: f64 = sim::metrics::TRANSIENT_S;
+
+#[derive(Debug, Clone)]
+pub struct Mission {
+    pub id: u64,
+    pub plan: MissionPlan,
+    pub lifecycle: Lifecycle,
+    pub epoch: u64,
+    pub leader: AgentId,
+    pub followers: Vec<AgentId>,
+    pub geometries: Vec<Geometry>,
+    pub created_at: Instant,
+    /// When the current epoch's assignments were (re)sent.
+    pub assigned_at: Instant,
+    pub running_since: Option<Instant>,
+    /// Lockstep: the tick in flight and who acknowledged it.
+    pub tick: Option<u64>,
+    pub acked: BTreeSet<AgentId>,
+    pub tick_sent_at: Instant,
+    pub metrics: Metrics,
+    pub leader_changes: u32,
+}
+
+impl Mission {
+    pub fn new(id: u64, epoch: u64, plan: MissionPlan) -> Self {
+        let now = Instant::now();
+        Self {
+            id,
+            epoch,
+            lifecycle: Lifecycle::Created,
+            leader: plan.leader,
+            followers: plan.followers.clone(),
+            geometries: plan.geometries.clone(),
+            plan,
+            created_at: now,
+            assigned_at: now,
+            running_since: None,
+            tick: None,
+            acked: BTreeSet::new(),
+            tick_sent_at: now,
+            metrics: Metrics::default(),
+            leader_changes: 0,
+        }
+    }
+
+    pub fn is_active(&self) -> bool {
+        matches!(self.lifecycle, Lifecycle::Created | Lifecycle::Assigning | Lifecycle::Running)
+    }
+
+    pub fn clock(&self) -> ClockMode {
+        self.plan.spec.clock
+    }
+
+    /// Leader first, then the followers in formation order.
+    pub fn members(&self) -> Vec<AgentId> {
+        std::iter::once(self.leader).chain(self.followers.iter().copied()).collect()
+    }
+
+    pub fn role_of(&self, agent: AgentId) -> Role {
+        if agent == self.leader {
+            Role::Leader
+        } else if self.followers.contains(&agent) {
+            Role::Follower
+        } else {
+            Role::Unassigned
+        }
+    }
+
+    /// The current epoch's assignment for a member.
+    pub fn assignment(&self, agent: AgentId) -> Assignment {
+        let role = self.role_of(agent);
+        let index = self.followers.iter().position(|f| *f == agent);
+        // The original start slot: only used by an agent on its first assignment of a mission.
+        let start_slot = self.plan.followers.iter().position(|f| *f == agent).map_or(0, |i| i + 1);
+        let start = if agent == self.plan.leader { 0 } else { start_slot };
+        Assignment {
+            mission: self.id,
+            epoch: self.epoch,
+            agent,
+            leader: self.leader,
+            role,
+            geometry: index.map(|i| self.geometries[i]),
+            controller: self.plan.controller,
+            scenario: self.plan.scenario.name.to_owned(),
+            start_position_m: self.plan.starts[start],
+            start_yaw_rad: 0.0,
+            duration_s: self.plan.duration_s,
+            dt_s: DT_S,
+            clock: self.clock(),
+            publish_every_steps: self.plan.spec.publish_every_steps,
+            circumstance: self.plan.spec.circumstance.clone(),
+            leader_timeout_ms: LEADER_TIMEOUT_MS,
+        }
+    }
+
+    /// Lockstep: the tick after `current` ("compute every step up to s"). Ticks land on
+    /// publishing steps, so every step of one tick's batch uses the same leader sample:
+    /// 0, E, 2E, ... and finally the last step.
+    pub fn next_tick(&self, current: Option<u64>) -> Option<u64> {
+        let last = self.plan.steps().checked_sub(1)?;
+        let e = u64::from(self.plan.spec.publish_every_steps.max(1));
+        match current {
+            None => Some(0),
+            Some(s) if s >= last => None,
+            Some(s) => Some((s + e).min(last)),
+        }
+    }
+
+    /// Folds a state of this mission into the metrics.
+    pub fn observe(&mut self, s: &AgentState) {
+        if s.mission != self.id || s.time_s < TRANSIENT_S || !matches!(s.mode, wire::Mode::Flying) {
+            return;
+        }
+        let error = match s.role {
+            Role::Follower => s.formation_error_m,
+            Role::Leader => {
+                let r = self.plan.scenario.reference.sample(s.time_s).p;
+                Some(((r[0] - s.state[0]).powi(2) + (r[1] - s.state[1]).powi(2) + (r[2] - s.state[2]).powi(2)).sqrt())
+            }
+            Role::Unassigned => None,
+        };
+        if let Some(e) = error {
+            self.metrics.agents.entry(s.agent).or_insert_with(|| Track { role: s.role, ..Track::default() }).add(s.role, e);
+        }
+    }
+
+    pub fn metrics_json(&self) -> String {
+        let agents: Vec<AgentMetrics> = self.metrics.agents.iter().map(|(id, t)| t.summary(*id)).collect();
+        let worst = |role: Role| agents.iter().filter(|a| a.role == role_name(role)).map(|a| a.rmse_after_m).fold(0.0, f64::max);
+        let report = Report {
+            mission: self.id,
+            scenario: self.plan.scenario.name,
+            clock: if self.clock() == ClockMode::Lockstep { "lockstep" } else { "realtime" },
+            duration_s: self.plan.duration_s,
+            leader: self.leader.get(),
+            leader_changes: self.leader_changes,
+            leader_rmse_after_m: worst(Role::Leader),
+            formation_rmse_after_m: worst(Role::Follower),
+            agents,
+        };
+        serde_json::to_string(&report).unwrap_or_else(|e| format!("{{\"error\":{:?}}}", e.to_string()))
+    }
+}
+
+fn role_name(role: Role) -> &'static str {
+    match role {
+        Role::Leader => "leader",
+        Role::Follower => "follower",
+        Role::Unassigned => "unassigned",
+    }
+}
+
+/// Error statistics per agent after the transient (from the states they publish).
+#[derive(Debug, Clone, Default)]
+pub struct Metrics {
+    pub agents: BTreeMap<AgentId, Track>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Track {
+    role: Role,
+    sum_sq: f64,
+    peak: f64,
+    samples: u64,
+}
+
+impl Default for Track {
+    fn default() -> Self {
+        Self { role: Role::Unassigned, sum_sq: 0.0, peak: 0.0, samples: 0 }
+    }
+}
+
+impl Track {
+    fn add(&mut self, role: Role, e: f64) {
+        self.role = role;
+        self.sum_sq += e * e;
+        self.peak = self.peak.max(e);
+        self.samples += 1;
+    }
+
+    fn summary(&self, id: AgentId) -> AgentMetrics {
+        let rmse = if self.samples == 0 { 0.0 } else { (self.sum_sq / self.samples as f64).sqrt() };
+        AgentMetrics { agent: id.get(), role: role_name(self.role), rmse_after_m: rmse, peak_after_m: self.peak, samples: self.samples }
+    }
+}
+
+/// `metrics_json` of the Completed event: the leader's tracking error and each follower's
+/// formation error, RMS and peak after the transient, from the published samples.
+#[derive(Debug, Serialize)]
+struct Report {
+    mission: u64,
+    scenario: &'static str,
+    clock: &'static str,
+    duration_s: f64,
+    leader: u32,
+    leader_changes: u32,
+    leader_rmse_after_m: f64,
+    formation_rmse_after_m: f64,
+    agents: Vec<AgentMetrics>,
+}
+
+#[derive(Debug, Serialize)]
+struct AgentMetrics {
+    agent: u32,
+    role: &'static str,
+    rmse_after_m: f64,
+    peak_after_m: f64,
+    samples: u64,
+}

@@ -1,0 +1,201 @@
+//! `swarm demo`: the whole system on loopback in one command.
+//!
+//! Process layout: one `coordinator` process that is also the zenoh router (listening on
+//! `127.0.0.1:<free port>`), and one `agent` process per quadrotor (a leader and N followers),
+//! each with its own zenoh client session. The binaries are the siblings of this executable.
+//! This process connects as one more client, starts the mission and prints progress.
+//!
+//! To add a service (the web API of the next issue), add an entry to [`Deployment::services`].
+
+use std::collections::BTreeMap;
+use std::net::TcpListener;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use clap::Args;
+use wire::keys::{Key, Pattern};
+use wire::{AgentState, DecodeStats, Event, EventKind, MissionReply, MissionRequest, Prefix};
+
+use crate::offline::Failure;
+use crate::remote::{Remote, SpecArgs};
+use crate::watch::event_line;
+
+/// Fly path1 with H-infinity in realtime on loopback: one coordinator process (also the zenoh
+/// router, on 127.0.0.1 at a free port) and one agent process per quadrotor, started from the
+/// binaries next to this one; prints progress and the final metrics.
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// Router port on 127.0.0.1 (0: pick a free one).
+    #[arg(long, default_value_t = 0)]
+    port: u16,
+    #[command(flatten)]
+    spec: SpecArgs,
+}
+
+/// One child process of the demo.
+pub struct Service {
+    pub name: String,
+    pub binary: &'static str,
+    pub args: Vec<String>,
+}
+
+/// The demo's processes; killed when dropped.
+pub struct Deployment {
+    pub endpoint: String,
+    pub prefix: Prefix,
+    children: Vec<(String, Child)>,
+}
+
+impl Deployment {
+    /// What the demo starts, in order: the coordinator (router) first, then the agents.
+    pub fn services(endpoint: &str, prefix: &Prefix, agents: u32) -> Vec<Service> {
+        let mut services = vec![Service {
+            name: "coordinator".into(),
+            binary: "coordinator",
+            args: vec!["--prefix".into(), prefix.to_string(), "--listen".into(), endpoint.into()],
+        }];
+        services.extend((1..=agents).map(|id| Service {
+            name: format!("agent {id}"),
+            binary: "agent",
+            args: vec!["--id".into(), id.to_string(), "--prefix".into(), prefix.to_string(), "--connect".into(), endpoint.into()],
+        }));
+        services
+    }
+
+    pub fn start(port: u16, agents: u32) -> anyhow::Result<Self> {
+        let port = if port == 0 { free_port()? } else { port };
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let prefix: Prefix = format!("demo-{}", std::process::id()).parse().context("prefix")?;
+        let dir = std::env::current_exe().context("current executable")?.parent().map(PathBuf::from).context("executable directory")?;
+        let mut deployment = Self { endpoint: endpoint.clone(), prefix: prefix.clone(), children: Vec::new() };
+        for service in Self::services(&endpoint, &prefix, agents) {
+            let path = dir.join(service.binary);
+            if !path.exists() {
+                bail!("{} not found next to swarm; build it with `cargo build --bins`", path.display());
+            }
+            let child = Command::new(&path)
+                .args(&service.args)
+                .env("RUST_LOG", std::env::var("RUST_LOG").unwrap_or_else(|_| "warn".into()))
+                .stdin(Stdio::null())
+                .spawn()
+                .with_context(|| format!("starting {}", service.name))?;
+            println!("started {} (pid {})", service.name, child.id());
+            deployment.children.push((service.name, child));
+        }
+        Ok(deployment)
+    }
+}
+
+impl Drop for Deployment {
+    fn drop(&mut self) {
+        for (name, child) in self.children.iter_mut().rev() {
+            if let Err(error) = child.kill().and_then(|()| child.wait().map(drop)) {
+                eprintln!("stopping {name}: {error}");
+            }
+        }
+    }
+}
+
+/// A port that was free a moment ago (bound to port 0, then released).
+fn free_port() -> anyhow::Result<u16> {
+    Ok(TcpListener::bind("127.0.0.1:0").context("binding a free port")?.local_addr()?.port())
+}
+
+async fn demo_async(args: DemoArgs) -> anyhow::Result<()> {
+    let spec = args.spec.to_spec();
+    let deployment = Deployment::start(args.port, spec.followers + 1)?;
+    let remote = Remote { connect: vec![deployment.endpoint.clone()], prefix: deployment.prefix.clone(), timeout_ms: 2000 };
+    let session = wire::session::open(wire::session::client_config(&remote.connect)?).await?;
+    let latest: Arc<Mutex<BTreeMap<u32, AgentState>>> = Arc::default();
+    let stats = Arc::new(DecodeStats::new());
+    let (l, st) = (latest.clone(), stats.clone());
+    let _states = session
+        .declare_subscriber(Pattern::States { prefix: remote.prefix.clone() }.to_keyexpr()?)
+        .callback(move |s| {
+            if let Some(state) = st.decode::<AgentState>(s.key_expr().as_str(), &s.payload().to_bytes()) {
+                l.lock().unwrap_or_else(std::sync::PoisonError::into_inner).insert(state.agent.get(), state);
+            }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("subscribe: {e}"))?;
+    let (tx, mut events) = tokio::sync::mpsc::unbounded_channel();
+    let st = stats.clone();
+    let _events = session
+        .declare_subscriber(Key::event(&remote.prefix).to_keyexpr()?)
+        .callback(move |s| {
+            if let Some(e) = st.decode::<Event>(s.key_expr().as_str(), &s.payload().to_bytes()) {
+                let _ = tx.send(e);
+            }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("subscribe: {e}"))?;
+
+    // Wait until every agent is in the roster, then start.
+    let need = spec.followers as usize + 1;
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        if let Ok(MissionReply::Status(r)) = crate::remote::ask(&remote, &MissionRequest::Status { mission: None }).await {
+            if r.agents.len() >= need {
+                break;
+            }
+        }
+        if Instant::now() > deadline {
+            bail!("the agents did not all join within 20 s");
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    match crate::remote::ask(&remote, &MissionRequest::Start(spec.clone())).await? {
+        MissionReply::Accepted { mission, leader, .. } => println!("mission {mission} accepted, leader {leader}"),
+        MissionReply::Refused { reason } => bail!("mission refused: {reason}"),
+        other => bail!("unexpected reply {other:?}"),
+    }
+    let mut progress = tokio::time::interval(Duration::from_secs(2));
+    let limit = tokio::time::sleep(Duration::from_secs_f64(spec.duration_s.unwrap_or(160.0) + 60.0));
+    tokio::pin!(limit);
+    let interrupted = wire::session::terminated();
+    tokio::pin!(interrupted);
+    loop {
+        tokio::select! {
+            Some(e) = events.recv() => {
+                println!("{}", event_line(&e));
+                match e.kind {
+                    EventKind::Completed { metrics_json } => {
+                        print_metrics(&metrics_json);
+                        break;
+                    }
+                    EventKind::MissionState(wire::Lifecycle::Aborted) => bail!("mission aborted"),
+                    _ => {}
+                }
+            }
+            _ = progress.tick() => {
+                let latest = latest.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                let line: Vec<String> = latest.values().map(|s| match s.formation_error_m {
+                    Some(e) => format!("{} {:?} err {:.3} m", s.agent, s.mode, e),
+                    None => format!("{} {:?} {:?}", s.agent, s.role, s.mode),
+                }).collect();
+                let t = latest.values().map(|s| s.time_s).fold(0.0, f64::max);
+                println!("t {t:>6.1} s | {}", line.join(" | "));
+            }
+            () = &mut limit => bail!("the mission did not complete in time"),
+            () = &mut interrupted => bail!("interrupted"),
+        }
+    }
+    let _ = session.close().await;
+    drop(deployment);
+    Ok(())
+}
+
+fn print_metrics(json: &str) {
+    match serde_json::from_str::<serde_json::Value>(json).and_then(|v| serde_json::to_string_pretty(&v)) {
+        Ok(pretty) => println!("final metrics:\n{pretty}"),
+        Err(_) => println!("final metrics: {json}"),
+    }
+}
+
+pub fn demo(args: DemoArgs) -> Result<(), Failure> {
+    let runtime = tokio::runtime::Runtime::new().context("async runtime")?;
+    Ok(runtime.block_on(demo_async(args))?)
+}

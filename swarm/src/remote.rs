@@ -1,0 +1,178 @@
+//! `swarm mission start|stop|status`: drives a running coordinator over Zenoh (a query on
+//! `swarm/{prefix}/command`), prints the reply, and exits 2 when the request is refused.
+
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use wire::{AgentId, ClockMode, FormationSpec, Geometry, MissionReply, MissionRequest, MissionSpec, Prefix};
+
+use crate::offline::Failure;
+
+/// Where the coordinator is.
+#[derive(Args, Debug, Clone)]
+pub struct Remote {
+    /// Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (the coordinator started with --listen).
+    #[arg(long, required = true)]
+    pub connect: Vec<String>,
+    /// Deployment prefix of the coordinator.
+    #[arg(long)]
+    pub prefix: Prefix,
+    /// How long to wait for the reply.
+    #[arg(long, default_value_t = 5000)]
+    pub timeout_ms: u64,
+}
+
+#[derive(Args, Debug)]
+pub struct MissionArgs {
+    #[command(subcommand)]
+    action: Action,
+}
+
+#[derive(Subcommand, Debug)]
+enum Action {
+    /// Start a mission; refused (exit 2) with a reason when invalid.
+    Start(StartArgs),
+    /// Stop (abort) a mission.
+    Stop {
+        #[command(flatten)]
+        remote: Remote,
+        #[arg(long)]
+        mission: u64,
+    },
+    /// Report a mission (default: the current or most recent one) and the roster.
+    Status {
+        #[command(flatten)]
+        remote: Remote,
+        #[arg(long)]
+        mission: Option<u64>,
+    },
+}
+
+#[derive(Args, Debug)]
+pub struct StartArgs {
+    #[command(flatten)]
+    remote: Remote,
+    #[command(flatten)]
+    spec: SpecArgs,
+}
+
+/// A mission as flags.
+#[derive(Args, Debug, Clone)]
+pub struct SpecArgs {
+    /// Named scenario: path1, path2, square, helix, eight.
+    #[arg(long, default_value = "path1")]
+    pub scenario: String,
+    /// hinf or ibs.
+    #[arg(long, default_value = "hinf")]
+    pub controller: String,
+    /// H-infinity attenuation level (> 1); default design when absent.
+    #[arg(long)]
+    pub gamma: Option<f64>,
+    /// Formation shape: scenario (the scenario's own geometry), line, v, column, ring.
+    #[arg(long, default_value = "scenario")]
+    pub formation: String,
+    /// Spacing of a named shape (m).
+    #[arg(long, default_value_t = 1.0)]
+    pub spacing: f64,
+    /// Explicit geometry "d,rho,sigma" (m, rad, rad), one per follower; overrides --formation.
+    #[arg(long = "geometry", value_parser = parse_geometry)]
+    pub geometries: Vec<Geometry>,
+    /// Followers beyond the leader.
+    #[arg(long, default_value_t = 3)]
+    pub followers: u32,
+    /// Preferred leader id (default: the lowest live id).
+    #[arg(long)]
+    pub leader: Option<AgentId>,
+    /// realtime or lockstep.
+    #[arg(long, default_value = "realtime", value_parser = parse_clock)]
+    pub clock: ClockMode,
+    /// Mission length (s); default: the scenario's own.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Named circumstance: nominal, disturbed, plus30, minus30, leader-only, mass20.
+    #[arg(long, default_value = "nominal")]
+    pub circumstance: String,
+    /// State exchange period in 1 ms control steps (10 = 100 Hz).
+    #[arg(long, default_value_t = 10)]
+    pub publish_every: u32,
+}
+
+fn parse_geometry(s: &str) -> Result<Geometry, String> {
+    let parts: Vec<f64> = s.split(',').map(|p| p.trim().parse::<f64>().map_err(|e| format!("{p:?}: {e}"))).collect::<Result<_, _>>()?;
+    match parts.as_slice() {
+        [d_m, rho_rad, sigma_rad] => Ok(Geometry { d_m: *d_m, rho_rad: *rho_rad, sigma_rad: *sigma_rad }),
+        _ => Err(format!("expected d,rho,sigma, got {s:?}")),
+    }
+}
+
+fn parse_clock(s: &str) -> Result<ClockMode, String> {
+    match s {
+        "realtime" => Ok(ClockMode::Realtime),
+        "lockstep" => Ok(ClockMode::Lockstep),
+        other => Err(format!("unknown clock {other:?} (expected realtime or lockstep)")),
+    }
+}
+
+impl SpecArgs {
+    pub fn to_spec(&self) -> MissionSpec {
+        let formation = if self.geometries.is_empty() {
+            FormationSpec::Shape { name: self.formation.clone(), spacing_m: self.spacing }
+        } else {
+            FormationSpec::Explicit(self.geometries.clone())
+        };
+        MissionSpec {
+            scenario: self.scenario.clone(),
+            controller: self.controller.clone(),
+            gamma: self.gamma,
+            formation,
+            followers: self.followers,
+            leader: self.leader,
+            clock: self.clock,
+            duration_s: self.duration,
+            circumstance: self.circumstance.clone(),
+            publish_every_steps: self.publish_every,
+        }
+    }
+}
+
+/// Sends one request and returns the reply.
+pub async fn ask(remote: &Remote, request: &MissionRequest) -> anyhow::Result<MissionReply> {
+    let config = wire::session::client_config(&remote.connect).context("zenoh configuration")?;
+    let session = tokio::time::timeout(Duration::from_millis(remote.timeout_ms), wire::session::open(config))
+        .await
+        .context("could not reach the router in time")?
+        .context("zenoh session")?;
+    let reply = wire::session::request(&session, &remote.prefix, request, Duration::from_millis(remote.timeout_ms)).await;
+    let _ = session.close().await;
+    Ok(reply?)
+}
+
+pub fn mission(args: MissionArgs) -> Result<(), Failure> {
+    let (remote, request) = match args.action {
+        Action::Start(a) => (a.remote, MissionRequest::Start(a.spec.to_spec())),
+        Action::Stop { remote, mission } => (remote, MissionRequest::Stop { mission }),
+        Action::Status { remote, mission } => (remote, MissionRequest::Status { mission }),
+    };
+    let runtime = tokio::runtime::Runtime::new().context("async runtime")?;
+    let reply = runtime.block_on(ask(&remote, &request))?;
+    match reply {
+        MissionReply::Refused { reason } => Err(Failure::Usage(format!("refused: {reason}"))),
+        MissionReply::Accepted { mission, epoch, leader } => {
+            println!("accepted: mission {mission}, epoch {epoch}, leader {leader}");
+            Ok(())
+        }
+        MissionReply::Stopped { mission } => {
+            println!("stopped: mission {mission}");
+            Ok(())
+        }
+        MissionReply::Status(r) => {
+            let leader = r.leader.map_or("-".to_string(), |l| l.to_string());
+            println!("mission {} {:?}, epoch {}, leader {leader}", r.mission, r.lifecycle, r.epoch);
+            for a in r.agents {
+                println!("  agent {:>4}  {:<10} {:<8} last seen {} ms ago", a.agent, format!("{:?}", a.role), format!("{:?}", a.mode), a.last_seen_ms);
+            }
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,175 @@
+//! Zenoh sessions of the system: the configurations every process uses, and the one command
+//! round trip (`MissionRequest` -> `MissionReply`) that clients share.
+//!
+//! Every configuration turns multicast scouting and gossip off: processes find each other only
+//! through the endpoints they are given, so concurrent deployments (tests, fleets) on one host
+//! never discover each other by accident.
+
+use std::str::FromStr;
+use std::time::Duration;
+
+use zenoh::config::EndPoint;
+use zenoh::{Config, Session};
+
+use crate::client_to_coordinator::{MissionReply, MissionRequest};
+use crate::ids::Prefix;
+use crate::keys::{Key, KeyError};
+use crate::stats::DecodeStats;
+
+/// Why a configuration or a command round trip failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    #[error("bad zenoh endpoint {endpoint:?}: {reason}")]
+    Endpoint { endpoint: String, reason: String },
+    #[error("zenoh config {key}: {reason}")]
+    Config { key: String, reason: String },
+    #[error(transparent)]
+    Key(#[from] KeyError),
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    #[error("no reply from a coordinator on {key} within {timeout_ms} ms")]
+    NoReply { key: String, timeout_ms: u128 },
+    #[error("the coordinator answered with an error: {0}")]
+    ReplyError(String),
+    #[error("the coordinator's reply did not decode")]
+    BadReply,
+}
+
+fn set(config: &mut Config, key: &str, json5: &str) -> Result<(), SessionError> {
+    config.insert_json5(key, json5).map_err(|e| SessionError::Config {
+        key: key.to_owned(),
+        reason: e.to_string(),
+    })
+}
+
+/// A JSON array of validated endpoints (endpoints are ASCII without quotes, so `{:?}` is valid
+/// JSON string quoting for them).
+fn endpoint_list(endpoints: &[String]) -> Result<String, SessionError> {
+    let mut parts = Vec::with_capacity(endpoints.len());
+    for endpoint in endpoints {
+        let parsed = EndPoint::from_str(endpoint).map_err(|e| SessionError::Endpoint {
+            endpoint: endpoint.clone(),
+            reason: e.to_string(),
+        })?;
+        parts.push(format!("{:?}", parsed.to_string()));
+    }
+    Ok(format!("[{}]", parts.join(",")))
+}
+
+fn base(mode: &str) -> Result<Config, SessionError> {
+    let mut config = Config::default();
+    set(&mut config, "mode", &format!("{mode:?}"))?;
+    set(&mut config, "scouting/multicast/enabled", "false")?;
+    set(&mut config, "scouting/gossip/enabled", "false")?;
+    Ok(config)
+}
+
+/// A client that connects to `connect` (usually one router, e.g. the coordinator started with
+/// `--listen`). It retries forever (100 ms growing to 1 s), so a process started before its
+/// router joins as soon as the router comes up; `zenoh::open` returns once connected.
+pub fn client_config(connect: &[String]) -> Result<Config, SessionError> {
+    let mut config = base("client")?;
+    set(&mut config, "connect/endpoints", &endpoint_list(connect)?)?;
+    set(&mut config, "connect/timeout_ms", "-1")?;
+    set(&mut config, "connect/exit_on_failure", "false")?;
+    set(&mut config, "connect/retry", "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}")?;
+    Ok(config)
+}
+
+/// A router listening on `listen` (and connecting to `connect`, usually nothing): what the
+/// coordinator runs with `--listen`, so a local deployment needs no separate zenoh router.
+pub fn router_config(listen: &[String], connect: &[String]) -> Result<Config, SessionError> {
+    let mut config = base("router")?;
+    set(&mut config, "listen/endpoints", &endpoint_list(listen)?)?;
+    set(&mut config, "connect/endpoints", &endpoint_list(connect)?)?;
+    Ok(config)
+}
+
+/// Opens a session with `config`.
+pub async fn open(config: Config) -> Result<Session, SessionError> {
+    zenoh::open(config)
+        .await
+        .map_err(|e| SessionError::Zenoh(e.to_string()))
+}
+
+/// Sends `request` to the coordinator of `prefix` and waits up to `timeout` for its reply.
+pub async fn request(
+    session: &Session,
+    prefix: &Prefix,
+    request: &MissionRequest,
+    timeout: Duration,
+) -> Result<MissionReply, SessionError> {
+    let key = Key::command(prefix);
+    let replies = session
+        .get(key.to_keyexpr()?)
+        .payload(crate::encode(request))
+        .timeout(timeout)
+        .await
+        .map_err(|e| SessionError::Zenoh(e.to_string()))?;
+    let Ok(reply) = replies.recv_async().await else {
+        return Err(SessionError::NoReply {
+            key: key.to_string(),
+            timeout_ms: timeout.as_millis(),
+        });
+    };
+    match reply.result() {
+        Ok(sample) => DecodeStats::new()
+            .decode::<MissionReply>(&key.to_string(), &sample.payload().to_bytes())
+            .ok_or(SessionError::BadReply),
+        Err(error) => Err(SessionError::ReplyError(
+            String::from_utf8_lossy(&error.payload().to_bytes()).into_owned(),
+        )),
+    }
+}
+
+/// Resolves on ctrl-c or SIGTERM (what docker and process supervisors send): the shutdown
+/// future every binary of the system passes to its `run`.
+pub async fn terminated() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(error) => {
+                tracing::warn!(%error, "no SIGTERM handler; ctrl-c only");
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_config_turns_scouting_off() {
+        let client = client_config(&["tcp/127.0.0.1:7447".into()]).expect("client");
+        let router = router_config(&["tcp/127.0.0.1:0".into()], &[]).expect("router");
+        for config in [client, router] {
+            assert_eq!(
+                config.get_json("scouting/multicast/enabled").expect("key"),
+                "false"
+            );
+            assert_eq!(
+                config.get_json("scouting/gossip/enabled").expect("key"),
+                "false"
+            );
+        }
+    }
+
+    #[test]
+    fn a_bad_endpoint_is_an_error_that_names_it() {
+        let error = client_config(&["nonsense".into()]).expect_err("bad endpoint");
+        assert!(error.to_string().contains("nonsense"), "{error}");
+    }
+}
