@@ -38,8 +38,9 @@ pub trait CommandLink: Send + Sync + 'static {
 
 /// A zenoh client config: explicit `connect` endpoints, multicast scouting off (every config
 /// of this system must say so), peer mode so that a test can listen in another session.
+/// Starts from the file named by `ZENOH_CONFIG` when set ([`wire::session::file_config`]).
 pub fn session_config(connect: &[String], listen: &[String]) -> Result<zenoh::Config, zenoh::Error> {
-    let mut config = zenoh::Config::default();
+    let mut config = wire::session::file_config()?;
     config.insert_json5("mode", "\"peer\"")?;
     config.insert_json5("scouting/multicast/enabled", "false")?;
     config.insert_json5("scouting/gossip/enabled", "false")?;

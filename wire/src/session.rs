@@ -4,7 +4,12 @@
 //! Every configuration turns multicast scouting and gossip off: processes find each other only
 //! through the endpoints they are given, so concurrent deployments (tests, fleets) on one host
 //! never discover each other by accident.
+//!
+//! A process may start from a zenoh configuration file named by `ZENOH_CONFIG` ([`CONFIG_ENV`],
+//! zenoh's own convention): the deployment uses it for TLS and user/password authentication
+//! (`deploy/zenoh-client-tls.json5`). Mode, endpoints and scouting are still set on top of it.
 
+use std::ffi::OsStr;
 use std::str::FromStr;
 use std::time::Duration;
 
@@ -56,8 +61,29 @@ fn endpoint_list(endpoints: &[String]) -> Result<String, SessionError> {
     Ok(format!("[{}]", parts.join(",")))
 }
 
+/// The environment variable naming a zenoh configuration file (JSON5) to start from.
+pub const CONFIG_ENV: &str = Config::DEFAULT_CONFIG_PATH_ENV;
+
+/// The configuration in the file named by [`CONFIG_ENV`], or zenoh's defaults when it is unset.
+pub fn file_config() -> Result<Config, SessionError> {
+    file_config_from(std::env::var_os(CONFIG_ENV).as_deref())
+}
+
+fn file_config_from(path: Option<&OsStr>) -> Result<Config, SessionError> {
+    match path.filter(|p| !p.is_empty()) {
+        None => Ok(Config::default()),
+        Some(path) => Config::from_file(path).map_err(|e| SessionError::Config {
+            key: format!("{CONFIG_ENV}={}", path.to_string_lossy()),
+            reason: e.to_string(),
+        }),
+    }
+}
+
 fn base(mode: &str) -> Result<Config, SessionError> {
-    let mut config = Config::default();
+    base_from(file_config()?, mode)
+}
+
+fn base_from(mut config: Config, mode: &str) -> Result<Config, SessionError> {
     set(&mut config, "mode", &format!("{mode:?}"))?;
     set(&mut config, "scouting/multicast/enabled", "false")?;
     set(&mut config, "scouting/gossip/enabled", "false")?;
@@ -165,6 +191,19 @@ mod tests {
                 "false"
             );
         }
+    }
+
+    #[test]
+    fn a_config_file_is_the_base_and_scouting_stays_off() {
+        let path = std::env::temp_dir().join(format!("wire-session-{}.json5", std::process::id()));
+        std::fs::write(&path, r#"{ scouting: { multicast: { enabled: true } }, transport: { auth: { usrpwd: { user: "u", password: "p" } } } }"#).expect("write");
+        let file = file_config_from(Some(path.as_os_str()));
+        let _ = std::fs::remove_file(&path);
+        let config = base_from(file.expect("parses"), "client").expect("base");
+        assert_eq!(config.get_json("transport/auth/usrpwd/user").expect("key"), "\"u\"");
+        assert_eq!(config.get_json("scouting/multicast/enabled").expect("key"), "false");
+        let missing = file_config_from(Some(OsStr::new("/nonexistent/zenoh.json5"))).expect_err("missing file");
+        assert!(missing.to_string().contains("ZENOH_CONFIG=/nonexistent/zenoh.json5"), "{missing}");
     }
 
     #[test]
