@@ -5,7 +5,8 @@
 //! each with its own zenoh client session. The binaries are the siblings of this executable.
 //! This process connects as one more client, starts the mission and prints progress.
 //!
-//! To add a service (the web API of the next issue), add an entry to [`Deployment::services`].
+//! The `web` service (mission API and dashboard) listens on [`WEB_LISTEN`]; to add another
+//! service, add an entry to [`Deployment::services`].
 
 use std::collections::BTreeMap;
 use std::net::TcpListener;
@@ -35,6 +36,9 @@ pub struct DemoArgs {
     spec: SpecArgs,
 }
 
+/// Where the demo's web service (mission API and dashboard) listens.
+pub const WEB_LISTEN: &str = "127.0.0.1:8080";
+
 /// One child process of the demo.
 pub struct Service {
     pub name: String,
@@ -62,6 +66,11 @@ impl Deployment {
             binary: "agent",
             args: vec!["--id".into(), id.to_string(), "--prefix".into(), prefix.to_string(), "--connect".into(), endpoint.into()],
         }));
+        services.push(Service {
+            name: "web".into(),
+            binary: "web",
+            args: vec!["--connect".into(), endpoint.into(), "--prefix".into(), prefix.to_string(), "--listen".into(), WEB_LISTEN.into()],
+        });
         services
     }
 
@@ -73,6 +82,10 @@ impl Deployment {
         let mut deployment = Self { endpoint: endpoint.clone(), prefix: prefix.clone(), children: Vec::new() };
         for service in Self::services(&endpoint, &prefix, agents) {
             let path = dir.join(service.binary);
+            if !path.exists() && service.binary == "web" {
+                println!("no dashboard: {} not found next to swarm (`cargo build --bins` builds it)", path.display());
+                continue;
+            }
             if !path.exists() {
                 bail!("{} not found next to swarm; build it with `cargo build --bins`", path.display());
             }
@@ -83,6 +96,9 @@ impl Deployment {
                 .spawn()
                 .with_context(|| format!("starting {}", service.name))?;
             println!("started {} (pid {})", service.name, child.id());
+            if service.binary == "web" {
+                println!("dashboard: http://{WEB_LISTEN}/");
+            }
             deployment.children.push((service.name, child));
         }
         Ok(deployment)
