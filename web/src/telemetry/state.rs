@@ -179,6 +179,12 @@ impl TelemetryState {
 
     pub fn on_event(&mut self, event: &Event) {
         let frame = EventFrame::from_wire(event);
+        // Roster changes outside any mission (mission 0) are news, not a mission.
+        if event.mission == 0 && matches!(event.kind, EventKind::AgentJoined(_) | EventKind::AgentLost(_)) {
+            self.pending_events.push(frame);
+            self.dirty = true;
+            return;
+        }
         let track = self.missions.entry(event.mission).or_default();
         track.epoch = track.epoch.max(event.epoch);
         match &event.kind {
