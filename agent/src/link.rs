@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use control::LeaderSample;
 use nalgebra::Vector3;
 use tokio::sync::mpsc;
-use wire::{AgentId, AgentState, Event, TickAck};
+use wire::{AgentId, AgentState, Event, Mode, TickAck};
 
 /// Samples a [`LeaderSlot`] keeps (see the module docs for why more than one).
 pub const SLOT_DEPTH: usize = 4;
@@ -75,6 +75,10 @@ impl LeaderSlot {
     /// Offers a received state; kept if it is from the followed leader and mission and newer
     /// than what is held.
     pub fn offer(&self, state: &AgentState, at: Instant) {
+        // Heartbeats (waiting, done) carry no acceleration: only states of a step flown count.
+        if !matches!(state.mode, Mode::Flying | Mode::Hold) {
+            return;
+        }
         let mut inner = self.lock();
         if inner.leader != Some((state.agent, state.mission)) {
             return;
@@ -164,7 +168,7 @@ impl Outbox {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use wire::{Health, Mode, Role};
+    use wire::{Health, Role};
 
     fn state(agent: u32, step: u64) -> AgentState {
         AgentState {

@@ -1,1 +1,252 @@
-//! Integration tests live in tests/tests.
+//! Integration tests live in `tests/tests`; this library holds the helpers of the runtime
+//! tests (`tests/tests/runtime_*.rs`).
+//!
+//! # Layout
+//! - [`bin`]: the real `agent`, `coordinator` and `swarm` binaries, built once per test binary.
+//! - [`Proc`], [`Swarm`]: child processes on loopback (unique port and prefix per test), killed
+//!   on drop.
+//! - [`Probe`]: one more zenoh client that records every state and event of the prefix and
+//!   sends mission requests.
+//! - [`within`]: every wait has a timeout.
+//! - [`deploy`]: helpers of the deployment tests (`tests/tests/deploy_*.rs`): built binaries,
+//!   `deploy/` paths, network namespaces.
+
+pub mod deploy;
+
+use std::collections::BTreeMap;
+use std::future::Future;
+use std::net::TcpListener;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
+use std::time::{Duration, Instant};
+
+use wire::keys::{Key, Pattern};
+use wire::{AgentState, ClockMode, DecodeStats, Event, FormationSpec, MissionReply, MissionRequest, MissionSpec, Prefix};
+
+/// `target/debug` of this build, from the test executable's path (`target/debug/deps/x`).
+fn target_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    exe.parent().and_then(|deps| deps.parent()).expect("target/debug").to_path_buf()
+}
+
+/// The path of a binary of the runtime, built (once per test binary) with the cargo that runs
+/// the tests.
+pub fn bin(name: &str) -> PathBuf {
+    static BUILT: OnceLock<()> = OnceLock::new();
+    BUILT.get_or_init(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let status = Command::new(cargo)
+            .args(["build", "--bins", "-p", "agent", "-p", "coordinator", "-p", "swarm"])
+            .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+            .status()
+            .expect("cargo build runs");
+        assert!(status.success(), "building the runtime binaries failed");
+    });
+    target_dir().join(name)
+}
+
+/// Tests of one binary run one at a time: realtime flights need the CPU to themselves.
+pub fn serial() -> MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// A port that was free a moment ago (bound to port 0 and released).
+pub fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).expect("free port").port()
+}
+
+/// A prefix no other test uses.
+pub fn unique_prefix(tag: &str) -> Prefix {
+    static N: AtomicU32 = AtomicU32::new(0);
+    format!("t-{tag}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed)).parse().expect("valid prefix")
+}
+
+/// Awaits `f` for at most `d`; a timeout fails the test with `what`.
+pub async fn within<F: Future>(d: Duration, what: &str, f: F) -> F::Output {
+    match tokio::time::timeout(d, f).await {
+        Ok(v) => v,
+        Err(_) => panic!("timed out after {d:?}: {what}"),
+    }
+}
+
+/// A child process, killed (SIGKILL) on drop.
+pub struct Proc {
+    pub name: String,
+    child: Child,
+}
+
+impl Proc {
+    pub fn spawn(binary: &str, args: &[String]) -> Self {
+        let child = Command::new(bin(binary))
+            .args(args)
+            .env("RUST_LOG", std::env::var("RUST_LOG").unwrap_or_else(|_| "warn".into()))
+            .stdin(Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {binary}: {e}"));
+        Self { name: format!("{binary} {}", args.join(" ")), child }
+    }
+
+    /// Kills the process (as a crash would) and reaps it.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// A coordinator (as router) and agents on `127.0.0.1:<port>` under one prefix.
+pub struct Swarm {
+    pub endpoint: String,
+    pub prefix: Prefix,
+    pub coordinator: Option<Proc>,
+    pub agents: BTreeMap<u32, Proc>,
+}
+
+impl Swarm {
+    /// Nothing started yet.
+    pub fn new(tag: &str) -> Self {
+        Self { endpoint: format!("tcp/127.0.0.1:{}", free_port()), prefix: unique_prefix(tag), coordinator: None, agents: BTreeMap::new() }
+    }
+
+    pub fn start_coordinator(&mut self) {
+        let args = ["--prefix".into(), self.prefix.to_string(), "--listen".into(), self.endpoint.clone()];
+        self.coordinator = Some(Proc::spawn("coordinator", &args));
+    }
+
+    pub fn start_agent(&mut self, id: u32) {
+        let args = ["--id".into(), id.to_string(), "--prefix".into(), self.prefix.to_string(), "--connect".into(), self.endpoint.clone()];
+        self.agents.insert(id, Proc::spawn("agent", &args));
+    }
+
+    /// Coordinator and agents `1..=n`.
+    pub fn start(tag: &str, n: u32) -> Self {
+        let mut swarm = Self::new(tag);
+        swarm.start_coordinator();
+        for id in 1..=n {
+            swarm.start_agent(id);
+        }
+        swarm
+    }
+}
+
+/// A recording client of one prefix.
+pub struct Probe {
+    pub session: zenoh::Session,
+    pub prefix: Prefix,
+    /// Every state received, with its arrival time.
+    pub states: Arc<Mutex<Vec<(Instant, AgentState)>>>,
+    /// Every event received, with its arrival time.
+    pub events: Arc<Mutex<Vec<(Instant, Event)>>>,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+impl Probe {
+    pub async fn connect(swarm: &Swarm) -> Self {
+        let config = wire::session::client_config(std::slice::from_ref(&swarm.endpoint)).expect("client config");
+        let session = within(Duration::from_secs(15), "probe connects", wire::session::open(config)).await.expect("probe session");
+        let states: Arc<Mutex<Vec<(Instant, AgentState)>>> = Arc::default();
+        let events: Arc<Mutex<Vec<(Instant, Event)>>> = Arc::default();
+        let stats = Arc::new(DecodeStats::new());
+        let (s, st) = (states.clone(), stats.clone());
+        let states_sub = session
+            .declare_subscriber(Pattern::States { prefix: swarm.prefix.clone() }.to_keyexpr().expect("key"))
+            .callback(move |x| {
+                if let Some(state) = st.decode::<AgentState>(x.key_expr().as_str(), &x.payload().to_bytes()) {
+                    lock(&s).push((Instant::now(), state));
+                }
+            })
+            .await
+            .expect("subscribe states");
+        let e = events.clone();
+        let events_sub = session
+            .declare_subscriber(Key::event(&swarm.prefix).to_keyexpr().expect("key"))
+            .callback(move |x| {
+                if let Some(event) = stats.decode::<Event>(x.key_expr().as_str(), &x.payload().to_bytes()) {
+                    lock(&e).push((Instant::now(), event));
+                }
+            })
+            .await
+            .expect("subscribe events");
+        Self { session, prefix: swarm.prefix.clone(), states, events, _subscribers: vec![states_sub, events_sub] }
+    }
+
+    pub async fn request(&self, request: &MissionRequest) -> MissionReply {
+        wire::session::request(&self.session, &self.prefix, request, Duration::from_secs(5)).await.expect("coordinator replies")
+    }
+
+    /// Waits until the coordinator's roster lists at least `n` agents.
+    pub async fn wait_roster(&self, n: usize, timeout: Duration) {
+        within(timeout, "agents join the roster", async {
+            loop {
+                // The coordinator may not be up yet: no reply is not an error here.
+                let status = wire::session::request(&self.session, &self.prefix, &MissionRequest::Status { mission: None }, Duration::from_millis(500)).await;
+                if let Ok(MissionReply::Status(r)) = status {
+                    if r.agents.len() >= n {
+                        return;
+                    }
+                }
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+        })
+        .await;
+    }
+
+    /// Starts a mission and returns its number; panics when refused.
+    pub async fn start(&self, spec: MissionSpec) -> u64 {
+        match self.request(&MissionRequest::Start(spec)).await {
+            MissionReply::Accepted { mission, .. } => mission,
+            other => panic!("mission not accepted: {other:?}"),
+        }
+    }
+
+    /// Waits for the first event (received after `since`) matching `pred`.
+    pub async fn wait_event(&self, timeout: Duration, what: &str, pred: impl Fn(&Event) -> bool) -> (Instant, Event) {
+        within(timeout, what, async {
+            loop {
+                if let Some(found) = lock(&self.events).iter().find(|(_, e)| pred(e)).cloned() {
+                    return found;
+                }
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+        })
+        .await
+    }
+
+    /// A copy of the states received so far.
+    pub fn states(&self) -> Vec<(Instant, AgentState)> {
+        lock(&self.states).clone()
+    }
+}
+
+/// path1 with H-infinity and the scenario's own formation.
+pub fn spec(followers: u32, clock: ClockMode, duration_s: f64, publish_every_steps: u32) -> MissionSpec {
+    MissionSpec {
+        scenario: "path1".into(),
+        controller: "hinf".into(),
+        gamma: None,
+        formation: FormationSpec::Shape { name: "scenario".into(), spacing_m: 1.0 },
+        followers,
+        leader: None,
+        clock,
+        duration_s: Some(duration_s),
+        circumstance: "nominal".into(),
+        publish_every_steps,
+    }
+}
+
+/// Runs an async test body on a multi-threaded runtime.
+pub fn block_on<F: Future>(f: F) -> F::Output {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime").block_on(f)
+}
