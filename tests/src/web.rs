@@ -93,9 +93,8 @@ impl WebProcess {
 /// A zenoh router session listening on a free loopback port.
 pub async fn router() -> (zenoh::Session, String) {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let mut config = web::bus::session_config(&[], std::slice::from_ref(&endpoint)).expect("config");
-    config.insert_json5("mode", "\"router\"").expect("mode");
-    (zenoh::open(config).await.expect("router opens"), endpoint)
+    let config = wire::session::router_config(std::slice::from_ref(&endpoint), &[]).expect("config");
+    (wire::session::open(config).await.expect("router opens"), endpoint)
 }
 
 /// A stand-in for coordinator + agents, speaking the wire protocol on a real zenoh session:

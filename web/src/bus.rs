@@ -1,5 +1,5 @@
-//! Everything Zenoh: the session config, the command link to the coordinator's queryable, and
-//! the pump that turns state, event and presence samples into [`telemetry::Input`]s.
+//! Everything Zenoh (sessions come from [`wire::session`]): the command link to the
+//! coordinator's queryable, and the pump that turns state, event and presence samples into [`telemetry::Input`]s.
 //!
 //! Handlers never touch Zenoh directly: they hold a [`CommandLink`], which tests replace with
 //! a recording fake, so "nothing is sent before validation passes" is checkable.
@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::mpsc;
 use wire::keys::{Key, Pattern};
+use wire::session::SessionError;
 use wire::{AgentState, DecodeStats, Event, MissionReply, MissionRequest, Prefix};
 use zenoh::sample::SampleKind;
 use zenoh::Session;
@@ -36,19 +37,6 @@ pub trait CommandLink: Send + Sync + 'static {
     fn request(&self, request: MissionRequest) -> ReplyFuture<'_>;
 }
 
-/// A zenoh client config: explicit `connect` endpoints, multicast scouting off (every config
-/// of this system must say so), peer mode so that a test can listen in another session.
-/// Starts from the file named by `ZENOH_CONFIG` when set ([`wire::session::file_config`]).
-pub fn session_config(connect: &[String], listen: &[String]) -> Result<zenoh::Config, zenoh::Error> {
-    let mut config = wire::session::file_config()?;
-    config.insert_json5("mode", "\"peer\"")?;
-    config.insert_json5("scouting/multicast/enabled", "false")?;
-    config.insert_json5("scouting/gossip/enabled", "false")?;
-    config.insert_json5("connect/endpoints", &serde_json::to_string(connect).map_err(|e| e.to_string())?)?;
-    config.insert_json5("listen/endpoints", &serde_json::to_string(listen).map_err(|e| e.to_string())?)?;
-    Ok(config)
-}
-
 /// The command link over a zenoh session.
 pub struct ZenohLink {
     session: Session,
@@ -67,22 +55,11 @@ impl ZenohLink {
 impl CommandLink for ZenohLink {
     fn request(&self, request: MissionRequest) -> ReplyFuture<'_> {
         Box::pin(async move {
-            let key = Key::command(&self.prefix).to_keyexpr().map_err(|e| LinkError::Zenoh(e.to_string()))?;
-            let replies = self
-                .session
-                .get(key)
-                .payload(wire::encode(&request))
-                .timeout(self.timeout)
-                .await
-                .map_err(|e| LinkError::Zenoh(e.to_string()))?;
-            let reply = tokio::time::timeout(self.timeout + Duration::from_millis(200), replies.recv_async())
-                .await
-                .map_err(|_| LinkError::NoReply(self.timeout))?
-                .map_err(|_| LinkError::NoReply(self.timeout))?;
-            match reply.result() {
-                Ok(sample) => wire::decode::<MissionReply>(&sample.payload().to_bytes()).map_err(|e| LinkError::Decode(e.to_string())),
-                Err(e) => Err(LinkError::Zenoh(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned())),
-            }
+            wire::session::request(&self.session, &self.prefix, &request, self.timeout).await.map_err(|e| match e {
+                SessionError::NoReply { .. } => LinkError::NoReply(self.timeout),
+                SessionError::BadReply => LinkError::Decode(e.to_string()),
+                other => LinkError::Zenoh(other.to_string()),
+            })
         })
     }
 }

@@ -9,7 +9,7 @@
 //! - [`validate`]: request bodies to wire `MissionSpec`s, reusing the core's rules
 //!   (`sim::config::RunConfig::resolve`, Theorem 2, `control::formation`).
 //! - [`error`]: [`AppError`], rendered as `application/problem+json`.
-//! - [`bus`]: the Zenoh session config, the [`bus::CommandLink`] to the coordinator's
+//! - [`bus`]: the [`bus::CommandLink`] to the coordinator's
 //!   queryable, and the pump of states, events and presence into the telemetry task.
 //! - [`telemetry`]: the task that owns all telemetry state and publishes frame batches;
 //!   [`telemetry::state`] is its plain-data core, [`telemetry::frame`] the JSON frames.
@@ -73,9 +73,9 @@ pub async fn launch(options: &Options, shutdown: impl Future<Output = ()> + Send
     if !(options.frame_hz.is_finite() && options.frame_hz > 0.0 && options.frame_hz <= 1000.0) {
         return Err(LaunchError::FrameRate(options.frame_hz));
     }
-    let zerr = |e: zenoh::Error| LaunchError::Zenoh(e.to_string());
-    let config = bus::session_config(&options.connect, &[]).map_err(zerr)?;
-    let session = zenoh::open(config).await.map_err(zerr)?;
+    let zerr = |e: wire::session::SessionError| LaunchError::Zenoh(e.to_string());
+    let config = wire::session::client_config(&options.connect).map_err(zerr)?;
+    let session = wire::session::open(config).await.map_err(zerr)?;
     let (tx, rx) = mpsc::channel(4096);
     let stats = Arc::new(DecodeStats::new());
     let pump_session = session.clone();

@@ -29,9 +29,7 @@ struct World {
 /// A router session, the web service connected to it, and its HTTP address.
 async fn world(frame_hz: f64) -> World {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let mut config = web::bus::session_config(&[], &[endpoint.clone()]).unwrap();
-    config.insert_json5("mode", "\"router\"").unwrap();
-    let hub = zenoh::open(config).await.unwrap();
+    let hub = wire::session::open(wire::session::router_config(&[endpoint.clone()], &[]).unwrap()).await.unwrap();
     let prefix: Prefix = format!("ws-test-{}", std::process::id() ^ u32::from(free_port())).parse().unwrap();
     let options = web::Options { connect: vec![endpoint], prefix: prefix.clone(), token: None, cors_origins: vec![], frame_hz, command_timeout: Duration::from_secs(2) };
     let state = web::launch(&options, std::future::pending()).await.unwrap();
