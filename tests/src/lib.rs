@@ -31,14 +31,16 @@ fn target_dir() -> PathBuf {
     exe.parent().and_then(|deps| deps.parent()).expect("target/debug").to_path_buf()
 }
 
-/// The path of a binary of the runtime, built (once per test binary) with the cargo that runs
-/// the tests.
+/// The path of a binary of the workspace, built (once per test binary) with the cargo that
+/// runs the tests. Always `--workspace --bins`, the very command `.ci/run` builds with first: a
+/// narrower package set would resolve other features for shared dependencies (tokio, zenoh)
+/// and build them a second time.
 pub fn bin(name: &str) -> PathBuf {
     static BUILT: OnceLock<()> = OnceLock::new();
     BUILT.get_or_init(|| {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let status = Command::new(cargo)
-            .args(["build", "--bins", "-p", "agent", "-p", "coordinator", "-p", "swarm"])
+            .args(["build", "--workspace", "--bins"])
             .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
             .status()
             .expect("cargo build runs");
