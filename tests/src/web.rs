@@ -1,14 +1,13 @@
 //! Harness pieces for the web tests (`tests/tests/web_*.rs`, which include this file with
-//! `#[path]`): the `web` binary as a real process, a stand-in swarm on a real zenoh router for
-//! tests that must not depend on the runtime crates, and headless Chromium driven over the
-//! DevTools protocol (CDP) with tokio-tungstenite.
+//! `#[path]`; the swarm itself comes from the runtime harness, [`integration_tests::Swarm`]):
+//! the `web` binary as a real process, and headless Chromium driven over the DevTools
+//! protocol (CDP) with tokio-tungstenite.
 #![allow(dead_code)]
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, Once};
+use std::sync::Once;
 use std::time::{Duration, Instant};
 
 use base64::Engine as _;
@@ -17,23 +16,12 @@ use serde_json::{json, Value};
 use tokio::io::{AsyncBufReadExt, BufReader};
 use tokio::process::{Child, Command};
 use tokio_tungstenite::tungstenite::Message;
-use wire::keys::Key;
-use wire::{AgentId, AgentState, Event, EventKind, Health, Lifecycle, MissionReply, MissionRequest, Mode, Prefix, Role};
+use integration_tests::free_port;
+use wire::Prefix;
 
 /// The workspace root.
 pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
-}
-
-/// A free loopback port (bound and released; good enough for tests on one host).
-pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("a free port")
-}
-
-/// A prefix no other test run uses.
-pub fn unique_prefix(tag: &str) -> Prefix {
-    static N: AtomicU64 = AtomicU64::new(0);
-    format!("{tag}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::SeqCst)).parse().expect("valid prefix")
 }
 
 /// Path of a workspace binary, built once per test process. On CI (`CI` set) a binary that
@@ -87,127 +75,6 @@ impl WebProcess {
 
     pub async fn call(&self, method: &str, path: &str, body: &str) -> web::client::Answer {
         web::client::request(self.addr, method, path, body, &[], Duration::from_secs(10)).await.expect("an answer")
-    }
-}
-
-/// A zenoh router session listening on a free loopback port.
-pub async fn router() -> (zenoh::Session, String) {
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let config = wire::session::router_config(std::slice::from_ref(&endpoint), &[]).expect("config");
-    (wire::session::open(config).await.expect("router opens"), endpoint)
-}
-
-/// A stand-in for coordinator + agents, speaking the wire protocol on a real zenoh session:
-/// answers the command queryable and flies each started mission kinematically (the leader on
-/// the scenario's reference, followers on their geometry), publishing states at 50 Hz.
-pub struct FakeSwarm {
-    pub requests: Arc<Mutex<Vec<MissionRequest>>>,
-}
-
-fn state(agent: u32, mission: u64, role: Role, p: [f64; 3], psi: f64, t: f64, err: Option<f64>) -> AgentState {
-    let mut s = [0.0; 12];
-    s[..3].copy_from_slice(&p);
-    s[8] = psi;
-    AgentState {
-        agent: AgentId(agent),
-        mission,
-        seq: (t * 50.0) as u64,
-        step: (t * 1000.0) as u64,
-        time_s: t,
-        state: s,
-        accel_mps2: [0.0; 3],
-        yaw_rate_rad_s: 0.0,
-        yaw_accel_rad_s2: 0.0,
-        thrust_n: 4.9,
-        torque_nm: [0.0; 3],
-        mode: Mode::Flying,
-        health: Health { decode_errors: 0, missed_deadlines: 0, leader_age_ms: (role == Role::Follower).then_some(20) },
-        role,
-        epoch: 1,
-        formation_error_m: err,
-    }
-}
-
-async fn fly(session: zenoh::Session, prefix: Prefix, mission: u64, spec: wire::MissionSpec, stop: Arc<Mutex<bool>>) {
-    let Ok(scenario) = sim::scenario::Scenario::named(&spec.scenario) else { return };
-    let followers = spec.followers as usize;
-    let geometries: Vec<control::Geometry> = match &spec.formation {
-        wire::FormationSpec::Shape { name, spacing_m } => control::formation::shape(name, followers, *spacing_m).unwrap_or_default(),
-        wire::FormationSpec::Explicit(gs) => gs.iter().map(|g| control::Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad }).collect(),
-    };
-    let event = |kind, t| Event { mission, epoch: 1, time_s: t, kind };
-    let put = |key: Key, bytes: Vec<u8>| {
-        let session = session.clone();
-        async move {
-            if let Ok(ke) = key.to_keyexpr() {
-                let _ = session.put(ke, bytes).await;
-            }
-        }
-    };
-    put(Key::event(&prefix), wire::encode(&event(EventKind::LeaderChanged { old: None, new: AgentId(0) }, 0.0))).await;
-    put(Key::event(&prefix), wire::encode(&event(EventKind::MissionState(Lifecycle::Running), 0.0))).await;
-    let duration = spec.duration_s.unwrap_or(scenario.duration_s);
-    // Four times real time, so a short test sees a good part of the path.
-    let start = Instant::now();
-    let mut tick = tokio::time::interval(Duration::from_millis(20));
-    loop {
-        tick.tick().await;
-        let t = start.elapsed().as_secs_f64() * 4.0;
-        if t > duration || *stop.lock().expect("lock") {
-            break;
-        }
-        let r = scenario.reference.sample(t);
-        let leader = control::LeaderSample { p: r.p, v: r.v, a: r.a, psi_rad: r.psi_rad, psi_rate_rad_s: 0.0, psi_acc_rad_s2: 0.0 };
-        put(Key::state(&prefix, AgentId(0)), wire::encode(&state(0, mission, Role::Leader, [r.p[0], r.p[1], r.p[2]], r.psi_rad, t, None))).await;
-        for (i, g) in geometries.iter().enumerate() {
-            let target = control::follower_target(g, &leader);
-            let lag = 0.3 * (-t / 8.0).exp();
-            let p = [target.p[0] + lag, target.p[1] - lag, target.p[2]];
-            let id = u32::try_from(i + 1).unwrap_or(u32::MAX);
-            put(Key::state(&prefix, AgentId(id)), wire::encode(&state(id, mission, Role::Follower, p, r.psi_rad, t, Some(lag * 2f64.sqrt())))).await;
-        }
-    }
-    let stopped = *stop.lock().expect("lock");
-    let end = if stopped { Lifecycle::Aborted } else { Lifecycle::Completed };
-    put(Key::event(&prefix), wire::encode(&event(EventKind::MissionState(end), duration))).await;
-    if !stopped {
-        put(Key::event(&prefix), wire::encode(&event(EventKind::Completed { metrics_json: json!({"formation_rmse_m": 0.05}).to_string() }, duration))).await;
-    }
-}
-
-impl FakeSwarm {
-    /// Serves `prefix` on `session` until the session closes.
-    pub async fn start(session: zenoh::Session, prefix: Prefix) -> Self {
-        let requests = Arc::new(Mutex::new(Vec::new()));
-        let queryable = session.declare_queryable(Key::command(&prefix).to_keyexpr().expect("key")).await.expect("queryable");
-        let log = Arc::clone(&requests);
-        tokio::spawn(async move {
-            let mut next = 0u64;
-            let mut stops: Vec<(u64, Arc<Mutex<bool>>)> = Vec::new();
-            while let Ok(q) = queryable.recv_async().await {
-                let Some(Ok(request)) = q.payload().map(|p| wire::decode::<MissionRequest>(&p.to_bytes())) else { continue };
-                log.lock().expect("lock").push(request.clone());
-                let reply = match request {
-                    MissionRequest::Start(spec) => {
-                        next += 1;
-                        let stop = Arc::new(Mutex::new(false));
-                        stops.push((next, Arc::clone(&stop)));
-                        tokio::spawn(fly(session.clone(), prefix.clone(), next, spec, stop));
-                        MissionReply::Accepted { mission: next, epoch: 1, leader: AgentId(0) }
-                    }
-                    MissionRequest::Stop { mission } => match stops.iter().find(|(m, _)| *m == mission) {
-                        Some((_, flag)) => {
-                            *flag.lock().expect("lock") = true;
-                            MissionReply::Stopped { mission }
-                        }
-                        None => MissionReply::Refused { reason: format!("no mission {mission}") },
-                    },
-                    MissionRequest::Status { .. } => MissionReply::Refused { reason: "status not kept by the fake".into() },
-                };
-                let _ = q.reply(q.key_expr().clone(), wire::encode(&reply)).await;
-            }
-        });
-        Self { requests }
     }
 }
 

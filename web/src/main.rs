@@ -79,6 +79,15 @@ async fn main() -> anyhow::Result<()> {
         shutdown_signal().await;
         let _ = stop_tx.send(true);
     });
-    serve.await.context("serving")?;
+    // Upgraded WebSocket connections are not waited for by the graceful shutdown: give
+    // in-flight requests a moment, then exit even if telemetry clients are still connected.
+    let grace = async move {
+        stopped(stop_rx).await;
+        tokio::time::sleep(Duration::from_secs(2)).await;
+    };
+    tokio::select! {
+        served = serve => served.context("serving")?,
+        () = grace => tracing::info!("stopped with telemetry clients still connected"),
+    }
     Ok(())
 }

@@ -1,0 +1,86 @@
+//! End to end through the public API: real `coordinator` (the zenoh router) and `agent`
+//! processes from the runtime harness, the real `web` process connected to them; a short
+//! mission is flown via REST and its telemetry read over the WebSocket, then its report.
+
+#[path = "../src/web.rs"]
+mod web_harness;
+
+use std::time::{Duration, Instant};
+
+use futures_util::StreamExt;
+use integration_tests::{within, Swarm};
+use serde_json::Value;
+use tokio_tungstenite::tungstenite::Message;
+use web_harness::WebProcess;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
+    let swarm = Swarm::start("web-e2e", 3);
+    let web = WebProcess::start(&swarm.endpoint, &swarm.prefix, &[]).await;
+    within(Duration::from_secs(30), "three agents in the web roster", async {
+        loop {
+            let roster = web.call("GET", "/api/agents", "").await.json();
+            if roster.as_array().map_or(0, |a| a.iter().filter(|x| x["present"] == true).count()) >= 3 {
+                return;
+            }
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+    })
+    .await;
+    let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{}/api/telemetry?hz=25", web.addr)).await.expect("ws");
+
+    // Validation happens before anything reaches the swarm.
+    let bad = web.call("POST", "/api/missions", r#"{"followers":2,"formation":{"geometry":[{"d_m":-1,"rho_rad":0,"sigma_rad":0},{"d_m":2,"rho_rad":0,"sigma_rad":1}]}}"#).await;
+    assert_eq!((bad.status, bad.json()["field"].as_str()), (422, Some("formation.geometry[0].d_m")), "{}", bad.body);
+    // Refusals by the coordinator come back as 422 with its reason.
+    let refused = web.call("POST", "/api/missions", r#"{"followers":5}"#).await;
+    assert_eq!(refused.status, 422, "{}", refused.body);
+    assert!(refused.json()["detail"].as_str().unwrap_or_default().contains("not enough agents"), "{}", refused.body);
+
+    let created = web.call("POST", "/api/missions", r#"{"scenario":"path1","followers":2,"duration_s":4,"clock":"realtime","formation":{"shape":"v","spacing_m":2}}"#).await;
+    assert_eq!(created.status, 201, "{}", created.body);
+    let id = created.json()["id"].as_u64().expect("id");
+    assert_eq!(created.header("location"), Some(format!("/api/missions/{id}").as_str()));
+
+    let mut frames: Vec<Value> = Vec::new();
+    let mut completed = false;
+    let deadline = Instant::now() + Duration::from_secs(40);
+    while Instant::now() < deadline && !completed {
+        let Ok(Some(Ok(Message::Text(t)))) = tokio::time::timeout(Duration::from_secs(5), ws.next()).await else { continue };
+        let f: Value = serde_json::from_str(&t).expect("json frame");
+        completed = f["events"].as_array().is_some_and(|es| es.iter().any(|e| e["mission"] == id && e["kind"] == "completed"));
+        frames.push(f);
+    }
+    assert!(completed, "no completed event in {} frames", frames.len());
+    let mine = |f: &Value| -> Vec<Value> { f["agents"].as_array().map(|a| a.iter().filter(|x| x["mission"] == id).cloned().collect()).unwrap_or_default() };
+    let flying: Vec<&Value> = frames.iter().filter(|f| mine(f).iter().filter(|a| a["mode"] == "flying").count() == 3).collect();
+    assert!(flying.len() >= 10, "only {} frames with the three agents flying", flying.len());
+    let leader_x = |f: &Value| mine(f).iter().find(|a| a["role"] == "leader").and_then(|a| a["p_m"][0].as_f64());
+    let (first, last) = (leader_x(flying[0]), leader_x(flying[flying.len() - 1]));
+    assert_ne!(first, last, "the leader does not move");
+    let followers = mine(flying[flying.len() - 1]).into_iter().filter(|a| a["role"] == "follower").collect::<Vec<_>>();
+    assert_eq!(followers.len(), 2);
+    for f in &followers {
+        assert!(f["formation_error_m"].as_f64().is_some_and(f64::is_finite), "{f}");
+        assert!(f["leader_distance_m"].as_f64().is_some_and(|d| d > 0.5), "{f}");
+    }
+    assert!(frames.iter().all(|f| f["dropped"] == 0), "a keeping-up client lost frames");
+
+    let detail = web.call("GET", &format!("/api/missions/{id}"), "").await.json();
+    assert_eq!(detail["lifecycle"], "completed", "{detail}");
+    assert!(detail["final_metrics"].is_object(), "{detail}");
+    let report = web.call("GET", &format!("/api/missions/{id}/report"), "").await;
+    assert_eq!(report.status, 200, "{}", report.body);
+    assert_eq!(report.json()["figures"].as_array().map(Vec::len), Some(4));
+    // The running service documents exactly the routes it serves.
+    let doc = web.call("GET", "/api/openapi.json", "").await.json();
+    let mut paths: Vec<&str> = doc["paths"].as_object().map(|p| p.keys().map(String::as_str).collect()).unwrap_or_default();
+    paths.sort_unstable();
+    assert_eq!(paths, ["/api/agents", "/api/missions", "/api/missions/{id}", "/api/missions/{id}/formation", "/api/missions/{id}/report", "/api/missions/{id}/stop", "/api/missions/{id}/telemetry", "/api/scenarios", "/api/telemetry"]);
+    for path in &paths {
+        let served = web.call("GET", &path.replace("{id}", &id.to_string()), "").await;
+        assert!(served.status != 404 || served.json()["detail"] != "no such endpoint", "{path} is documented but not served");
+    }
+    let stop_again = web.call("POST", &format!("/api/missions/{id}/stop"), "").await;
+    assert!(matches!(stop_again.status, 200 | 409), "{}", stop_again.body);
+}
