@@ -73,6 +73,20 @@ impl WebProcess {
         Self { child, addr }
     }
 
+    /// Waits until the web roster shows at least `n` present agents.
+    pub async fn wait_present(&self, n: usize, timeout: Duration) {
+        integration_tests::within(timeout, "agents present in the web roster", async {
+            loop {
+                let roster = self.call("GET", "/api/agents", "").await.json();
+                if roster.as_array().map_or(0, |a| a.iter().filter(|x| x["present"] == true).count()) >= n {
+                    return;
+                }
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+        })
+        .await;
+    }
+
     pub async fn call(&self, method: &str, path: &str, body: &str) -> web::client::Answer {
         web::client::request(self.addr, method, path, body, &[], Duration::from_secs(10)).await.expect("an answer")
     }

@@ -8,7 +8,7 @@ mod web_harness;
 
 use std::time::Duration;
 
-use integration_tests::{within, Swarm};
+use integration_tests::Swarm;
 use web_harness::{chromium, root, Browser, WebProcess};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -20,16 +20,7 @@ async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
     };
     let swarm = Swarm::start("web-browser", 4);
     let web = WebProcess::start(&swarm.endpoint, &swarm.prefix, &[]).await;
-    within(Duration::from_secs(30), "four agents in the web roster", async {
-        loop {
-            let roster = web.call("GET", "/api/agents", "").await.json();
-            if roster.as_array().map_or(0, |a| a.iter().filter(|x| x["present"] == true).count()) >= 4 {
-                return;
-            }
-            tokio::time::sleep(Duration::from_millis(200)).await;
-        }
-    })
-    .await;
+    web.wait_present(4, Duration::from_secs(30)).await;
     let mut b = Browser::launch(&exe, 1400, 1050).await;
     b.goto(&format!("http://{}/", web.addr)).await;
     assert!(b.wait_for("document.body && document.body.dataset.ready === '1'", Duration::from_secs(20)).await, "the page did not load its catalog");

@@ -8,7 +8,7 @@ mod web_harness;
 use std::time::{Duration, Instant};
 
 use futures_util::StreamExt;
-use integration_tests::{within, Swarm};
+use integration_tests::Swarm;
 use serde_json::Value;
 use tokio_tungstenite::tungstenite::Message;
 use web_harness::WebProcess;
@@ -17,16 +17,7 @@ use web_harness::WebProcess;
 async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
     let swarm = Swarm::start("web-e2e", 3);
     let web = WebProcess::start(&swarm.endpoint, &swarm.prefix, &[]).await;
-    within(Duration::from_secs(30), "three agents in the web roster", async {
-        loop {
-            let roster = web.call("GET", "/api/agents", "").await.json();
-            if roster.as_array().map_or(0, |a| a.iter().filter(|x| x["present"] == true).count()) >= 3 {
-                return;
-            }
-            tokio::time::sleep(Duration::from_millis(200)).await;
-        }
-    })
-    .await;
+    web.wait_present(3, Duration::from_secs(30)).await;
     let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{}/api/telemetry?hz=25", web.addr)).await.expect("ws");
 
     // Validation happens before anything reaches the swarm.
