@@ -27,7 +27,7 @@ fn bin_dir() -> Res<PathBuf> {
     let dir = std::env::current_exe()?.parent().and_then(|d| d.parent()).ok_or("target dir")?.to_path_buf();
     let profile = if dir.ends_with("release") { "bench" } else { "dev" };
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let ok = Command::new(cargo).args(["build", "--profile", profile, "--bins", "-p", "agent", "-p", "coordinator"]).status()?.success();
+    let ok = Command::new(cargo).args(["build", "--profile", profile, "--workspace", "--bins"]).status()?.success();
     if !ok {
         return Err("building the binaries failed".into());
     }
