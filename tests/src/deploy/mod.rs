@@ -9,7 +9,6 @@ pub mod netns;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::OnceLock;
 
 /// The workspace root.
 pub fn workspace() -> PathBuf {
@@ -21,20 +20,10 @@ pub fn deploy_dir() -> PathBuf {
     workspace().join("deploy")
 }
 
-/// The path of one of the system's binaries (`agent`, `coordinator`, `swarm`, `web`), built
-/// with the cargo that runs the tests. The build commands are the ones the runtime and web
-/// harnesses use, so no build here compiles the dependencies with a new feature set.
+/// The path of one of the system's binaries (`agent`, `coordinator`, `swarm`, `web`): the
+/// harness's [`crate::bin`], one workspace-wide build shared with every other test.
 pub fn binary(name: &str) -> PathBuf {
-    static BUILT: OnceLock<()> = OnceLock::new();
-    BUILT.get_or_init(|| {
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        for args in [&["build", "-q", "--bins", "-p", "agent", "-p", "coordinator", "-p", "swarm"][..], &["build", "-q", "-p", "web", "--bin", "web"][..]] {
-            let status = Command::new(&cargo).args(args).current_dir(workspace()).status().expect("cargo runs");
-            assert!(status.success(), "cargo {} failed", args.join(" "));
-        }
-    });
-    let exe = std::env::current_exe().expect("test executable path");
-    exe.parent().and_then(Path::parent).expect("target/debug").join(name)
+    crate::bin(name)
 }
 
 /// A fresh directory under the system's temp dir, removed on drop.
