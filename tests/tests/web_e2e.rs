@@ -8,7 +8,7 @@ mod web_harness;
 use std::time::{Duration, Instant};
 
 use futures_util::StreamExt;
-use integration_tests::Swarm;
+use integration_tests::{Probe, Swarm};
 use serde_json::Value;
 use tokio_tungstenite::tungstenite::Message;
 use web_harness::WebProcess;
@@ -18,6 +18,8 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
     let swarm = Swarm::start("web-e2e", 3);
     let web = WebProcess::start(&swarm.endpoint, &swarm.prefix, &[]).await;
     web.wait_present(3, Duration::from_secs(30)).await;
+    // The agents' tokens can be seen before the coordinator's queryable answers: wait for it too.
+    Probe::connect(&swarm).await.wait_roster(3, Duration::from_secs(30)).await;
     let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{}/api/telemetry?hz=25", web.addr)).await.expect("ws");
 
     // Validation happens before anything reaches the swarm.
