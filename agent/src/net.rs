@@ -79,8 +79,12 @@ pub async fn follow(session: &Session, prefix: &Prefix, leader: AgentId, slot: &
         .map_err(z)
 }
 
-/// The agent's publishers: reliable and blocking under congestion (lockstep must not lose an
-/// ack; the outbox in front of them absorbs the wait), express to skip batching delay.
+/// The agent's publishers, express to skip batching delay. Acks and events are reliable and
+/// block under congestion (lockstep must not lose an ack; the outbox in front absorbs the
+/// wait). States drop under congestion instead: with `Block`, one subscriber whose link is dead
+/// stalls the router's forwarding of every state for up to zenoh's `wait_before_close` (5 s),
+/// which held the healthy followers of the network-namespace test for seconds. A state is
+/// superseded by the next one anyway, and a healthy link never fills its queue.
 pub struct Publishers {
     state: Publisher<'static>,
     ack: Publisher<'static>,
@@ -89,10 +93,14 @@ pub struct Publishers {
 
 impl Publishers {
     pub async fn declare(session: &Session, prefix: &Prefix, id: AgentId) -> Result<Self, AgentError> {
-        let declare = |key: Key| async move {
-            session.declare_publisher(key.to_keyexpr()?).congestion_control(CongestionControl::Block).express(true).await.map_err(z)
+        let declare = |key: Key, congestion: CongestionControl| async move {
+            session.declare_publisher(key.to_keyexpr()?).congestion_control(congestion).express(true).await.map_err(z)
         };
-        Ok(Self { state: declare(Key::state(prefix, id)).await?, ack: declare(Key::ack(prefix, id)).await?, event: declare(Key::event(prefix)).await? })
+        Ok(Self {
+            state: declare(Key::state(prefix, id), CongestionControl::Drop).await?,
+            ack: declare(Key::ack(prefix, id), CongestionControl::Block).await?,
+            event: declare(Key::event(prefix), CongestionControl::Block).await?,
+        })
     }
 }
 

@@ -137,6 +137,10 @@ pub fn spread(base: &Geometry, n: usize) -> Vec<Geometry> {
         .collect()
 }
 
+/// The closest two followers may be placed [m]: about one vehicle span (2 x 0.17 m arms plus
+/// rotors). The coordinator and the web API both refuse closer formations with this value.
+pub const MIN_SEPARATION_M: f64 = 0.3;
+
 /// Refuses formations that put two followers (or a follower and the leader) closer than `min_m`.
 pub fn check_separation(geometries: &[Geometry], min_m: f64) -> Result<(), GeometryError> {
     for g in geometries {

@@ -19,8 +19,7 @@ use plant::VehicleParams;
 use sim::{Circumstance, ControllerKind, Scenario};
 use wire::{AgentId, ControllerSpec, FormationSpec, Geometry, MissionSpec};
 
-/// Minimum distance between two followers' spots (m).
-pub const MIN_SEPARATION_M: f64 = 0.3;
+pub use control::formation::MIN_SEPARATION_M;
 /// Control and integration step of every mission (SPEC section 2).
 pub const DT_S: f64 = 1e-3;
 /// Shape name that selects the scenario's own geometry.

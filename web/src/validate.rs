@@ -14,9 +14,7 @@ use wire::{AgentId, ClockMode, FormationSpec, MissionSpec};
 use crate::api::body::{ClockBody, FormationBody, FormationChangeBody, GeometryBody, MissionBody, WaypointReference};
 use crate::error::AppError;
 
-/// Closest two followers may be placed (m); the same minimum the formation tests of
-/// `control` use for every named shape.
-pub const MIN_SEPARATION_M: f64 = 0.5;
+pub use control::formation::MIN_SEPARATION_M;
 /// Spacing of a named shape when the body gives none (m).
 pub const DEFAULT_SPACING_M: f64 = 2.0;
 /// Default exchange period: 50 Hz at the core's 1 ms step.
