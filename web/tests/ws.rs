@@ -127,10 +127,12 @@ async fn a_slow_client_loses_frames_without_slowing_the_others() {
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
     };
+    // The service only sends frames while states arrive: stop reading half a second before the
+    // publisher stops, or the last wait could outlive the data.
     let reading = async {
         let start = Instant::now();
         let mut n = 0;
-        while start.elapsed() < Duration::from_secs(4) {
+        while start.elapsed() < Duration::from_millis(3500) {
             let f = next_frame(&mut fast).await;
             assert_eq!(f["dropped"], 0, "the fast client lost frames");
             n += 1;
@@ -138,7 +140,7 @@ async fn a_slow_client_loses_frames_without_slowing_the_others() {
         n
     };
     let ((), fast_frames) = tokio::join!(publishing, reading);
-    assert!(fast_frames >= 100, "the fast client got only {fast_frames} frames in 4 s");
+    assert!(fast_frames >= 100, "the fast client got only {fast_frames} frames in 3.5 s");
     // The slow client now reads: somewhere in what is left, it is told it lost frames.
     let mut slow = slow;
     let deadline = Instant::now() + Duration::from_secs(10);
