@@ -5,7 +5,6 @@
 //! # agent.toml: every key optional
 //! connect = ["tcp/127.0.0.1:7447"]   # zenoh endpoints (usually the coordinator as router)
 //! prefix = "fleet-1"                 # deployment prefix, swarm/{prefix}/...
-//! outbox_capacity = 1024             # queued outgoing messages before drops are counted
 //! heartbeat_ms = 200                 # state period while not flying
 //! lockstep_wait_ms = 2000            # longest wait for a leader sample in lockstep
 //! ```
@@ -42,14 +41,13 @@ pub struct Args {
 pub struct ConfigFile {
     pub connect: Vec<String>,
     pub prefix: Option<String>,
-    pub outbox_capacity: usize,
     pub heartbeat_ms: u64,
     pub lockstep_wait_ms: u64,
 }
 
 impl Default for ConfigFile {
     fn default() -> Self {
-        Self { connect: Vec::new(), prefix: None, outbox_capacity: 1024, heartbeat_ms: 200, lockstep_wait_ms: 2000 }
+        Self { connect: Vec::new(), prefix: None, heartbeat_ms: 200, lockstep_wait_ms: 2000 }
     }
 }
 
@@ -66,7 +64,6 @@ pub struct Settings {
     pub id: AgentId,
     pub connect: Vec<String>,
     pub prefix: Prefix,
-    pub outbox_capacity: usize,
     pub timing: Timing,
 }
 
@@ -89,7 +86,6 @@ impl Args {
             id: self.id,
             connect,
             prefix,
-            outbox_capacity: file.outbox_capacity.max(16),
             timing: Timing { heartbeat: Duration::from_millis(file.heartbeat_ms.max(10)), lockstep_wait: Duration::from_millis(file.lockstep_wait_ms) },
         })
     }

@@ -6,15 +6,16 @@
 //! - [`args`]: command line and TOML configuration, validated into [`Settings`].
 //! - [`flight`]: an [`wire::Assignment`] turned into the flight core's agent, built exactly as
 //!   the offline runner builds it.
-//! - [`link`]: the non-blocking hand-offs between network and control loop: the latest-value
-//!   [`link::LeaderSlot`] and the bounded [`link::Outbox`].
+//! - [`link`]: the hand-offs between network and control loop: the [`link::LeaderSlot`] of
+//!   leader samples and the [`link::Sink`] the stepping thread publishes through.
 //! - [`stepper`]: the stepping thread (lockstep and realtime clocks, sample-and-hold, hold).
 //! - [`telemetry`]: the published `AgentState` built from a step.
-//! - [`net`]: the zenoh adapter (subscriptions, liveliness token, publisher task).
+//! - [`net`]: the zenoh adapter (subscriptions, liveliness token, [`net::Link`]).
 //!
-//! The control loop runs in a dedicated std thread and never waits on the network: incoming
-//! messages reach it through a channel and the latest-value slot, outgoing ones leave through
-//! `try_send` on a bounded queue. Everything async is in [`run`].
+//! The control loop runs in a dedicated std thread: incoming messages reach it through a
+//! channel and the leader slot, outgoing ones leave through zenoh's synchronous `put`, which in
+//! realtime drops under congestion rather than waits (only lockstep waits on the network, by
+//! design). Everything async is in [`run`].
 
 pub mod args;
 pub mod flight;
@@ -48,7 +49,7 @@ pub enum AgentError {
     Thread(String),
 }
 
-/// Runs the agent until `shutdown` resolves (or the session fails). Waits for the router if
+/// Runs the agent until `shutdown` resolves. Waits for the router if
 /// it is not up yet (the client config retries forever).
 pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> Result<(), AgentError> {
     tokio::pin!(shutdown);
@@ -63,30 +64,33 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> Resu
     let decode = Arc::new(DecodeStats::new());
     let slot = Arc::new(link::LeaderSlot::default());
     let (commands, commands_rx) = std::sync::mpsc::channel();
-    let (outbox, outbox_rx) = link::Outbox::new(settings.outbox_capacity);
-    let pubs = net::Publishers::declare(&session, &prefix, id).await?;
+    let sink = net::Link::declare(&session, &prefix, id, &slot, &decode).await?;
     // Subscriptions before the token: once the coordinator sees the token, the assignment
     // subscription already exists at the router (same link, in order).
-    let subs = net::command_subscribers(&session, &prefix, id, &commands, &decode).await?;
+    let subs = net::command_subscribers(&session, &prefix, id, &commands, &slot, &decode).await?;
     let token = session
         .liveliness()
         .declare_token(Key::agent_presence(&prefix, id).to_keyexpr()?)
         .await
         .map_err(|e| AgentError::Zenoh(e.to_string()))?;
 
-    let stepper = stepper::Stepper::new(id, commands_rx, slot.clone(), outbox, decode.clone(), settings.timing);
+    let stepper = stepper::Stepper::new(id, commands_rx, slot.clone(), sink, decode.clone(), settings.timing);
     let thread = std::thread::Builder::new()
         .name(format!("agent-{id}-step"))
         .spawn(move || stepper.run())
         .map_err(|e| AgentError::Thread(e.to_string()))?;
 
-    let result = net::publish_loop(&session, &prefix, pubs, outbox_rx, slot, decode, shutdown).await;
+    shutdown.await;
     let _ = commands.send(stepper::Command::Shutdown);
+    slot.interrupt();
     // The thread exits within one command wait; join it off the async runtime.
-    let _ = tokio::task::spawn_blocking(move || thread.join()).await;
+    let failures = match tokio::task::spawn_blocking(move || thread.join()).await {
+        Ok(Ok(link)) => link.failures(),
+        _ => 0,
+    };
     drop(subs);
     let _ = token.undeclare().await;
     let _ = session.close().await;
-    tracing::info!(agent = %id, "stopped");
-    result
+    tracing::info!(agent = %id, publication_failures = failures, "stopped");
+    Ok(())
 }

@@ -1,25 +1,32 @@
-//! The two hand-offs between the network and the stepping thread, neither of which can block
-//! the control loop on the network:
+//! The hand-offs between the network and the stepping thread:
 //!
-//! - [`LeaderSlot`]: the newest leader samples, written by the zenoh subscriber callback and
-//!   read by the stepping thread. Never a backlog: it keeps the last [`SLOT_DEPTH`] samples
-//!   only, because lockstep needs "the newest sample of a step `j <= k - 1`" while the leader
-//!   may already have published step `k` (it can be at most one tick ahead).
-//! - [`Outbox`]: a bounded queue of outgoing messages, filled with `try_send` by the stepping
-//!   thread (a full queue drops the message and counts it) and drained by the async publisher.
+//! - [`LeaderSlot`]: leader samples, written by the zenoh subscriber callback and read by the
+//!   stepping thread. Realtime keeps the newest [`REALTIME_KEEP`] samples (never a backlog);
+//!   lockstep keeps every sample the follower has not consumed yet (bounded by
+//!   [`LOCKSTEP_KEEP`]), because a lockstep tick covers several exchange periods and the
+//!   leader may be a whole tick ahead: step `k` needs exactly the sample of the newest
+//!   publishing step `j <= k - 1`.
+//! - [`Sink`]: where the stepping thread's [`Outgoing`] messages go; `net::Link` publishes
+//!   them on zenoh from the stepping thread itself, with no queue or task hop in between.
+//!
+//! A command for the stepping thread (assignment, tick, lifecycle) also [`LeaderSlot::interrupt`]s
+//! a lockstep wait, so a follower waiting for a leader that is gone sees the new assignment at
+//! once instead of after its wait timeout.
 
 use std::collections::VecDeque;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use control::LeaderSample;
 use nalgebra::Vector3;
-use tokio::sync::mpsc;
 use wire::{AgentId, AgentState, Event, Mode, TickAck};
 
-/// Samples a [`LeaderSlot`] keeps (see the module docs for why more than one).
-pub const SLOT_DEPTH: usize = 4;
+/// Samples a realtime follower keeps: only the newest is ever used.
+pub const REALTIME_KEEP: usize = 4;
+/// Upper bound of unconsumed lockstep samples (one per exchange of a tick window; the
+/// coordinator's window is far smaller). Beyond it the oldest goes, and the follower would
+/// report a missed deadline rather than grow without bound.
+pub const LOCKSTEP_KEEP: usize = 1 << 14;
 
 /// One received leader sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,15 +38,38 @@ pub struct Received {
     pub at: Instant,
 }
 
-#[derive(Debug, Default)]
-struct SlotInner {
-    /// The agent whose samples are accepted; others (an old leader) are ignored.
-    leader: Option<(AgentId, u64)>,
-    newest: VecDeque<Received>,
+/// Whose samples a slot accepts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Following {
+    pub leader: AgentId,
+    pub mission: u64,
+    /// Samples published under an older epoch (the agent was not leader yet) are ignored.
+    pub epoch: u64,
+    /// How many samples to keep: [`REALTIME_KEEP`] or [`LOCKSTEP_KEEP`].
+    pub keep: usize,
 }
 
-/// The newest samples of one leader. A std `Mutex` is right here: the critical sections are a
-/// few copies, taken from a zenoh callback and the stepping thread, never across an `.await`.
+/// What [`LeaderSlot::wait_for`] ended with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Waited {
+    /// A sample of the awaited step (or later) arrived; this is the newest of a step
+    /// `<= max_step` (`None` if it is no longer held).
+    Ready(Option<Received>),
+    /// A command for the stepping thread arrived first.
+    Interrupted,
+    TimedOut,
+}
+
+#[derive(Debug, Default)]
+struct SlotInner {
+    following: Option<Following>,
+    /// Ascending by step.
+    held: VecDeque<Received>,
+    interrupted: bool,
+}
+
+/// The samples of one leader. A std `Mutex` is right here: the critical sections are a few
+/// copies, taken from a zenoh callback and the stepping thread, never across an `.await`.
 #[derive(Debug, Default)]
 pub struct LeaderSlot {
     inner: Mutex<SlotInner>,
@@ -59,62 +89,89 @@ pub fn sample_of(state: &AgentState) -> LeaderSample {
     }
 }
 
+impl SlotInner {
+    fn newest_up_to(&self, max_step: u64) -> Option<Received> {
+        let n = self.held.partition_point(|r| r.step <= max_step);
+        n.checked_sub(1).and_then(|i| self.held.get(i)).copied()
+    }
+}
+
 impl LeaderSlot {
     fn lock(&self) -> MutexGuard<'_, SlotInner> {
         // A poisoned slot only means a panic elsewhere mid-copy; the data is plain values.
         self.inner.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
-    /// Follow `leader`'s samples of `mission` from now on, forgetting everything held.
-    pub fn follow(&self, leader: Option<(AgentId, u64)>) {
+    /// Accept `following`'s samples from now on, forgetting everything held.
+    pub fn follow(&self, following: Option<Following>) {
         let mut inner = self.lock();
-        inner.leader = leader;
-        inner.newest.clear();
+        inner.following = following;
+        inner.held.clear();
     }
 
-    /// Offers a received state; kept if it is from the followed leader and mission and newer
-    /// than what is held.
+    /// Offers a received state; kept if it is from the followed leader, mission and epoch and
+    /// newer than what is held.
     pub fn offer(&self, state: &AgentState, at: Instant) {
         // Heartbeats (waiting, done) carry no acceleration: only states of a step flown count.
         if !matches!(state.mode, Mode::Flying | Mode::Hold) {
             return;
         }
         let mut inner = self.lock();
-        if inner.leader != Some((state.agent, state.mission)) {
+        let Some(f) = inner.following.filter(|f| f.leader == state.agent && f.mission == state.mission && state.epoch >= f.epoch) else { return };
+        if inner.held.back().is_some_and(|r| r.step >= state.step) {
             return;
         }
-        if inner.newest.back().is_some_and(|r| r.step >= state.step) {
-            return;
+        if inner.held.len() >= f.keep.max(1) {
+            inner.held.pop_front();
         }
-        if inner.newest.len() == SLOT_DEPTH {
-            inner.newest.pop_front();
-        }
-        inner.newest.push_back(Received { step: state.step, sample: sample_of(state), at });
+        inner.held.push_back(Received { step: state.step, sample: sample_of(state), at });
         drop(inner);
         self.changed.notify_all();
     }
 
     /// The newest sample held.
     pub fn latest(&self) -> Option<Received> {
-        self.lock().newest.back().copied()
+        self.lock().held.back().copied()
     }
 
     /// The newest sample of a step `<= max_step`.
     pub fn newest_up_to(&self, max_step: u64) -> Option<Received> {
-        self.lock().newest.iter().rev().find(|r| r.step <= max_step).copied()
+        self.lock().newest_up_to(max_step)
+    }
+
+    /// Forgets samples of steps before `step`: lockstep never asks for them again.
+    pub fn release_before(&self, step: u64) {
+        let mut inner = self.lock();
+        let n = inner.held.partition_point(|r| r.step < step);
+        inner.held.drain(..n);
+    }
+
+    /// Wakes a [`wait_for`](Self::wait_for) in progress (or the next one) with
+    /// [`Waited::Interrupted`]: a command is waiting for the stepping thread.
+    pub fn interrupt(&self) {
+        self.lock().interrupted = true;
+        self.changed.notify_all();
+    }
+
+    /// Clears the interrupt; the stepping thread calls it before it drains its commands.
+    pub fn clear_interrupt(&self) {
+        self.lock().interrupted = false;
     }
 
     /// Waits up to `timeout` until a sample of a step `>= step` is held (lockstep), then returns
-    /// the newest sample of a step `<= max_step`; `None` on timeout. Blocks the calling thread:
-    /// only the stepping thread calls it, never async code.
-    pub fn wait_for(&self, step: u64, max_step: u64, timeout: Duration) -> Option<Received> {
+    /// the newest sample of a step `<= max_step`. Blocks the calling thread: only the stepping
+    /// thread calls it, never async code.
+    pub fn wait_for(&self, step: u64, max_step: u64, timeout: Duration) -> Waited {
         let deadline = Instant::now() + timeout;
         let mut inner = self.lock();
         loop {
-            if inner.newest.back().is_some_and(|r| r.step >= step) {
-                return inner.newest.iter().rev().find(|r| r.step <= max_step).copied();
+            if inner.held.back().is_some_and(|r| r.step >= step) {
+                return Waited::Ready(inner.newest_up_to(max_step));
             }
-            let left = deadline.checked_duration_since(Instant::now())?;
+            if inner.interrupted {
+                return Waited::Interrupted;
+            }
+            let Some(left) = deadline.checked_duration_since(Instant::now()) else { return Waited::TimedOut };
             inner = self
                 .changed
                 .wait_timeout(inner, left)
@@ -127,44 +184,28 @@ impl LeaderSlot {
 /// What the stepping thread sends out.
 #[derive(Debug, Clone)]
 pub enum Outgoing {
-    State(Box<AgentState>),
+    /// A state. `reliable` (lockstep): never dropped, waits for room, batched by zenoh; else
+    /// (realtime): express, dropped under congestion rather than stalling the control loop.
+    State { state: Box<AgentState>, reliable: bool },
     Ack(TickAck),
     Event(Event),
-    /// Subscribe to this leader's state (`None`: to no one). Queued with the messages so the
-    /// subscription is declared before anything the thread sends after it.
-    Follow(Option<AgentId>),
+    /// Accept and subscribe to this leader's states (`None`: no one). Sent before anything
+    /// that depends on it, and applied before the next message goes out.
+    Follow(Option<Following>),
 }
 
-/// The sending half of the outbox, owned by the stepping thread.
-#[derive(Debug)]
-pub struct Outbox {
-    tx: mpsc::Sender<Outgoing>,
-    dropped: AtomicU64,
+/// The stepping thread's way out. Implementations must not block on the network except for
+/// reliable (lockstep) messages, where waiting is the point.
+pub trait Sink: Send {
+    fn send(&mut self, msg: Outgoing);
 }
 
-impl Outbox {
-    /// An outbox of `capacity` messages and the receiver the publisher task drains.
-    pub fn new(capacity: usize) -> (Self, mpsc::Receiver<Outgoing>) {
-        let (tx, rx) = mpsc::channel(capacity.max(1));
-        (Self { tx, dropped: AtomicU64::new(0) }, rx)
-    }
-
-    /// Queues `msg` without waiting; a full (or closed) outbox drops it and counts the drop.
-    pub fn send(&self, msg: Outgoing) {
-        if self.tx.try_send(msg).is_err() {
-            let n = self.dropped.fetch_add(1, Ordering::Relaxed) + 1;
-            if n.is_power_of_two() {
-                tracing::warn!(dropped = n, "outbox full: messages dropped");
-            }
-        }
-    }
-
-    /// Messages dropped so far.
-    pub fn dropped(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
+/// A sink that keeps everything, for tests and offline use.
+impl Sink for Vec<Outgoing> {
+    fn send(&mut self, msg: Outgoing) {
+        self.push(msg);
     }
 }
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -191,13 +232,17 @@ mod tests {
         }
     }
 
+    fn following(keep: usize) -> Option<Following> {
+        Some(Following { leader: AgentId(1), mission: 1, epoch: 1, keep })
+    }
+
     #[test]
     fn the_slot_keeps_only_the_followed_leader_and_the_newest_samples() {
         let slot = LeaderSlot::default();
         let now = Instant::now();
         slot.offer(&state(1, 0), now);
         assert!(slot.latest().is_none(), "not following anyone yet");
-        slot.follow(Some((AgentId(1), 1)));
+        slot.follow(following(REALTIME_KEEP));
         for step in 0..10 {
             slot.offer(&state(1, step), now);
         }
@@ -209,20 +254,48 @@ mod tests {
     }
 
     #[test]
-    fn wait_for_times_out_and_returns_when_the_sample_is_there() {
+    fn samples_of_an_older_epoch_are_ignored() {
         let slot = LeaderSlot::default();
-        slot.follow(Some((AgentId(1), 1)));
-        assert!(slot.wait_for(0, 0, Duration::from_millis(10)).is_none());
-        slot.offer(&state(1, 0), Instant::now());
-        slot.offer(&state(1, 1), Instant::now());
-        assert_eq!(slot.wait_for(1, 0, Duration::from_millis(10)).map(|r| r.step), Some(0));
+        slot.follow(Some(Following { leader: AgentId(1), mission: 1, epoch: 2, keep: REALTIME_KEEP }));
+        slot.offer(&state(1, 5), Instant::now());
+        assert!(slot.latest().is_none(), "published while it was not the leader yet");
+        let mut newer = state(1, 6);
+        newer.epoch = 2;
+        slot.offer(&newer, Instant::now());
+        assert_eq!(slot.latest().map(|r| r.step), Some(6));
     }
 
     #[test]
-    fn a_full_outbox_counts_drops() {
-        let (outbox, _rx) = Outbox::new(1);
-        outbox.send(Outgoing::Ack(TickAck { mission: 1, agent: AgentId(1), step: 0 }));
-        outbox.send(Outgoing::Ack(TickAck { mission: 1, agent: AgentId(1), step: 1 }));
-        assert_eq!(outbox.dropped(), 1);
+    fn lockstep_keeps_every_unconsumed_sample() {
+        let slot = LeaderSlot::default();
+        slot.follow(following(LOCKSTEP_KEEP));
+        for step in (0..1000).step_by(10) {
+            slot.offer(&state(1, step), Instant::now());
+        }
+        assert_eq!(slot.newest_up_to(15).map(|r| r.step), Some(10));
+        slot.release_before(500);
+        assert_eq!(slot.newest_up_to(499), None, "released");
+        assert_eq!(slot.newest_up_to(509).map(|r| r.step), Some(500));
+        assert_eq!(slot.newest_up_to(5000).map(|r| r.step), Some(990));
+    }
+
+    #[test]
+    fn wait_for_times_out_returns_the_sample_or_is_interrupted() {
+        let slot = LeaderSlot::default();
+        slot.follow(following(REALTIME_KEEP));
+        assert_eq!(slot.wait_for(0, 0, Duration::from_millis(10)), Waited::TimedOut);
+        slot.offer(&state(1, 0), Instant::now());
+        slot.offer(&state(1, 1), Instant::now());
+        assert!(matches!(slot.wait_for(1, 0, Duration::from_millis(10)), Waited::Ready(Some(r)) if r.step == 0));
+        slot.interrupt();
+        assert_eq!(slot.wait_for(5, 4, Duration::from_secs(10)), Waited::Interrupted, "interrupt set before the wait");
+        slot.clear_interrupt();
+        std::thread::scope(|s| {
+            s.spawn(|| {
+                std::thread::sleep(Duration::from_millis(20));
+                slot.interrupt();
+            });
+            assert_eq!(slot.wait_for(5, 4, Duration::from_secs(10)), Waited::Interrupted, "interrupt during the wait");
+        });
     }
 }

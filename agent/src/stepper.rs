@@ -1,11 +1,14 @@
-//! The stepping thread: owns the simulated vehicle and steps it, never touching the network.
-//! It reads commands (assignments, ticks, lifecycle events) from a std channel, leader samples
-//! from the [`LeaderSlot`], and queues what it publishes in the [`Outbox`] with `try_send`.
+//! The stepping thread: owns the simulated vehicle and steps it. It reads commands
+//! (assignments, ticks, lifecycle events) from a std channel, leader samples from the
+//! [`LeaderSlot`], and hands what it publishes to its [`Sink`] (zenoh, without a queue).
 //!
-//! - **Lockstep**: a `ClockTick { step: s }` means "compute every step up to `s`". A follower at
-//!   step `k` uses the leader sample of the newest publishing step `j <= k - 1` (offline:
+//! - **Lockstep**: a `ClockTick { step: s }` means "compute every step up to `s`", then
+//!   acknowledge. One tick covers a window of several exchange periods (the coordinator picks
+//!   it), so the barrier is paid once per window, not once per exchange. A follower at step
+//!   `k` uses the leader sample of the newest publishing step `j <= k - 1` (offline:
 //!   `LeaderLink::new(1, publish_every)`) and waits for it (bounded by `lockstep_wait`), which
-//!   makes the run deterministic.
+//!   makes the run deterministic however far ahead the leader is. A command arriving during
+//!   that wait interrupts it; the window resumes after the command is handled.
 //! - **Realtime**: steps run on the wall clock from the moment the mission's `Running` event
 //!   arrives. The thread wakes once per exchange period (`publish_every_steps` control steps)
 //!   and catches up every control step that is due, holding the newest leader sample over the
@@ -15,7 +18,7 @@
 //!   long after the start or the last assignment) -> hover where the follower is, `Mode::Hold`,
 //!   an `EventKind::Hold` event; a fresh sample or a new assignment resumes.
 
-use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, TryRecvError};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -27,7 +30,7 @@ use wire::{
 };
 
 use crate::flight::Plan;
-use crate::link::{LeaderSlot, Outbox, Outgoing, Received};
+use crate::link::{Following, LeaderSlot, Outgoing, Received, Sink, Waited, LOCKSTEP_KEEP, REALTIME_KEEP};
 use crate::telemetry::{self, Header};
 
 /// What the network side hands the stepping thread, in arrival order.
@@ -63,6 +66,8 @@ struct Flight {
     /// Lockstep: whether to wait for leader samples (false after a leader change until the new
     /// leader's first sample arrived).
     wait_for_leader: bool,
+    /// Lockstep: the newest tick, while its steps are not all computed and acknowledged.
+    horizon: Option<u64>,
     last: Option<StepOutcome>,
 }
 
@@ -75,11 +80,13 @@ impl Flight {
     }
 }
 
-pub struct Stepper {
+pub struct Stepper<S: Sink> {
     id: AgentId,
     commands: Receiver<Command>,
     slot: Arc<LeaderSlot>,
-    outbox: Outbox,
+    sink: S,
+    /// Whose samples the slot accepts (followers).
+    following: Option<Following>,
     decode: Arc<DecodeStats>,
     timing: Timing,
     flight: Option<Flight>,
@@ -91,25 +98,41 @@ pub struct Stepper {
     last_heartbeat: Option<Instant>,
 }
 
-impl Stepper {
-    pub fn new(id: AgentId, commands: Receiver<Command>, slot: Arc<LeaderSlot>, outbox: Outbox, decode: Arc<DecodeStats>, timing: Timing) -> Self {
-        Self { id, commands, slot, outbox, decode, timing, flight: None, newest: (0, 0), seq: 0, missed: 0, leader_age_ms: None, last_heartbeat: None }
+impl<S: Sink> Stepper<S> {
+    pub fn new(id: AgentId, commands: Receiver<Command>, slot: Arc<LeaderSlot>, sink: S, decode: Arc<DecodeStats>, timing: Timing) -> Self {
+        Self { id, commands, slot, sink, following: None, decode, timing, flight: None, newest: (0, 0), seq: 0, missed: 0, leader_age_ms: None, last_heartbeat: None }
     }
 
-    /// Runs until `Command::Shutdown` or until the command channel closes.
-    pub fn run(mut self) {
+    /// Runs until `Command::Shutdown` or until the command channel closes; gives the sink back.
+    pub fn run(mut self) -> S {
         loop {
             let now = Instant::now();
-            let wait = self.next_wake(now).saturating_duration_since(now);
+            let wait = if self.lockstep_due() { Duration::ZERO } else { self.next_wake(now).saturating_duration_since(now) };
             match self.commands.recv_timeout(wait) {
                 Ok(Command::Shutdown) | Err(RecvTimeoutError::Disconnected) => break,
                 Ok(cmd) => self.handle(cmd),
                 Err(RecvTimeoutError::Timeout) => {}
             }
+            // Everything that arrived meanwhile, so a lockstep window starts (or resumes after
+            // an interrupt) with the newest assignment.
+            self.slot.clear_interrupt();
+            loop {
+                match self.commands.try_recv() {
+                    Ok(Command::Shutdown) | Err(TryRecvError::Disconnected) => return self.stopped(),
+                    Ok(cmd) => self.handle(cmd),
+                    Err(TryRecvError::Empty) => break,
+                }
+            }
+            self.lockstep();
             self.realtime(Instant::now());
             self.heartbeat(Instant::now());
         }
-        tracing::info!(agent = %self.id, dropped = self.outbox.dropped(), "stepping thread stopped");
+        self.stopped()
+    }
+
+    fn stopped(self) -> S {
+        tracing::info!(agent = %self.id, "stepping thread stopped");
+        self.sink
     }
 
     fn handle(&mut self, cmd: Command) {
@@ -145,9 +168,9 @@ impl Stepper {
         }
     }
 
-    fn event(&self, f: &Flight, kind: EventKind) {
+    fn event(&mut self, f: &Flight, kind: EventKind) {
         let a = &f.plan.assignment;
-        self.outbox.send(Outgoing::Event(Event { mission: a.mission, epoch: a.epoch, time_s: f.next_k as f64 * a.dt_s, kind }));
+        self.sink.send(Outgoing::Event(Event { mission: a.mission, epoch: a.epoch, time_s: f.next_k as f64 * a.dt_s, kind }));
     }
 
     fn assign(&mut self, a: Assignment) {
@@ -186,7 +209,7 @@ impl Stepper {
             _ => match plan.fresh_agent() {
                 Ok(agent) => {
                     let s = agent.vehicle.state;
-                    Flight { plan, agent, next_k: 0, mode: Mode::Waiting, hold: Target::hold(s.p, s.zeta[2]), started: None, since: now, wait_for_leader: true, last: None }
+                    Flight { plan, agent, next_k: 0, mode: Mode::Waiting, hold: Target::hold(s.p, s.zeta[2]), started: None, since: now, wait_for_leader: true, horizon: None, last: None }
                 }
                 Err(error) => {
                     tracing::warn!(%error, "cannot build the agent");
@@ -195,14 +218,26 @@ impl Stepper {
             },
         };
         tracing::info!(mission = a.mission, epoch = a.epoch, role = ?a.role, leader = %a.leader, "assignment");
-        let follow = (a.role == Role::Follower).then_some((a.leader, a.mission));
-        self.slot.follow(follow);
-        // Through the outbox, so the subscription is declared before the state below goes out:
-        // the coordinator starts the mission only once it saw this epoch reported.
-        self.outbox.send(Outgoing::Follow(follow.map(|(leader, _)| leader)));
+        self.refollow(&a);
         self.flight = Some(flight);
         self.last_heartbeat = None;
         self.heartbeat(now);
+    }
+
+    /// Follows the assignment's leader. The same leader keeps its subscription and samples (a
+    /// lockstep window in progress needs them); a new one accepts only states of this epoch on,
+    /// not those it published before it led. Applied before the state below goes out: the
+    /// coordinator starts the mission only once it saw this epoch reported.
+    fn refollow(&mut self, a: &Assignment) {
+        let keep = if a.clock == ClockMode::Lockstep { LOCKSTEP_KEEP } else { REALTIME_KEEP };
+        let following = (a.role == Role::Follower).then(|| match self.following {
+            Some(f) if f.leader == a.leader && f.mission == a.mission => f,
+            _ => Following { leader: a.leader, mission: a.mission, epoch: a.epoch, keep },
+        });
+        if following != self.following {
+            self.following = following;
+            self.sink.send(Outgoing::Follow(following));
+        }
     }
 
     fn lifecycle(&mut self, mission: u64, state: Lifecycle) {
@@ -218,8 +253,9 @@ impl Stepper {
             }
             Lifecycle::Completed | Lifecycle::Aborted if f.mode != Mode::Done => {
                 f.mode = Mode::Done;
-                self.slot.follow(None);
-                self.outbox.send(Outgoing::Follow(None));
+                f.horizon = None;
+                self.following = None;
+                self.sink.send(Outgoing::Follow(None));
                 self.last_heartbeat = None;
                 tracing::info!(mission, ?state, "mission over");
             }
@@ -228,50 +264,77 @@ impl Stepper {
     }
 
     fn tick(&mut self, t: ClockTick) {
-        let Some(mut f) = self.flight.take() else { return };
+        let Some(f) = self.flight.as_mut() else { return };
         let a = &f.plan.assignment;
         if t.mission != a.mission || a.clock != ClockMode::Lockstep || f.mode == Mode::Done {
-            self.flight = Some(f);
             return;
         }
         if f.mode == Mode::Waiting {
             f.mode = Mode::Flying;
         }
-        let last = t.step.min(f.plan.steps.saturating_sub(1));
-        while f.next_k <= last && f.next_k < f.plan.steps {
-            let k = f.next_k;
-            let target = self.lockstep_target(&mut f, k);
-            self.step(&mut f, k, &target);
+        // A re-sent tick of a window already done is acknowledged again.
+        f.horizon = Some(f.horizon.map_or(t.step, |h| h.max(t.step)));
+    }
+
+    /// Whether a lockstep window has steps (or its acknowledgement) outstanding.
+    fn lockstep_due(&self) -> bool {
+        self.flight.as_ref().is_some_and(|f| f.horizon.is_some())
+    }
+
+    /// Lockstep: computes the steps of the current window, then acknowledges it. Returns early
+    /// (window still due) when a command interrupts a wait for the leader.
+    fn lockstep(&mut self) {
+        let Some(mut f) = self.flight.take() else { return };
+        if let Some(horizon) = f.horizon {
+            let last = horizon.min(f.plan.steps.saturating_sub(1));
+            let mut interrupted = false;
+            while f.next_k <= last && f.next_k < f.plan.steps {
+                let k = f.next_k;
+                let Some(target) = self.lockstep_target(&mut f, k) else {
+                    interrupted = true;
+                    break;
+                };
+                self.step(&mut f, k, &target);
+            }
+            if !interrupted {
+                f.horizon = None;
+                let mission = f.plan.assignment.mission;
+                self.sink.send(Outgoing::Ack(TickAck { mission, agent: self.id, step: horizon }));
+            }
         }
         self.flight = Some(f);
-        self.outbox.send(Outgoing::Ack(TickAck { mission: t.mission, agent: self.id, step: t.step }));
     }
 
     /// The follower's target at lockstep step `k`: the sample of the newest publishing step
-    /// `j <= k - 1`, waited for when it has not arrived yet.
-    fn lockstep_target(&mut self, f: &mut Flight, k: u64) -> Target {
+    /// `j <= k - 1`, waited for when it has not arrived yet; `None` when a command interrupted
+    /// the wait.
+    fn lockstep_target(&mut self, f: &mut Flight, k: u64) -> Option<Target> {
         let SimRole::Follower(g) = f.agent.role else {
-            return f.plan.scenario.reference.sample(k as f64 * f.dt());
+            return Some(f.plan.scenario.reference.sample(k as f64 * f.dt()));
         };
         if k == 0 {
-            return Agent::follower_target(&g, None, &f.hold);
+            return Some(Agent::follower_target(&g, None, &f.hold));
         }
         let need = (k - 1) / f.plan.publish_every * f.plan.publish_every;
         if !f.wait_for_leader && self.slot.latest().is_some() {
             f.wait_for_leader = true;
         }
         let got: Option<Received> = if f.wait_for_leader {
-            let got = self.slot.wait_for(need, k - 1, self.timing.lockstep_wait);
-            if got.is_none() {
-                self.missed += 1;
-                tracing::warn!(k, need, "leader sample did not arrive in time");
+            match self.slot.wait_for(need, k - 1, self.timing.lockstep_wait) {
+                Waited::Ready(got) => got,
+                Waited::Interrupted => return None,
+                Waited::TimedOut => {
+                    self.missed += 1;
+                    tracing::warn!(k, need, "leader sample did not arrive in time");
+                    self.slot.newest_up_to(k - 1)
+                }
             }
-            got.or_else(|| self.slot.newest_up_to(k - 1))
         } else {
             self.slot.newest_up_to(k - 1)
         };
+        self.slot.release_before(need);
         self.leader_age_ms = got.map(|r| ((k - r.step) as f64 * f.dt() * 1e3) as u32);
-        Agent::follower_target(&g, got.as_ref().map(|r| &r.sample), &f.hold)
+        Some(Agent::follower_target(&g, got.as_ref().map(|r| &r.sample), &f.hold))
     }
 
     fn step(&mut self, f: &mut Flight, k: u64, target: &Target) {
@@ -280,7 +343,8 @@ impl Stepper {
         f.next_k = k + 1;
         if k % f.plan.publish_every == 0 {
             let h = self.header(Some(f));
-            self.outbox.send(Outgoing::State(Box::new(telemetry::from_outcome(&h, k, dt, &outcome))));
+            let reliable = f.plan.assignment.clock == ClockMode::Lockstep;
+            self.sink.send(Outgoing::State { state: Box::new(telemetry::from_outcome(&h, k, dt, &outcome)), reliable });
         }
         f.last = Some(outcome);
         if f.next_k >= f.plan.steps {
@@ -352,6 +416,6 @@ impl Stepper {
             None => telemetry::heartbeat(&h, 0, 1e-3, &plant::State::default()),
         };
         self.flight = flight;
-        self.outbox.send(Outgoing::State(Box::new(msg)));
+        self.sink.send(Outgoing::State { state: Box::new(msg), reliable: false });
     }
 }

@@ -1,22 +1,24 @@
 //! Runtime benchmark (issue 3), one run, one table: `cargo bench -p coordinator --bench runtime`.
 //!
 //! 1. Round trip of a state-sized payload through a zenoh router: raw zenoh pub/sub (callback
-//!    echo) vs the project's leader -> follower path (outbox, publisher task, `net::follow`
-//!    callback, `LeaderSlot`, stepping-thread wake-up), both ways, p50 / p99.
-//! 2. Lockstep ticks/s for 1, 4, 16, 64 agent processes, exchanging every step and at 100 Hz.
+//!    echo) vs the project's leader -> follower path (`net::Link` put from a stepping-style
+//!    thread, the follow callback, `LeaderSlot`, stepping-thread wake-up), both ways, p50 / p99.
+//! 2. Lockstep control steps/s for 1, 4, 16, 64 agent processes, exchanging every step and at
+//!    100 Hz.
 //! 3. CPU per agent process in realtime at 100 Hz and 1 kHz exchange (1 + 3 agents, /proc).
 //! 4. 100 agents at 100 Hz in realtime: CPU, missed deadlines, RSS of an agent and of the
 //!    coordinator.
 //!
 //! The processes are the `agent` and `coordinator` binaries of this profile (built on demand).
+//! `RUNTIME_BENCH=rtt,lockstep,realtime` (any subset) runs only those parts.
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
-use agent::link::{LeaderSlot, Outbox, Outgoing};
-use agent::net::{follow, publish_loop, Publishers};
+use agent::link::{Following, LeaderSlot, Outgoing, Sink, Waited, REALTIME_KEEP};
+use agent::net::Link;
 use wire::keys::Key;
 use wire::{AgentId, AgentState, ClockMode, DecodeStats, Event, EventKind, FormationSpec, Health, Lifecycle, MissionReply, MissionRequest, MissionSpec, Mode, Prefix, Role};
 use zenoh::{Session, Wait};
@@ -27,7 +29,14 @@ fn bin_dir() -> Res<PathBuf> {
     let dir = std::env::current_exe()?.parent().and_then(|d| d.parent()).ok_or("target dir")?.to_path_buf();
     let profile = if dir.ends_with("release") { "bench" } else { "dev" };
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let ok = Command::new(cargo).args(["build", "--profile", profile, "--workspace", "--bins"]).status()?.success();
+    let mut build = Command::new(cargo);
+    // Variables cargo sets for this bench would make ring's build script rerun (it watches
+    // CARGO_MANIFEST_DIR) and rebuild zenoh's TLS stack for nothing.
+    let crate_env = |k: &str| k.starts_with("CARGO_MANIFEST_") || k.starts_with("CARGO_PKG_") || k.starts_with("CARGO_CRATE_") || k == "OUT_DIR";
+    for (key, _) in std::env::vars().filter(|(k, _)| crate_env(k)) {
+        build.env_remove(key);
+    }
+    let ok = build.args(["build", "--profile", profile, "--workspace", "--bins"]).status()?.success();
     if !ok {
         return Err("building the binaries failed".into());
     }
@@ -89,30 +98,27 @@ async fn raw_rtt(endpoint: &str, n: usize) -> Res<Vec<f64>> {
     Ok(rtts)
 }
 
-/// The project's path both ways: a stepping-style thread hands an `AgentState` to its outbox,
-/// the publisher task puts it, the other side's `follow` callback fills its `LeaderSlot`, and a
-/// waiting thread wakes and answers the same way.
+/// The project's path both ways: a stepping-style thread publishes an `AgentState` through
+/// its `Link`, the other side's follow callback fills its `LeaderSlot`, and a waiting thread
+/// wakes and answers the same way.
 async fn project_rtt(endpoint: &str, n: usize) -> Res<Vec<f64>> {
     let prefix: Prefix = "bench-path".parse()?;
-    let (a, b) = (client(endpoint).await?, client(endpoint).await?);
     let decode = Arc::new(DecodeStats::new());
     let mut sides = Vec::new();
-    for (session, me, other) in [(a.clone(), 1u32, 2u32), (b.clone(), 2, 1)] {
+    for (me, other) in [(1u32, 2u32), (2, 1)] {
+        let session = client(endpoint).await?;
         let slot = Arc::new(LeaderSlot::default());
-        slot.follow(Some((AgentId(other), 1)));
-        let sub = follow(&session, &prefix, AgentId(other), &slot, &decode).await?;
-        let (outbox, rx) = Outbox::new(1024);
-        let pubs = Publishers::declare(&session, &prefix, AgentId(me)).await?;
-        let (s, p, sl, d) = (session.clone(), prefix.clone(), slot.clone(), decode.clone());
-        tokio::spawn(async move { let _ = publish_loop(&s, &p, pubs, rx, sl, d, std::future::pending()).await; });
-        sides.push((slot, outbox, sub));
+        let mut link = Link::declare(&session, &prefix, AgentId(me), &slot, &decode).await?;
+        link.send(Outgoing::Follow(Some(Following { leader: AgentId(other), mission: 1, epoch: 1, keep: REALTIME_KEEP })));
+        sides.push((session, slot, link));
     }
-    let (b_slot, b_out, _b_sub) = sides.pop().ok_or("side")?;
-    let (a_slot, a_out, _a_sub) = sides.pop().ok_or("side")?;
+    let (_b, b_slot, mut b_link) = sides.pop().ok_or("side")?;
+    let (_a, a_slot, mut a_link) = sides.pop().ok_or("side")?;
+    let ready = |w: Waited| matches!(w, Waited::Ready(_));
     let echo = std::thread::spawn(move || {
         for seq in 1..=n as u64 {
-            if b_slot.wait_for(seq, seq, Duration::from_secs(2)).is_none() { return; }
-            b_out.send(Outgoing::State(Box::new(state(2, seq))));
+            if !ready(b_slot.wait_for(seq, seq, Duration::from_secs(2))) { return; }
+            b_link.send(Outgoing::State { state: Box::new(state(2, seq)), reliable: false });
         }
     });
     tokio::time::sleep(Duration::from_millis(300)).await;
@@ -120,8 +126,8 @@ async fn project_rtt(endpoint: &str, n: usize) -> Res<Vec<f64>> {
         let mut rtts = Vec::with_capacity(n);
         for seq in 1..=n as u64 {
             let t0 = Instant::now();
-            a_out.send(Outgoing::State(Box::new(state(1, seq))));
-            if a_slot.wait_for(seq, seq, Duration::from_secs(2)).is_none() { break; }
+            a_link.send(Outgoing::State { state: Box::new(state(1, seq)), reliable: false });
+            if !ready(a_slot.wait_for(seq, seq, Duration::from_secs(2))) { break; }
             rtts.push(t0.elapsed().as_secs_f64() * 1e6);
         }
         rtts
@@ -207,8 +213,9 @@ async fn realtime_cpu(dir: &PathBuf, agents: u32, every: u32, duration_s: f64) -
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() -> Res<()> {
     let dir = bin_dir()?;
+    let parts = std::env::var("RUNTIME_BENCH").unwrap_or_else(|_| "rtt,lockstep,realtime".into());
     let mut table = Vec::new();
-    {
+    if parts.contains("rtt") {
         let port = free_port()?;
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let router = wire::session::open(wire::session::router_config(&[endpoint.clone()], &[])?).await?;
@@ -219,19 +226,27 @@ async fn main() -> Res<()> {
         table.push(format!("| round trip, leader -> follower path | p50 {p50:.0} us, p99 {p99:.0} us | {:.2}x / {:.2}x of raw (target 1.3x / 1.5x) |", p50 / r50, p99 / r99));
         let _ = router.close().await;
     }
-    for n in [1u32, 4, 16, 64] {
+    for n in [1u32, 4, 16, 64].into_iter().filter(|_| parts.contains("lockstep")) {
         let d = deploy(&dir, &format!("ls{n}"), n).await?;
-        for (every, duration_s) in [(1u32, if n >= 16 { 1.0 } else { 2.0 }), (10, if n >= 16 { 10.0 } else { 20.0 })] {
-            let (wall, _) = d.fly(spec(n - 1, ClockMode::Lockstep, duration_s, every)).await?;
-            let ticks = (duration_s * 1000.0 / f64::from(every)).ceil();
+        for (every, duration_s) in [(1u32, 10.0), (10, 20.0)] {
+            let (wall, metrics) = d.fly(spec(n - 1, ClockMode::Lockstep, duration_s, every)).await?;
+            let formation = serde_json::from_str::<serde_json::Value>(&metrics)?["formation_rmse_after_m"].as_f64().unwrap_or(f64::NAN);
+            let steps_per_s = duration_s * 1000.0 / wall.as_secs_f64();
             let rt = duration_s / wall.as_secs_f64();
-            table.push(format!("| lockstep, {n} agents, exchange every {every} step(s) | {:.0} ticks/s | {rt:.1}x real time |", ticks / wall.as_secs_f64()));
+            table.push(format!(
+                "| lockstep, {n} agents, exchange every {every} step(s) | {steps_per_s:.0} steps/s, {:.0} agent-steps/s | {rt:.1}x real time, formation RMSE {:.2} mm |",
+                steps_per_s * f64::from(n),
+                formation * 1e3
+            ));
             eprintln!("{}", table.last().map_or("", |s| s.as_str()));
         }
         if n == 64 {
             let (_, rss) = usage(d.procs.0[0].id());
             table.push(format!("| coordinator RSS, 64 agents (after lockstep) | {rss:.1} MB | |"));
         }
+    }
+    if !parts.contains("realtime") {
+        return print_table(table);
     }
     for every in [10u32, 1] {
         let (mean, _, rss, _, formation) = realtime_cpu(&dir, 4, every, 15.0).await?;
@@ -241,6 +256,10 @@ async fn main() -> Res<()> {
     let (mean, total, rss, coord_rss, formation) = realtime_cpu(&dir, 100, 10, 20.0).await?;
     table.push(format!("| realtime, 100 agents, 100 Hz exchange | {mean:.1} % per agent, {total:.0} % total (2 cores = 200 %) | worst formation RMSE after transient {:.1} mm |", formation * 1e3));
     table.push(format!("| RSS with 100 agents | agent {rss:.1} MB (max), coordinator {coord_rss:.1} MB | target 20 / 50 MB |"));
+    print_table(table)
+}
+
+fn print_table(table: Vec<String>) -> Res<()> {
     println!("| measurement | result | note |\n|---|---|---|");
     for row in table {
         println!("{row}");

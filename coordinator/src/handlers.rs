@@ -52,6 +52,7 @@ pub struct Coordinator {
     mission: Option<Mission>,
     last_epoch: u64,
     last_mission: u64,
+    window_steps: u64,
     decode: DecodeStats,
 }
 
@@ -60,10 +61,10 @@ fn z(e: zenoh::Error) -> CoordinatorError {
 }
 
 impl Coordinator {
-    pub async fn new(session: Session, prefix: Prefix) -> Result<Self, CoordinatorError> {
+    pub async fn new(session: Session, prefix: Prefix, window_steps: u64) -> Result<Self, CoordinatorError> {
         let clock = session.declare_publisher(Key::clock(&prefix).to_keyexpr()?).congestion_control(CongestionControl::Block).express(true).await.map_err(z)?;
         let events = session.declare_publisher(Key::event(&prefix).to_keyexpr()?).congestion_control(CongestionControl::Block).await.map_err(z)?;
-        Ok(Self { session, prefix, clock, events, roster: BTreeMap::new(), mission: None, last_epoch: 0, last_mission: 0, decode: DecodeStats::new() })
+        Ok(Self { session, prefix, clock, events, roster: BTreeMap::new(), mission: None, last_epoch: 0, last_mission: 0, window_steps, decode: DecodeStats::new() })
     }
 
     pub async fn handle(&mut self, event: Event) {
@@ -192,7 +193,8 @@ impl Coordinator {
         let now_ms = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64);
         self.last_mission = now_ms.max(self.last_mission + 1);
         self.last_epoch += 1;
-        let mission = Mission::new(self.last_mission, self.last_epoch, plan);
+        let mut mission = Mission::new(self.last_mission, self.last_epoch, plan);
+        mission.window_steps = self.window_steps;
         let (id, epoch, leader) = (mission.id, mission.epoch, mission.leader);
         self.mission = Some(mission);
         self.publish(EventKind::MissionState(Lifecycle::Created)).await?;

@@ -47,6 +47,9 @@ pub struct Args {
     /// Zenoh endpoint to connect to (a router), repeatable; with --listen, other routers.
     #[arg(long)]
     pub connect: Vec<String>,
+    /// Lockstep: control steps per clock tick (one ack barrier per window).
+    #[arg(long, default_value_t = mission::LOCKSTEP_WINDOW_STEPS, value_parser = clap::value_parser!(u64).range(1..))]
+    pub lockstep_window_steps: u64,
 }
 
 /// Period of the housekeeping timer (re-sends, timeouts, realtime completion).
@@ -65,7 +68,7 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<(), C
     tracing::info!(prefix = %args.prefix, listen = ?args.listen, "coordinator up");
     let decode = Arc::new(DecodeStats::new());
     let (sink, mut events) = events::EventSink::new(EVENT_QUEUE);
-    let mut coordinator = handlers::Coordinator::new(session.clone(), args.prefix.clone()).await?;
+    let mut coordinator = handlers::Coordinator::new(session.clone(), args.prefix.clone(), args.lockstep_window_steps).await?;
     let sources = events::declare(&session, &args.prefix, &sink, &decode).await?;
     let mut timer = tokio::time::interval(TIMER);
     timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);

@@ -11,6 +11,9 @@ use crate::plan::{MissionPlan, DT_S};
 
 /// Leader state older than this makes a follower hold (SPEC default, WIRE.md).
 pub const LEADER_TIMEOUT_MS: u32 = 500;
+/// Control steps one lockstep tick covers by default (0.1 s of flight): the ack barrier is paid
+/// once per window, so it is what sets lockstep speed with many agents.
+pub const LOCKSTEP_WINDOW_STEPS: u64 = 100;
 /// Metrics skip the first seconds of the mission (SPEC section 8).
 pub const TRANSIENT_S: f64 = sim::metrics::TRANSIENT_S;
 
@@ -31,6 +34,8 @@ pub struct Mission {
     pub tick: Option<u64>,
     pub acked: BTreeSet<AgentId>,
     pub tick_sent_at: Instant,
+    /// Control steps per lockstep tick (>= 1).
+    pub window_steps: u64,
     pub metrics: Metrics,
     pub leader_changes: u32,
 }
@@ -52,6 +57,7 @@ impl Mission {
             tick: None,
             acked: BTreeSet::new(),
             tick_sent_at: now,
+            window_steps: LOCKSTEP_WINDOW_STEPS,
             metrics: Metrics::default(),
             leader_changes: 0,
         }
@@ -107,16 +113,17 @@ impl Mission {
         }
     }
 
-    /// Lockstep: the tick after `current` ("compute every step up to s"). Ticks land on
-    /// publishing steps, so every step of one tick's batch uses the same leader sample:
-    /// 0, E, 2E, ... and finally the last step.
+    /// Lockstep: the tick after `current` ("compute every step up to s"): windows of
+    /// `window_steps` steps, W-1, 2W-1, ... and finally the last step. Any window gives the
+    /// same flight: a follower waits for exactly the leader sample each step needs, wherever
+    /// the window ends.
     pub fn next_tick(&self, current: Option<u64>) -> Option<u64> {
         let last = self.plan.steps().checked_sub(1)?;
-        let e = u64::from(self.plan.spec.publish_every_steps.max(1));
+        let w = self.window_steps.max(1);
         match current {
-            None => Some(0),
+            None => Some((w - 1).min(last)),
             Some(s) if s >= last => None,
-            Some(s) => Some((s + e).min(last)),
+            Some(s) => Some((s + w).min(last)),
         }
     }
 
