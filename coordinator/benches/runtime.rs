@@ -10,7 +10,9 @@
 //!    coordinator.
 //!
 //! The processes are the `agent` and `coordinator` binaries of this profile (built on demand).
-//! `RUNTIME_BENCH=rtt,lockstep,realtime` (any subset) runs only those parts.
+//! `RUNTIME_BENCH=rtt,lockstep,realtime` (any subset) runs only those parts,
+//! `LOCKSTEP_AGENTS=4,64` only those lockstep sizes, `LOCKSTEP_WINDOW_STEPS=N` sets the
+//! coordinator's lockstep window.
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -142,7 +144,11 @@ struct Deployment { procs: Procs, probe: Session, prefix: Prefix, events: mpsc::
 async fn deploy(dir: &PathBuf, tag: &str, agents: u32) -> Res<Deployment> {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
     let prefix: Prefix = format!("bench-{tag}-{}", std::process::id()).parse()?;
-    let mut procs = Procs(vec![spawn(dir, "coordinator", &["--prefix".into(), prefix.to_string(), "--listen".into(), endpoint.clone()])?]);
+    let mut args = vec!["--prefix".into(), prefix.to_string(), "--listen".into(), endpoint.clone()];
+    if let Ok(w) = std::env::var("LOCKSTEP_WINDOW_STEPS") {
+        args.extend(["--lockstep-window-steps".into(), w]);
+    }
+    let mut procs = Procs(vec![spawn(dir, "coordinator", &args)?]);
     for id in 1..=agents {
         procs.0.push(spawn(dir, "agent", &["--id".into(), id.to_string(), "--prefix".into(), prefix.to_string(), "--connect".into(), endpoint.clone()])?);
     }
@@ -226,7 +232,8 @@ async fn main() -> Res<()> {
         table.push(format!("| round trip, leader -> follower path | p50 {p50:.0} us, p99 {p99:.0} us | {:.2}x / {:.2}x of raw (target 1.3x / 1.5x) |", p50 / r50, p99 / r99));
         let _ = router.close().await;
     }
-    for n in [1u32, 4, 16, 64].into_iter().filter(|_| parts.contains("lockstep")) {
+    let sizes = std::env::var("LOCKSTEP_AGENTS").unwrap_or_else(|_| "1,4,16,64".into());
+    for n in sizes.split(',').filter_map(|n| n.parse::<u32>().ok()).filter(|_| parts.contains("lockstep")) {
         let d = deploy(&dir, &format!("ls{n}"), n).await?;
         for (every, duration_s) in [(1u32, 10.0), (10, 20.0)] {
             let (wall, metrics) = d.fly(spec(n - 1, ClockMode::Lockstep, duration_s, every)).await?;

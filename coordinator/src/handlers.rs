@@ -29,8 +29,9 @@ use crate::CoordinatorError;
 const RESEND: Duration = Duration::from_millis(500);
 /// Give up a mission whose agents did not all report ready in this time.
 const ASSIGN_TIMEOUT: Duration = Duration::from_secs(10);
-/// Re-send a lockstep tick nobody answered (a lost message) after this long.
-const TICK_RESEND: Duration = Duration::from_secs(1);
+/// Re-send a lockstep tick nobody answered (a lost message) after this long; longer than a
+/// window of many agents takes to compute.
+const TICK_RESEND: Duration = Duration::from_secs(5);
 /// A realtime mission completes at the latest this long after its duration.
 const COMPLETION_GRACE: Duration = Duration::from_secs(5);
 

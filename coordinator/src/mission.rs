@@ -11,9 +11,12 @@ use crate::plan::{MissionPlan, DT_S};
 
 /// Leader state older than this makes a follower hold (SPEC default, WIRE.md).
 pub const LEADER_TIMEOUT_MS: u32 = 500;
-/// Control steps one lockstep tick covers by default (0.1 s of flight): the ack barrier is paid
-/// once per window, so it is what sets lockstep speed with many agents.
-pub const LOCKSTEP_WINDOW_STEPS: u64 = 100;
+/// Control steps one lockstep tick covers by default (1 s of flight). The ack barrier is paid
+/// once per window and costs about as much as 100 control steps of 64 agents on two cores, so
+/// it sets lockstep speed with many agents: 64 agents at a 100 Hz exchange ran 7x real time
+/// with 100-step windows and 27x with 1000 (BENCHMARKS.md). A window only bounds how far the
+/// leader runs ahead; the flight is the same for any window.
+pub const LOCKSTEP_WINDOW_STEPS: u64 = 1000;
 /// Metrics skip the first seconds of the mission (SPEC section 8).
 pub const TRANSIENT_S: f64 = sim::metrics::TRANSIENT_S;
 

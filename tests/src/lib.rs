@@ -129,7 +129,13 @@ impl Swarm {
     }
 
     pub fn start_coordinator(&mut self) {
-        let args = ["--prefix".into(), self.prefix.to_string(), "--listen".into(), self.endpoint.clone()];
+        self.start_coordinator_with(&[]);
+    }
+
+    /// The coordinator with extra flags, e.g. `["--lockstep-window-steps", "7"]`.
+    pub fn start_coordinator_with(&mut self, extra: &[&str]) {
+        let mut args = vec!["--prefix".into(), self.prefix.to_string(), "--listen".into(), self.endpoint.clone()];
+        args.extend(extra.iter().map(|a| (*a).to_owned()));
         self.coordinator = Some(Proc::spawn("coordinator", &args));
     }
 

@@ -1,5 +1,7 @@
 //! (b) A lockstep run equals the offline runner with a one-step communication delay and the
-//! same exchange period, within 1e-9 m on every published position sample.
+//! same exchange period, within 1e-9 m on every published position sample, whatever the
+//! coordinator's tick window (the default 1000 steps, and 7, which ends windows between
+//! exchanges).
 
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -51,14 +53,19 @@ fn check(probe: &Probe, mission: u64, expected: &[Vec<[f64; 3]>], every: u64) {
     }
 }
 
-#[test]
-fn lockstep_equals_offline_with_one_step_delay() {
-    let _serial = serial();
+fn fly_and_compare(window: Option<&str>, runs: &[(f64, u32)]) {
     block_on(async {
-        let swarm = Swarm::start("lockstep", 4);
+        let mut swarm = Swarm::new("lockstep");
+        match window {
+            Some(w) => swarm.start_coordinator_with(&["--lockstep-window-steps", w]),
+            None => swarm.start_coordinator(),
+        }
+        for id in 1..=4 {
+            swarm.start_agent(id);
+        }
         let probe = Probe::connect(&swarm).await;
         probe.wait_roster(4, Duration::from_secs(20)).await;
-        for (duration_s, every) in [(3.0, 10u32), (1.0, 1)] {
+        for &(duration_s, every) in runs {
             let mission = probe.start(spec(3, ClockMode::Lockstep, duration_s, every)).await;
             probe
                 .wait_event(Duration::from_secs(60), "lockstep mission completes", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed))
@@ -68,4 +75,16 @@ fn lockstep_equals_offline_with_one_step_delay() {
             check(&probe, mission, &offline(3, duration_s, u64::from(every)), u64::from(every));
         }
     });
+}
+
+#[test]
+fn lockstep_equals_offline_with_one_step_delay() {
+    let _serial = serial();
+    fly_and_compare(None, &[(3.0, 10), (1.0, 1)]);
+}
+
+#[test]
+fn lockstep_equals_offline_with_windows_ending_between_exchanges() {
+    let _serial = serial();
+    fly_and_compare(Some("7"), &[(1.0, 10)]);
 }
