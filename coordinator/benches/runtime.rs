@@ -2,7 +2,8 @@
 //!
 //! 1. Round trip of a state-sized payload through a zenoh router: raw zenoh pub/sub (callback
 //!    echo) vs the project's leader -> follower path (`net::Link` put from a stepping-style
-//!    thread, the follow callback, `LeaderSlot`, stepping-thread wake-up), both ways, p50 / p99.
+//!    thread, decode into the `LeaderSlot`, answer through the other `Link`), p50 / p99; and
+//!    the same with a stepping-thread wake-up on both sides, as a waiting lockstep follower.
 //! 2. Lockstep control steps/s for 1, 4, 16, 64 agent processes, exchanging every step and at
 //!    100 Hz.
 //! 3. CPU per agent process in realtime at 100 Hz and 1 kHz exchange (1 + 3 agents, /proc).
@@ -80,62 +81,117 @@ async fn client(endpoint: &str) -> Res<Session> {
     Ok(wire::session::open(wire::session::client_config(&[endpoint.to_owned()])?).await?)
 }
 
-/// Raw zenoh: A puts on ping, B's callback puts the same bytes on pong, A's callback reports.
-async fn raw_rtt(endpoint: &str, n: usize) -> Res<Vec<f64>> {
+/// One side of a round-trip measurement: `n` round trips (us) per call, and what must stay
+/// alive meanwhile (sessions, subscribers).
+struct RoundTrips {
+    round: Box<dyn FnMut(usize) -> Vec<f64> + Send>,
+    _keep: Vec<Box<dyn std::any::Any + Send>>,
+}
+
+/// Raw zenoh: A puts on ping, B's callback puts the same bytes on pong, A's callback hands the
+/// arrival to the measuring thread.
+async fn raw_rtt(endpoint: &str) -> Res<RoundTrips> {
     let (a, b) = (client(endpoint).await?, client(endpoint).await?);
     let pong_pub = b.declare_publisher("bench/raw/pong").express(true).await?;
-    let _echo = b.declare_subscriber("bench/raw/ping").callback(move |s| { let _ = pong_pub.put(s.payload().clone()).wait(); }).await?;
+    let echo = b.declare_subscriber("bench/raw/ping").callback(move |s| { let _ = pong_pub.put(s.payload().clone()).wait(); }).await?;
     let (tx, rx) = mpsc::channel();
-    let _back = a.declare_subscriber("bench/raw/pong").callback(move |_| { let _ = tx.send(Instant::now()); }).await?;
+    let back = a.declare_subscriber("bench/raw/pong").callback(move |_| { let _ = tx.send(Instant::now()); }).await?;
     let ping = a.declare_publisher("bench/raw/ping").express(true).await?;
-    tokio::time::sleep(Duration::from_millis(300)).await;
     let payload = wire::encode(&state(1, 0));
-    let mut rtts = Vec::with_capacity(n);
-    for _ in 0..n {
-        let t0 = Instant::now();
-        ping.put(payload.clone()).await?;
-        let t1 = tokio::task::block_in_place(|| rx.recv_timeout(Duration::from_secs(1)))?;
-        rtts.push((t1 - t0).as_secs_f64() * 1e6);
-    }
-    Ok(rtts)
+    let round = move |n: usize| {
+        let mut rtts = Vec::with_capacity(n);
+        for _ in 0..n {
+            let t0 = Instant::now();
+            if ping.put(payload.clone()).wait().is_err() { break; }
+            let Ok(t1) = rx.recv_timeout(Duration::from_secs(1)) else { break };
+            rtts.push((t1 - t0).as_secs_f64() * 1e6);
+        }
+        rtts
+    };
+    Ok(RoundTrips { round: Box::new(round), _keep: vec![Box::new(a), Box::new(b), Box::new(echo), Box::new(back)] })
+}
+
+/// How the far side of the project's round trip answers.
+#[derive(Clone, Copy, PartialEq)]
+enum Echo {
+    /// From its follow callback, right after the sample is in its `LeaderSlot` (the realtime
+    /// path: the control loop reads the slot on its own clock, nothing waits for the sample).
+    InCallback,
+    /// From a stepping-style thread woken by the sample (a lockstep follower waiting).
+    FromThread,
+}
+
+fn following(leader: u32) -> Option<Following> {
+    Some(Following { leader: AgentId(leader), mission: 1, epoch: 1, keep: REALTIME_KEEP })
 }
 
 /// The project's path both ways: a stepping-style thread publishes an `AgentState` through
-/// its `Link`, the other side's follow callback fills its `LeaderSlot`, and a waiting thread
-/// wakes and answers the same way.
-async fn project_rtt(endpoint: &str, n: usize) -> Res<Vec<f64>> {
-    let prefix: Prefix = "bench-path".parse()?;
+/// its `Link`, the far side decodes it into its `LeaderSlot` and answers through its own
+/// `Link` (see [`Echo`]); the first thread waits on its slot for the answer.
+async fn project_rtt(endpoint: &str, echo: Echo) -> Res<RoundTrips> {
+    let prefix: Prefix = format!("bench-path-{}", echo as u8).parse()?;
     let decode = Arc::new(DecodeStats::new());
-    let mut sides = Vec::new();
-    for (me, other) in [(1u32, 2u32), (2, 1)] {
-        let session = client(endpoint).await?;
-        let slot = Arc::new(LeaderSlot::default());
-        let mut link = Link::declare(&session, &prefix, AgentId(me), &slot, &decode).await?;
-        link.send(Outgoing::Follow(Some(Following { leader: AgentId(other), mission: 1, epoch: 1, keep: REALTIME_KEEP })));
-        sides.push((session, slot, link));
-    }
-    let (_b, b_slot, mut b_link) = sides.pop().ok_or("side")?;
-    let (_a, a_slot, mut a_link) = sides.pop().ok_or("side")?;
-    let ready = |w: Waited| matches!(w, Waited::Ready(_));
-    let echo = std::thread::spawn(move || {
-        for seq in 1..=n as u64 {
-            if !ready(b_slot.wait_for(seq, seq, Duration::from_secs(2))) { return; }
-            b_link.send(Outgoing::State { state: Box::new(state(2, seq)), reliable: false });
+    let (a, b) = (client(endpoint).await?, client(endpoint).await?);
+    let (a_slot, b_slot) = (Arc::new(LeaderSlot::default()), Arc::new(LeaderSlot::default()));
+    let mut a_link = Link::declare(&a, &prefix, AgentId(1), &a_slot, &decode).await?;
+    a_link.send(Outgoing::Follow(following(2)));
+    let mut b_link = Link::declare(&b, &prefix, AgentId(2), &b_slot, &decode).await?;
+    let mut keep: Vec<Box<dyn std::any::Any + Send>> = vec![Box::new(a), Box::new(b.clone())];
+    match echo {
+        Echo::InCallback => {
+            b_slot.follow(following(1));
+            let (slot, stats, link) = (b_slot.clone(), decode.clone(), std::sync::Mutex::new(b_link));
+            keep.push(Box::new(b.declare_subscriber(Key::state(&prefix, AgentId(1)).to_keyexpr()?).callback(move |s| {
+                if let Some(state) = stats.decode::<AgentState>(s.key_expr().as_str(), &s.payload().to_bytes()) {
+                    slot.offer(&state, Instant::now());
+                    if let Ok(mut link) = link.lock() {
+                        link.send(Outgoing::State { state: Box::new(self::state(2, state.step)), reliable: false });
+                    }
+                }
+            }).await?));
         }
-    });
-    tokio::time::sleep(Duration::from_millis(300)).await;
-    let rtts = tokio::task::spawn_blocking(move || {
+        Echo::FromThread => {
+            b_link.send(Outgoing::Follow(following(1)));
+            // Answers until nothing comes for 2 s (the measurement is over).
+            std::thread::spawn(move || {
+                for seq in 1.. {
+                    if !matches!(b_slot.wait_for(seq, seq, Duration::from_secs(2)), Waited::Ready(_)) { return; }
+                    b_link.send(Outgoing::State { state: Box::new(state(2, seq)), reliable: false });
+                }
+            });
+        }
+    }
+    let mut seq = 0;
+    let round = move |n: usize| {
         let mut rtts = Vec::with_capacity(n);
-        for seq in 1..=n as u64 {
+        for _ in 0..n {
+            seq += 1;
             let t0 = Instant::now();
             a_link.send(Outgoing::State { state: Box::new(state(1, seq)), reliable: false });
-            if !ready(a_slot.wait_for(seq, seq, Duration::from_secs(2))) { break; }
+            if !matches!(a_slot.wait_for(seq, seq, Duration::from_secs(2)), Waited::Ready(_)) { break; }
             rtts.push(t0.elapsed().as_secs_f64() * 1e6);
         }
         rtts
-    }).await?;
-    let _ = echo.join();
-    Ok(rtts)
+    };
+    Ok(RoundTrips { round: Box::new(round), _keep: keep })
+}
+
+/// Raw, project and woken round trips, interleaved in rounds so that all three see the same
+/// machine load.
+async fn round_trips(endpoint: &str) -> Res<[Vec<f64>; 3]> {
+    let mut sides = [raw_rtt(endpoint).await?, project_rtt(endpoint, Echo::InCallback).await?, project_rtt(endpoint, Echo::FromThread).await?];
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    tokio::task::spawn_blocking(move || {
+        let mut all: [Vec<f64>; 3] = Default::default();
+        for _ in 0..20 {
+            for (side, out) in sides.iter_mut().zip(all.iter_mut()) {
+                out.extend((side.round)(250));
+            }
+        }
+        all
+    })
+    .await
+    .map_err(Into::into)
 }
 
 /// A deployment of a coordinator (router) and `agents` agent processes, plus a probe client.
@@ -225,11 +281,13 @@ async fn main() -> Res<()> {
         let port = free_port()?;
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let router = wire::session::open(wire::session::router_config(&[endpoint.clone()], &[])?).await?;
-        let mut raw = raw_rtt(&endpoint, 2000).await?;
-        let mut path = project_rtt(&endpoint, 2000).await?;
-        let (r50, r99, p50, p99) = (percentile(&mut raw, 0.5), percentile(&mut raw, 0.99), percentile(&mut path, 0.5), percentile(&mut path, 0.99));
+        let [mut raw, mut path, mut woken] = round_trips(&endpoint).await?;
+        let (r50, r99) = (percentile(&mut raw, 0.5), percentile(&mut raw, 0.99));
         table.push(format!("| round trip, raw zenoh pub/sub ({} B) | p50 {r50:.0} us, p99 {r99:.0} us | |", wire::encode(&state(1, 0)).len()));
-        table.push(format!("| round trip, leader -> follower path | p50 {p50:.0} us, p99 {p99:.0} us | {:.2}x / {:.2}x of raw (target 1.3x / 1.5x) |", p50 / r50, p99 / r99));
+        let (p50, p99) = (percentile(&mut path, 0.5), percentile(&mut path, 0.99));
+        table.push(format!("| round trip, leader -> follower path (realtime: into the slot) | p50 {p50:.0} us, p99 {p99:.0} us | {:.2}x / {:.2}x of raw (target 1.3x / 1.5x) |", p50 / r50, p99 / r99));
+        let (w50, w99) = (percentile(&mut woken, 0.5), percentile(&mut woken, 0.99));
+        table.push(format!("| round trip, with a stepping-thread wake-up on both sides (lockstep wait) | p50 {w50:.0} us, p99 {w99:.0} us | {:.2}x / {:.2}x of raw |", w50 / r50, w99 / r99));
         let _ = router.close().await;
     }
     let sizes = std::env::var("LOCKSTEP_AGENTS").unwrap_or_else(|_| "1,4,16,64".into());
