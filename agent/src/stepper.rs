@@ -63,9 +63,10 @@ struct Flight {
     started: Option<Instant>,
     /// Start of the current epoch, for the leader age before any sample arrived.
     since: Instant,
-    /// Lockstep: whether to wait for leader samples (false after a leader change until the new
-    /// leader's first sample arrived).
-    wait_for_leader: bool,
+    /// Lockstep: the leader changed and none of its samples arrived yet. Its samples start
+    /// wherever it took over, so the first wait is for any of them, later ones for exactly the
+    /// sample each step needs.
+    new_leader: bool,
     /// Lockstep: the newest tick, while its steps are not all computed and acknowledged.
     horizon: Option<u64>,
     last: Option<StepOutcome>,
@@ -201,15 +202,15 @@ impl<S: Sink> Stepper<S> {
                     self.event(&f, EventKind::Resumed(self.id));
                 }
                 f.hold = Target::hold(s.p, s.zeta[2]);
+                f.new_leader = f.plan.assignment.leader != a.leader;
                 f.plan = plan;
                 f.since = now;
-                f.wait_for_leader = false;
                 f
             }
             _ => match plan.fresh_agent() {
                 Ok(agent) => {
                     let s = agent.vehicle.state;
-                    Flight { plan, agent, next_k: 0, mode: Mode::Waiting, hold: Target::hold(s.p, s.zeta[2]), started: None, since: now, wait_for_leader: true, horizon: None, last: None }
+                    Flight { plan, agent, next_k: 0, mode: Mode::Waiting, hold: Target::hold(s.p, s.zeta[2]), started: None, since: now, new_leader: false, horizon: None, last: None }
                 }
                 Err(error) => {
                     tracing::warn!(%error, "cannot build the agent");
@@ -316,21 +317,18 @@ impl<S: Sink> Stepper<S> {
             return Some(Agent::follower_target(&g, None, &f.hold));
         }
         let need = (k - 1) / f.plan.publish_every * f.plan.publish_every;
-        if !f.wait_for_leader && self.slot.latest().is_some() {
-            f.wait_for_leader = true;
-        }
-        let got: Option<Received> = if f.wait_for_leader {
-            match self.slot.wait_for(need, k - 1, self.timing.lockstep_wait) {
-                Waited::Ready(got) => got,
-                Waited::Interrupted => return None,
-                Waited::TimedOut => {
-                    self.missed += 1;
-                    tracing::warn!(k, need, "leader sample did not arrive in time");
-                    self.slot.newest_up_to(k - 1)
-                }
+        let awaited = if f.new_leader { 0 } else { need };
+        let got: Option<Received> = match self.slot.wait_for(awaited, k - 1, self.timing.lockstep_wait) {
+            Waited::Ready(got) => {
+                f.new_leader = false;
+                got
             }
-        } else {
-            self.slot.newest_up_to(k - 1)
+            Waited::Interrupted => return None,
+            Waited::TimedOut => {
+                self.missed += 1;
+                tracing::warn!(k, need, "leader sample did not arrive in time");
+                self.slot.newest_up_to(k - 1)
+            }
         };
         self.slot.release_before(need);
         self.leader_age_ms = got.map(|r| ((k - r.step) as f64 * f.dt() * 1e3) as u32);

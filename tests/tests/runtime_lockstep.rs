@@ -4,12 +4,12 @@
 //! exchanges).
 
 use std::collections::BTreeMap;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use integration_tests::{block_on, serial, spec, Probe, Swarm};
 use sim::runner::{run, Frame, Observer};
 use sim::{Circumstance, ControllerKind, RunSpec, Scenario};
-use wire::{ClockMode, EventKind, Lifecycle, Mode};
+use wire::{AgentId, ClockMode, EventKind, Lifecycle, Mode, Role};
 
 /// Positions of every vehicle at every step, offline.
 struct Positions(Vec<Vec<[f64; 3]>>);
@@ -87,4 +87,45 @@ fn lockstep_equals_offline_with_one_step_delay() {
 fn lockstep_equals_offline_with_windows_ending_between_exchanges() {
     let _serial = serial();
     fly_and_compare(Some("7"), &[(1.0, 10)]);
+}
+
+/// (b') Killing the leader mid-lockstep: a new leader takes over, the followers waiting for the
+/// lost leader's next sample take their new assignment at once (no wait timeout: their health
+/// reports no missed deadline), and the run completes in formation.
+#[test]
+fn killing_the_leader_mid_lockstep_hands_over_without_stalling() {
+    let _serial = serial();
+    block_on(async {
+        let mut swarm = Swarm::start("lockstep-kill", 4);
+        let probe = Probe::connect(&swarm).await;
+        probe.wait_roster(4, Duration::from_secs(20)).await;
+        let duration_s = 300.0;
+        let mission = probe.start(spec(3, ClockMode::Lockstep, duration_s, 10)).await;
+        probe.wait_event(Duration::from_secs(20), "running", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Running)).await;
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        if let Some(leader) = swarm.agents.get_mut(&1) {
+            leader.kill();
+        }
+        let killed = Instant::now();
+        let (_, change) = probe
+            .wait_event(Duration::from_secs(5), "a new leader", |e| e.mission == mission && matches!(e.kind, EventKind::LeaderChanged { old: Some(_), .. }))
+            .await;
+        assert_eq!(change.kind, EventKind::LeaderChanged { old: Some(AgentId(1)), new: AgentId(2) });
+        probe.wait_event(Duration::from_secs(120), "the run completes", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)).await;
+        let completed_after = killed.elapsed();
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        let states = probe.states();
+        let mine = |id: u32| states.iter().map(|(_, s)| s).filter(move |s| s.mission == mission && s.agent == AgentId(id));
+        let killed_at_s = mine(1).map(|s| s.time_s).fold(0.0, f64::max);
+        assert!(killed_at_s < duration_s - 10.0, "the leader was killed mid-run (last state at {killed_at_s} s)");
+        assert!(mine(2).any(|s| s.role == Role::Leader && s.epoch == change.epoch && s.mode == Mode::Flying), "agent 2 leads");
+        for id in [3u32, 4] {
+            let last_s = mine(id).filter(|s| s.epoch == change.epoch).map(|s| s.time_s).fold(0.0, f64::max);
+            let worst = mine(id).filter(|s| s.epoch == change.epoch && s.time_s >= last_s - 10.0).filter_map(|s| s.formation_error_m).fold(0.0, f64::max);
+            assert!(worst < 0.1, "follower {id}: {worst} m over the last 10 s");
+            let missed = mine(id).map(|s| s.health.missed_deadlines).max().unwrap_or(0);
+            assert_eq!(missed, 0, "follower {id} timed out waiting for a leader sample");
+        }
+        println!("leader killed at t = {killed_at_s:.1} s of {duration_s} s; the run completed {completed_after:?} later");
+    });
 }
