@@ -33,6 +33,10 @@ pub struct Args {
     /// TOML configuration file (see the `args` module docs); flags override it.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Fault injection for failover tests: leave (close the session, as a crash would drop the
+    /// link, but after everything computed went out) once control step N of a mission is done.
+    #[arg(long, value_name = "N")]
+    pub exit_after_step: Option<u64>,
 }
 
 /// The configuration file, as written.
@@ -86,7 +90,11 @@ impl Args {
             id: self.id,
             connect,
             prefix,
-            timing: Timing { heartbeat: Duration::from_millis(file.heartbeat_ms.max(10)), lockstep_wait: Duration::from_millis(file.lockstep_wait_ms) },
+            timing: Timing {
+                heartbeat: Duration::from_millis(file.heartbeat_ms.max(10)),
+                lockstep_wait: Duration::from_millis(file.lockstep_wait_ms),
+                exit_after_step: self.exit_after_step,
+            },
         })
     }
 }

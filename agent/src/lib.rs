@@ -75,12 +75,21 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> Resu
         .map_err(|e| AgentError::Zenoh(e.to_string()))?;
 
     let stepper = stepper::Stepper::new(id, commands_rx, slot.clone(), sink, decode.clone(), settings.timing);
+    let (stopped_tx, stopped) = tokio::sync::oneshot::channel::<()>();
     let thread = std::thread::Builder::new()
         .name(format!("agent-{id}-step"))
-        .spawn(move || stepper.run())
+        .spawn(move || {
+            let link = stepper.run();
+            let _ = stopped_tx.send(());
+            link
+        })
         .map_err(|e| AgentError::Thread(e.to_string()))?;
 
-    shutdown.await;
+    // The thread stops by itself only for fault injection (`--exit-after-step`).
+    tokio::select! {
+        () = &mut shutdown => {}
+        _ = stopped => {}
+    }
     let _ = commands.send(stepper::Command::Shutdown);
     slot.interrupt();
     // The thread exits within one command wait; join it off the async runtime.

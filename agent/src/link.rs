@@ -47,6 +47,9 @@ pub struct Following {
     pub epoch: u64,
     /// How many samples to keep: [`REALTIME_KEEP`] or [`LOCKSTEP_KEEP`].
     pub keep: usize,
+    /// Also fetch what the leader published before the subscription existed (lockstep, a
+    /// leader that changed mid-flight).
+    pub backfill: bool,
 }
 
 /// What [`LeaderSlot::wait_for`] ended with.
@@ -109,8 +112,8 @@ impl LeaderSlot {
         inner.held.clear();
     }
 
-    /// Offers a received state; kept if it is from the followed leader, mission and epoch and
-    /// newer than what is held.
+    /// Offers a received state; kept in step order if it is from the followed leader, mission
+    /// and epoch and not held yet (a leader's history and its live states may overlap).
     pub fn offer(&self, state: &AgentState, at: Instant) {
         // Heartbeats (waiting, done) carry no acceleration: only states of a step flown count.
         if !matches!(state.mode, Mode::Flying | Mode::Hold) {
@@ -118,13 +121,14 @@ impl LeaderSlot {
         }
         let mut inner = self.lock();
         let Some(f) = inner.following.filter(|f| f.leader == state.agent && f.mission == state.mission && state.epoch >= f.epoch) else { return };
-        if inner.held.back().is_some_and(|r| r.step >= state.step) {
+        let at_index = inner.held.partition_point(|r| r.step < state.step);
+        if inner.held.get(at_index).is_some_and(|r| r.step == state.step) {
             return;
         }
-        if inner.held.len() >= f.keep.max(1) {
+        inner.held.insert(at_index, Received { step: state.step, sample: sample_of(state), at });
+        if inner.held.len() > f.keep.max(1) {
             inner.held.pop_front();
         }
-        inner.held.push_back(Received { step: state.step, sample: sample_of(state), at });
         drop(inner);
         self.changed.notify_all();
     }
@@ -233,7 +237,7 @@ mod tests {
     }
 
     fn following(keep: usize) -> Option<Following> {
-        Some(Following { leader: AgentId(1), mission: 1, epoch: 1, keep })
+        Some(Following { leader: AgentId(1), mission: 1, epoch: 1, keep, backfill: false })
     }
 
     #[test]
@@ -256,7 +260,7 @@ mod tests {
     #[test]
     fn samples_of_an_older_epoch_are_ignored() {
         let slot = LeaderSlot::default();
-        slot.follow(Some(Following { leader: AgentId(1), mission: 1, epoch: 2, keep: REALTIME_KEEP }));
+        slot.follow(Some(Following { leader: AgentId(1), mission: 1, epoch: 2, keep: REALTIME_KEEP, backfill: false }));
         slot.offer(&state(1, 5), Instant::now());
         assert!(slot.latest().is_none(), "published while it was not the leader yet");
         let mut newer = state(1, 6);
@@ -277,6 +281,22 @@ mod tests {
         assert_eq!(slot.newest_up_to(499), None, "released");
         assert_eq!(slot.newest_up_to(509).map(|r| r.step), Some(500));
         assert_eq!(slot.newest_up_to(5000).map(|r| r.step), Some(990));
+    }
+
+    #[test]
+    fn history_and_live_samples_merge_in_step_order() {
+        let slot = LeaderSlot::default();
+        slot.follow(following(LOCKSTEP_KEEP));
+        for step in [50, 60] {
+            slot.offer(&state(1, step), Instant::now());
+        }
+        for step in (10..=60).step_by(10) {
+            slot.offer(&state(1, step), Instant::now());
+        }
+        let held: Vec<u64> = (0..=60).filter_map(|k| slot.newest_up_to(k).map(|r| r.step)).filter(|s| s % 10 == 0).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+        assert_eq!(held, [10, 20, 30, 40, 50, 60]);
+        assert_eq!(slot.newest_up_to(35).map(|r| r.step), Some(30));
+        assert_eq!(slot.latest().map(|r| r.step), Some(60));
     }
 
     #[test]

@@ -11,15 +11,24 @@
 //! lost (a follower would wait for them), so they block under congestion instead and are not
 //! express: zenoh batches the many states of one tick window into few writes, and the express
 //! ack that ends the window flushes them.
+//!
+//! A lockstep follower that starts following a new leader mid-flight may subscribe after the
+//! leader already published the first states it needs (both learn of the new epoch at about
+//! the same time). So every agent keeps its recent lockstep states behind a queryable
+//! (`Key::history`), and such a follower queries it right after subscribing: whatever was
+//! published before the subscription reached the router is in the history, whatever after
+//! comes live. The run stays deterministic across a leader change.
 
+use std::collections::VecDeque;
 use std::sync::mpsc::Sender;
-use std::sync::Arc;
-use std::time::Instant;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 use wire::keys::Key;
 use wire::{AgentId, AgentState, Assignment, ClockTick, DecodeStats, Event, EventKind, Prefix};
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
+use zenoh::query::{ConsolidationMode, Queryable};
 use zenoh::{Session, Wait};
 
 use crate::link::{Following, LeaderSlot, Outgoing, Sink};
@@ -101,6 +110,40 @@ fn follow(session: &Session, prefix: &Prefix, leader: AgentId, slot: &Arc<Leader
         .map_err(z)
 }
 
+/// Lockstep states an agent keeps for [`Key::history`]: more than one tick window of states
+/// exchanged every step (the most a new leader can publish before its followers subscribe).
+pub const HISTORY_STATES: usize = 2048;
+/// How long a follower waits for the history of its new leader.
+const HISTORY_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// `(epoch, encoded AgentState)`, oldest first.
+type History = Arc<Mutex<VecDeque<(u64, Vec<u8>)>>>;
+
+fn lock(history: &History) -> std::sync::MutexGuard<'_, VecDeque<(u64, Vec<u8>)>> {
+    // Poisoned only by a panic mid-push; the queue of encoded states is still valid.
+    history.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// The queryable that answers with the agent's recent lockstep states, oldest first; with
+/// `?epoch=N` only those published under epoch N or later.
+async fn declare_history(session: &Session, prefix: &Prefix, id: AgentId, history: &History) -> Result<Queryable<()>, AgentError> {
+    let history = history.clone();
+    session
+        .declare_queryable(Key::history(prefix, id).to_keyexpr()?)
+        .callback(move |query| {
+            let from = query.parameters().get("epoch").and_then(|e| e.parse::<u64>().ok()).unwrap_or(0);
+            let states: Vec<Vec<u8>> = lock(&history).iter().filter(|(epoch, _)| *epoch >= from).map(|(_, s)| s.clone()).collect();
+            for state in states {
+                if let Err(error) = query.reply(query.key_expr().clone(), state).wait() {
+                    tracing::warn!(%error, "history reply failed");
+                    return;
+                }
+            }
+        })
+        .await
+        .map_err(z)
+}
+
 /// The agent's publishers and its leader subscription, used from the stepping thread.
 pub struct Link {
     session: Session,
@@ -112,6 +155,8 @@ pub struct Link {
     ack: Publisher<'static>,
     event: Publisher<'static>,
     leader: Option<Subscriber<()>>,
+    history: History,
+    _history_queryable: Queryable<()>,
     failures: u64,
 }
 
@@ -120,7 +165,10 @@ impl Link {
         let declare = |key: Key, congestion: CongestionControl, express: bool| async move {
             session.declare_publisher(key.to_keyexpr()?).congestion_control(congestion).express(express).await.map_err(z)
         };
+        let history: History = Arc::new(Mutex::new(VecDeque::with_capacity(HISTORY_STATES)));
         Ok(Self {
+            _history_queryable: declare_history(session, prefix, id, &history).await?,
+            history,
             session: session.clone(),
             prefix: prefix.clone(),
             slot: slot.clone(),
@@ -147,8 +195,40 @@ impl Link {
         }
         if let Some(f) = following {
             self.leader = Some(follow(&self.session, &self.prefix, f.leader, &self.slot, &self.decode)?);
+            if f.backfill {
+                self.backfill(f.leader, f.epoch)?;
+            }
         }
         Ok(())
+    }
+
+    /// Fetches the leader's history into the slot (after the subscription is declared, so
+    /// nothing falls between the two). Blocks the stepping thread: lockstep only.
+    fn backfill(&self, leader: AgentId, epoch: u64) -> Result<(), AgentError> {
+        let selector = format!("{}?epoch={epoch}", Key::history(&self.prefix, leader));
+        let replies = self.session.get(selector.as_str()).consolidation(ConsolidationMode::None).timeout(HISTORY_TIMEOUT).wait().map_err(z)?;
+        let mut received = 0;
+        while let Ok(reply) = replies.recv() {
+            let Ok(sample) = reply.result() else { continue };
+            if let Some(state) = self.decode.decode::<AgentState>(sample.key_expr().as_str(), &sample.payload().to_bytes()) {
+                self.slot.offer(&state, Instant::now());
+                received += 1;
+            }
+        }
+        tracing::info!(%leader, received, "leader history fetched");
+        Ok(())
+    }
+
+    fn publish_lockstep(&mut self, state: &AgentState) -> Result<(), AgentError> {
+        let bytes = wire::encode(state);
+        {
+            let mut history = lock(&self.history);
+            if history.len() == HISTORY_STATES {
+                history.pop_front();
+            }
+            history.push_back((state.epoch, bytes.clone()));
+        }
+        self.state_lockstep.put(bytes).wait().map_err(z)
     }
 }
 
@@ -156,7 +236,7 @@ impl Sink for Link {
     fn send(&mut self, msg: Outgoing) {
         let result = match msg {
             Outgoing::State { state, reliable: false } => self.state_realtime.put(wire::encode(&*state)).wait().map_err(z),
-            Outgoing::State { state, reliable: true } => self.state_lockstep.put(wire::encode(&*state)).wait().map_err(z),
+            Outgoing::State { state, reliable: true } => self.publish_lockstep(&state),
             Outgoing::Ack(a) => self.ack.put(wire::encode(&a)).wait().map_err(z),
             Outgoing::Event(e) => self.event.put(wire::encode(&e)).wait().map_err(z),
             Outgoing::Follow(f) => self.refollow(f),

@@ -49,6 +49,8 @@ pub struct Timing {
     pub heartbeat: Duration,
     /// Longest wait for a leader sample in lockstep before stepping without it.
     pub lockstep_wait: Duration,
+    /// Fault injection: stop the thread (and so the agent) once this step is computed.
+    pub exit_after_step: Option<u64>,
 }
 
 /// One mission being flown.
@@ -69,6 +71,9 @@ struct Flight {
     new_leader: bool,
     /// Lockstep: the newest tick, while its steps are not all computed and acknowledged.
     horizon: Option<u64>,
+    /// Lockstep: the step waiting for a leader sample and since when, so that interruptions
+    /// (a re-sent assignment every 500 ms) do not restart the wait's timeout.
+    waiting: Option<(u64, Instant)>,
     last: Option<StepOutcome>,
 }
 
@@ -127,6 +132,10 @@ impl<S: Sink> Stepper<S> {
             self.lockstep();
             self.realtime(Instant::now());
             self.heartbeat(Instant::now());
+            if self.flight.as_ref().is_some_and(|f| self.fault_exit(f)) {
+                tracing::warn!(step = self.timing.exit_after_step, "fault injection: leaving after this step");
+                break;
+            }
         }
         self.stopped()
     }
@@ -210,7 +219,7 @@ impl<S: Sink> Stepper<S> {
             _ => match plan.fresh_agent() {
                 Ok(agent) => {
                     let s = agent.vehicle.state;
-                    Flight { plan, agent, next_k: 0, mode: Mode::Waiting, hold: Target::hold(s.p, s.zeta[2]), started: None, since: now, new_leader: false, horizon: None, last: None }
+                    Flight { plan, agent, next_k: 0, mode: Mode::Waiting, hold: Target::hold(s.p, s.zeta[2]), started: None, since: now, new_leader: false, horizon: None, waiting: None, last: None }
                 }
                 Err(error) => {
                     tracing::warn!(%error, "cannot build the agent");
@@ -219,7 +228,7 @@ impl<S: Sink> Stepper<S> {
             },
         };
         tracing::info!(mission = a.mission, epoch = a.epoch, role = ?a.role, leader = %a.leader, "assignment");
-        self.refollow(&a);
+        self.refollow(&a, same_mission);
         self.flight = Some(flight);
         self.last_heartbeat = None;
         self.heartbeat(now);
@@ -229,11 +238,12 @@ impl<S: Sink> Stepper<S> {
     /// lockstep window in progress needs them); a new one accepts only states of this epoch on,
     /// not those it published before it led. Applied before the state below goes out: the
     /// coordinator starts the mission only once it saw this epoch reported.
-    fn refollow(&mut self, a: &Assignment) {
-        let keep = if a.clock == ClockMode::Lockstep { LOCKSTEP_KEEP } else { REALTIME_KEEP };
+    fn refollow(&mut self, a: &Assignment, mid_flight: bool) {
+        let lockstep = a.clock == ClockMode::Lockstep;
+        let keep = if lockstep { LOCKSTEP_KEEP } else { REALTIME_KEEP };
         let following = (a.role == Role::Follower).then(|| match self.following {
             Some(f) if f.leader == a.leader && f.mission == a.mission => f,
-            _ => Following { leader: a.leader, mission: a.mission, epoch: a.epoch, keep },
+            _ => Following { leader: a.leader, mission: a.mission, epoch: a.epoch, keep, backfill: lockstep && mid_flight },
         });
         if following != self.following {
             self.following = following;
@@ -277,6 +287,11 @@ impl<S: Sink> Stepper<S> {
         f.horizon = Some(f.horizon.map_or(t.step, |h| h.max(t.step)));
     }
 
+    /// Fault injection: the configured last step is done.
+    fn fault_exit(&self, f: &Flight) -> bool {
+        self.timing.exit_after_step.is_some_and(|n| f.next_k > n)
+    }
+
     /// Whether a lockstep window has steps (or its acknowledgement) outstanding.
     fn lockstep_due(&self) -> bool {
         self.flight.as_ref().is_some_and(|f| f.horizon.is_some())
@@ -290,6 +305,10 @@ impl<S: Sink> Stepper<S> {
             let last = horizon.min(f.plan.steps.saturating_sub(1));
             let mut interrupted = false;
             while f.next_k <= last && f.next_k < f.plan.steps {
+                if self.fault_exit(&f) {
+                    self.flight = Some(f);
+                    return;
+                }
                 let k = f.next_k;
                 let Some(target) = self.lockstep_target(&mut f, k) else {
                     interrupted = true;
@@ -318,7 +337,15 @@ impl<S: Sink> Stepper<S> {
         }
         let need = (k - 1) / f.plan.publish_every * f.plan.publish_every;
         let awaited = if f.new_leader { 0 } else { need };
-        let got: Option<Received> = match self.slot.wait_for(awaited, k - 1, self.timing.lockstep_wait) {
+        let now = Instant::now();
+        let since = f.waiting.filter(|(step, _)| *step == k).map_or(now, |(_, t)| t);
+        f.waiting = Some((k, since));
+        let left = (since + self.timing.lockstep_wait).saturating_duration_since(now);
+        let waited = self.slot.wait_for(awaited, k - 1, left);
+        if waited != Waited::Interrupted {
+            f.waiting = None;
+        }
+        let got: Option<Received> = match waited {
             Waited::Ready(got) => {
                 f.new_leader = false;
                 got
@@ -368,6 +395,9 @@ impl<S: Sink> Stepper<S> {
             }
             let target = if f.is_follower() { self.realtime_target(&mut f, now) } else { None };
             for k in f.next_k..due {
+                if self.fault_exit(&f) {
+                    break;
+                }
                 let target = target.unwrap_or_else(|| f.plan.scenario.reference.sample(k as f64 * dt));
                 self.step(&mut f, k, &target);
             }

@@ -122,7 +122,7 @@ enum Echo {
 }
 
 fn following(leader: u32) -> Option<Following> {
-    Some(Following { leader: AgentId(leader), mission: 1, epoch: 1, keep: REALTIME_KEEP })
+    Some(Following { leader: AgentId(leader), mission: 1, epoch: 1, keep: REALTIME_KEEP, backfill: false })
 }
 
 /// The project's path both ways: a stepping-style thread publishes an `AgentState` through

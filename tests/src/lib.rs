@@ -140,7 +140,13 @@ impl Swarm {
     }
 
     pub fn start_agent(&mut self, id: u32) {
-        let args = ["--id".into(), id.to_string(), "--prefix".into(), self.prefix.to_string(), "--connect".into(), self.endpoint.clone()];
+        self.start_agent_with(id, &[]);
+    }
+
+    /// An agent with extra flags, e.g. `["--exit-after-step", "20005"]`.
+    pub fn start_agent_with(&mut self, id: u32, extra: &[&str]) {
+        let mut args = vec!["--id".into(), id.to_string(), "--prefix".into(), self.prefix.to_string(), "--connect".into(), self.endpoint.clone()];
+        args.extend(extra.iter().map(|a| (*a).to_owned()));
         self.agents.insert(id, Proc::spawn("agent", &args));
     }
 

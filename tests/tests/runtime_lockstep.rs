@@ -129,3 +129,46 @@ fn killing_the_leader_mid_lockstep_hands_over_without_stalling() {
         println!("leader killed at t = {killed_at_s:.1} s of {duration_s} s; the run completed {completed_after:?} later");
     });
 }
+
+/// Every follower state of a lockstep run whose leader leaves after step `leave_after`, by
+/// `(agent, step)`, with the new leader's id.
+fn run_with_leader_leaving(leave_after: u64) -> (BTreeMap<(u32, u64), [f64; 12]>, EventKind) {
+    block_on(async {
+        let mut swarm = Swarm::new("lockstep-leave");
+        swarm.start_coordinator();
+        let leave = leave_after.to_string();
+        swarm.start_agent_with(1, &["--exit-after-step", &leave]);
+        for id in 2..=4 {
+            swarm.start_agent(id);
+        }
+        let probe = Probe::connect(&swarm).await;
+        probe.wait_roster(4, Duration::from_secs(20)).await;
+        let mission = probe.start(spec(3, ClockMode::Lockstep, 40.0, 10)).await;
+        let (_, change) = probe
+            .wait_event(Duration::from_secs(30), "a new leader", |e| e.mission == mission && matches!(e.kind, EventKind::LeaderChanged { old: Some(_), .. }))
+            .await;
+        probe.wait_event(Duration::from_secs(60), "the run completes", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)).await;
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        let states = probe.states().into_iter().map(|(_, s)| s).filter(|s| s.mission == mission && s.mode == Mode::Flying && s.agent != AgentId(1));
+        (states.map(|s| ((s.agent.get(), s.step), s.state)).collect(), change.kind)
+    })
+}
+
+/// (b'') A lockstep run with a leader change is deterministic: the leader leaves after a
+/// fixed step (between two exchanges), twice, and every follower state of both runs, before
+/// and after the hand-over, is bit-identical.
+#[test]
+fn a_lockstep_leader_change_is_deterministic() {
+    let _serial = serial();
+    let (first, change) = run_with_leader_leaving(20_005);
+    let (second, change_again) = run_with_leader_leaving(20_005);
+    assert_eq!(change, EventKind::LeaderChanged { old: Some(AgentId(1)), new: AgentId(2) });
+    assert_eq!(change_again, change);
+    assert_eq!(first.len(), 3 * 4000, "three agents published every exchange step of 40 s");
+    let differing: Vec<_> = first.iter().filter(|(key, state)| second.get(key) != Some(state)).map(|(key, _)| *key).collect();
+    assert!(differing.is_empty(), "{} samples differ between the runs, first {:?}", differing.len(), differing.first());
+    for id in [3u32, 4] {
+        let last = first.range((id, 0)..(id + 1, 0)).last().map(|(_, s)| *s).expect("follower states");
+        assert!(last.iter().all(|x| x.is_finite()), "follower {id} flew to the end");
+    }
+}

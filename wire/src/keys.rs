@@ -54,6 +54,9 @@ pub enum Key {
     Assignment { prefix: Prefix, agent: AgentId },
     /// `swarm/{prefix}/agent/{id}/ack`: `TickAck`, published by the agent in lockstep mode.
     Ack { prefix: Prefix, agent: AgentId },
+    /// `swarm/{prefix}/agent/{id}/history`: the agent's queryable, one reply (`AgentState`) per
+    /// lockstep state it published recently, oldest first.
+    History { prefix: Prefix, agent: AgentId },
     /// `swarm/{prefix}/clock`: `ClockTick`, published by the coordinator in lockstep mode.
     Clock { prefix: Prefix },
     /// `swarm/{prefix}/event`: `Event`, published by the coordinator.
@@ -84,6 +87,13 @@ impl Key {
     #[must_use]
     pub fn ack(prefix: &Prefix, agent: AgentId) -> Self {
         Self::Ack {
+            prefix: prefix.clone(),
+            agent,
+        }
+    }
+    #[must_use]
+    pub fn history(prefix: &Prefix, agent: AgentId) -> Self {
+        Self::History {
             prefix: prefix.clone(),
             agent,
         }
@@ -127,6 +137,7 @@ impl Key {
             Self::State { prefix, .. }
             | Self::Assignment { prefix, .. }
             | Self::Ack { prefix, .. }
+            | Self::History { prefix, .. }
             | Self::Clock { prefix }
             | Self::Event { prefix }
             | Self::Command { prefix }
@@ -142,6 +153,7 @@ impl Key {
             Self::State { agent, .. }
             | Self::Assignment { agent, .. }
             | Self::Ack { agent, .. }
+            | Self::History { agent, .. }
             | Self::AgentPresence { agent, .. } => Some(*agent),
             Self::Clock { .. }
             | Self::Event { .. }
@@ -164,6 +176,7 @@ impl fmt::Display for Key {
             Self::State { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/state"),
             Self::Assignment { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/assignment"),
             Self::Ack { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/ack"),
+            Self::History { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/history"),
             Self::Clock { .. } => write!(f, "{ROOT}/{p}/clock"),
             Self::Event { .. } => write!(f, "{ROOT}/{p}/event"),
             Self::Command { .. } => write!(f, "{ROOT}/{p}/command"),
@@ -206,6 +219,10 @@ impl FromStr for Key {
                 agent: agent(id)?,
             },
             ["agent", id, "ack"] => Self::Ack {
+                prefix,
+                agent: agent(id)?,
+            },
+            ["agent", id, "history"] => Self::History {
                 prefix,
                 agent: agent(id)?,
             },
