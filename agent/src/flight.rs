@@ -1,11 +1,14 @@
 //! From an [`Assignment`] to the flight core: the [`sim::fleet::Agent`] to step, the leader's
 //! reference, and the controller, built exactly as the offline runner builds them (through
 //! [`sim::RunSpec::agents`]) so a lockstep run performs the same floating-point operations.
+//! The reference is the named scenario's, or the assignment's waypoint path; the gains are the
+//! coordinator's final ones (designed or explicit, already checked), used as they come.
 
 use control::{AttitudeGains, Controller, HinfGains, IbsGains, Law, NominalModel};
 use nalgebra::Vector3;
 use plant::{State, Vehicle};
 use sim::fleet::{Agent, Role as SimRole};
+use sim::scenario::WAYPOINTS;
 use sim::{Circumstance, ControllerKind, RunSpec, Scenario};
 use wire::{Assignment, ControllerSpec, Role};
 
@@ -25,6 +28,10 @@ pub enum FlightError {
     Step(f64),
     #[error("duration_s must be finite and >= 0, got {0}")]
     Duration(f64),
+    #[error("waypoint reference: {0}")]
+    Waypoints(#[from] sim::reference::WaypointError),
+    #[error("scenario {0:?} and the waypoint reference disagree (waypoints go with {WAYPOINTS:?} only)")]
+    ReferenceMismatch(String),
 }
 
 /// The resolved assignment: what the stepping loop needs besides the agent itself.
@@ -54,7 +61,7 @@ impl Plan {
         }
         Ok(Self {
             assignment: assignment.clone(),
-            scenario: Scenario::named(&assignment.scenario)?,
+            scenario: scenario_of(assignment)?,
             steps: (assignment.duration_s / assignment.dt_s).round() as u64,
             publish_every: u64::from(assignment.publish_every_steps.max(1)),
         })
@@ -106,6 +113,16 @@ impl Plan {
     }
 }
 
+/// The leader's reference of an assignment. The waypoint scenario's geometry only places
+/// followers' default starts, which an agent never uses (it starts at `start_position_m`).
+fn scenario_of(a: &Assignment) -> Result<Scenario, FlightError> {
+    match &a.reference {
+        None if a.scenario != WAYPOINTS => Ok(Scenario::named(&a.scenario)?),
+        Some(r) if a.scenario == WAYPOINTS => Ok(Scenario::waypoints(&r.points_m, r.cruise_mps)?),
+        _ => Err(FlightError::ReferenceMismatch(a.scenario.clone())),
+    }
+}
+
 /// The control law and attitude gains a [`ControllerSpec`] carries.
 pub fn law_of(spec: &ControllerSpec) -> (Law, AttitudeGains) {
     let v = Vector3::from;
@@ -146,6 +163,7 @@ mod tests {
             publish_every_steps: 10,
             circumstance: "nominal".into(),
             leader_timeout_ms: 500,
+            reference: None,
         }
     }
 
@@ -159,6 +177,25 @@ mod tests {
         assert_eq!(agent.vehicle, offline.vehicle);
         assert_eq!(plan.steps, 2000);
         assert!(matches!(agent.role, SimRole::Follower(_)));
+    }
+
+    #[test]
+    fn a_waypoint_assignment_flies_the_waypoint_path_with_the_given_gains() {
+        let mut a = assignment(Role::Leader);
+        a.scenario = WAYPOINTS.into();
+        a.reference = Some(wire::WaypointReference { points_m: vec![[0.0, 0.0, 1.0], [2.0, 1.0, 1.5]], cruise_mps: 0.5 });
+        a.controller = ControllerSpec::Hinf { k_p: [5.0; 3], k_v: [5.0; 3], k_zeta: [3.0; 3], k_eta: [1.0; 3] };
+        let plan = Plan::new(&a).expect("plan");
+        let end = plan.scenario.reference.natural_duration_s().expect("finite");
+        assert!((plan.scenario.reference.sample(end).p - Vector3::new(2.0, 1.0, 1.5)).norm() < 1e-12);
+        let agent = plan.fresh_agent().expect("agent");
+        let (law, _) = law_of(&a.controller);
+        assert_eq!(agent.controller.law, law, "the carried gains, as they are");
+        a.scenario = "path1".into();
+        assert_eq!(Plan::new(&a).err(), Some(FlightError::ReferenceMismatch("path1".into())));
+        a.scenario = WAYPOINTS.into();
+        a.reference = None;
+        assert_eq!(Plan::new(&a).err(), Some(FlightError::ReferenceMismatch(WAYPOINTS.into())));
     }
 
     #[test]

@@ -179,7 +179,7 @@ impl Deployment {
 
 fn spec(followers: u32, clock: ClockMode, duration_s: f64, every: u32) -> MissionSpec {
     let formation = if followers > 8 { FormationSpec::Shape { name: "ring".into(), spacing_m: 10.0 } } else { FormationSpec::Shape { name: "scenario".into(), spacing_m: 1.0 } };
-    MissionSpec { scenario: "path1".into(), controller: "hinf".into(), gamma: None, formation, followers, leader: None, clock, duration_s: Some(duration_s), circumstance: "nominal".into(), publish_every_steps: every }
+    MissionSpec { scenario: "path1".into(), controller: "hinf".into(), gamma: None, formation, followers, leader: None, clock, duration_s: Some(duration_s), circumstance: "nominal".into(), publish_every_steps: every, reference: None, weights: None, hinf_gains: None, ibs_gains: None }
 }
 
 /// utime + stime of a process (s) and its resident set (MB), from /proc.

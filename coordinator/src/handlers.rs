@@ -6,6 +6,14 @@
 //! mission's remaining followers; the others keep their formation order and get the formation
 //! recomputed for one follower less, under a new epoch (an `Assignment` to every member and a
 //! `LeaderChanged` event). A lost follower is only dropped: the others keep flying unchanged.
+//!
+//! Reform rule (`MissionRequest::Reform`, [`crate::plan::reform`]): only the members of an
+//! active mission take part. A requested leader must be a live member; if it was a follower,
+//! it swaps places with the old leader, who takes its slot in the follower order (and so its
+//! geometry), while every other follower keeps its slot. The new formation (or the current one)
+//! is laid out on that order, under a new epoch: an `Assignment` to every member,
+//! `LeaderChanged` when the leader changed, then `FormationChanged`, and the reply `Reformed`.
+//! The new formation becomes the mission's, so a later leader loss re-plans from it.
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -22,7 +30,7 @@ use zenoh::Session;
 
 use crate::events::Event;
 use crate::mission::Mission;
-use crate::plan::{geometries_for, plan, DT_S};
+use crate::plan::{geometries_for, plan, reform, DT_S};
 use crate::CoordinatorError;
 
 /// Re-send assignments that were not acknowledged (by a state of the epoch) after this long.
@@ -171,6 +179,7 @@ impl Coordinator {
             Some(MissionRequest::Start(spec)) => self.start(spec).await?,
             Some(MissionRequest::Stop { mission }) => self.stop(mission).await?,
             Some(MissionRequest::Status { mission }) => self.status(mission),
+            Some(MissionRequest::Reform { mission, formation, leader }) => self.reform(mission, formation.as_ref(), leader).await?,
         };
         query.reply(query.key_expr().clone(), wire::encode(&reply)).await.map_err(z)
     }
@@ -217,6 +226,44 @@ impl Coordinator {
             Some(m) if m.id == mission => Ok(MissionReply::Refused { reason: format!("mission {mission} is already {:?}", m.lifecycle) }),
             _ => Ok(MissionReply::Refused { reason: format!("unknown mission {mission}") }),
         }
+    }
+
+    async fn reform(&mut self, mission: u64, formation: Option<&wire::FormationSpec>, leader: Option<AgentId>) -> Result<MissionReply, CoordinatorError> {
+        let Some(m) = self.mission.as_mut().filter(|m| m.id == mission) else {
+            return Ok(MissionReply::Refused { reason: format!("unknown mission {mission}") });
+        };
+        if !m.is_active() {
+            return Ok(MissionReply::Refused { reason: format!("mission {mission} is already {:?}", m.lifecycle) });
+        }
+        let roster = &self.roster;
+        let current = (&m.plan.spec.formation, m.leader, m.followers.as_slice());
+        let r = match reform(current, &m.plan.scenario, |id| roster.contains_key(&id), formation, leader) {
+            Ok(r) => r,
+            Err(reason) => {
+                tracing::info!(%reason, "reform refused");
+                return Ok(MissionReply::Refused { reason });
+            }
+        };
+        let old = m.leader;
+        self.last_epoch += 1;
+        m.epoch = self.last_epoch;
+        m.leader = r.leader;
+        m.followers = r.followers.clone();
+        m.geometries = r.geometries;
+        m.plan.spec.formation = r.formation;
+        m.assigned_at = Instant::now();
+        if old != r.leader {
+            m.leader_changes += 1;
+        }
+        let epoch = m.epoch;
+        for agent in m.members() {
+            self.assign(agent).await?;
+        }
+        if old != r.leader {
+            self.publish(EventKind::LeaderChanged { old: Some(old), new: r.leader }).await?;
+        }
+        self.publish(EventKind::FormationChanged { leader: r.leader, followers: r.followers }).await?;
+        Ok(MissionReply::Reformed { mission, epoch, leader: r.leader })
     }
 
     /// The mission's report; with no mission yet, mission 0 in `Created` listing the roster.

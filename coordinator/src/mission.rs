@@ -104,6 +104,7 @@ impl Mission {
             publish_every_steps: self.plan.spec.publish_every_steps,
             circumstance: self.plan.spec.circumstance.clone(),
             leader_timeout_ms: LEADER_TIMEOUT_MS,
+            reference: self.plan.spec.reference.clone(),
         }
     }
 

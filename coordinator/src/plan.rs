@@ -11,11 +11,19 @@
 //!   scenario's follower start height.
 //! - Re-planning after a leader change ([`geometries_for`]): the same formation for one
 //!   follower less (an explicit list keeps its first N entries).
+//! - Reference: the named scenario's, or with `reference` a waypoint path
+//!   ([`Scenario::through_waypoints`], scenario name `waypoints`).
+//! - Controller ([`controller`]): H-infinity gains explicit (checked by Theorem 2 for `gamma`
+//!   and the weights) or designed from `gamma` and the weights; IBS gains explicit or default,
+//!   validated, with the H-infinity attitude gains.
+//! - Reform ([`reform`]): a new leader and/or formation for the running members; the rule is
+//!   in the `handlers` module docs.
 
 use control::formation::{check_separation, shape, spread};
-use control::{HinfDesign, IbsGains};
+use control::{HinfDesign, HinfGains, IbsGains};
 use nalgebra::Vector3;
 use plant::VehicleParams;
+use sim::scenario::WAYPOINTS;
 use sim::{Circumstance, ControllerKind, Scenario};
 use wire::{AgentId, ControllerSpec, FormationSpec, Geometry, MissionSpec};
 
@@ -54,19 +62,27 @@ fn to_control(g: &Geometry) -> control::Geometry {
     control::Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad }
 }
 
-/// The controller and its final gains: H-infinity designed by Theorem 2 for `gamma` (default
-/// design otherwise) and checked; IBS with the default gains and the designed attitude gains
-/// (the offline runner's choice).
-pub fn controller(kind: &str, gamma: Option<f64>) -> Result<ControllerSpec, String> {
-    let kind: ControllerKind = kind.parse()?;
+/// The controller and its final gains. H-infinity: the design of Theorem 2 for `gamma` and the
+/// weights (SPEC defaults for what is not given), or the explicit gains checked against every
+/// condition of it; a refusal names the violated condition. IBS: the explicit or default
+/// gains, validated, with the H-infinity attitude gains (the offline runner's choice).
+pub fn controller(spec: &MissionSpec) -> Result<ControllerSpec, String> {
+    let kind: ControllerKind = spec.controller.parse()?;
     let j = VehicleParams::TABLE_I.inertia_kg_m2;
-    let design = HinfDesign { gamma: gamma.unwrap_or(HinfDesign::default().gamma), ..HinfDesign::default() };
-    let g = design.design(&j).map_err(|e| format!("gains fail Theorem 2: {e}"))?;
+    let mut design = HinfDesign::default();
+    design.gamma = spec.gamma.unwrap_or(design.gamma);
+    if let Some(w) = &spec.weights {
+        (design.w1, design.w2, design.w3, design.w4) = (w.w1.into(), w.w2.into(), w.w3.into(), w.w4.into());
+    }
+    let g = match &spec.hinf_gains {
+        Some(k) => HinfGains { k_p: k.k_p.into(), k_v: k.k_v.into(), k_zeta: k.k_zeta.into(), k_eta: k.k_eta.into() },
+        None => design.design(&j).map_err(|e| format!("gains fail Theorem 2: {e}"))?,
+    };
     design.check(&g, &j).map_err(|e| format!("gains fail Theorem 2: {e}"))?;
     Ok(match kind {
         ControllerKind::Hinf => ControllerSpec::Hinf { k_p: g.k_p.into(), k_v: g.k_v.into(), k_zeta: g.k_zeta.into(), k_eta: g.k_eta.into() },
         ControllerKind::Ibs => {
-            let ibs = IbsGains::default();
+            let ibs = spec.ibs_gains.map_or_else(IbsGains::default, |i| IbsGains { b: i.b.into(), c: i.c.into(), k: i.k.into() });
             ibs.validate().map_err(|e| format!("IBS gains: {e}"))?;
             ControllerSpec::Ibs { b: ibs.b.into(), c: ibs.c.into(), k: ibs.k.into(), k_zeta: g.k_zeta.into(), k_eta: g.k_eta.into() }
         }
@@ -81,7 +97,13 @@ pub fn geometries_for(formation: &FormationSpec, scenario: &Scenario, n: usize) 
         FormationSpec::Explicit(list) if list.len() < n => {
             return Err(format!("the formation lists {} geometries for {n} followers", list.len()));
         }
-        FormationSpec::Explicit(list) => list.iter().take(n).map(to_control).collect(),
+        FormationSpec::Explicit(list) => {
+            let geometries: Vec<control::Geometry> = list.iter().take(n).map(to_control).collect();
+            for (i, g) in geometries.iter().enumerate() {
+                g.validate().map_err(|e| format!("geometry {i}: {e}"))?;
+            }
+            geometries
+        }
     };
     check_separation(&geometries, MIN_SEPARATION_M).map_err(|e| format!("formation refused: {e}"))?;
     Ok(geometries.iter().map(to_wire).collect())
@@ -111,9 +133,9 @@ fn formation(spec: &MissionSpec, scenario: &Scenario, n: usize) -> Result<(Vec<G
 /// Validates `spec` against the live agents (ascending) and plans it; the error is the reason
 /// given to the client.
 pub fn plan(spec: &MissionSpec, live: &[AgentId]) -> Result<MissionPlan, String> {
-    let scenario = Scenario::named(&spec.scenario).map_err(|e| e.to_string())?;
+    let scenario = scenario(spec)?;
     spec.circumstance.parse::<Circumstance>().map_err(|e| e.to_string())?;
-    let controller = controller(&spec.controller, spec.gamma)?;
+    let controller = controller(spec)?;
     if spec.publish_every_steps == 0 {
         return Err("publish_every_steps must be >= 1".into());
     }
@@ -137,6 +159,67 @@ pub fn plan(spec: &MissionSpec, live: &[AgentId]) -> Result<MissionPlan, String>
     Ok(MissionPlan { spec: spec.clone(), scenario, controller, duration_s, leader, followers, geometries, starts })
 }
 
+/// The scenario flown: the named one, or the waypoint path (which needs the name `waypoints`,
+/// so that an agent reading the name alone never flies another path).
+pub fn scenario(spec: &MissionSpec) -> Result<Scenario, String> {
+    match &spec.reference {
+        None => Scenario::named(&spec.scenario).map_err(|e| e.to_string()),
+        Some(_) if spec.scenario != WAYPOINTS => Err(format!("a waypoint reference needs scenario {WAYPOINTS:?}, got {:?}", spec.scenario)),
+        Some(r) => Scenario::waypoints(&r.points_m, r.cruise_mps).map_err(|e| format!("reference: {e}")),
+    }
+}
+
+/// The members and geometries after a [`reform`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reformed {
+    pub leader: AgentId,
+    /// In formation order.
+    pub followers: Vec<AgentId>,
+    pub geometries: Vec<Geometry>,
+    /// The mission's formation from now on (re-planning after a leader loss starts from it).
+    pub formation: FormationSpec,
+}
+
+/// The current members, the current formation and what is asked; `live` tells whether an
+/// agent's liveliness token is present. A new leader that is a follower swaps places with the
+/// old leader (who takes its slot in the follower order); the formation (new, or else the
+/// current one) is laid out on the resulting order.
+pub fn reform(
+    current: (&FormationSpec, AgentId, &[AgentId]),
+    scenario: &Scenario,
+    live: impl Fn(AgentId) -> bool,
+    formation: Option<&FormationSpec>,
+    leader: Option<AgentId>,
+) -> Result<Reformed, String> {
+    let (current_formation, old, followers) = current;
+    let mut followers = followers.to_vec();
+    let new = match leader {
+        None => old,
+        Some(id) if id == old => old,
+        Some(id) => {
+            let Some(slot) = followers.iter().position(|f| *f == id) else {
+                let members: Vec<String> = std::iter::once(old).chain(followers.iter().copied()).map(|a| a.to_string()).collect();
+                return Err(format!("leader {id} is not a member of the mission (members: {})", members.join(", ")));
+            };
+            if !live(id) {
+                return Err(format!("leader {id} is not live"));
+            }
+            followers[slot] = old;
+            id
+        }
+    };
+    let n = followers.len();
+    // A new explicit list must fit exactly; the current one may be longer (after a loss).
+    if let Some(FormationSpec::Explicit(list)) = formation {
+        if list.len() != n {
+            return Err(format!("the formation lists {} geometries for {n} followers", list.len()));
+        }
+    }
+    let formation = formation.unwrap_or(current_formation).clone();
+    let geometries = geometries_for(&formation, scenario, n)?;
+    Ok(Reformed { leader: new, followers, geometries, formation })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -154,6 +237,10 @@ mod tests {
             duration_s: Some(2.0),
             circumstance: "nominal".into(),
             publish_every_steps: 10,
+            reference: None,
+            weights: None,
+            hinf_gains: None,
+            ibs_gains: None,
         }
     }
 
@@ -193,6 +280,96 @@ mod tests {
         refuse(&|s| s.formation = FormationSpec::Shape { name: "star".into(), spacing_m: 1.0 }, 4, "star");
         refuse(&|_| {}, 3, "not enough agents");
         refuse(&|s| s.leader = Some(AgentId(9)), 4, "not live");
+    }
+
+    #[test]
+    fn a_waypoint_mission_flies_the_waypoint_path() {
+        let mut s = spec();
+        s.scenario = WAYPOINTS.into();
+        s.reference = Some(wire::WaypointReference { points_m: vec![[0.0, 0.0, 1.0], [3.0, 0.0, 1.0]], cruise_mps: 1.0 });
+        s.duration_s = None;
+        let p = plan(&s, &ids(4)).expect("plan");
+        assert_eq!(p.scenario.name, WAYPOINTS);
+        assert_eq!(p.starts[0], [0.0, 0.0, 1.0], "the leader starts on the first point");
+        // 2 s hold, 1.875 * 3 m / 1 m/s, plus the 4 s the waypoint scenario adds.
+        assert!((p.duration_s - (2.0 + 5.625 + 4.0)).abs() < 1e-9, "{}", p.duration_s);
+        assert!((p.scenario.reference.sample(100.0).p - Vector3::new(3.0, 0.0, 1.0)).norm() < 1e-12);
+        let refuse = |f: &dyn Fn(&mut MissionSpec), word: &str| {
+            let mut t = s.clone();
+            f(&mut t);
+            let reason = plan(&t, &ids(4)).expect_err("refused");
+            assert!(reason.contains(word), "{reason:?} should mention {word:?}");
+        };
+        refuse(&|t| t.scenario = "path1".into(), "needs scenario \"waypoints\"");
+        refuse(&|t| t.reference = Some(wire::WaypointReference { points_m: vec![[0.0; 3]], cruise_mps: 1.0 }), "at least 2 points");
+        refuse(&|t| t.reference = Some(wire::WaypointReference { points_m: vec![[0.0; 3], [f64::NAN, 0.0, 0.0]], cruise_mps: 1.0 }), "waypoint 1 is not finite");
+        refuse(&|t| t.reference = Some(wire::WaypointReference { points_m: vec![[0.0; 3], [1.0; 3]], cruise_mps: 0.0 }), "cruise speed");
+        s.reference = None;
+        assert!(plan(&s, &ids(4)).expect_err("no such scenario").contains("waypoints"));
+    }
+
+    fn hinf(k_p: f64, k_v: [f64; 3]) -> wire::HinfGainSet {
+        wire::HinfGainSet { k_p: [k_p; 3], k_v, k_zeta: [2.0; 3], k_eta: [0.2, 0.2, 0.25] }
+    }
+
+    #[test]
+    fn explicit_gains_are_checked_by_theorem_2_and_carried_as_given() {
+        let mut s = spec();
+        s.hinf_gains = Some(hinf(4.0, [4.5; 3]));
+        let ControllerSpec::Hinf { k_v, k_eta, .. } = controller(&s).expect("admissible") else { panic!("hinf") };
+        assert_eq!((k_v, k_eta), ([4.5; 3], [0.2, 0.2, 0.25]));
+        s.hinf_gains = Some(hinf(4.0, [4.0, 3.1, 4.0]));
+        assert_eq!(controller(&s).expect_err("violates (17)"), "gains fail Theorem 2: K_v on y: 3.1 < 4 required by (17)");
+        // A larger gamma needs less; a smaller one more: the same gains fail (15) at gamma 1.2.
+        s.hinf_gains = Some(hinf(4.0, [4.5; 3]));
+        s.gamma = Some(1.2);
+        assert!(controller(&s).expect_err("violates (15)").contains("K_p on x: 4 < 6.27 required by (15)"));
+    }
+
+    #[test]
+    fn weights_shape_the_design_and_ibs_gains_are_validated() {
+        let mut s = spec();
+        s.weights = Some(wire::HinfWeights { w1: [27.0; 3], w2: [3.0; 3], w3: [4.0; 3], w4: [0.01; 3] });
+        let ControllerSpec::Hinf { k_p, .. } = controller(&s).expect("design") else { panic!("hinf") };
+        assert!((k_p[0] - 6.0).abs() < 1e-12, "sqrt(4/3 * 27) = 6, got {}", k_p[0]);
+        s.weights = Some(wire::HinfWeights { w1: [12.0; 3], w2: [3.0; 3], w3: [4.0, 0.0, 4.0], w4: [0.01; 3] });
+        assert!(controller(&s).expect_err("W3").contains("W3 on y must be > 0"));
+        s.weights = None;
+        s.controller = "ibs".into();
+        s.ibs_gains = Some(wire::IbsGainSet { b: [3.0; 3], c: [2.0; 3], k: [1.0; 3] });
+        let ControllerSpec::Ibs { b, k_zeta, .. } = controller(&s).expect("ibs") else { panic!("ibs") };
+        assert_eq!((b, k_zeta), ([3.0; 3], [2.0; 3]));
+        s.ibs_gains = Some(wire::IbsGainSet { b: [3.0; 3], c: [2.0, -1.0, 2.0], k: [1.0; 3] });
+        assert!(controller(&s).expect_err("c").contains("IBS gains: c on y must be > 0"));
+    }
+
+    #[test]
+    fn reform_swaps_the_new_leader_with_the_old_and_lays_out_the_formation() {
+        let scenario = Scenario::named("path1").expect("path1");
+        let line = FormationSpec::Shape { name: "line".into(), spacing_m: 1.5 };
+        let followers = [AgentId(2), AgentId(3), AgentId(4)];
+        let current = (&line, AgentId(1), &followers[..]);
+        let all_live = |_| true;
+        let r = reform(current, &scenario, all_live, None, Some(AgentId(3))).expect("reform");
+        assert_eq!(r.leader, AgentId(3));
+        assert_eq!(r.followers, vec![AgentId(2), AgentId(1), AgentId(4)], "the old leader takes the new one's slot");
+        assert_eq!(r.geometries, geometries_for(&line, &scenario, 3).expect("line"));
+        let ring = FormationSpec::Shape { name: "ring".into(), spacing_m: 2.0 };
+        let r = reform(current, &scenario, all_live, Some(&ring), None).expect("new shape");
+        assert_eq!((r.leader, r.followers.as_slice(), &r.formation), (AgentId(1), &followers[..], &ring));
+        assert_eq!(reform(current, &scenario, all_live, None, Some(AgentId(1))).expect("same leader").followers, followers.to_vec());
+        let refuse = |formation: Option<&FormationSpec>, leader: Option<AgentId>, live: &dyn Fn(AgentId) -> bool, word: &str| {
+            let reason = reform(current, &scenario, live, formation, leader).expect_err("refused");
+            assert!(reason.contains(word), "{reason:?} should mention {word:?}");
+        };
+        refuse(None, Some(AgentId(9)), &all_live, "leader 9 is not a member of the mission (members: 1, 2, 3, 4)");
+        refuse(None, Some(AgentId(3)), &|id| id != AgentId(3), "leader 3 is not live");
+        let g = |sigma_rad| Geometry { d_m: 2.0, rho_rad: 0.0, sigma_rad };
+        refuse(Some(&FormationSpec::Explicit(vec![g(0.0), g(1.0)])), None, &all_live, "2 geometries for 3 followers");
+        refuse(Some(&FormationSpec::Explicit(vec![g(0.0), g(1.0), g(1.01)])), None, &all_live, "apart");
+        refuse(Some(&FormationSpec::Explicit(vec![g(0.0), g(1.0), Geometry { d_m: -1.0, ..g(2.0) }])), None, &all_live, "geometry 2: d must be");
+        refuse(Some(&FormationSpec::Shape { name: "line".into(), spacing_m: 0.1 }), None, &all_live, "apart");
+        refuse(Some(&FormationSpec::Shape { name: "star".into(), spacing_m: 1.0 }), None, &all_live, "star");
     }
 
     #[test]

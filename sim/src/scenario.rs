@@ -21,6 +21,11 @@ use std::fmt;
 use std::str::FromStr;
 
 pub const SCENARIOS: [&str; 5] = ["path1", "path2", "square", "helix", "eight"];
+/// Name of every scenario built by [`Scenario::through_waypoints`].
+pub const WAYPOINTS: &str = "waypoints";
+/// The follower geometry of a waypoint scenario when none is given: 2 m behind and to the
+/// side of the leader, at its height (path2's geometry with d = 2).
+pub const WAYPOINT_GEOMETRY: Geometry = Geometry { d_m: 2.0, rho_rad: 0.0, sigma_rad: FRAC_PI_6 };
 pub const CIRCUMSTANCES: [&str; 6] = ["nominal", "disturbed", "plus30", "minus30", "leader-only", "mass20"];
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -128,9 +133,16 @@ impl Scenario {
     /// the leader starts on the first point, followers on their spots at its height.
     pub fn through_waypoints(points: &[Vector3<f64>], cruise_mps: f64, geometry: Geometry) -> Result<Self, crate::reference::WaypointError> {
         let reference = Reference::through_waypoints(points, cruise_mps, 0.0)?;
-        let mut s = Self::flight_test("waypoints", reference, geometry);
+        let mut s = Self::flight_test(WAYPOINTS, reference, geometry);
         s.duration_s += 4.0;
         Ok(s)
+    }
+
+    /// [`Self::through_waypoints`] from `[x, y, z]` arrays (as the wire carries them), with
+    /// [`WAYPOINT_GEOMETRY`].
+    pub fn waypoints(points_m: &[[f64; 3]], cruise_mps: f64) -> Result<Self, crate::reference::WaypointError> {
+        let points: Vec<Vector3<f64>> = points_m.iter().copied().map(Vector3::from).collect();
+        Self::through_waypoints(&points, cruise_mps, WAYPOINT_GEOMETRY)
     }
 
     /// Flight tests start both vehicles at 0.5 m, the follower on its formation spot's x, y.

@@ -1,4 +1,4 @@
-//! `swarm mission start|stop|status`: drives a running coordinator over Zenoh (a query on
+//! `swarm mission start|stop|status|reform`: drives a running coordinator over Zenoh (a query on
 //! `swarm/{prefix}/command`), prints the reply, and exits 2 when the request is refused.
 
 use std::time::Duration;
@@ -47,6 +47,43 @@ enum Action {
         #[arg(long)]
         mission: Option<u64>,
     },
+    /// Change the formation and/or the leader of a running mission (a new epoch); a new leader
+    /// that was a follower swaps places with the old leader.
+    Reform(ReformArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ReformArgs {
+    #[command(flatten)]
+    remote: Remote,
+    #[arg(long)]
+    mission: u64,
+    /// New shape: line, v, column, ring, scenario (default: keep the current formation).
+    #[arg(long)]
+    shape: Option<String>,
+    /// Spacing of the new shape (m).
+    #[arg(long, default_value_t = 1.0, requires = "shape")]
+    spacing: f64,
+    /// Explicit geometry "d,rho,sigma" (m, rad, rad), one per follower; instead of --shape.
+    #[arg(long = "geometry", value_parser = parse_geometry, conflicts_with = "shape")]
+    geometries: Vec<Geometry>,
+    /// New leader id: a live member of the mission (default: keep the current leader).
+    #[arg(long)]
+    leader: Option<AgentId>,
+}
+
+impl ReformArgs {
+    fn to_request(&self) -> Result<MissionRequest, Failure> {
+        let formation = match (&self.shape, self.geometries.is_empty()) {
+            (Some(name), _) => Some(FormationSpec::Shape { name: name.clone(), spacing_m: self.spacing }),
+            (None, false) => Some(FormationSpec::Explicit(self.geometries.clone())),
+            (None, true) => None,
+        };
+        if formation.is_none() && self.leader.is_none() {
+            return Err(Failure::Usage("give --shape, --geometry or --leader".into()));
+        }
+        Ok(MissionRequest::Reform { mission: self.mission, formation, leader: self.leader })
+    }
 }
 
 #[derive(Args, Debug)]
@@ -132,6 +169,10 @@ impl SpecArgs {
             duration_s: self.duration,
             circumstance: self.circumstance.clone(),
             publish_every_steps: self.publish_every,
+            reference: None,
+            weights: None,
+            hinf_gains: None,
+            ibs_gains: None,
         }
     }
 }
@@ -153,6 +194,10 @@ pub fn mission(args: MissionArgs) -> Result<(), Failure> {
         Action::Start(a) => (a.remote, MissionRequest::Start(a.spec.to_spec())),
         Action::Stop { remote, mission } => (remote, MissionRequest::Stop { mission }),
         Action::Status { remote, mission } => (remote, MissionRequest::Status { mission }),
+        Action::Reform(a) => {
+            let request = a.to_request()?;
+            (a.remote, request)
+        }
     };
     let runtime = tokio::runtime::Runtime::new().context("async runtime")?;
     let reply = runtime.block_on(ask(&remote, &request))?;
@@ -164,6 +209,10 @@ pub fn mission(args: MissionArgs) -> Result<(), Failure> {
         }
         MissionReply::Stopped { mission } => {
             println!("stopped: mission {mission}");
+            Ok(())
+        }
+        MissionReply::Reformed { mission, epoch, leader } => {
+            println!("reformed: mission {mission}, epoch {epoch}, leader {leader}");
             Ok(())
         }
         MissionReply::Status(r) => {

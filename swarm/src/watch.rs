@@ -53,6 +53,7 @@ pub fn event_line(e: &Event) -> String {
         EventKind::Hold(a) => format!("agent {a} holds (leader state too old)"),
         EventKind::Resumed(a) => format!("agent {a} resumed"),
         EventKind::Completed { metrics_json } => format!("completed: {metrics_json}"),
+        EventKind::FormationChanged { leader, followers } => format!("formation changed: leader {leader}, followers {followers:?}"),
     };
     format!("[event] mission {} epoch {} t {:.3} s: {what}", e.mission, e.epoch, e.time_s)
 }

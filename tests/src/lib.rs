@@ -245,6 +245,10 @@ pub fn spec(followers: u32, clock: ClockMode, duration_s: f64, publish_every_ste
         duration_s: Some(duration_s),
         circumstance: "nominal".into(),
         publish_every_steps,
+        reference: None,
+        weights: None,
+        hinf_gains: None,
+        ibs_gains: None,
     }
 }
 

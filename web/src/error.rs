@@ -36,9 +36,6 @@ pub enum AppError {
     /// The body has the right shape, but a value is not acceptable.
     #[error("{field}: {reason}")]
     Invalid { field: String, reason: String },
-    /// Valid, but the runtime cannot carry it over the wire protocol yet.
-    #[error("{field}: {reason}")]
-    NotSupported { field: String, reason: String },
     /// The coordinator refused the request.
     #[error("the coordinator refused: {0}")]
     Refused(String),
@@ -64,19 +61,11 @@ impl AppError {
         Self::Invalid { field: field.into(), reason: reason.to_string() }
     }
 
-    pub fn not_supported(field: impl Into<String>, what: &str) -> Self {
-        Self::NotSupported {
-            field: field.into(),
-            reason: format!("{what} is valid but not supported by the runtime yet (the wire MissionSpec cannot carry it)"),
-        }
-    }
-
     /// Status, problem type and title.
     fn kind(&self) -> (StatusCode, &'static str, &'static str) {
         match self {
             Self::Malformed { .. } => (StatusCode::BAD_REQUEST, "malformed-body", "Malformed request body"),
             Self::Invalid { .. } => (StatusCode::UNPROCESSABLE_ENTITY, "invalid-field", "Invalid field"),
-            Self::NotSupported { .. } => (StatusCode::UNPROCESSABLE_ENTITY, "not-supported", "Not supported by the runtime yet"),
             Self::Refused(_) => (StatusCode::UNPROCESSABLE_ENTITY, "refused", "Refused by the coordinator"),
             Self::MissionNotFound(_) | Self::NotFound(_) => (StatusCode::NOT_FOUND, "not-found", "Not found"),
             Self::Conflict(_) => (StatusCode::CONFLICT, "conflict", "Conflict"),
@@ -91,7 +80,7 @@ impl AppError {
     pub fn problem(&self) -> Problem {
         let (status, kind, title) = self.kind();
         let (field, detail) = match self {
-            Self::Malformed { field, reason } | Self::Invalid { field, reason } | Self::NotSupported { field, reason } => {
+            Self::Malformed { field, reason } | Self::Invalid { field, reason } => {
                 (Some(field.clone()), format!("{field}: {reason}"))
             }
             other => (None, other.to_string()),

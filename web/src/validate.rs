@@ -2,14 +2,14 @@
 //! lives in `control` / `sim` ([`sim::config::RunConfig::resolve`], Theorem 2 checks,
 //! [`control::formation`]); this module only maps their errors onto request field paths.
 //!
-//! Order: parse (400 on shape errors), then every value check (422), and only then the
-//! "not supported by the runtime yet" refusals, so a client learns about a bad value first.
+//! Order: parse (400 on shape errors), then every value check (422); what passes goes to the
+//! coordinator, which checks it again with the same rules (and the live roster).
 
 use control::formation::{check_separation, shape, Geometry, GeometryError};
 use control::GainError;
 use sim::config::{ConfigError, HinfConfig, HinfGainsConfig, IbsConfig, RunConfig};
-use sim::scenario::{Scenario, ScenarioError};
-use wire::{AgentId, ClockMode, FormationSpec, MissionSpec};
+use sim::scenario::{Scenario, ScenarioError, WAYPOINTS};
+use wire::{AgentId, ClockMode, FormationSpec, HinfGainSet, HinfWeights, IbsGainSet, MissionSpec, WaypointReference as WireReference};
 
 use crate::api::body::{ClockBody, FormationBody, FormationChangeBody, GeometryBody, MissionBody, WaypointReference};
 use crate::error::AppError;
@@ -78,7 +78,7 @@ fn geometry_error(e: GeometryError, field: &str) -> AppError {
     AppError::invalid(field, e)
 }
 
-fn check_reference(r: &WaypointReference) -> Result<(), AppError> {
+fn check_reference(r: &WaypointReference) -> Result<Scenario, AppError> {
     if r.waypoints.len() < 2 {
         return Err(AppError::invalid("reference.waypoints", format!("needs at least 2 points, got {}", r.waypoints.len())));
     }
@@ -90,11 +90,21 @@ fn check_reference(r: &WaypointReference) -> Result<(), AppError> {
     if !(r.speed_mps.is_finite() && r.speed_mps > 0.0) {
         return Err(AppError::invalid("reference.speed_mps", format!("must be a finite speed > 0 m/s, got {}", r.speed_mps)));
     }
-    Ok(())
+    // What is left (the speed limit) is the flight core's own rule.
+    Scenario::waypoints(&r.waypoints, r.speed_mps).map_err(|e| AppError::invalid("reference.speed_mps", e))
+}
+
+/// The scenario a mission body flies: its waypoint reference, else its named scenario
+/// (default `path1`).
+pub fn scenario_of(body: &MissionBody) -> Result<Scenario, AppError> {
+    match &body.reference {
+        Some(r) => check_reference(r),
+        None => Scenario::named(body.scenario.as_deref().unwrap_or("path1")).map_err(|e| AppError::invalid("scenario", e)),
+    }
 }
 
 /// Validates a formation for `followers` followers into its wire form.
-pub fn formation(body: Option<&FormationBody>, scenario: &str, followers: u32) -> Result<FormationSpec, AppError> {
+pub fn formation(body: Option<&FormationBody>, scenario: &Scenario, followers: u32) -> Result<FormationSpec, AppError> {
     let n = followers as usize;
     let (spec, geometries) = match body {
         Some(FormationBody { shape: Some(_), geometry: Some(_), .. }) => {
@@ -122,7 +132,6 @@ pub fn formation(body: Option<&FormationBody>, scenario: &str, followers: u32) -
             return Err(AppError::invalid("formation.shape", "is required with spacing_m"));
         }
         None | Some(FormationBody { .. }) => {
-            let scenario = Scenario::named(scenario).map_err(|e| AppError::invalid("scenario", e))?;
             let gs: Vec<Geometry> = scenario.followers(n).into_iter().map(|(g, _)| g).collect();
             (explicit(&gs), gs)
         }
@@ -151,10 +160,8 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
     if body.scenario.is_some() && body.reference.is_some() {
         return Err(AppError::invalid("reference", "give either scenario or reference, not both"));
     }
-    if let Some(r) = &body.reference {
-        check_reference(r)?;
-    }
-    let scenario = body.scenario.clone().unwrap_or_else(|| "path1".into());
+    let flown = scenario_of(body)?;
+    let scenario = if body.reference.is_some() { WAYPOINTS.to_string() } else { body.scenario.clone().unwrap_or_else(|| "path1".into()) };
     let controller = body.controller.clone().unwrap_or_else(|| "hinf".into());
     let circumstance = body.circumstance.clone().unwrap_or_else(|| "nominal".into());
     let followers = body.followers.unwrap_or(1);
@@ -169,7 +176,9 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
     });
     let ibs = body.ibs.as_ref().map(|i| IbsConfig { b: i.b.map(Into::into), c: i.c.map(Into::into), k: i.k.map(Into::into) });
     let config = RunConfig {
-        scenario: Some(scenario.clone()),
+        // A waypoint mission is checked with path1 in its place: only its gains and timing
+        // matter here, and the reference was checked above.
+        scenario: body.scenario.clone(),
         circumstance: Some(circumstance.clone()),
         controller: Some(controller.clone()),
         followers: Some(followers as usize),
@@ -178,45 +187,52 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
         ibs,
         ..RunConfig::default()
     };
-    config.resolve().map_err(config_error)?;
-    let formation = formation(body.formation.as_ref(), &scenario, followers)?;
+    let (run, _) = config.resolve().map_err(config_error)?;
+    let formation = formation(body.formation.as_ref(), &flown, followers)?;
     let leader = check_leader(body.leader, roster)?;
     let publish_every_steps = body.publish_every_steps.unwrap_or(DEFAULT_PUBLISH_EVERY_STEPS);
     if publish_every_steps == 0 {
         return Err(AppError::invalid("publish_every_steps", "must be at least 1"));
     }
-    // Valid so far; now what the wire cannot carry.
-    if body.reference.is_some() {
-        return Err(AppError::not_supported("reference", "a waypoint reference"));
-    }
-    if body.gains.is_some() {
-        return Err(AppError::not_supported("gains", "explicit H-infinity gains"));
-    }
-    if body.weights.is_some() {
-        return Err(AppError::not_supported("weights", "custom H-infinity weights"));
-    }
-    if body.ibs.is_some() {
-        return Err(AppError::not_supported("ibs", "explicit IBS gains"));
-    }
+    // The resolved values (defaults filled in per axis) go over the wire, only where the body
+    // asked for something: otherwise the coordinator's own defaults apply.
+    let d = &run.hinf_design;
+    let weights = body.weights.is_some().then(|| HinfWeights { w1: d.w1.into(), w2: d.w2.into(), w3: d.w3.into(), w4: d.w4.into() });
+    let g = &run.hinf_gains;
+    let hinf_gains = body.gains.is_some().then(|| HinfGainSet { k_p: g.k_p.into(), k_v: g.k_v.into(), k_zeta: g.k_zeta.into(), k_eta: g.k_eta.into() });
+    let i = &run.ibs_gains;
+    let ibs_gains = body.ibs.is_some().then(|| IbsGainSet { b: i.b.into(), c: i.c.into(), k: i.k.into() });
+    let reference = body.reference.as_ref().map(|r| WireReference { points_m: r.waypoints.clone(), cruise_mps: r.speed_mps });
     let clock = match body.clock.unwrap_or(ClockBody::Realtime) {
         ClockBody::Lockstep => ClockMode::Lockstep,
         ClockBody::Realtime => ClockMode::Realtime,
     };
-    Ok(MissionSpec { scenario, controller, gamma: body.gamma, formation, followers, leader, clock, duration_s: body.duration_s, circumstance, publish_every_steps })
+    Ok(MissionSpec {
+        scenario,
+        controller,
+        gamma: body.gamma,
+        formation,
+        followers,
+        leader,
+        clock,
+        duration_s: body.duration_s,
+        circumstance,
+        publish_every_steps,
+        reference,
+        weights,
+        hinf_gains,
+        ibs_gains,
+    })
 }
 
-/// Validates a formation change for a mission with `followers` followers, then refuses it:
-/// the wire protocol has no request for it yet.
-pub fn formation_change(body: &FormationChangeBody, scenario: &str, followers: u32, roster: &[AgentId]) -> Result<(), AppError> {
+/// Validates a formation change of a mission flying `scenario` with `followers` followers
+/// into the `Reform` request's formation and leader (`None`: keep).
+pub fn formation_change(body: &FormationChangeBody, scenario: &Scenario, followers: u32, roster: &[AgentId]) -> Result<(Option<FormationSpec>, Option<AgentId>), AppError> {
     if body.formation.is_none() && body.leader.is_none() {
         return Err(AppError::invalid("formation", "give a formation, a leader, or both"));
     }
-    if let Some(f) = &body.formation {
-        formation(Some(f), scenario, followers)?;
-    }
-    check_leader(body.leader, roster)?;
-    let field = if body.formation.is_some() { "formation" } else { "leader" };
-    Err(AppError::not_supported(field, "changing the formation or the leader mid-flight"))
+    let formation = body.formation.as_ref().map(|f| formation(Some(f), scenario, followers)).transpose()?;
+    Ok((formation, check_leader(body.leader, roster)?))
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@ use axum::body::Body;
 use axum::http::{Request, StatusCode};
 use common::*;
 use serde_json::json;
-use wire::{EventKind, Lifecycle, MissionRequest, Role};
+use wire::{EventKind, FormationSpec, Lifecycle, MissionRequest, Role};
 
 #[tokio::test]
 async fn create_answers_201_with_location_and_sends_one_start() {
@@ -81,10 +81,11 @@ async fn bad_input_is_a_problem_naming_the_field_and_nothing_is_sent() {
         (r#"{"publish_every_steps":0}"#, 422, "publish_every_steps", "at least 1"),
         (r#"{"scenario":"path1","reference":{"waypoints":[[0,0,1],[1,0,1]],"speed_mps":1}}"#, 422, "reference", "either"),
         (r#"{"reference":{"waypoints":[[0,0,1]],"speed_mps":1}}"#, 422, "reference.waypoints", "at least 2"),
-        (r#"{"reference":{"waypoints":[[0,0,1],[1,0,1]],"speed_mps":1}}"#, 422, "reference", "not supported by the runtime yet"),
-        (r#"{"gains":{"k_p":5,"k_v":5,"k_zeta":3,"k_eta":1}}"#, 422, "gains", "not supported by the runtime yet"),
-        (r#"{"weights":{"w1":10}}"#, 422, "weights", "not supported by the runtime yet"),
-        (r#"{"controller":"ibs","ibs":{"b":3}}"#, 422, "ibs", "not supported by the runtime yet"),
+        (r#"{"reference":{"waypoints":[[0,0,1],[1,0,"x"]],"speed_mps":1}}"#, 400, "reference.waypoints[1][2]", "invalid type"),
+        (r#"{"reference":{"waypoints":[[0,0,1],[1,0,1]],"speed_mps":0}}"#, 422, "reference.speed_mps", "> 0"),
+        (r#"{"reference":{"waypoints":[[0,0,1],[1,0,1]],"speed_mps":9}}"#, 422, "reference.speed_mps", "(0, 5]"),
+        (r#"{"reference":{"waypoints":[[0,0,1],[1,0,1]],"speed_mps":1},"followers":2,"formation":{"shape":"line","spacing_m":0.1}}"#, 422, "formation", "apart"),
+        (r#"{"gamma":1.2,"gains":{"k_p":4,"k_v":4,"k_zeta":2,"k_eta":[0.2,0.2,0.25]}}"#, 422, "gains", "K_p on x: 4 < 6.27 required by (15)"),
     ];
     for (body, status, field, detail) in cases {
         let (s, headers, p) = call(&t.app, post("/api/missions", body)).await;
@@ -95,6 +96,28 @@ async fn bad_input_is_a_problem_naming_the_field_and_nothing_is_sent() {
         assert!(p["detail"].as_str().unwrap().contains(detail), "{body}: {p}");
     }
     assert!(t.link.sent().is_empty(), "sent before validation: {:?}", t.link.sent());
+}
+
+#[tokio::test]
+async fn waypoints_gains_weights_and_ibs_gains_reach_the_coordinator() {
+    let t = test_app(None, &[]);
+    let body = r#"{"reference":{"waypoints":[[0,0,1],[2,0,1.5],[2,2,1.5]],"speed_mps":0.8},"followers":2,"gains":{"k_p":5,"k_v":5,"k_zeta":3,"k_eta":1}}"#;
+    let (s, _, created) = call(&t.app, post("/api/missions", body)).await;
+    assert_eq!(s, StatusCode::CREATED, "{created}");
+    let (s, _, created) = call(&t.app, post("/api/missions", r#"{"controller":"ibs","ibs":{"b":3},"weights":{"w1":20,"w3":[4,5,6]},"gamma":3}"#)).await;
+    assert_eq!(s, StatusCode::CREATED, "{created}");
+    let sent = t.link.sent();
+    let [MissionRequest::Start(waypoints), MissionRequest::Start(tuned)] = sent.as_slice() else { panic!("{sent:?}") };
+    assert_eq!(waypoints.scenario, "waypoints");
+    assert_eq!(waypoints.reference, Some(wire::WaypointReference { points_m: vec![[0.0, 0.0, 1.0], [2.0, 0.0, 1.5], [2.0, 2.0, 1.5]], cruise_mps: 0.8 }));
+    let FormationSpec::Explicit(gs) = &waypoints.formation else { panic!("{:?}", waypoints.formation) };
+    assert_eq!(gs.len(), 2, "the default waypoint geometry, spread");
+    assert_eq!(waypoints.hinf_gains, Some(wire::HinfGainSet { k_p: [5.0; 3], k_v: [5.0; 3], k_zeta: [3.0; 3], k_eta: [1.0; 3] }));
+    assert_eq!((waypoints.weights, waypoints.ibs_gains), (None, None));
+    // Per-axis defaults are filled in: the coordinator gets complete sets.
+    assert_eq!(tuned.weights, Some(wire::HinfWeights { w1: [20.0; 3], w2: [3.0; 3], w3: [4.0, 5.0, 6.0], w4: [0.01; 3] }));
+    assert_eq!(tuned.ibs_gains, Some(wire::IbsGainSet { b: [3.0; 3], c: [2.0; 3], k: [1.0; 3] }));
+    assert_eq!((tuned.gamma, tuned.hinf_gains.as_ref()), (Some(3.0), None));
 }
 
 #[tokio::test]
@@ -219,9 +242,20 @@ async fn roster_mission_detail_stop_formation_and_report_follow_the_telemetry() 
     assert_eq!((s.as_u16(), p["field"].as_str()), (422, Some("formation.spacing_m")));
     let (s, _, p) = call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"leader":5}"#)).await;
     assert_eq!((s.as_u16(), p["field"].as_str()), (422, Some("leader")));
-    let (s, _, p) = call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"formation":{"shape":"line"},"leader":1}"#)).await;
-    assert_eq!(s.as_u16(), 422);
-    assert_eq!(p["type"], "/problems/not-supported");
+    let (s, _, p) = call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"formation":{"geometry":[]}}"#)).await;
+    assert_eq!((s.as_u16(), p["field"].as_str()), (422, Some("formation.geometry")), "the coordinator counts 1 follower: {p}");
+    assert!(!t.link.sent().iter().any(|r| matches!(r, MissionRequest::Reform { .. })), "nothing sent before validation");
+    let (s, _, reformed) = call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"formation":{"shape":"line","spacing_m":1.5},"leader":1}"#)).await;
+    assert_eq!(s, StatusCode::OK, "{reformed}");
+    assert_eq!((reformed["id"].as_u64(), reformed["epoch"].as_u64(), reformed["leader"].as_u64()), (Some(id), Some(2), Some(1)), "{reformed}");
+    let reform = t.link.sent().into_iter().find(|r| matches!(r, MissionRequest::Reform { .. }));
+    let shape = wire::FormationSpec::Shape { name: "line".into(), spacing_m: 1.5 };
+    assert_eq!(reform, Some(MissionRequest::Reform { mission: id, formation: Some(shape), leader: Some(wire::AgentId(1)) }));
+    *t.link.refuse_reform.lock().unwrap() = Some("leader 1 is not live".into());
+    let (s, h, p) = call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"leader":1}"#)).await;
+    assert_eq!((s.as_u16(), p["type"].as_str()), (422, Some("/problems/refused")), "{p}");
+    assert_eq!(h["content-type"], "application/problem+json");
+    assert!(p["detail"].as_str().unwrap().contains("leader 1 is not live"), "{p}");
 
     let (s, _, _) = call(&t.app, get(&format!("/api/missions/{id}/report"))).await;
     assert_eq!(s, StatusCode::CONFLICT);

@@ -13,7 +13,7 @@ import json
 import struct
 import sys
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 MODES = ["Idle", "Waiting", "Flying", "Hold", "Done"]
 ROLES = ["Leader", "Follower", "Unassigned"]
@@ -127,7 +127,7 @@ def position_m(state: dict) -> list:
 # The encoding of the worked example of WIRE.md section 6 (the same bytes as there).
 GOLDEN_HEX = (
     # BEGIN golden hex (checked by wire/src/golden_tests.rs)
-    "010701ac02e807000000000000f03f0000000000000040000000000000000000"
+    "020701ac02e807000000000000f03f0000000000000040000000000000000000"
     "0000000000f83f000000000000e03f0000000000000000000000000000d03f00"
     "000000000000000000000000000000000000000000e0bf000000000000000000"
     "00000000000000000000000000c03f0000000000000000000000000000000000"
@@ -165,7 +165,7 @@ def selftest() -> None:
     golden = bytes.fromhex(GOLDEN_HEX)
     bad_payloads = {
         "empty": b"",
-        "wrong version": bytes([2]) + golden[1:],
+        "wrong version": bytes([1]) + golden[1:],
         "truncated": golden[:-1],
         "trailing byte": golden + b"\x00",
         "bad mode": golden[:-16] + b"\x09" + golden[-15:],

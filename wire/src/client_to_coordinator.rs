@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::agent_to_all::Mode;
-use crate::common::{ClockMode, Geometry, Lifecycle, Role};
+use crate::common::{ClockMode, Geometry, Lifecycle, Role, WaypointReference};
 use crate::ids::AgentId;
 
 /// What a client asks of the coordinator.
@@ -16,6 +16,13 @@ pub enum MissionRequest {
     Stop { mission: u64 },
     /// 2: report a mission; `None` means the current (or most recent) one.
     Status { mission: Option<u64> },
+    /// 3: change the formation and/or the leader of a running mission (a new epoch).
+    /// `formation: None` keeps the current one; `leader: None` keeps the current leader.
+    Reform {
+        mission: u64,
+        formation: Option<FormationSpec>,
+        leader: Option<AgentId>,
+    },
 }
 
 /// A mission as a client describes it. Names are resolved and checked by the coordinator,
@@ -40,6 +47,42 @@ pub struct MissionSpec {
     pub circumstance: String,
     /// Sample-and-hold exchange period in control steps (>= 1).
     pub publish_every_steps: u32,
+    /// A waypoint reference instead of the named scenario's (then `scenario` is
+    /// `"waypoints"`).
+    pub reference: Option<WaypointReference>,
+    /// H-infinity weights W1..W4 for the Theorem 2 design; `None` for the defaults.
+    pub weights: Option<HinfWeights>,
+    /// Explicit H-infinity gains, checked against Theorem 2 for `gamma` and `weights`;
+    /// `None` designs them. Their attitude part also serves the IBS controller.
+    pub hinf_gains: Option<HinfGainSet>,
+    /// Explicit IBS gains (each > 0); `None` for the defaults b = c = 2, k = 1.
+    pub ibs_gains: Option<IbsGainSet>,
+}
+
+/// Theorem 2 weights, per axis `[x, y, z]` (W2, W4: `[phi, theta, psi]`); each > 0.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HinfWeights {
+    pub w1: [f64; 3],
+    pub w2: [f64; 3],
+    pub w3: [f64; 3],
+    pub w4: [f64; 3],
+}
+
+/// H-infinity gains per axis (translation `[x, y, z]`, attitude `[phi, theta, psi]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HinfGainSet {
+    pub k_p: [f64; 3],
+    pub k_v: [f64; 3],
+    pub k_zeta: [f64; 3],
+    pub k_eta: [f64; 3],
+}
+
+/// Integral-backstepping translational gains per axis `[x, y, z]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IbsGainSet {
+    pub b: [f64; 3],
+    pub c: [f64; 3],
+    pub k: [f64; 3],
 }
 
 /// How followers are placed around the leader.
@@ -66,6 +109,12 @@ pub enum MissionReply {
     Status(StatusReport),
     /// 3: the mission is stopped (answer to `Stop`).
     Stopped { mission: u64 },
+    /// 4: the formation was changed (answer to `Reform`): the new epoch and leader.
+    Reformed {
+        mission: u64,
+        epoch: u64,
+        leader: AgentId,
+    },
 }
 
 /// A mission as the coordinator sees it.

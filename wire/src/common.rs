@@ -53,3 +53,14 @@ pub struct Geometry {
     /// Azimuth of `delta` from the leader's heading (rad).
     pub sigma_rad: f64,
 }
+
+/// A leader reference through waypoints (instead of a named scenario): a rest of 2 s on the
+/// first point, then one minimum-jerk straight segment per pair of points, peaking at
+/// `cruise_mps` (`sim::Reference::through_waypoints`, heading 0).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WaypointReference {
+    /// At least two points `[x, y, z]` (m, world frame, z up).
+    pub points_m: Vec<[f64; 3]>,
+    /// Peak speed on each segment (m/s, > 0).
+    pub cruise_mps: f64,
+}

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::common::{ClockMode, Geometry, Role};
+use crate::common::{ClockMode, Geometry, Role, WaypointReference};
 use crate::ids::AgentId;
 
 /// Controller and its gains, per axis: `[x, y, z]` for translation gains, `[phi, theta, psi]`
@@ -42,7 +42,8 @@ pub struct Assignment {
     /// Where to fly relative to the leader; `Some` exactly for followers.
     pub geometry: Option<Geometry>,
     pub controller: ControllerSpec,
-    /// Named scenario (e.g. `"path1"`): the leader's reference path.
+    /// Named scenario (e.g. `"path1"`): the leader's reference path; `"waypoints"` when
+    /// `reference` carries the path instead.
     pub scenario: String,
     /// Initial position (m), world frame.
     pub start_position_m: [f64; 3],
@@ -59,6 +60,9 @@ pub struct Assignment {
     pub circumstance: String,
     /// A follower whose newest leader sample is older than this goes to `Mode::Hold`.
     pub leader_timeout_ms: u32,
+    /// The leader's reference through waypoints; `Some` exactly when `scenario` is
+    /// `"waypoints"`. Every member gets it (a follower may become the leader).
+    pub reference: Option<WaypointReference>,
 }
 
 /// Lockstep clock on `swarm/{prefix}/clock`: "compute control step `step`". The next tick comes

@@ -34,6 +34,9 @@ pub enum EventKind {
     Resumed(AgentId),
     /// 6: the mission completed; its metrics (SPEC section 8) as a JSON object.
     Completed { metrics_json: String },
+    /// 7: the formation was changed on request (`Reform`): the leader and the followers in
+    /// formation order (follower `i` flies geometry `i`) of the new epoch.
+    FormationChanged { leader: AgentId, followers: Vec<AgentId> },
 }
 
 crate::codec::wire_messages!(Event => "Event");

@@ -77,3 +77,27 @@ fn golden_hex_decodes_back() {
     let bytes = encode(&golden_state());
     assert_eq!(decode::<AgentState>(&bytes), Ok(golden_state()));
 }
+
+/// The Reform round trip of `WIRE.md` section 6, byte for byte.
+#[test]
+fn reform_request_and_reply_have_the_documented_encoding() {
+    use crate::{AgentId, FormationSpec, MissionReply, MissionRequest};
+    let request = MissionRequest::Reform {
+        mission: 7,
+        formation: Some(FormationSpec::Shape { name: "line".into(), spacing_m: 1.5 }),
+        leader: Some(AgentId(3)),
+    };
+    let reply = MissionReply::Reformed { mission: 7, epoch: 3, leader: AgentId(3) };
+    let doc = read(WIRE_MD);
+    let documented = |marker: &str| -> String {
+        fenced_block_after(&doc, marker)
+            .iter()
+            .map(|line| line.split('|').next().unwrap_or_default())
+            .flat_map(str::split_whitespace)
+            .collect()
+    };
+    assert_eq!(hex(&encode(&request)), "0203070100046c696e65000000000000f83f0103");
+    assert_eq!(documented("<!-- golden-reform -->"), hex(&encode(&request)), "WIRE.md Reform example is stale");
+    assert_eq!(hex(&encode(&reply)), "0204070303");
+    assert_eq!(documented("<!-- golden-reformed -->"), hex(&encode(&reply)), "WIRE.md Reformed example is stale");
+}

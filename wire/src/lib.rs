@@ -12,7 +12,7 @@
 //! - [`session`]: zenoh configurations (client, router; multicast scouting and gossip off)
 //!   and the command round trip [`session::request`].
 //! - [`common`]: types shared by several directions ([`Role`], [`ClockMode`], [`Lifecycle`],
-//!   [`Geometry`]).
+//!   [`Geometry`], [`WaypointReference`]).
 //! - Messages, one module per direction of flow:
 //!   - [`agent_to_all`]: [`AgentState`] (with [`Mode`], [`Health`]) and [`TickAck`].
 //!   - [`coordinator_to_agent`]: [`Assignment`] (with [`ControllerSpec`]) and [`ClockTick`].
@@ -28,7 +28,7 @@
 //!
 //! let ack = TickAck { mission: 1, agent: AgentId(2), step: 3 };
 //! let bytes = encode(&ack);
-//! assert_eq!(bytes, [1, 1, 2, 3]);
+//! assert_eq!(bytes, [2, 1, 2, 3]);
 //! assert_eq!(decode::<TickAck>(&bytes), Ok(ack));
 //! ```
 
@@ -52,10 +52,11 @@ mod samples;
 
 pub use agent_to_all::{AgentState, Health, Mode, TickAck};
 pub use client_to_coordinator::{
-    AgentStatus, FormationSpec, MissionReply, MissionRequest, MissionSpec, StatusReport,
+    AgentStatus, FormationSpec, HinfGainSet, HinfWeights, IbsGainSet, MissionReply,
+    MissionRequest, MissionSpec, StatusReport,
 };
 pub use codec::{decode, encode, DecodeError, WireMessage, SCHEMA_VERSION};
-pub use common::{ClockMode, Geometry, Lifecycle, Role};
+pub use common::{ClockMode, Geometry, Lifecycle, Role, WaypointReference};
 pub use coordinator_to_agent::{Assignment, ClockTick, ControllerSpec};
 pub use coordinator_to_all::{Event, EventKind};
 pub use ids::{AgentId, IdError, Prefix, PREFIX_MAX_LEN};

@@ -86,9 +86,9 @@ fn empty_payload_is_its_own_error() {
 
 #[test]
 fn unknown_enum_variant_is_a_body_error() {
-    // MissionRequest has variants 0..=2.
+    // MissionRequest has variants 0..=3.
     assert!(matches!(
-        decode::<MissionRequest>(&[SCHEMA_VERSION, 3, 0]),
+        decode::<MissionRequest>(&[SCHEMA_VERSION, 4, 0]),
         Err(DecodeError::Body(_))
     ));
 }

@@ -119,6 +119,7 @@ pub fn assignments() -> Vec<Assignment> {
         publish_every_steps: 1,
         circumstance: "nominal".into(),
         leader_timeout_ms: 200,
+        reference: None,
     };
     let leader = Assignment {
         agent: AgentId(0),
@@ -137,7 +138,12 @@ pub fn assignments() -> Vec<Assignment> {
         circumstance: String::new(),
         ..follower.clone()
     };
-    vec![follower, leader]
+    let waypoints = Assignment {
+        scenario: "waypoints".into(),
+        reference: Some(waypoint_reference()),
+        ..follower.clone()
+    };
+    vec![follower, leader, waypoints]
 }
 
 pub fn clock_ticks() -> Vec<ClockTick> {
@@ -177,6 +183,14 @@ pub fn events() -> Vec<Event> {
         EventKind::Completed {
             metrics_json: r#"{"leader_rmse":0.01}"#.into(),
         },
+        EventKind::FormationChanged {
+            leader: AgentId(3),
+            followers: vec![AgentId(1), AgentId(2)],
+        },
+        EventKind::FormationChanged {
+            leader: AgentId(1),
+            followers: vec![],
+        },
     ];
     kinds
         .into_iter()
@@ -204,6 +218,17 @@ pub fn mission_spec() -> MissionSpec {
         duration_s: Some(20.0),
         circumstance: "disturbed".into(),
         publish_every_steps: 5,
+        reference: None,
+        weights: None,
+        hinf_gains: None,
+        ibs_gains: None,
+    }
+}
+
+pub fn waypoint_reference() -> WaypointReference {
+    WaypointReference {
+        points_m: vec![[0.0, 0.0, 1.0], [2.0, 0.0, 1.5], [2.0, 2.0, 1.5]],
+        cruise_mps: 0.5,
     }
 }
 
@@ -228,12 +253,48 @@ pub fn mission_requests() -> Vec<MissionRequest> {
         duration_s: None,
         ..mission_spec()
     };
+    let tuned = MissionSpec {
+        scenario: "waypoints".into(),
+        reference: Some(waypoint_reference()),
+        weights: Some(HinfWeights {
+            w1: [12.0; 3],
+            w2: [3.0; 3],
+            w3: [4.0, 5.0, 6.0],
+            w4: [0.01; 3],
+        }),
+        hinf_gains: Some(HinfGainSet {
+            k_p: [4.0; 3],
+            k_v: [4.5; 3],
+            k_zeta: [2.0; 3],
+            k_eta: [0.2, 0.2, 0.25],
+        }),
+        ibs_gains: Some(IbsGainSet {
+            b: [2.0; 3],
+            c: [3.0; 3],
+            k: [1.0; 3],
+        }),
+        ..mission_spec()
+    };
     vec![
         MissionRequest::Start(mission_spec()),
         MissionRequest::Start(explicit),
+        MissionRequest::Start(tuned),
         MissionRequest::Stop { mission: 7 },
         MissionRequest::Status { mission: None },
         MissionRequest::Status { mission: Some(7) },
+        MissionRequest::Reform {
+            mission: 7,
+            formation: Some(FormationSpec::Shape {
+                name: "line".into(),
+                spacing_m: 1.5,
+            }),
+            leader: Some(AgentId(3)),
+        },
+        MissionRequest::Reform {
+            mission: 7,
+            formation: None,
+            leader: None,
+        },
     ]
 }
 
@@ -276,5 +337,10 @@ pub fn mission_replies() -> Vec<MissionReply> {
             agents: vec![],
         }),
         MissionReply::Stopped { mission: 7 },
+        MissionReply::Reformed {
+            mission: 7,
+            epoch: 3,
+            leader: AgentId(2),
+        },
     ]
 }

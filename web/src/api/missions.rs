@@ -52,7 +52,7 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, AppError> {
         (status = 201, description = "Started", body = MissionCreated, headers(("Location" = String, description = "/api/missions/{id}"))),
         (status = 400, description = "Malformed body or unknown field", body = Problem, content_type = "application/problem+json"),
         (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid value, refused by the coordinator, or not supported by the runtime yet", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid value (e.g. gains violating a Theorem 2 condition), or refused by the coordinator", body = Problem, content_type = "application/problem+json"),
         (status = 503, description = "The coordinator did not answer", body = Problem, content_type = "application/problem+json"),
     ),
     security((), ("bearer" = [])))]
@@ -179,24 +179,43 @@ pub async fn stop(_auth: Authorized, State(app): State<AppState>, Path(id): Path
     }
 }
 
-/// Change the geometry or the leader mid-flight. Validated fully; then refused with 422
-/// because the wire protocol has no request for it yet.
+/// The number of followers a mission flies now: the coordinator's view (which knows about lost
+/// agents) when it answered, else what it was started with, else what the telemetry shows.
+fn current_followers(k: &Known) -> u32 {
+    let count = |n: usize| u32::try_from(n).unwrap_or(u32::MAX);
+    match (&k.status, &k.record, &k.snap) {
+        (Ok(Some(r)), _, _) => count(r.agents.iter().filter(|a| a.role == wire::Role::Follower).count()),
+        (_, Some(r), _) => r.followers,
+        (_, None, Some(s)) => count(s.agents.len().saturating_sub(1)),
+        (_, None, None) => 0,
+    }
+}
+
+/// Change the geometry and/or the leader mid-flight: validated here, then sent to the
+/// coordinator as a `Reform` (a new epoch for every member). A new leader that was a follower
+/// swaps places with the old leader.
 #[utoipa::path(post, path = "/api/missions/{id}/formation", tag = "missions", params(("id" = u64, Path, description = "Mission number")), request_body = FormationChangeBody,
-    responses((status = 200, description = "Applied (once the runtime supports it)", body = MissionSummary), (status = 400, body = Problem, content_type = "application/problem+json"), (status = 401, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 422, body = Problem, content_type = "application/problem+json")),
+    responses((status = 200, description = "Applied: the mission with its new epoch and leader", body = MissionSummary), (status = 400, body = Problem, content_type = "application/problem+json"), (status = 401, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 422, description = "Invalid value, or refused by the coordinator (e.g. the leader is not a live member, the mission is over)", body = Problem, content_type = "application/problem+json"), (status = 503, body = Problem, content_type = "application/problem+json")),
     security((), ("bearer" = [])))]
 pub async fn change_formation(_auth: Authorized, State(app): State<AppState>, Path(id): Path<String>, body: Bytes) -> Result<Json<MissionSummary>, AppError> {
     let id = mission_id(&id)?;
     let request: FormationChangeBody = validate::parse(&body)?;
-    let k = known(&app, id, false).await?;
-    let followers = match (&k.record, &k.snap) {
-        (Some(r), _) => r.followers,
-        (None, Some(s)) => u32::try_from(s.agents.len().saturating_sub(1)).unwrap_or(u32::MAX),
-        (None, None) => 0,
+    let k = known(&app, id, true).await?;
+    let scenario = match &k.record {
+        Some(r) => validate::scenario_of(&r.body)?,
+        None => validate::scenario_of(&MissionBody::default())?,
     };
-    let scenario = k.record.as_ref().map_or_else(|| "path1".to_string(), |r| r.scenario.clone());
     let roster = app.telemetry.known_agents().await?;
-    validate::formation_change(&request, &scenario, followers, &roster)?;
-    Ok(Json(summary(id, k.record.as_ref(), k.snap.as_ref())))
+    let (formation, leader) = validate::formation_change(&request, &scenario, current_followers(&k), &roster)?;
+    match app.link.request(MissionRequest::Reform { mission: id, formation, leader }).await.map_err(link_error)? {
+        MissionReply::Reformed { mission, epoch, leader } => {
+            let mut s = summary(mission, k.record.as_ref(), k.snap.as_ref());
+            (s.epoch, s.leader) = (epoch, Some(leader.0));
+            Ok(Json(s))
+        }
+        MissionReply::Refused { reason } => Err(AppError::Refused(reason)),
+        other => Err(AppError::Unavailable(format!("unexpected reply to Reform: {other:?}"))),
+    }
 }
 
 /// Metrics and SVG figures of a finished mission.

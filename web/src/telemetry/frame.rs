@@ -45,7 +45,7 @@ pub struct EventFrame {
     pub epoch: u64,
     pub time_s: f64,
     /// `mission_state`, `leader_changed`, `agent_joined`, `agent_lost`, `hold`, `resumed`,
-    /// `completed`.
+    /// `completed`, `formation_changed` (`agent` is the leader, `followers` in formation order).
     pub kind: &'static str,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub agent: Option<u32>,
@@ -55,12 +55,14 @@ pub struct EventFrame {
     pub lifecycle: Option<&'static str>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub metrics: Option<serde_json::Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub followers: Option<Vec<u32>>,
 }
 
 impl EventFrame {
     #[must_use]
     pub fn from_wire(e: &wire::Event) -> Self {
-        let mut f = Self { mission: e.mission, epoch: e.epoch, time_s: e.time_s, kind: "", agent: None, old: None, lifecycle: None, metrics: None };
+        let mut f = Self { mission: e.mission, epoch: e.epoch, time_s: e.time_s, kind: "", agent: None, old: None, lifecycle: None, metrics: None, followers: None };
         match &e.kind {
             EventKind::MissionState(l) => {
                 f.kind = "mission_state";
@@ -78,6 +80,11 @@ impl EventFrame {
             EventKind::Completed { metrics_json } => {
                 f.kind = "completed";
                 f.metrics = Some(parse_metrics(metrics_json));
+            }
+            EventKind::FormationChanged { leader, followers } => {
+                f.kind = "formation_changed";
+                f.agent = Some(leader.0);
+                f.followers = Some(followers.iter().map(|a| a.0).collect());
             }
         }
         f

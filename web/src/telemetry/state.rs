@@ -189,7 +189,7 @@ impl TelemetryState {
         track.epoch = track.epoch.max(event.epoch);
         match &event.kind {
             EventKind::MissionState(l) => track.lifecycle = Some(*l),
-            EventKind::LeaderChanged { new, .. } => track.leader = Some(*new),
+            EventKind::LeaderChanged { new, .. } | EventKind::FormationChanged { leader: new, .. } => track.leader = Some(*new),
             EventKind::Completed { metrics_json } => {
                 track.final_metrics = Some(parse_metrics(metrics_json));
                 if !matches!(track.lifecycle, Some(Lifecycle::Aborted)) {

@@ -14,13 +14,15 @@ use tokio::sync::mpsc;
 use tower::ServiceExt;
 use web::bus::{CommandLink, ReplyFuture};
 use web::telemetry::{self, Input};
-use wire::{AgentId, AgentState, Health, Lifecycle, MissionReply, MissionRequest, Mode, Role, StatusReport};
+use wire::{AgentId, AgentState, AgentStatus, Health, Lifecycle, MissionReply, MissionRequest, Mode, Role, StatusReport};
 
 /// Answers like a coordinator and records every request it got.
 #[derive(Default)]
 pub struct FakeLink {
     pub sent: Mutex<Vec<MissionRequest>>,
     next: AtomicU64,
+    /// When set, a `Reform` is refused with this reason.
+    pub refuse_reform: Mutex<Option<String>>,
 }
 
 impl FakeLink {
@@ -42,9 +44,15 @@ impl CommandLink for FakeLink {
             }
             MissionRequest::Stop { mission } => MissionReply::Stopped { mission },
             MissionRequest::Status { mission: Some(m) } if m <= self.next.load(Ordering::SeqCst) => {
-                MissionReply::Status(StatusReport { mission: m, lifecycle: Lifecycle::Running, epoch: 1, leader: Some(AgentId(0)), agents: vec![] })
+                let agent = |id, role| AgentStatus { agent: AgentId(id), role, mode: Mode::Flying, last_seen_ms: 5 };
+                let agents = vec![agent(0, Role::Leader), agent(1, Role::Follower)];
+                MissionReply::Status(StatusReport { mission: m, lifecycle: Lifecycle::Running, epoch: 1, leader: Some(AgentId(0)), agents })
             }
             MissionRequest::Status { .. } => MissionReply::Refused { reason: "unknown mission".into() },
+            MissionRequest::Reform { mission, leader, .. } => match self.refuse_reform.lock().unwrap().clone() {
+                Some(reason) => MissionReply::Refused { reason },
+                None => MissionReply::Reformed { mission, epoch: 2, leader: leader.unwrap_or(AgentId(0)) },
+            },
         };
         Box::pin(async move { Ok(reply) })
     }
