@@ -226,6 +226,39 @@ impl Probe {
         .await
     }
 
+    /// Waits until mission time `t_s` has been reached by some published state.
+    pub async fn until_mission_time(&self, mission: u64, t_s: f64) {
+        within(Duration::from_secs_f64(t_s + 20.0), "mission time advances", async {
+            while !self.states().iter().any(|(_, s)| s.mission == mission && s.time_s >= t_s) {
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        })
+        .await;
+    }
+
+    /// Waits (at most 15 s) until each of `followers` has a full second of samples of `epoch`,
+    /// flown as a follower, all under 10 cm of its spot; returns when.
+    pub async fn until_in_formation(&self, followers: &[wire::AgentId], epoch: u64) -> Instant {
+        within(Duration::from_secs(15), "followers back in formation", async {
+            loop {
+                let states = self.states();
+                let ok = followers.iter().all(|id| {
+                    let recent: Vec<f64> = states
+                        .iter()
+                        .filter(|(t, s)| s.agent == *id && s.epoch == epoch && s.role == wire::Role::Follower && *t + Duration::from_secs(1) > Instant::now())
+                        .filter_map(|(_, s)| s.formation_error_m)
+                        .collect();
+                    recent.len() >= 50 && recent.iter().all(|e| *e < 0.1)
+                });
+                if ok {
+                    return Instant::now();
+                }
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+        })
+        .await
+    }
+
     /// A copy of the states received so far.
     pub fn states(&self) -> Vec<(Instant, AgentState)> {
         lock(&self.states).clone()

@@ -7,16 +7,6 @@ use std::time::{Duration, Instant};
 use integration_tests::{block_on, serial, spec, Probe, Swarm};
 use wire::{AgentId, ClockMode, EventKind, Lifecycle, Mode, Role};
 
-/// Waits until mission time `t_s` has been reached by some published state.
-async fn until_mission_time(probe: &Probe, mission: u64, t_s: f64) {
-    integration_tests::within(Duration::from_secs_f64(t_s + 20.0), "mission time advances", async {
-        while !probe.states().iter().any(|(_, s)| s.mission == mission && s.time_s >= t_s) {
-            tokio::time::sleep(Duration::from_millis(20)).await;
-        }
-    })
-    .await;
-}
-
 #[test]
 fn killing_the_leader_elects_a_new_one_and_the_formation_recovers() {
     let _serial = serial();
@@ -25,7 +15,7 @@ fn killing_the_leader_elects_a_new_one_and_the_formation_recovers() {
         let probe = Probe::connect(&swarm).await;
         probe.wait_roster(4, Duration::from_secs(20)).await;
         let mission = probe.start(spec(3, ClockMode::Realtime, 40.0, 10)).await;
-        until_mission_time(&probe, mission, 12.0).await;
+        probe.until_mission_time(mission, 12.0).await;
         let killed = Instant::now();
         if let Some(leader) = swarm.agents.get_mut(&1) {
             leader.kill();
@@ -38,24 +28,7 @@ fn killing_the_leader_elects_a_new_one_and_the_formation_recovers() {
         assert_eq!(change.kind, EventKind::LeaderChanged { old: Some(AgentId(1)), new: AgentId(2) }, "lowest live id leads");
         let epoch = change.epoch;
         // Every remaining follower: a full second of samples of the new epoch under 10 cm.
-        integration_tests::within(Duration::from_secs(15), "followers back in formation", async {
-            loop {
-                let states = probe.states();
-                let recovered = [3u32, 4].iter().all(|id| {
-                    let recent: Vec<f64> = states
-                        .iter()
-                        .filter(|(t, s)| s.agent == AgentId(*id) && s.epoch == epoch && *t + Duration::from_secs(1) > Instant::now())
-                        .filter_map(|(_, s)| s.formation_error_m)
-                        .collect();
-                    recent.len() >= 50 && recent.iter().all(|e| *e < 0.1)
-                });
-                if recovered {
-                    return;
-                }
-                tokio::time::sleep(Duration::from_millis(100)).await;
-            }
-        })
-        .await;
+        probe.until_in_formation(&[AgentId(3), AgentId(4)], epoch).await;
         let leader_states = probe.states().into_iter().filter(|(_, s)| s.agent == AgentId(2) && s.epoch == epoch).count();
         assert!(leader_states > 0 && probe.states().iter().any(|(_, s)| s.agent == AgentId(2) && s.role == Role::Leader));
         println!("new leader after {elected_in:?}, recovered within {:?}", killed.elapsed());
@@ -70,7 +43,7 @@ fn killing_a_follower_leaves_the_others_unaffected() {
         let probe = Probe::connect(&swarm).await;
         probe.wait_roster(4, Duration::from_secs(20)).await;
         let mission = probe.start(spec(3, ClockMode::Realtime, 20.0, 10)).await;
-        until_mission_time(&probe, mission, 11.0).await;
+        probe.until_mission_time(mission, 11.0).await;
         if let Some(follower) = swarm.agents.get_mut(&3) {
             follower.kill();
         }

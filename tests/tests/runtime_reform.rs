@@ -5,7 +5,7 @@
 
 use std::time::{Duration, Instant};
 
-use integration_tests::{block_on, serial, spec, within, Probe, Swarm};
+use integration_tests::{block_on, serial, spec, Probe, Swarm};
 use wire::{AgentId, ClockMode, EventKind, FormationSpec, Geometry, MissionReply, MissionRequest, Role};
 
 fn refused(reply: MissionReply) -> String {
@@ -23,12 +23,7 @@ fn reforming_mid_flight_changes_shape_and_leader_and_the_formation_recovers() {
         let probe = Probe::connect(&swarm).await;
         probe.wait_roster(4, Duration::from_secs(20)).await;
         let mission = probe.start(spec(3, ClockMode::Realtime, 40.0, 10)).await;
-        within(Duration::from_secs(40), "mission time reaches 12 s", async {
-            while !probe.states().iter().any(|(_, s)| s.mission == mission && s.time_s >= 12.0) {
-                tokio::time::sleep(Duration::from_millis(20)).await;
-            }
-        })
-        .await;
+        probe.until_mission_time(mission, 12.0).await;
 
         let reform = |formation: Option<FormationSpec>, leader: Option<u32>| MissionRequest::Reform { mission, formation, leader: leader.map(AgentId) };
         let reason = refused(probe.request(&reform(None, Some(9))).await);
@@ -49,7 +44,7 @@ fn reforming_mid_flight_changes_shape_and_leader_and_the_formation_recovers() {
         let swapped = vec![AgentId(2), AgentId(1), AgentId(4)];
         assert_eq!((formed.epoch, formed.kind), (epoch, EventKind::FormationChanged { leader: AgentId(3), followers: swapped.clone() }), "the old leader takes the new one's slot");
 
-        let recovered_after = recovered(&probe, &swapped, epoch).await - asked;
+        let recovered_after = probe.until_in_formation(&swapped, epoch).await - asked;
         let states = probe.states();
         assert!(states.iter().any(|(_, s)| s.agent == AgentId(3) && s.epoch == epoch && s.role == Role::Leader), "agent 3 leads");
         let worst_right_after = states
@@ -75,7 +70,7 @@ fn reforming_mid_flight_changes_shape_and_leader_and_the_formation_recovers() {
         }
         let (_, change) = probe.wait_event(Duration::from_secs(5), "re-election", |e| e.mission == mission && matches!(e.kind, EventKind::LeaderChanged { old: Some(AgentId(3)), .. })).await;
         assert_eq!(change.kind, EventKind::LeaderChanged { old: Some(AgentId(3)), new: AgentId(1) }, "lowest live id leads");
-        recovered(&probe, &[AgentId(2), AgentId(4)], change.epoch).await;
+        probe.until_in_formation(&[AgentId(2), AgentId(4)], change.epoch).await;
         let states = probe.states();
         let last = |id: AgentId| states.iter().rev().find(|(_, s)| s.agent == id && s.epoch == change.epoch).map(|(_, s)| s.state[2]).expect("a state");
         for id in [AgentId(2), AgentId(4)] {
@@ -83,27 +78,4 @@ fn reforming_mid_flight_changes_shape_and_leader_and_the_formation_recovers() {
             assert!(dz.abs() < 0.2, "follower {id} is {dz:.2} m above the leader: not the v formation");
         }
     });
-}
-
-/// Waits until each of `followers` has a full second of samples of `epoch` under 10 cm of its
-/// spot (within 15 s); returns when.
-async fn recovered(probe: &Probe, followers: &[AgentId], epoch: u64) -> Instant {
-    within(Duration::from_secs(15), "followers back in formation", async {
-        loop {
-            let states = probe.states();
-            let ok = followers.iter().all(|id| {
-                let recent: Vec<f64> = states
-                    .iter()
-                    .filter(|(t, s)| s.agent == *id && s.epoch == epoch && s.role == Role::Follower && *t + Duration::from_secs(1) > Instant::now())
-                    .filter_map(|(_, s)| s.formation_error_m)
-                    .collect();
-                recent.len() >= 50 && recent.iter().all(|e| *e < 0.1)
-            });
-            if ok {
-                return Instant::now();
-            }
-            tokio::time::sleep(Duration::from_millis(100)).await;
-        }
-    })
-    .await
 }
