@@ -38,7 +38,13 @@ async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
     assert_eq!(moved, serde_json::json!(true), "the leader distances on the page do not change");
     let frames: f64 = b.eval("Number(document.getElementById('frame-count').textContent)").await.as_f64().unwrap_or(0.0);
     assert!(frames > 20.0, "only {frames} frames reached the page");
-    // Let the trails grow for a readable screenshot.
+    // The formation control reaches the coordinator: a new shape and a new leader.
+    assert!(b.wait_for("document.querySelectorAll('#reform-leader option').length === 5", Duration::from_secs(10)).await, "the leader choice does not list the members");
+    b.eval("(() => { const f = (id, v) => { const e = document.getElementById(id); e.value = v; e.dispatchEvent(new Event('change')); }; f('reform-shape', 'line'); f('reform-spacing', '1.5'); f('reform-leader', '2'); document.getElementById('reform').click(); return true; })()").await;
+    let applied = b.wait_for("document.getElementById('control-msg').textContent.includes('formation applied') && document.getElementById('leader').textContent === '2'", Duration::from_secs(10)).await;
+    assert!(applied, "reform did not confirm: {}", b.eval("document.getElementById('control-msg').textContent").await);
+    assert!(b.wait_for("document.getElementById('events').textContent.includes('formation changed: leader 2')", Duration::from_secs(10)).await, "no formation-changed event on the page");
+    // Let the trails grow (and the new formation settle) for a readable screenshot.
     tokio::time::sleep(Duration::from_secs(8)).await;
     let shot = root().join("target/artifacts/dashboard.png");
     b.screenshot(&shot).await;

@@ -1,6 +1,7 @@
 //! End to end through the public API: real `coordinator` (the zenoh router) and `agent`
 //! processes from the runtime harness, the real `web` process connected to them; a short
-//! mission is flown via REST and its telemetry read over the WebSocket, then its report.
+//! mission is flown via REST (and re-formed mid-flight) and its telemetry read over the
+//! WebSocket, then its report; then a waypoint mission with explicit gains flies.
 
 #[path = "../src/web.rs"]
 mod web_harness;
@@ -34,6 +35,13 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
     assert_eq!(created.status, 201, "{}", created.body);
     let id = created.json()["id"].as_u64().expect("id");
     assert_eq!(created.header("location"), Some(format!("/api/missions/{id}").as_str()));
+    let epoch = created.json()["epoch"].as_u64().expect("epoch");
+    // Re-form mid-flight: a new epoch, same leader.
+    let reformed = web.call("POST", &format!("/api/missions/{id}/formation"), r#"{"formation":{"shape":"line","spacing_m":2}}"#).await;
+    assert_eq!(reformed.status, 200, "{}", reformed.body);
+    assert_eq!((reformed.json()["epoch"].as_u64(), reformed.json()["leader"].clone()), (Some(epoch + 1), created.json()["leader"].clone()), "{}", reformed.body);
+    let not_member = web.call("POST", &format!("/api/missions/{id}/formation"), r#"{"leader":9}"#).await;
+    assert_eq!((not_member.status, not_member.json()["field"].as_str()), (422, Some("leader")), "{}", not_member.body);
 
     let mut frames: Vec<Value> = Vec::new();
     let mut completed = false;
@@ -76,4 +84,29 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
     }
     let stop_again = web.call("POST", &format!("/api/missions/{id}/stop"), "").await;
     assert!(matches!(stop_again.status, 200 | 409), "{}", stop_again.body);
+    let late = web.call("POST", &format!("/api/missions/{id}/formation"), r#"{"formation":{"shape":"v"}}"#).await;
+    assert_eq!(late.status, 422, "a finished mission cannot be re-formed: {}", late.body);
+    assert!(late.json()["detail"].as_str().unwrap_or_default().contains("already"), "{}", late.body);
+
+    // Waypoints and explicit gains fly; gains violating Theorem 2 are refused by name.
+    let violating = r#"{"gains":{"k_p":4,"k_v":[4,3.1,4],"k_zeta":2,"k_eta":[0.2,0.2,0.25]}}"#;
+    let bad = web.call("POST", "/api/missions", violating).await;
+    assert_eq!(bad.status, 422, "{}", bad.body);
+    assert!(bad.json()["detail"].as_str().unwrap_or_default().contains("K_v on y: 3.1 < 4 required by (17)"), "{}", bad.body);
+    let body = r#"{"reference":{"waypoints":[[0,0,0.5],[1.5,0,1],[1.5,1.5,1]],"speed_mps":1},"followers":2,"duration_s":3,"clock":"lockstep","gains":{"k_p":5,"k_v":5,"k_zeta":3,"k_eta":1}}"#;
+    let created = web.call("POST", "/api/missions", body).await;
+    assert_eq!(created.status, 201, "{}", created.body);
+    let id = created.json()["id"].as_u64().expect("id");
+    let detail = integration_tests::within(Duration::from_secs(60), "the waypoint mission completes", async {
+        loop {
+            let d = web.call("GET", &format!("/api/missions/{id}"), "").await.json();
+            if d["lifecycle"] == "completed" && d["final_metrics"].is_object() {
+                return d;
+            }
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+    })
+    .await;
+    assert_eq!(detail["scenario"], "waypoints", "{detail}");
+    assert_eq!(detail["final_metrics"]["scenario"], "waypoints", "{detail}");
 }

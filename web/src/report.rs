@@ -20,14 +20,14 @@ fn name(id: u32, role: Role) -> String {
 
 /// Builds the report; `scenario` (when known) adds the reference path.
 #[must_use]
-pub fn build(history: &MissionHistory, scenario: Option<&str>) -> Report {
+pub fn build(history: &MissionHistory, scenario: Option<&Scenario>) -> Report {
     let mut top = Vec::new();
     let mut side = Vec::new();
     let mut distance = Vec::new();
     let mut error = Vec::new();
     let end_s = history.agents.iter().filter_map(|(_, h)| h.samples.last()).map(|s| s.t_s).fold(0.0, f64::max);
-    if let Some(s) = scenario.and_then(|n| Scenario::named(n).ok()) {
-        let r = reference_path(&s, end_s.min(s.duration_s), 0.1);
+    if let Some(s) = scenario {
+        let r = reference_path(s, end_s.min(s.duration_s), 0.1);
         top.push(Series { name: "reference".into(), color: "#000000", dashed: true, points: r.iter().map(|p| (p[0], p[1])).collect() });
         side.push(Series { name: "reference z".into(), color: "#000000", dashed: true, points: r.iter().enumerate().map(|(i, p)| (i as f64 * 0.1, p[2])).collect() });
     }

@@ -6,10 +6,13 @@ const COLORS = ["#4cc2ff", "#ff5c7a", "#3ddc97", "#ffb347", "#b48cff", "#ff8ad8"
 const TRAIL = 900;        // points kept per agent trail
 const WINDOW_S = 60;      // seconds shown in the time plots
 const $ = (id) => document.getElementById(id);
+const WAYPOINTS = "waypoints"; // the scenario select's entry for a custom path
 
 const ui = {
   catalog: null,
   mission: null,          // mission followed by the views
+  missionRef: null,       // its waypoint path, when it was started here with one
+  leaderOptions: "",      // member ids offered in the reform leader select
   agents: new Map(),      // id -> latest agent frame
   trails: new Map(),      // id -> [[x, y, z]]
   dist: new Map(),        // id -> [[t, d]]
@@ -67,7 +70,8 @@ async function loadCatalog() {
   const r = await api("GET", "/api/scenarios");
   if (!r.ok) return;
   ui.catalog = r.data;
-  fillSelect($("scenario"), r.data.scenarios.map((s) => s.name), "path1");
+  fillSelect($("scenario"), r.data.scenarios.map((s) => s.name).concat([WAYPOINTS]), "path1");
+  $("scenario").lastChild.textContent = "waypoints (custom path)";
   fillSelect($("circumstance"), r.data.circumstances, "nominal");
   document.body.dataset.ready = "1";
   ui.dirty = true;
@@ -77,6 +81,21 @@ function formationFromForm() {
   const shape = $("shape").value;
   if (!shape) return undefined;
   return { shape, spacing_m: Number($("spacing").value) };
+}
+
+// "x, y, z" per line -> [[x, y, z]]; throws a message naming the bad line.
+function parseWaypoints() {
+  const lines = $("waypoints").value.split("\n").map((l) => l.trim()).filter((l) => l);
+  return lines.map((l, i) => {
+    const p = l.split(/[\s,;]+/).map(Number);
+    if (p.length !== 3 || !p.every(Number.isFinite)) throw new Error(`waypoint line ${i + 1}: expected "x, y, z", got "${l}"`);
+    return p;
+  });
+}
+
+function onScenarioChange() {
+  $("waypoint-fields").hidden = $("scenario").value !== WAYPOINTS;
+  ui.dirty = true;
 }
 
 function missionBody() {
@@ -91,6 +110,10 @@ function missionBody() {
   if (formation) body.formation = formation;
   if ($("gamma").value !== "") body.gamma = Number($("gamma").value);
   if ($("duration").value !== "") body.duration_s = Number($("duration").value);
+  if (body.scenario === WAYPOINTS) {
+    delete body.scenario;
+    body.reference = { waypoints: parseWaypoints(), speed_mps: Number($("speed").value) };
+  }
   return body;
 }
 
@@ -105,10 +128,11 @@ async function startMission(ev) {
   showError("");
   $("start").disabled = true;
   const key = newKey();
-  let r;
+  let r, body;
   try {
-    r = await api("POST", "/api/missions", missionBody(), { "Idempotency-Key": key });
-    if (r.status === 0 || r.status >= 502) r = await api("POST", "/api/missions", missionBody(), { "Idempotency-Key": key });
+    body = missionBody();
+    r = await api("POST", "/api/missions", body, { "Idempotency-Key": key });
+    if (r.status === 0 || r.status >= 502) r = await api("POST", "/api/missions", body, { "Idempotency-Key": key });
   } catch (e) {
     r = { ok: false, status: 0, data: { detail: String(e) } };
   } finally {
@@ -116,16 +140,25 @@ async function startMission(ev) {
   }
   if (!r.ok) { showError(problemText(r)); return; }
   follow(r.data.id);
+  ui.missionRef = body.reference ? body.reference.waypoints : null;
+  showEpoch(r.data.epoch, r.data.leader);
+}
+
+function showEpoch(epoch, leader) {
+  $("epoch").textContent = epoch ?? "–";
+  $("leader").textContent = leader ?? "–";
 }
 
 function follow(id) {
   if (ui.mission === id) return;
   ui.mission = id;
+  ui.missionRef = null;
   ui.trails.clear(); ui.dist.clear(); ui.err.clear();
   ui.lifecycle = "started";
   $("mission-id").textContent = id;
   $("stop").disabled = false;
-  $("reform").disabled = false;
+  $("reform-fields").disabled = false;
+  showEpoch(null, null);
   $("report-link").hidden = true;
   $("events").innerHTML = "";
   ui.dirty = true;
@@ -139,9 +172,26 @@ async function stopMission() {
 
 async function reform() {
   if (ui.mission === null) return;
-  const formation = formationFromForm();
-  const r = await api("POST", `/api/missions/${ui.mission}/formation`, formation ? { formation } : { formation: {} });
-  message(r.ok ? "formation applied" : problemText(r));
+  const body = {};
+  if ($("reform-shape").value) body.formation = { shape: $("reform-shape").value, spacing_m: Number($("reform-spacing").value) };
+  if ($("reform-leader").value) body.leader = Number($("reform-leader").value);
+  if (!body.formation && body.leader === undefined) { message("choose a shape, a leader, or both"); return; }
+  const r = await api("POST", `/api/missions/${ui.mission}/formation`, body);
+  if (!r.ok) { message(problemText(r)); return; }
+  showEpoch(r.data.epoch, r.data.leader);
+  message(`formation applied: epoch ${r.data.epoch}, leader ${r.data.leader}`);
+  $("reform-leader").value = "";
+}
+
+// The leader select offers the followed mission's members (rebuilt only when they change).
+function updateLeaderOptions() {
+  const ids = [...ui.agents.values()].filter((a) => a.mission === ui.mission && a.present !== false).map((a) => a.id).sort((a, b) => a - b);
+  const key = ids.join(",");
+  if (key === ui.leaderOptions) return;
+  ui.leaderOptions = key;
+  const sel = $("reform-leader"), keep = sel.value;
+  sel.innerHTML = `<option value="">keep</option>` + ids.map((id) => `<option value="${id}">agent ${id}</option>`).join("");
+  sel.value = ids.includes(Number(keep)) ? keep : "";
 }
 
 function message(text) {
@@ -182,8 +232,10 @@ function onEvent(e) {
   if (ui.mission !== null && e.mission !== ui.mission) return;
   let text = e.kind.replace(/_/g, " ");
   if (e.lifecycle) { text += ": " + e.lifecycle; ui.lifecycle = e.lifecycle; }
-  if (e.agent !== undefined) text += ` agent ${e.agent}`;
+  if (e.kind === "formation_changed") text += `: leader ${e.agent}, followers ${(e.followers || []).join(", ") || "none"}`;
+  else if (e.agent !== undefined) text += ` agent ${e.agent}`;
   if (e.old !== undefined) text += ` (was ${e.old})`;
+  if (e.kind === "leader_changed" || e.kind === "formation_changed") showEpoch(e.epoch, e.agent);
   if (e.kind === "completed") {
     ui.lifecycle = "completed";
     if (e.metrics && e.metrics.formation_rmse_m !== undefined) text += ` · formation RMSE ${fmt(e.metrics.formation_rmse_m)} m`;
@@ -265,6 +317,8 @@ function line(ctx, pts, s, stroke, width, dash) {
 }
 
 function reference() {
+  if (ui.missionRef) return ui.missionRef;
+  if ($("scenario").value === WAYPOINTS) { try { return parseWaypoints(); } catch (_) { return []; } }
   if (!ui.catalog) return [];
   const s = ui.catalog.scenarios.find((x) => x.name === $("scenario").value);
   return s ? s.reference_m : [];
@@ -327,6 +381,7 @@ function render() {
     drawSeries("dist", ui.dist, "d [m]");
     drawSeries("err", ui.err, "e [m]");
     drawRoster();
+    updateLeaderOptions();
     const mine = [...ui.agents.values()].filter((a) => a.mission === ui.mission);
     const t = mine.reduce((m, a) => Math.max(m, a.time_s), 0);
     $("sim-time").textContent = t.toFixed(1);
@@ -341,7 +396,8 @@ function render() {
 $("mission-form").addEventListener("submit", startMission);
 $("stop").addEventListener("click", stopMission);
 $("reform").addEventListener("click", reform);
-$("scenario").addEventListener("change", () => { ui.dirty = true; });
+$("scenario").addEventListener("change", onScenarioChange);
+$("waypoints").addEventListener("input", () => { ui.dirty = true; });
 const saved = localStorage.getItem("swarm-token");
 if (saved) $("token").value = saved;
 $("token").addEventListener("change", () => localStorage.setItem("swarm-token", $("token").value));

@@ -230,5 +230,7 @@ pub async fn report(State(app): State<AppState>, Path(id): Path<String>) -> Resu
     if !history.snapshot.finished {
         return Err(AppError::Conflict(format!("mission {id} is still running; its report is ready once it has completed or been aborted")));
     }
-    Ok(Json(figures::build(&history, record.as_ref().map(|r| r.scenario.as_str()))))
+    // The record's body gives the reference (named or waypoints) of a mission started here.
+    let scenario = record.as_ref().and_then(|r| validate::scenario_of(&r.body).ok());
+    Ok(Json(figures::build(&history, scenario.as_ref())))
 }
