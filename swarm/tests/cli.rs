@@ -68,3 +68,12 @@ fn reproduce_writes_the_report() {
     assert!(out.join("eight-mass20-hinf/path3d.svg").is_file());
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn mission_reform_without_a_change_is_a_usage_error() {
+    let out = swarm().args(["mission", "reform", "--connect", "tcp/127.0.0.1:9", "--prefix", "p", "--mission", "1"]).output().expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("give --shape, --geometry or --leader"));
+    let both = swarm().args(["mission", "reform", "--connect", "tcp/127.0.0.1:9", "--prefix", "p", "--mission", "1", "--shape", "v", "--geometry", "2,0,0"]).output().expect("runs");
+    assert_eq!(both.status.code(), Some(2), "--shape and --geometry conflict");
+}
