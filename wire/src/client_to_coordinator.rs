@@ -8,6 +8,9 @@ use crate::common::{ClockMode, Geometry, Lifecycle, Role, WaypointReference};
 use crate::ids::AgentId;
 
 /// What a client asks of the coordinator.
+// One request per command, decoded once: a large `Start` costs nothing worth a `Box` in
+// every client's constructor.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum MissionRequest {
     /// 0: start a mission with the given spec.
