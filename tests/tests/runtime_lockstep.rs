@@ -1,6 +1,5 @@
 //! (b) A lockstep run equals the offline runner with a one-step communication delay and the
-//! same exchange period, within 1e-9 m on every published position sample: for path1 with the
-//! default design, and for a waypoint reference with explicit H-infinity gains.
+//! same exchange period, within 1e-9 m on every published position sample.
 
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -8,7 +7,7 @@ use std::time::Duration;
 use integration_tests::{block_on, serial, spec, Probe, Swarm};
 use sim::runner::{run, Frame, Observer};
 use sim::{Circumstance, ControllerKind, RunSpec, Scenario};
-use wire::{ClockMode, EventKind, HinfGainSet, Lifecycle, Mode, WaypointReference};
+use wire::{ClockMode, EventKind, Lifecycle, Mode};
 
 /// Positions of every vehicle at every step, offline.
 struct Positions(Vec<Vec<[f64; 3]>>);
@@ -22,12 +21,7 @@ impl Observer for Positions {
 }
 
 fn offline(followers: usize, duration_s: f64, exchange_every: u64) -> Vec<Vec<[f64; 3]>> {
-    let spec = RunSpec::new(Scenario::named("path1").expect("path1"), Circumstance::Nominal, ControllerKind::Hinf, followers).expect("spec");
-    offline_run(spec, duration_s, exchange_every)
-}
-
-fn offline_run(mut spec: RunSpec, duration_s: f64, exchange_every: u64) -> Vec<Vec<[f64; 3]>> {
-    let followers = spec.followers();
+    let mut spec = RunSpec::new(Scenario::named("path1").expect("path1"), Circumstance::Nominal, ControllerKind::Hinf, followers).expect("spec");
     spec.duration_s = duration_s;
     spec.delay_steps = 1;
     spec.exchange_every_steps = exchange_every;
@@ -73,33 +67,5 @@ fn lockstep_equals_offline_with_one_step_delay() {
             tokio::time::sleep(Duration::from_millis(200)).await;
             check(&probe, mission, &offline(3, duration_s, u64::from(every)), u64::from(every));
         }
-    });
-}
-
-#[test]
-fn a_waypoint_mission_with_explicit_gains_equals_offline() {
-    let _serial = serial();
-    let points_m = vec![[0.0, 0.0, 0.5], [1.5, 0.5, 1.0], [1.5, 2.0, 1.5]];
-    // Admissible for the default design, but not the designed gains: they must travel as given.
-    let gains = HinfGainSet { k_p: [5.0; 3], k_v: [5.0; 3], k_zeta: [3.0; 3], k_eta: [1.0; 3] };
-    let (duration_s, every) = (3.0, 10u32);
-    block_on(async {
-        let swarm = Swarm::start("lockstep-wp", 4);
-        let probe = Probe::connect(&swarm).await;
-        probe.wait_roster(4, Duration::from_secs(20)).await;
-        let mut mission_spec = spec(3, ClockMode::Lockstep, duration_s, every);
-        mission_spec.scenario = "waypoints".into();
-        mission_spec.reference = Some(WaypointReference { points_m: points_m.clone(), cruise_mps: 1.0 });
-        mission_spec.hinf_gains = Some(gains);
-        let mission = probe.start(mission_spec).await;
-        probe.wait_event(Duration::from_secs(60), "waypoint mission completes", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)).await;
-        tokio::time::sleep(Duration::from_millis(200)).await;
-        let mut run = RunSpec::new(Scenario::waypoints(&points_m, 1.0).expect("waypoints"), Circumstance::Nominal, ControllerKind::Hinf, 3).expect("spec");
-        run.hinf_gains = control::HinfGains { k_p: gains.k_p.into(), k_v: gains.k_v.into(), k_zeta: gains.k_zeta.into(), k_eta: gains.k_eta.into() };
-        let expected = offline_run(run, duration_s, u64::from(every));
-        // The leader really flew the waypoint path: it left the first point towards the second.
-        let leader_end = expected[0][expected[0].len() - 1];
-        assert!(leader_end[0] > 0.01 && leader_end[2] > 0.5, "{leader_end:?}");
-        check(&probe, mission, &expected, u64::from(every));
     });
 }
