@@ -13,7 +13,9 @@
 //! geometry), while every other follower keeps its slot. The new formation (or the current one)
 //! is laid out on that order, under a new epoch: an `Assignment` to every member,
 //! `LeaderChanged` when the leader changed, then `FormationChanged`, and the reply `Reformed`.
-//! The new formation becomes the mission's, so a later leader loss re-plans from it.
+//! The new formation becomes the mission's, so a later leader loss re-plans from it. In
+//! lockstep a reform waits for the tick window in flight to be acknowledged and takes effect
+//! (and is answered) before the next tick: every agent then switches at the same step.
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -62,7 +64,19 @@ pub struct Coordinator {
     last_epoch: u64,
     last_mission: u64,
     window_steps: u64,
+    /// Lockstep: a reform waiting for the end of the tick window in flight, with its query
+    /// (answered once applied).
+    pending_reform: Option<PendingReform>,
     decode: DecodeStats,
+}
+
+/// A lockstep reform is applied between two tick windows, when every agent stands at the same
+/// step, so that every agent switches at the same step and the run stays deterministic.
+struct PendingReform {
+    query: Query,
+    mission: u64,
+    formation: Option<wire::FormationSpec>,
+    leader: Option<AgentId>,
 }
 
 fn z(e: zenoh::Error) -> CoordinatorError {
@@ -73,7 +87,7 @@ impl Coordinator {
     pub async fn new(session: Session, prefix: Prefix, window_steps: u64) -> Result<Self, CoordinatorError> {
         let clock = session.declare_publisher(Key::clock(&prefix).to_keyexpr()?).congestion_control(CongestionControl::Block).express(true).await.map_err(z)?;
         let events = session.declare_publisher(Key::event(&prefix).to_keyexpr()?).congestion_control(CongestionControl::Block).await.map_err(z)?;
-        Ok(Self { session, prefix, clock, events, roster: BTreeMap::new(), mission: None, last_epoch: 0, last_mission: 0, window_steps, decode: DecodeStats::new() })
+        Ok(Self { session, prefix, clock, events, roster: BTreeMap::new(), mission: None, last_epoch: 0, last_mission: 0, window_steps, pending_reform: None, decode: DecodeStats::new() })
     }
 
     pub async fn handle(&mut self, event: Event) {
@@ -181,6 +195,13 @@ impl Coordinator {
             Some(MissionRequest::Start(spec)) => self.start(spec).await?,
             Some(MissionRequest::Stop { mission }) => self.stop(mission).await?,
             Some(MissionRequest::Status { mission }) => self.status(mission),
+            Some(MissionRequest::Reform { mission, formation, leader }) if self.tick_in_flight() => {
+                if let Some(earlier) = self.pending_reform.replace(PendingReform { query, mission, formation, leader }) {
+                    let reason = "replaced by a later reform request before it took effect".to_owned();
+                    earlier.query.reply(earlier.query.key_expr().clone(), wire::encode(&MissionReply::Refused { reason })).await.map_err(z)?;
+                }
+                return Ok(());
+            }
             Some(MissionRequest::Reform { mission, formation, leader }) => self.reform(mission, formation.as_ref(), leader).await?,
         };
         query.reply(query.key_expr().clone(), wire::encode(&reply)).await.map_err(z)
@@ -345,9 +366,25 @@ impl Coordinator {
     async fn advance(&mut self) -> Result<(), CoordinatorError> {
         let Some(m) = self.mission.as_ref().filter(|m| m.lifecycle == Lifecycle::Running && m.clock() == ClockMode::Lockstep) else { return Ok(()) };
         if m.members().iter().all(|id| m.acked.contains(id) || !self.roster.contains_key(id)) {
+            // Assignments go out before the next tick on the same links, so every agent takes
+            // the new epoch at the first step of the next window.
+            self.apply_pending_reform().await?;
             self.next_tick().await?;
         }
         Ok(())
+    }
+
+    /// Lockstep and running with a tick window not yet acknowledged by every live member.
+    fn tick_in_flight(&self) -> bool {
+        self.mission.as_ref().is_some_and(|m| {
+            m.lifecycle == Lifecycle::Running && m.clock() == ClockMode::Lockstep && m.tick.is_some() && !m.members().iter().all(|id| m.acked.contains(id) || !self.roster.contains_key(id))
+        })
+    }
+
+    async fn apply_pending_reform(&mut self) -> Result<(), CoordinatorError> {
+        let Some(p) = self.pending_reform.take() else { return Ok(()) };
+        let reply = self.reform(p.mission, p.formation.as_ref(), p.leader).await?;
+        p.query.reply(p.query.key_expr().clone(), wire::encode(&reply)).await.map_err(z)
     }
 
     async fn next_tick(&mut self) -> Result<(), CoordinatorError> {
@@ -396,6 +433,10 @@ impl Coordinator {
     }
 
     async fn finish(&mut self, end: Lifecycle, why: &str) -> Result<(), CoordinatorError> {
+        if let Some(p) = self.pending_reform.take() {
+            let reason = format!("the mission ended ({why}) before the reform took effect");
+            p.query.reply(p.query.key_expr().clone(), wire::encode(&MissionReply::Refused { reason })).await.map_err(z)?;
+        }
         let Some(m) = self.mission.as_mut() else { return Ok(()) };
         m.lifecycle = end;
         let metrics_json = m.metrics_json();

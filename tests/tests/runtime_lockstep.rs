@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use integration_tests::{block_on, serial, spec, Probe, Swarm};
 use sim::runner::{run, Frame, Observer};
 use sim::{Circumstance, ControllerKind, RunSpec, Scenario};
-use wire::{AgentId, ClockMode, EventKind, Lifecycle, Mode, Role};
+use wire::{AgentId, ClockMode, EventKind, FormationSpec, Lifecycle, MissionReply, MissionRequest, Mode, Role};
 
 /// Positions of every vehicle at every step, offline.
 struct Positions(Vec<Vec<[f64; 3]>>);
@@ -171,4 +171,43 @@ fn a_lockstep_leader_change_is_deterministic() {
         let last = first.range((id, 0)..(id + 1, 0)).last().map(|(_, s)| *s).expect("follower states");
         assert!(last.iter().all(|x| x.is_finite()), "follower {id} flew to the end");
     }
+}
+
+/// (b''') A reform in lockstep (new shape and new leader) takes effect between two tick
+/// windows: every agent's first state of the new epoch is at the same step, the first of a
+/// window, and the run completes in the new formation.
+#[test]
+fn a_lockstep_reform_takes_effect_between_windows() {
+    let _serial = serial();
+    block_on(async {
+        let swarm = Swarm::start("lockstep-reform", 4);
+        let probe = Probe::connect(&swarm).await;
+        probe.wait_roster(4, Duration::from_secs(20)).await;
+        let mission = probe.start(spec(3, ClockMode::Lockstep, 300.0, 10)).await;
+        probe.wait_event(Duration::from_secs(20), "running", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Running)).await;
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        let v = FormationSpec::Shape { name: "v".into(), spacing_m: 2.0 };
+        let MissionReply::Reformed { epoch, leader, .. } = probe.request(&MissionRequest::Reform { mission, formation: Some(v), leader: Some(AgentId(3)) }).await else {
+            panic!("reform refused")
+        };
+        assert_eq!(leader, AgentId(3));
+        probe.wait_event(Duration::from_secs(120), "the run completes", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)).await;
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        let states = probe.states();
+        let firsts: Vec<u64> = (1..=4u32)
+            .map(|id| states.iter().map(|(_, s)| s).filter(|s| s.mission == mission && s.agent == AgentId(id) && s.epoch == epoch && s.mode == Mode::Flying).map(|s| s.step).min().expect("states of the new epoch"))
+            .collect();
+        assert!(firsts.iter().all(|k| *k == firsts[0]), "agents switched at different steps: {firsts:?}");
+        assert_eq!(firsts[0] % 1000, 0, "the switch is at the first step of a window");
+        for id in [1u32, 2, 4] {
+            let worst = states
+                .iter()
+                .map(|(_, s)| s)
+                .filter(|s| s.mission == mission && s.agent == AgentId(id) && s.epoch == epoch && s.time_s >= 290.0)
+                .filter_map(|s| s.formation_error_m)
+                .fold(f64::NAN, f64::max);
+            assert!(worst < 0.1, "follower {id}: {worst} m at the end");
+        }
+        println!("reform took effect at step {}", firsts[0]);
+    });
 }
