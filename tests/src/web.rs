@@ -7,7 +7,6 @@
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
-use std::sync::Once;
 use std::time::{Duration, Instant};
 
 use base64::Engine as _;
@@ -24,20 +23,10 @@ pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
 }
 
-/// Path of a workspace binary, built once per test process. On CI (`CI` set) a binary that
-/// `.ci/run` already built is used as it is: building one package alone resolves features
-/// differently from the workspace build and would recompile half the dependency tree.
-pub fn binary(package: &str, name: &str) -> PathBuf {
-    static BUILD: Once = Once::new();
-    let path = root().join("target/debug").join(name);
-    if std::env::var_os("CI").is_some() && path.is_file() {
-        return path;
-    }
-    BUILD.call_once(|| {
-        let status = std::process::Command::new(env!("CARGO")).args(["build", "-q", "-p", package, "--bin", name]).current_dir(root()).status().expect("cargo runs");
-        assert!(status.success(), "building {name} failed");
-    });
-    path
+/// Path of a workspace binary: the runtime harness's one `cargo build --workspace --bins`
+/// (a build of one package alone would resolve other features and rebuild half the tree).
+pub fn binary(_package: &str, name: &str) -> PathBuf {
+    integration_tests::bin(name)
 }
 
 /// `web` as a child process; killed when dropped.
