@@ -293,21 +293,23 @@ async fn main() -> Res<()> {
     let sizes = std::env::var("LOCKSTEP_AGENTS").unwrap_or_else(|_| "1,4,16,64".into());
     for n in sizes.split(',').filter_map(|n| n.parse::<u32>().ok()).filter(|_| parts.contains("lockstep")) {
         let d = deploy(&dir, &format!("ls{n}"), n).await?;
-        for (every, duration_s) in [(1u32, 10.0), (10, 20.0)] {
+        // Longer than the 10 s transient, so the formation error is measured.
+        for (every, duration_s) in [(1u32, 15.0), (10, 20.0)] {
             let (wall, metrics) = d.fly(spec(n - 1, ClockMode::Lockstep, duration_s, every)).await?;
             let formation = serde_json::from_str::<serde_json::Value>(&metrics)?["formation_rmse_after_m"].as_f64().unwrap_or(f64::NAN);
             let steps_per_s = duration_s * 1000.0 / wall.as_secs_f64();
             let rt = duration_s / wall.as_secs_f64();
             table.push(format!(
-                "| lockstep, {n} agents, exchange every {every} step(s) | {steps_per_s:.0} steps/s, {:.0} agent-steps/s | {rt:.1}x real time, formation RMSE {:.2} mm |",
+                "| lockstep, {n} agents, exchange every {every} step(s) | {steps_per_s:.0} steps/s, {:.0} agent-steps/s | {rt:.1}x real time, formation RMSE {:.1} um |",
                 steps_per_s * f64::from(n),
-                formation * 1e3
+                formation * 1e6
             ));
             eprintln!("{}", table.last().map_or("", |s| s.as_str()));
         }
         if n == 64 {
             let (_, rss) = usage(d.procs.0[0].id());
-            table.push(format!("| coordinator RSS, 64 agents (after lockstep) | {rss:.1} MB | |"));
+            let agent_rss = d.procs.0[1..].iter().map(|c| usage(c.id()).1).fold(0.0, f64::max);
+            table.push(format!("| RSS after lockstep, 64 agents | coordinator {rss:.1} MB, agent {agent_rss:.1} MB (max) | |"));
         }
     }
     if !parts.contains("realtime") {
@@ -315,11 +317,11 @@ async fn main() -> Res<()> {
     }
     for every in [10u32, 1] {
         let (mean, _, rss, _, formation) = realtime_cpu(&dir, 4, every, 15.0).await?;
-        table.push(format!("| realtime CPU per agent, 1 + 3 agents, {} Hz exchange | {mean:.1} % of a core | agent RSS {rss:.1} MB, worst formation RMSE {:.1} mm |", 1000 / every, formation * 1e3));
+        table.push(format!("| realtime CPU per agent, 1 + 3 agents, {} Hz exchange | {mean:.1} % of a core | agent RSS {rss:.1} MB, worst formation RMSE {:.1} um |", 1000 / every, formation * 1e6));
         eprintln!("{}", table.last().map_or("", |s| s.as_str()));
     }
     let (mean, total, rss, coord_rss, formation) = realtime_cpu(&dir, 100, 10, 20.0).await?;
-    table.push(format!("| realtime, 100 agents, 100 Hz exchange | {mean:.1} % per agent, {total:.0} % total (2 cores = 200 %) | worst formation RMSE after transient {:.1} mm |", formation * 1e3));
+    table.push(format!("| realtime, 100 agents, 100 Hz exchange | {mean:.1} % per agent, {total:.0} % total (2 cores = 200 %) | worst formation RMSE after transient {:.1} um |", formation * 1e6));
     table.push(format!("| RSS with 100 agents | agent {rss:.1} MB (max), coordinator {coord_rss:.1} MB | target 20 / 50 MB |"));
     print_table(table)
 }

@@ -151,7 +151,9 @@ impl Mission {
 
     pub fn metrics_json(&self) -> String {
         let agents: Vec<AgentMetrics> = self.metrics.agents.iter().map(|(id, t)| t.summary(*id)).collect();
-        let worst = |role: Role| agents.iter().filter(|a| a.role == role_name(role)).map(|a| a.rmse_after_m).fold(0.0, f64::max);
+        // `None` (null) when no state of that role was flown after the transient, e.g. a mission
+        // shorter than it: a 0 would read as a perfect formation.
+        let worst = |role: Role| agents.iter().filter(|a| a.role == role_name(role) && a.samples > 0).map(|a| a.rmse_after_m).reduce(f64::max);
         let report = Report {
             mission: self.id,
             scenario: self.plan.scenario.name,
@@ -219,8 +221,8 @@ struct Report {
     duration_s: f64,
     leader: u32,
     leader_changes: u32,
-    leader_rmse_after_m: f64,
-    formation_rmse_after_m: f64,
+    leader_rmse_after_m: Option<f64>,
+    formation_rmse_after_m: Option<f64>,
     agents: Vec<AgentMetrics>,
 }
 
