@@ -32,9 +32,9 @@ fn target_dir() -> PathBuf {
 }
 
 /// The path of a binary of the workspace, built (once per test binary) with the cargo that
-/// runs the tests. Always `--workspace --bins`, the very command `.ci/run` builds with first: a
-/// narrower package set would resolve other features for shared dependencies (tokio, zenoh)
-/// and build them a second time.
+/// runs the tests. Always `--workspace --bins --tests`, the very command `.ci/run` builds with
+/// first, which resolves the same features as `cargo test --workspace`: a narrower package set,
+/// or `--bins` alone (no dev-dependency features), would build zenoh a second time.
 pub fn bin(name: &str) -> PathBuf {
     static BUILT: OnceLock<()> = OnceLock::new();
     BUILT.get_or_init(|| {
@@ -50,7 +50,7 @@ pub fn bin(name: &str) -> PathBuf {
             }
         }
         let status = build
-            .args(["build", "--workspace", "--bins"])
+            .args(["build", "--workspace", "--bins", "--tests"])
             .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
             .status()
             .expect("cargo build runs");
