@@ -23,7 +23,7 @@ use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, Instant};
 
 use wire::keys::{Key, Pattern};
-use wire::{AgentState, ClockMode, DecodeStats, Event, FormationSpec, MissionReply, MissionRequest, MissionSpec, Prefix};
+use wire::{AgentState, ClockMode, DecodeStats, Event, EventKind, FormationSpec, Lifecycle, MissionReply, MissionRequest, MissionSpec, Prefix};
 
 /// `target/debug` of this build, from the test executable's path (`target/debug/deps/x`).
 fn target_dir() -> PathBuf {
@@ -282,6 +282,12 @@ impl Probe {
     }
 
     /// A copy of the states received so far.
+    /// Waits until `mission` enters lifecycle `state`; when the event arrived.
+    pub async fn wait_lifecycle(&self, mission: u64, state: Lifecycle, timeout: Duration) -> Instant {
+        let what = format!("mission {mission} {state:?}");
+        self.wait_event(timeout, &what, |e| e.mission == mission && e.kind == EventKind::MissionState(state)).await.0
+    }
+
     pub fn states(&self) -> Vec<(Instant, AgentState)> {
         lock(&self.states).clone()
     }

@@ -56,10 +56,7 @@ fn check(probe: &Probe, mission: u64, expected: &[Vec<[f64; 3]>], every: u64) {
 fn fly_and_compare(window: Option<&str>, runs: &[(f64, u32)]) {
     block_on(async {
         let mut swarm = Swarm::new("lockstep");
-        match window {
-            Some(w) => swarm.start_coordinator_with(&["--lockstep-window-steps", w]),
-            None => swarm.start_coordinator(),
-        }
+        swarm.start_coordinator_with(&window.map_or(Vec::new(), |w| vec!["--lockstep-window-steps", w]));
         for id in 1..=4 {
             swarm.start_agent(id);
         }
@@ -67,9 +64,7 @@ fn fly_and_compare(window: Option<&str>, runs: &[(f64, u32)]) {
         probe.wait_roster(4, Duration::from_secs(20)).await;
         for &(duration_s, every) in runs {
             let mission = probe.start(spec(3, ClockMode::Lockstep, duration_s, every)).await;
-            probe
-                .wait_event(Duration::from_secs(60), "lockstep mission completes", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed))
-                .await;
+            probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(60)).await;
             // Completed follows the last ack, which follows the last state on the same links.
             tokio::time::sleep(Duration::from_millis(200)).await;
             check(&probe, mission, &offline(3, duration_s, u64::from(every)), u64::from(every));
@@ -101,7 +96,7 @@ fn killing_the_leader_mid_lockstep_hands_over_without_stalling() {
         probe.wait_roster(4, Duration::from_secs(20)).await;
         let duration_s = 300.0;
         let mission = probe.start(spec(3, ClockMode::Lockstep, duration_s, 10)).await;
-        probe.wait_event(Duration::from_secs(20), "running", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Running)).await;
+        probe.wait_lifecycle(mission, Lifecycle::Running, Duration::from_secs(20)).await;
         tokio::time::sleep(Duration::from_millis(300)).await;
         if let Some(leader) = swarm.agents.get_mut(&1) {
             leader.kill();
@@ -111,7 +106,7 @@ fn killing_the_leader_mid_lockstep_hands_over_without_stalling() {
             .wait_event(Duration::from_secs(5), "a new leader", |e| e.mission == mission && matches!(e.kind, EventKind::LeaderChanged { old: Some(_), .. }))
             .await;
         assert_eq!(change.kind, EventKind::LeaderChanged { old: Some(AgentId(1)), new: AgentId(2) });
-        probe.wait_event(Duration::from_secs(120), "the run completes", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)).await;
+        probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(120)).await;
         let completed_after = killed.elapsed();
         tokio::time::sleep(Duration::from_millis(200)).await;
         let states = probe.states();
@@ -147,7 +142,7 @@ fn run_with_leader_leaving(leave_after: u64) -> (BTreeMap<(u32, u64), [f64; 12]>
         let (_, change) = probe
             .wait_event(Duration::from_secs(30), "a new leader", |e| e.mission == mission && matches!(e.kind, EventKind::LeaderChanged { old: Some(_), .. }))
             .await;
-        probe.wait_event(Duration::from_secs(60), "the run completes", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)).await;
+        probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(60)).await;
         tokio::time::sleep(Duration::from_millis(200)).await;
         let states = probe.states().into_iter().map(|(_, s)| s).filter(|s| s.mission == mission && s.mode == Mode::Flying && s.agent != AgentId(1));
         (states.map(|s| ((s.agent.get(), s.step), s.state)).collect(), change.kind)
@@ -184,14 +179,14 @@ fn a_lockstep_reform_takes_effect_between_windows() {
         let probe = Probe::connect(&swarm).await;
         probe.wait_roster(4, Duration::from_secs(20)).await;
         let mission = probe.start(spec(3, ClockMode::Lockstep, 300.0, 10)).await;
-        probe.wait_event(Duration::from_secs(20), "running", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Running)).await;
+        probe.wait_lifecycle(mission, Lifecycle::Running, Duration::from_secs(20)).await;
         tokio::time::sleep(Duration::from_millis(200)).await;
         let v = FormationSpec::Shape { name: "v".into(), spacing_m: 2.0 };
         let MissionReply::Reformed { epoch, leader, .. } = probe.request(&MissionRequest::Reform { mission, formation: Some(v), leader: Some(AgentId(3)) }).await else {
             panic!("reform refused")
         };
         assert_eq!(leader, AgentId(3));
-        probe.wait_event(Duration::from_secs(120), "the run completes", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)).await;
+        probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(120)).await;
         tokio::time::sleep(Duration::from_millis(200)).await;
         let states = probe.states();
         let firsts: Vec<u64> = (1..=4u32)
