@@ -57,7 +57,8 @@ impl Default for ConfigFile {
 
 impl ConfigFile {
     pub fn load(path: &Path) -> Result<Self, AgentError> {
-        let text = std::fs::read_to_string(path).map_err(|e| AgentError::Config { path: path.to_owned(), reason: e.to_string() })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| AgentError::Config { path: path.to_owned(), reason: e.to_string() })?;
         toml::from_str(&text).map_err(|e| AgentError::Config { path: path.to_owned(), reason: e.to_string() })
     }
 }
@@ -79,12 +80,20 @@ impl Args {
         };
         let connect = if self.connect.is_empty() { file.connect } else { self.connect.clone() };
         if connect.is_empty() {
-            return Err(AgentError::Usage("no endpoint: give --connect tcp/HOST:PORT (or `connect` in the config file)".into()));
+            return Err(AgentError::Usage(
+                "no endpoint: give --connect tcp/HOST:PORT (or `connect` in the config file)".into(),
+            ));
         }
         let prefix = match (&self.prefix, file.prefix) {
             (Some(p), _) => p.clone(),
-            (None, Some(p)) => p.parse().map_err(|e| AgentError::Usage(format!("prefix in the config file: {e}")))?,
-            (None, None) => return Err(AgentError::Usage("no prefix: give --prefix P (or `prefix` in the config file)".into())),
+            (None, Some(p)) => {
+                p.parse().map_err(|e| AgentError::Usage(format!("prefix in the config file: {e}")))?
+            }
+            (None, None) => {
+                return Err(AgentError::Usage(
+                    "no prefix: give --prefix P (or `prefix` in the config file)".into(),
+                ))
+            }
         };
         Ok(Settings {
             id: self.id,

@@ -144,7 +144,13 @@ mod tests {
     use wire::{AgentId, ClockMode, Geometry};
 
     pub(crate) fn assignment(role: Role) -> Assignment {
-        let spec = RunSpec::new(Scenario::named("path1").expect("path1"), Circumstance::Nominal, ControllerKind::Hinf, 1).expect("spec");
+        let spec = RunSpec::new(
+            Scenario::named("path1").expect("path1"),
+            Circumstance::Nominal,
+            ControllerKind::Hinf,
+            1,
+        )
+        .expect("spec");
         let g = spec.hinf_gains;
         Assignment {
             mission: 1,
@@ -152,8 +158,17 @@ mod tests {
             agent: AgentId(2),
             leader: AgentId(1),
             role,
-            geometry: (role == Role::Follower).then_some(Geometry { d_m: 2.0, rho_rad: -0.5, sigma_rad: 0.5 }),
-            controller: ControllerSpec::Hinf { k_p: g.k_p.into(), k_v: g.k_v.into(), k_zeta: g.k_zeta.into(), k_eta: g.k_eta.into() },
+            geometry: (role == Role::Follower).then_some(Geometry {
+                d_m: 2.0,
+                rho_rad: -0.5,
+                sigma_rad: 0.5,
+            }),
+            controller: ControllerSpec::Hinf {
+                k_p: g.k_p.into(),
+                k_v: g.k_v.into(),
+                k_zeta: g.k_zeta.into(),
+                k_eta: g.k_eta.into(),
+            },
             scenario: "path1".into(),
             start_position_m: [0.5, 0.0, 0.0],
             start_yaw_rad: 0.0,
@@ -171,7 +186,13 @@ mod tests {
     fn a_follower_is_built_like_the_offline_follower() {
         let plan = Plan::new(&assignment(Role::Follower)).expect("plan");
         let agent = plan.fresh_agent().expect("agent");
-        let spec = RunSpec::new(Scenario::named("path1").expect("path1"), Circumstance::Nominal, ControllerKind::Hinf, 1).expect("spec");
+        let spec = RunSpec::new(
+            Scenario::named("path1").expect("path1"),
+            Circumstance::Nominal,
+            ControllerKind::Hinf,
+            1,
+        )
+        .expect("spec");
         let offline = &spec.agents(true)[1];
         assert_eq!(agent.controller, offline.controller);
         assert_eq!(agent.vehicle, offline.vehicle);
@@ -183,8 +204,12 @@ mod tests {
     fn a_waypoint_assignment_flies_the_waypoint_path_with_the_given_gains() {
         let mut a = assignment(Role::Leader);
         a.scenario = WAYPOINTS.into();
-        a.reference = Some(wire::WaypointReference { points_m: vec![[0.0, 0.0, 1.0], [2.0, 1.0, 1.5]], cruise_mps: 0.5 });
-        a.controller = ControllerSpec::Hinf { k_p: [5.0; 3], k_v: [5.0; 3], k_zeta: [3.0; 3], k_eta: [1.0; 3] };
+        a.reference = Some(wire::WaypointReference {
+            points_m: vec![[0.0, 0.0, 1.0], [2.0, 1.0, 1.5]],
+            cruise_mps: 0.5,
+        });
+        a.controller =
+            ControllerSpec::Hinf { k_p: [5.0; 3], k_v: [5.0; 3], k_zeta: [3.0; 3], k_eta: [1.0; 3] };
         let plan = Plan::new(&a).expect("plan");
         let end = plan.scenario.reference.natural_duration_s().expect("finite");
         assert!((plan.scenario.reference.sample(end).p - Vector3::new(2.0, 1.0, 1.5)).norm() < 1e-12);

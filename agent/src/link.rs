@@ -120,7 +120,12 @@ impl LeaderSlot {
             return;
         }
         let mut inner = self.lock();
-        let Some(f) = inner.following.filter(|f| f.leader == state.agent && f.mission == state.mission && state.epoch >= f.epoch) else { return };
+        let Some(f) = inner
+            .following
+            .filter(|f| f.leader == state.agent && f.mission == state.mission && state.epoch >= f.epoch)
+        else {
+            return;
+        };
         let at_index = inner.held.partition_point(|r| r.step < state.step);
         if inner.held.get(at_index).is_some_and(|r| r.step == state.step) {
             return;
@@ -176,11 +181,8 @@ impl LeaderSlot {
                 return Waited::Interrupted;
             }
             let Some(left) = deadline.checked_duration_since(Instant::now()) else { return Waited::TimedOut };
-            inner = self
-                .changed
-                .wait_timeout(inner, left)
-                .unwrap_or_else(std::sync::PoisonError::into_inner)
-                .0;
+            inner =
+                self.changed.wait_timeout(inner, left).unwrap_or_else(std::sync::PoisonError::into_inner).0;
         }
     }
 }
@@ -190,7 +192,10 @@ impl LeaderSlot {
 pub enum Outgoing {
     /// A state. `reliable` (lockstep): never dropped, waits for room, batched by zenoh; else
     /// (realtime): express, dropped under congestion rather than stalling the control loop.
-    State { state: Box<AgentState>, reliable: bool },
+    State {
+        state: Box<AgentState>,
+        reliable: bool,
+    },
     Ack(TickAck),
     Event(Event),
     /// Accept and subscribe to this leader's states (`None`: no one). Sent before anything
@@ -260,7 +265,13 @@ mod tests {
     #[test]
     fn samples_of_an_older_epoch_are_ignored() {
         let slot = LeaderSlot::default();
-        slot.follow(Some(Following { leader: AgentId(1), mission: 1, epoch: 2, keep: REALTIME_KEEP, backfill: false }));
+        slot.follow(Some(Following {
+            leader: AgentId(1),
+            mission: 1,
+            epoch: 2,
+            keep: REALTIME_KEEP,
+            backfill: false,
+        }));
         slot.offer(&state(1, 5), Instant::now());
         assert!(slot.latest().is_none(), "published while it was not the leader yet");
         let mut newer = state(1, 6);
@@ -293,7 +304,12 @@ mod tests {
         for step in (10..=60).step_by(10) {
             slot.offer(&state(1, step), Instant::now());
         }
-        let held: Vec<u64> = (0..=60).filter_map(|k| slot.newest_up_to(k).map(|r| r.step)).filter(|s| s % 10 == 0).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+        let held: Vec<u64> = (0..=60)
+            .filter_map(|k| slot.newest_up_to(k).map(|r| r.step))
+            .filter(|s| s % 10 == 0)
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect();
         assert_eq!(held, [10, 20, 30, 40, 50, 60]);
         assert_eq!(slot.newest_up_to(35).map(|r| r.step), Some(30));
         assert_eq!(slot.latest().map(|r| r.step), Some(60));
@@ -306,16 +322,26 @@ mod tests {
         assert_eq!(slot.wait_for(0, 0, Duration::from_millis(10)), Waited::TimedOut);
         slot.offer(&state(1, 0), Instant::now());
         slot.offer(&state(1, 1), Instant::now());
-        assert!(matches!(slot.wait_for(1, 0, Duration::from_millis(10)), Waited::Ready(Some(r)) if r.step == 0));
+        assert!(
+            matches!(slot.wait_for(1, 0, Duration::from_millis(10)), Waited::Ready(Some(r)) if r.step == 0)
+        );
         slot.interrupt();
-        assert_eq!(slot.wait_for(5, 4, Duration::from_secs(10)), Waited::Interrupted, "interrupt set before the wait");
+        assert_eq!(
+            slot.wait_for(5, 4, Duration::from_secs(10)),
+            Waited::Interrupted,
+            "interrupt set before the wait"
+        );
         slot.clear_interrupt();
         std::thread::scope(|s| {
             s.spawn(|| {
                 std::thread::sleep(Duration::from_millis(20));
                 slot.interrupt();
             });
-            assert_eq!(slot.wait_for(5, 4, Duration::from_secs(10)), Waited::Interrupted, "interrupt during the wait");
+            assert_eq!(
+                slot.wait_for(5, 4, Duration::from_secs(10)),
+                Waited::Interrupted,
+                "interrupt during the wait"
+            );
         });
     }
 }

@@ -54,7 +54,14 @@ impl Mailbox {
 }
 
 /// Declares the subscribers that feed `commands`. They live as long as the returned handles.
-pub async fn command_subscribers(session: &Session, prefix: &Prefix, id: AgentId, commands: &Sender<Command>, slot: &Arc<LeaderSlot>, decode: &Arc<DecodeStats>) -> Result<Vec<Subscriber<()>>, AgentError> {
+pub async fn command_subscribers(
+    session: &Session,
+    prefix: &Prefix,
+    id: AgentId,
+    commands: &Sender<Command>,
+    slot: &Arc<LeaderSlot>,
+    decode: &Arc<DecodeStats>,
+) -> Result<Vec<Subscriber<()>>, AgentError> {
     let mailbox = Mailbox { tx: commands.clone(), slot: slot.clone() };
     let mut subs = Vec::new();
     let (mb, stats) = (mailbox.clone(), decode.clone());
@@ -86,7 +93,9 @@ pub async fn command_subscribers(session: &Session, prefix: &Prefix, id: AgentId
         session
             .declare_subscriber(Key::event(prefix).to_keyexpr()?)
             .callback(move |s| {
-                if let Some(Event { mission, kind: EventKind::MissionState(state), .. }) = stats.decode::<Event>(s.key_expr().as_str(), &s.payload().to_bytes()) {
+                if let Some(Event { mission, kind: EventKind::MissionState(state), .. }) =
+                    stats.decode::<Event>(s.key_expr().as_str(), &s.payload().to_bytes())
+                {
                     mb.post(Command::Lifecycle { mission, state });
                 }
             })
@@ -97,7 +106,13 @@ pub async fn command_subscribers(session: &Session, prefix: &Prefix, id: AgentId
 }
 
 /// The subscription that writes `leader`'s decoded states into `slot`.
-fn follow(session: &Session, prefix: &Prefix, leader: AgentId, slot: &Arc<LeaderSlot>, decode: &Arc<DecodeStats>) -> Result<Subscriber<()>, AgentError> {
+fn follow(
+    session: &Session,
+    prefix: &Prefix,
+    leader: AgentId,
+    slot: &Arc<LeaderSlot>,
+    decode: &Arc<DecodeStats>,
+) -> Result<Subscriber<()>, AgentError> {
     let (slot, stats) = (slot.clone(), decode.clone());
     session
         .declare_subscriber(Key::state(prefix, leader).to_keyexpr()?)
@@ -126,13 +141,19 @@ fn lock(history: &History) -> std::sync::MutexGuard<'_, VecDeque<(u64, Vec<u8>)>
 
 /// The queryable that answers with the agent's recent lockstep states, oldest first; with
 /// `?epoch=N` only those published under epoch N or later.
-async fn declare_history(session: &Session, prefix: &Prefix, id: AgentId, history: &History) -> Result<Queryable<()>, AgentError> {
+async fn declare_history(
+    session: &Session,
+    prefix: &Prefix,
+    id: AgentId,
+    history: &History,
+) -> Result<Queryable<()>, AgentError> {
     let history = history.clone();
     session
         .declare_queryable(Key::history(prefix, id).to_keyexpr()?)
         .callback(move |query| {
             let from = query.parameters().get("epoch").and_then(|e| e.parse::<u64>().ok()).unwrap_or(0);
-            let states: Vec<Vec<u8>> = lock(&history).iter().filter(|(epoch, _)| *epoch >= from).map(|(_, s)| s.clone()).collect();
+            let states: Vec<Vec<u8>> =
+                lock(&history).iter().filter(|(epoch, _)| *epoch >= from).map(|(_, s)| s.clone()).collect();
             for state in states {
                 if let Err(error) = query.reply(query.key_expr().clone(), state).wait() {
                     tracing::warn!(%error, "history reply failed");
@@ -161,9 +182,20 @@ pub struct Link {
 }
 
 impl Link {
-    pub async fn declare(session: &Session, prefix: &Prefix, id: AgentId, slot: &Arc<LeaderSlot>, decode: &Arc<DecodeStats>) -> Result<Self, AgentError> {
+    pub async fn declare(
+        session: &Session,
+        prefix: &Prefix,
+        id: AgentId,
+        slot: &Arc<LeaderSlot>,
+        decode: &Arc<DecodeStats>,
+    ) -> Result<Self, AgentError> {
         let declare = |key: Key, congestion: CongestionControl, express: bool| async move {
-            session.declare_publisher(key.to_keyexpr()?).congestion_control(congestion).express(express).await.map_err(z)
+            session
+                .declare_publisher(key.to_keyexpr()?)
+                .congestion_control(congestion)
+                .express(express)
+                .await
+                .map_err(z)
         };
         let history: History = Arc::new(Mutex::new(VecDeque::with_capacity(HISTORY_STATES)));
         Ok(Self {
@@ -206,11 +238,19 @@ impl Link {
     /// nothing falls between the two). Blocks the stepping thread: lockstep only.
     fn backfill(&self, leader: AgentId, epoch: u64) -> Result<(), AgentError> {
         let selector = format!("{}?epoch={epoch}", Key::history(&self.prefix, leader));
-        let replies = self.session.get(selector.as_str()).consolidation(ConsolidationMode::None).timeout(HISTORY_TIMEOUT).wait().map_err(z)?;
+        let replies = self
+            .session
+            .get(selector.as_str())
+            .consolidation(ConsolidationMode::None)
+            .timeout(HISTORY_TIMEOUT)
+            .wait()
+            .map_err(z)?;
         let mut received = 0;
         while let Ok(reply) = replies.recv() {
             let Ok(sample) = reply.result() else { continue };
-            if let Some(state) = self.decode.decode::<AgentState>(sample.key_expr().as_str(), &sample.payload().to_bytes()) {
+            if let Some(state) =
+                self.decode.decode::<AgentState>(sample.key_expr().as_str(), &sample.payload().to_bytes())
+            {
                 self.slot.offer(&state, Instant::now());
                 received += 1;
             }
@@ -235,7 +275,9 @@ impl Link {
 impl Sink for Link {
     fn send(&mut self, msg: Outgoing) {
         let result = match msg {
-            Outgoing::State { state, reliable: false } => self.state_realtime.put(wire::encode(&*state)).wait().map_err(z),
+            Outgoing::State { state, reliable: false } => {
+                self.state_realtime.put(wire::encode(&*state)).wait().map_err(z)
+            }
             Outgoing::State { state, reliable: true } => self.publish_lockstep(&state),
             Outgoing::Ack(a) => self.ack.put(wire::encode(&a)).wait().map_err(z),
             Outgoing::Event(e) => self.event.put(wire::encode(&e)).wait().map_err(z),

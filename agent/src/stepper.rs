@@ -25,8 +25,8 @@ use std::time::{Duration, Instant};
 use control::Target;
 use sim::fleet::{Agent, Role as SimRole, StepOutcome};
 use wire::{
-    AgentId, Assignment, ClockMode, ClockTick, DecodeStats, Event, EventKind, Health, Lifecycle,
-    Mode, Role, TickAck,
+    AgentId, Assignment, ClockMode, ClockTick, DecodeStats, Event, EventKind, Health, Lifecycle, Mode, Role,
+    TickAck,
 };
 
 use crate::flight::Plan;
@@ -105,15 +105,40 @@ pub struct Stepper<S: Sink> {
 }
 
 impl<S: Sink> Stepper<S> {
-    pub fn new(id: AgentId, commands: Receiver<Command>, slot: Arc<LeaderSlot>, sink: S, decode: Arc<DecodeStats>, timing: Timing) -> Self {
-        Self { id, commands, slot, sink, following: None, decode, timing, flight: None, newest: (0, 0), seq: 0, missed: 0, leader_age_ms: None, last_heartbeat: None }
+    pub fn new(
+        id: AgentId,
+        commands: Receiver<Command>,
+        slot: Arc<LeaderSlot>,
+        sink: S,
+        decode: Arc<DecodeStats>,
+        timing: Timing,
+    ) -> Self {
+        Self {
+            id,
+            commands,
+            slot,
+            sink,
+            following: None,
+            decode,
+            timing,
+            flight: None,
+            newest: (0, 0),
+            seq: 0,
+            missed: 0,
+            leader_age_ms: None,
+            last_heartbeat: None,
+        }
     }
 
     /// Runs until `Command::Shutdown` or until the command channel closes; gives the sink back.
     pub fn run(mut self) -> S {
         loop {
             let now = Instant::now();
-            let wait = if self.lockstep_due() { Duration::ZERO } else { self.next_wake(now).saturating_duration_since(now) };
+            let wait = if self.lockstep_due() {
+                Duration::ZERO
+            } else {
+                self.next_wake(now).saturating_duration_since(now)
+            };
             match self.commands.recv_timeout(wait) {
                 Ok(Command::Shutdown) | Err(RecvTimeoutError::Disconnected) => break,
                 Ok(cmd) => self.handle(cmd),
@@ -133,7 +158,10 @@ impl<S: Sink> Stepper<S> {
             self.realtime(Instant::now());
             self.heartbeat(Instant::now());
             if self.flight.as_ref().is_some_and(|f| self.fault_exit(f)) {
-                tracing::warn!(step = self.timing.exit_after_step, "fault injection: leaving after this step");
+                tracing::warn!(
+                    step = self.timing.exit_after_step,
+                    "fault injection: leaving after this step"
+                );
                 break;
             }
         }
@@ -171,16 +199,41 @@ impl<S: Sink> Stepper<S> {
 
     fn header(&mut self, f: Option<&Flight>) -> Header {
         self.seq += 1;
-        let health = Health { decode_errors: self.decode.snapshot().total(), missed_deadlines: self.missed, leader_age_ms: self.leader_age_ms };
+        let health = Health {
+            decode_errors: self.decode.snapshot().total(),
+            missed_deadlines: self.missed,
+            leader_age_ms: self.leader_age_ms,
+        };
         match f {
-            Some(f) => Header { agent: self.id, mission: f.plan.assignment.mission, epoch: f.plan.assignment.epoch, seq: self.seq, role: f.plan.assignment.role, mode: f.mode, health },
-            None => Header { agent: self.id, mission: 0, epoch: 0, seq: self.seq, role: Role::Unassigned, mode: Mode::Idle, health },
+            Some(f) => Header {
+                agent: self.id,
+                mission: f.plan.assignment.mission,
+                epoch: f.plan.assignment.epoch,
+                seq: self.seq,
+                role: f.plan.assignment.role,
+                mode: f.mode,
+                health,
+            },
+            None => Header {
+                agent: self.id,
+                mission: 0,
+                epoch: 0,
+                seq: self.seq,
+                role: Role::Unassigned,
+                mode: Mode::Idle,
+                health,
+            },
         }
     }
 
     fn event(&mut self, f: &Flight, kind: EventKind) {
         let a = &f.plan.assignment;
-        self.sink.send(Outgoing::Event(Event { mission: a.mission, epoch: a.epoch, time_s: f.next_k as f64 * a.dt_s, kind }));
+        self.sink.send(Outgoing::Event(Event {
+            mission: a.mission,
+            epoch: a.epoch,
+            time_s: f.next_k as f64 * a.dt_s,
+            kind,
+        }));
     }
 
     fn assign(&mut self, a: Assignment) {
@@ -219,7 +272,19 @@ impl<S: Sink> Stepper<S> {
             _ => match plan.fresh_agent() {
                 Ok(agent) => {
                     let s = agent.vehicle.state;
-                    Flight { plan, agent, next_k: 0, mode: Mode::Waiting, hold: Target::hold(s.p, s.zeta[2]), started: None, since: now, new_leader: false, horizon: None, waiting: None, last: None }
+                    Flight {
+                        plan,
+                        agent,
+                        next_k: 0,
+                        mode: Mode::Waiting,
+                        hold: Target::hold(s.p, s.zeta[2]),
+                        started: None,
+                        since: now,
+                        new_leader: false,
+                        horizon: None,
+                        waiting: None,
+                        last: None,
+                    }
                 }
                 Err(error) => {
                     tracing::warn!(%error, "cannot build the agent");
@@ -243,7 +308,13 @@ impl<S: Sink> Stepper<S> {
         let keep = if lockstep { LOCKSTEP_KEEP } else { REALTIME_KEEP };
         let following = (a.role == Role::Follower).then(|| match self.following {
             Some(f) if f.leader == a.leader && f.mission == a.mission => f,
-            _ => Following { leader: a.leader, mission: a.mission, epoch: a.epoch, keep, backfill: lockstep && mid_flight },
+            _ => Following {
+                leader: a.leader,
+                mission: a.mission,
+                epoch: a.epoch,
+                keep,
+                backfill: lockstep && mid_flight,
+            },
         });
         if following != self.following {
             self.following = following;
@@ -369,7 +440,10 @@ impl<S: Sink> Stepper<S> {
         if k % f.plan.publish_every == 0 {
             let h = self.header(Some(f));
             let reliable = f.plan.assignment.clock == ClockMode::Lockstep;
-            self.sink.send(Outgoing::State { state: Box::new(telemetry::from_outcome(&h, k, dt, &outcome)), reliable });
+            self.sink.send(Outgoing::State {
+                state: Box::new(telemetry::from_outcome(&h, k, dt, &outcome)),
+                reliable,
+            });
         }
         f.last = Some(outcome);
         if f.next_k >= f.plan.steps {
@@ -409,7 +483,8 @@ impl<S: Sink> Stepper<S> {
     fn realtime_target(&mut self, f: &mut Flight, now: Instant) -> Option<Target> {
         let SimRole::Follower(g) = f.agent.role else { return None };
         let latest = self.slot.latest();
-        let age = latest.map_or(now.saturating_duration_since(f.since), |r| now.saturating_duration_since(r.at));
+        let age =
+            latest.map_or(now.saturating_duration_since(f.since), |r| now.saturating_duration_since(r.at));
         self.leader_age_ms = latest.map(|_| age.as_millis().min(u128::from(u32::MAX)) as u32);
         let timeout = Duration::from_millis(u64::from(f.plan.assignment.leader_timeout_ms));
         if age > timeout {

@@ -27,15 +27,30 @@ pub struct ThrustAndTilt {
 /// ```
 /// `cos_phi_cos_theta`, `sin_psi`, `cos_psi` are of the vehicle's own measured attitude.
 #[inline]
-pub fn thrust_and_tilt(a: &Vector3<f64>, mass_kg: f64, gravity_mps2: f64, cos_phi_cos_theta: f64, sin_psi: f64, cos_psi: f64) -> ThrustAndTilt {
-    let thrust_n = (mass_kg * a[2] / cos_phi_cos_theta.max(MIN_TILT_COSINE)).clamp(1e-6, 4.0 * mass_kg * gravity_mps2);
+pub fn thrust_and_tilt(
+    a: &Vector3<f64>,
+    mass_kg: f64,
+    gravity_mps2: f64,
+    cos_phi_cos_theta: f64,
+    sin_psi: f64,
+    cos_psi: f64,
+) -> ThrustAndTilt {
+    let thrust_n =
+        (mass_kg * a[2] / cos_phi_cos_theta.max(MIN_TILT_COSINE)).clamp(1e-6, 4.0 * mass_kg * gravity_mps2);
     let u_x = mass_kg * a[0] / thrust_n;
     let u_y = mass_kg * a[1] / thrust_n;
     let s_phi = (u_x * sin_psi - u_y * cos_psi).clamp(-1.0, 1.0);
     let phi_d = s_phi.asin();
     // cos(asin(s)) = sqrt(1 - s^2), cheaper than a cosine; past the tilt limit use the limit's.
-    let (phi_d, cos_phi_d) = if phi_d.abs() <= MAX_TILT_RAD { (phi_d, (1.0 - s_phi * s_phi).sqrt()) } else { (phi_d.signum() * MAX_TILT_RAD, MAX_TILT_RAD.cos()) };
-    let theta_d = ((u_x * cos_psi + u_y * sin_psi) / cos_phi_d).clamp(-1.0, 1.0).asin().clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
+    let (phi_d, cos_phi_d) = if phi_d.abs() <= MAX_TILT_RAD {
+        (phi_d, (1.0 - s_phi * s_phi).sqrt())
+    } else {
+        (phi_d.signum() * MAX_TILT_RAD, MAX_TILT_RAD.cos())
+    };
+    let theta_d = ((u_x * cos_psi + u_y * sin_psi) / cos_phi_d)
+        .clamp(-1.0, 1.0)
+        .asin()
+        .clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
     ThrustAndTilt { thrust_n, phi_d_rad: phi_d, theta_d_rad: theta_d }
 }
 
@@ -48,8 +63,15 @@ pub fn attitude_error(zeta_d: &Vector3<f64>, zeta: &Vector3<f64>) -> Vector3<f64
 /// `tau = K_zeta zeta~ + K_eta eta~ + G(eta)`, with `eta_d = 0` so `eta~ = -eta`. The `G` term
 /// cancels the gyroscopic torque at the measured rates and rotor residual.
 #[inline]
-pub fn attitude_torque(gains: &AttitudeGains, zeta_err: &Vector3<f64>, eta: &Vector3<f64>, omega_r_rad_s: f64, rotor_inertia_kg_m2: f64) -> Vector3<f64> {
-    gains.k_zeta.component_mul(zeta_err) - gains.k_eta.component_mul(eta) + plant::gyroscopic_torque(eta, omega_r_rad_s, rotor_inertia_kg_m2)
+pub fn attitude_torque(
+    gains: &AttitudeGains,
+    zeta_err: &Vector3<f64>,
+    eta: &Vector3<f64>,
+    omega_r_rad_s: f64,
+    rotor_inertia_kg_m2: f64,
+) -> Vector3<f64> {
+    gains.k_zeta.component_mul(zeta_err) - gains.k_eta.component_mul(eta)
+        + plant::gyroscopic_torque(eta, omega_r_rad_s, rotor_inertia_kg_m2)
 }
 
 #[cfg(test)]

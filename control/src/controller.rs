@@ -96,7 +96,13 @@ impl Controller {
 
     /// [`Controller::update`] with the trig of `x.zeta` supplied (shared with the plant step).
     #[inline]
-    pub fn update_with(&mut self, x: &State, trig: &EulerTrig, target: &Target, omega_r_rad_s: f64) -> ControlOutput {
+    pub fn update_with(
+        &mut self,
+        x: &State,
+        trig: &EulerTrig,
+        target: &Target,
+        omega_r_rad_s: f64,
+    ) -> ControlOutput {
         let p_err = target.p - x.p;
         let v_err = target.v - x.v;
         let g = self.model.gravity_mps2;
@@ -108,7 +114,9 @@ impl Controller {
                 let one = Vector3::repeat(1.0);
                 // Forward Euler: xi_{k+1} = xi_k + dt e1_k, used from the next update on.
                 self.integral += p_err * self.dt_s;
-                target.a + (one - k.b.component_mul(&k.b) + k.k).component_mul(&p_err) + (k.b + k.c).component_mul(&e2)
+                target.a
+                    + (one - k.b.component_mul(&k.b) + k.k).component_mul(&p_err)
+                    + (k.b + k.c).component_mul(&e2)
                     - k.b.component_mul(&k.k).component_mul(&xi)
             }
         };
@@ -119,8 +127,16 @@ impl Controller {
         let tt = thrust_and_tilt(&a, self.model.mass_kg, g, cos_tilt, sp, cp);
         let zeta_d = Vector3::new(tt.phi_d_rad, tt.theta_d_rad, target.psi_rad);
         let zeta_err = attitude_error(&zeta_d, &x.zeta);
-        let torque_nm = attitude_torque(&self.attitude, &zeta_err, &x.eta, omega_r_rad_s, self.model.rotor_inertia_kg_m2);
-        ControlOutput { command: Command { thrust_n: tt.thrust_n, torque_nm }, specific_thrust: a, zeta_d, p_err, v_err, zeta_err }
+        let torque_nm =
+            attitude_torque(&self.attitude, &zeta_err, &x.eta, omega_r_rad_s, self.model.rotor_inertia_kg_m2);
+        ControlOutput {
+            command: Command { thrust_n: tt.thrust_n, torque_nm },
+            specific_thrust: a,
+            zeta_d,
+            p_err,
+            v_err,
+            zeta_err,
+        }
     }
 }
 
@@ -160,15 +176,24 @@ mod tests {
         assert_relative_eq!(c.integral()[2], 1e-4, epsilon = 1e-18);
         let second = c.update(&x, &target, 0.0);
         // xi = 1e-4: e2 = 0.2 + 1e-4; a_z = -0.2 + 4 e2 - 2 * 1e-4 + g.
-        assert_relative_eq!(second.specific_thrust[2], -0.2 + 4.0 * (0.2 + 1e-4) - 2e-4 + 9.81, epsilon = 1e-12);
+        assert_relative_eq!(
+            second.specific_thrust[2],
+            -0.2 + 4.0 * (0.2 + 1e-4) - 2e-4 + 9.81,
+            epsilon = 1e-12
+        );
     }
 
     #[test]
     fn hinf_law_matches_hand_computation() {
         let [mut c, _] = controllers();
         let x = State { v: Vector3::new(0.1, 0.0, 0.0), ..State::default() };
-        let target = Target { p: Vector3::new(0.2, 0.0, 0.0), a: Vector3::new(0.0, 0.5, 0.0), ..Target::default() };
+        let target =
+            Target { p: Vector3::new(0.2, 0.0, 0.0), a: Vector3::new(0.0, 0.5, 0.0), ..Target::default() };
         let out = c.update(&x, &target, 0.0);
-        assert_relative_eq!(out.specific_thrust, Vector3::new(4.0 * 0.2 - 4.0 * 0.1, 0.5, 9.81), epsilon = 1e-12);
+        assert_relative_eq!(
+            out.specific_thrust,
+            Vector3::new(4.0 * 0.2 - 4.0 * 0.1, 0.5, 9.81),
+            epsilon = 1e-12
+        );
     }
 }

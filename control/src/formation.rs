@@ -114,7 +114,9 @@ pub fn shape(name: &str, n: usize, spacing_m: f64) -> Result<Vec<Geometry>, Geom
         "line" => (0..n).map(|i| Vector3::new(0.0, side(i) * rank(i) * spacing_m, 0.0)).collect(),
         "v" => {
             let h = std::f64::consts::FRAC_1_SQRT_2;
-            (0..n).map(|i| Vector3::new(-h * rank(i) * spacing_m, side(i) * h * rank(i) * spacing_m, 0.0)).collect()
+            (0..n)
+                .map(|i| Vector3::new(-h * rank(i) * spacing_m, side(i) * h * rank(i) * spacing_m, 0.0))
+                .collect()
         }
         "column" => (0..n).map(|i| Vector3::new(-((i + 1) as f64) * spacing_m, 0.0, 0.0)).collect(),
         "ring" => (0..n)
@@ -133,7 +135,10 @@ pub fn shape(name: &str, n: usize, spacing_m: f64) -> Result<Vec<Geometry>, Geom
 /// followers stay `d` from the leader and at least `2 d cos(rho) sin(pi/n)` from each other.
 pub fn spread(base: &Geometry, n: usize) -> Vec<Geometry> {
     (0..n)
-        .map(|i| Geometry { sigma_rad: base.sigma_rad + std::f64::consts::TAU * i as f64 / n as f64, ..*base })
+        .map(|i| Geometry {
+            sigma_rad: base.sigma_rad + std::f64::consts::TAU * i as f64 / n as f64,
+            ..*base
+        })
         .collect()
 }
 
@@ -217,7 +222,11 @@ mod tests {
             let w = l.psi_rate_rad_s;
             assert_relative_eq!(t.p, l.p - rz(psi) * d, epsilon = 1e-12);
             assert_relative_eq!(t.v, l.v - rz_prime(psi) * d * w, epsilon = 1e-12);
-            assert_relative_eq!(t.a, l.a - (rz_prime(psi) * l.psi_acc_rad_s2 + rz_second(psi) * w * w) * d, epsilon = 1e-12);
+            assert_relative_eq!(
+                t.a,
+                l.a - (rz_prime(psi) * l.psi_acc_rad_s2 + rz_second(psi) * w * w) * d,
+                epsilon = 1e-12
+            );
         }
     }
 

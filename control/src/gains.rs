@@ -28,7 +28,13 @@ pub struct HinfDesign {
 impl Default for HinfDesign {
     /// SPEC section 5: gamma = 2, W1 = 12, W2 = 3, W3 = 4, W4 = 0.01 on every axis.
     fn default() -> Self {
-        Self { gamma: 2.0, w1: Vector3::repeat(12.0), w2: Vector3::repeat(3.0), w3: Vector3::repeat(4.0), w4: Vector3::repeat(0.01) }
+        Self {
+            gamma: 2.0,
+            w1: Vector3::repeat(12.0),
+            w2: Vector3::repeat(3.0),
+            w3: Vector3::repeat(4.0),
+            w4: Vector3::repeat(0.01),
+        }
     }
 }
 
@@ -117,7 +123,15 @@ pub struct Violation {
 
 impl fmt::Display for Violation {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{} on {}: {} < {} required by {}", self.quantity, AXES[self.axis], sig3(self.value), sig3(self.required), self.condition)
+        write!(
+            f,
+            "{} on {}: {} < {} required by {}",
+            self.quantity,
+            AXES[self.axis],
+            sig3(self.value),
+            sig3(self.required),
+            self.condition
+        )
     }
 }
 
@@ -173,13 +187,16 @@ impl HinfDesign {
     pub fn check(&self, gains: &HinfGains, j: &Vector3<f64>) -> Result<(), GainError> {
         let a = self.validate()?;
         check_positive("J", j)?;
-        for (name, v) in [("K_p", &gains.k_p), ("K_v", &gains.k_v), ("K_zeta", &gains.k_zeta), ("K_eta", &gains.k_eta)] {
+        for (name, v) in
+            [("K_p", &gains.k_p), ("K_v", &gains.k_v), ("K_zeta", &gains.k_zeta), ("K_eta", &gains.k_eta)]
+        {
             check_positive(name, v)?;
         }
         let shrink = 1.0 - 1.0 / (self.gamma * self.gamma);
         let mut violations = Vec::new();
         for axis in 0..3 {
-            let (kp, kv, kz, ke, jj) = (gains.k_p[axis], gains.k_v[axis], gains.k_zeta[axis], gains.k_eta[axis], j[axis]);
+            let (kp, kv, kz, ke, jj) =
+                (gains.k_p[axis], gains.k_v[axis], gains.k_zeta[axis], gains.k_eta[axis], j[axis]);
             let c_p = kp * kv * shrink;
             let c_zeta = kz * ke * shrink;
             let mut require = |condition, quantity, value: f64, required: f64| {
@@ -239,7 +256,11 @@ mod tests {
 
     #[test]
     fn violation_names_gain_axis_and_condition() {
-        let d = HinfDesign { w3: Vector3::new(4.0, 4.0, 4.0), w1: Vector3::new(12.0, 3.0, 12.0), ..HinfDesign::default() };
+        let d = HinfDesign {
+            w3: Vector3::new(4.0, 4.0, 4.0),
+            w1: Vector3::new(12.0, 3.0, 12.0),
+            ..HinfDesign::default()
+        };
         let mut g = d.design(&J).expect("valid");
         g.k_v[1] = 3.1;
         let err = d.check(&g, &J).expect_err("K_v on y is too small");

@@ -23,7 +23,10 @@ use std::time::{Duration, Instant};
 use agent::link::{Following, LeaderSlot, Outgoing, Sink, Waited, REALTIME_KEEP};
 use agent::net::Link;
 use wire::keys::Key;
-use wire::{AgentId, AgentState, ClockMode, DecodeStats, Event, EventKind, FormationSpec, Health, Lifecycle, MissionReply, MissionRequest, MissionSpec, Mode, Prefix, Role};
+use wire::{
+    AgentId, AgentState, ClockMode, DecodeStats, Event, EventKind, FormationSpec, Health, Lifecycle,
+    MissionReply, MissionRequest, MissionSpec, Mode, Prefix, Role,
+};
 use zenoh::{Session, Wait};
 
 type Res<T> = Result<T, Box<dyn std::error::Error + Send + Sync>>;
@@ -35,7 +38,12 @@ fn bin_dir() -> Res<PathBuf> {
     let mut build = Command::new(cargo);
     // Variables cargo sets for this bench would make ring's build script rerun (it watches
     // CARGO_MANIFEST_DIR) and rebuild zenoh's TLS stack for nothing.
-    let crate_env = |k: &str| k.starts_with("CARGO_MANIFEST_") || k.starts_with("CARGO_PKG_") || k.starts_with("CARGO_CRATE_") || k == "OUT_DIR";
+    let crate_env = |k: &str| {
+        k.starts_with("CARGO_MANIFEST_")
+            || k.starts_with("CARGO_PKG_")
+            || k.starts_with("CARGO_CRATE_")
+            || k == "OUT_DIR"
+    };
     for (key, _) in std::env::vars().filter(|(k, _)| crate_env(k)) {
         build.env_remove(key);
     }
@@ -61,7 +69,12 @@ impl Drop for Procs {
 }
 
 fn spawn(dir: &PathBuf, name: &str, args: &[String]) -> Res<Child> {
-    Ok(Command::new(dir.join(name)).args(args).env("RUST_LOG", "error").stdin(Stdio::null()).stderr(Stdio::null()).spawn()?)
+    Ok(Command::new(dir.join(name))
+        .args(args)
+        .env("RUST_LOG", "error")
+        .stdin(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()?)
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
@@ -71,9 +84,22 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
 
 fn state(agent: u32, seq: u64) -> AgentState {
     AgentState {
-        agent: AgentId(agent), mission: 1, seq, step: seq, time_s: seq as f64 * 1e-3, state: [0.5; 12], accel_mps2: [0.1; 3],
-        yaw_rate_rad_s: 0.1, yaw_accel_rad_s2: 0.0, thrust_n: 4.9, torque_nm: [0.0; 3], mode: Mode::Flying,
-        health: Health { decode_errors: 0, missed_deadlines: 0, leader_age_ms: Some(3) }, role: Role::Leader, epoch: 1, formation_error_m: Some(0.01),
+        agent: AgentId(agent),
+        mission: 1,
+        seq,
+        step: seq,
+        time_s: seq as f64 * 1e-3,
+        state: [0.5; 12],
+        accel_mps2: [0.1; 3],
+        yaw_rate_rad_s: 0.1,
+        yaw_accel_rad_s2: 0.0,
+        thrust_n: 4.9,
+        torque_nm: [0.0; 3],
+        mode: Mode::Flying,
+        health: Health { decode_errors: 0, missed_deadlines: 0, leader_age_ms: Some(3) },
+        role: Role::Leader,
+        epoch: 1,
+        formation_error_m: Some(0.01),
     }
 }
 
@@ -93,22 +119,37 @@ struct RoundTrips {
 async fn raw_rtt(endpoint: &str) -> Res<RoundTrips> {
     let (a, b) = (client(endpoint).await?, client(endpoint).await?);
     let pong_pub = b.declare_publisher("bench/raw/pong").express(true).await?;
-    let echo = b.declare_subscriber("bench/raw/ping").callback(move |s| { let _ = pong_pub.put(s.payload().clone()).wait(); }).await?;
+    let echo = b
+        .declare_subscriber("bench/raw/ping")
+        .callback(move |s| {
+            let _ = pong_pub.put(s.payload().clone()).wait();
+        })
+        .await?;
     let (tx, rx) = mpsc::channel();
-    let back = a.declare_subscriber("bench/raw/pong").callback(move |_| { let _ = tx.send(Instant::now()); }).await?;
+    let back = a
+        .declare_subscriber("bench/raw/pong")
+        .callback(move |_| {
+            let _ = tx.send(Instant::now());
+        })
+        .await?;
     let ping = a.declare_publisher("bench/raw/ping").express(true).await?;
     let payload = wire::encode(&state(1, 0));
     let round = move |n: usize| {
         let mut rtts = Vec::with_capacity(n);
         for _ in 0..n {
             let t0 = Instant::now();
-            if ping.put(payload.clone()).wait().is_err() { break; }
+            if ping.put(payload.clone()).wait().is_err() {
+                break;
+            }
             let Ok(t1) = rx.recv_timeout(Duration::from_secs(1)) else { break };
             rtts.push((t1 - t0).as_secs_f64() * 1e6);
         }
         rtts
     };
-    Ok(RoundTrips { round: Box::new(round), _keep: vec![Box::new(a), Box::new(b), Box::new(echo), Box::new(back)] })
+    Ok(RoundTrips {
+        round: Box::new(round),
+        _keep: vec![Box::new(a), Box::new(b), Box::new(echo), Box::new(back)],
+    })
 }
 
 /// How the far side of the project's round trip answers.
@@ -141,21 +182,32 @@ async fn project_rtt(endpoint: &str, echo: Echo) -> Res<RoundTrips> {
         Echo::InCallback => {
             b_slot.follow(following(1));
             let (slot, stats, link) = (b_slot.clone(), decode.clone(), std::sync::Mutex::new(b_link));
-            keep.push(Box::new(b.declare_subscriber(Key::state(&prefix, AgentId(1)).to_keyexpr()?).callback(move |s| {
-                if let Some(state) = stats.decode::<AgentState>(s.key_expr().as_str(), &s.payload().to_bytes()) {
-                    slot.offer(&state, Instant::now());
-                    if let Ok(mut link) = link.lock() {
-                        link.send(Outgoing::State { state: Box::new(self::state(2, state.step)), reliable: false });
-                    }
-                }
-            }).await?));
+            keep.push(Box::new(
+                b.declare_subscriber(Key::state(&prefix, AgentId(1)).to_keyexpr()?)
+                    .callback(move |s| {
+                        if let Some(state) =
+                            stats.decode::<AgentState>(s.key_expr().as_str(), &s.payload().to_bytes())
+                        {
+                            slot.offer(&state, Instant::now());
+                            if let Ok(mut link) = link.lock() {
+                                link.send(Outgoing::State {
+                                    state: Box::new(self::state(2, state.step)),
+                                    reliable: false,
+                                });
+                            }
+                        }
+                    })
+                    .await?,
+            ));
         }
         Echo::FromThread => {
             b_link.send(Outgoing::Follow(following(1)));
             // Answers until nothing comes for 2 s (the measurement is over).
             std::thread::spawn(move || {
                 for seq in 1.. {
-                    if !matches!(b_slot.wait_for(seq, seq, Duration::from_secs(2)), Waited::Ready(_)) { return; }
+                    if !matches!(b_slot.wait_for(seq, seq, Duration::from_secs(2)), Waited::Ready(_)) {
+                        return;
+                    }
                     b_link.send(Outgoing::State { state: Box::new(state(2, seq)), reliable: false });
                 }
             });
@@ -168,7 +220,9 @@ async fn project_rtt(endpoint: &str, echo: Echo) -> Res<RoundTrips> {
             seq += 1;
             let t0 = Instant::now();
             a_link.send(Outgoing::State { state: Box::new(state(1, seq)), reliable: false });
-            if !matches!(a_slot.wait_for(seq, seq, Duration::from_secs(2)), Waited::Ready(_)) { break; }
+            if !matches!(a_slot.wait_for(seq, seq, Duration::from_secs(2)), Waited::Ready(_)) {
+                break;
+            }
             rtts.push(t0.elapsed().as_secs_f64() * 1e6);
         }
         rtts
@@ -179,7 +233,11 @@ async fn project_rtt(endpoint: &str, echo: Echo) -> Res<RoundTrips> {
 /// Raw, project and woken round trips, interleaved in rounds so that all three see the same
 /// machine load.
 async fn round_trips(endpoint: &str) -> Res<[Vec<f64>; 3]> {
-    let mut sides = [raw_rtt(endpoint).await?, project_rtt(endpoint, Echo::InCallback).await?, project_rtt(endpoint, Echo::FromThread).await?];
+    let mut sides = [
+        raw_rtt(endpoint).await?,
+        project_rtt(endpoint, Echo::InCallback).await?,
+        project_rtt(endpoint, Echo::FromThread).await?,
+    ];
     tokio::time::sleep(Duration::from_millis(300)).await;
     tokio::task::spawn_blocking(move || {
         let mut all: [Vec<f64>; 3] = Default::default();
@@ -195,7 +253,13 @@ async fn round_trips(endpoint: &str) -> Res<[Vec<f64>; 3]> {
 }
 
 /// A deployment of a coordinator (router) and `agents` agent processes, plus a probe client.
-struct Deployment { procs: Procs, probe: Session, prefix: Prefix, events: mpsc::Receiver<(Instant, Event)>, _sub: zenoh::pubsub::Subscriber<()> }
+struct Deployment {
+    procs: Procs,
+    probe: Session,
+    prefix: Prefix,
+    events: mpsc::Receiver<(Instant, Event)>,
+    _sub: zenoh::pubsub::Subscriber<()>,
+}
 
 async fn deploy(dir: &PathBuf, tag: &str, agents: u32) -> Res<Deployment> {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
@@ -206,19 +270,46 @@ async fn deploy(dir: &PathBuf, tag: &str, agents: u32) -> Res<Deployment> {
     }
     let mut procs = Procs(vec![spawn(dir, "coordinator", &args)?]);
     for id in 1..=agents {
-        procs.0.push(spawn(dir, "agent", &["--id".into(), id.to_string(), "--prefix".into(), prefix.to_string(), "--connect".into(), endpoint.clone()])?);
+        procs.0.push(spawn(
+            dir,
+            "agent",
+            &[
+                "--id".into(),
+                id.to_string(),
+                "--prefix".into(),
+                prefix.to_string(),
+                "--connect".into(),
+                endpoint.clone(),
+            ],
+        )?);
     }
     let probe = client(&endpoint).await?;
     let (tx, events) = mpsc::channel();
-    let _sub = probe.declare_subscriber(Key::event(&prefix).to_keyexpr()?).callback(move |s| {
-        if let Ok(e) = wire::decode::<Event>(&s.payload().to_bytes()) { let _ = tx.send((Instant::now(), e)); }
-    }).await?;
+    let _sub = probe
+        .declare_subscriber(Key::event(&prefix).to_keyexpr()?)
+        .callback(move |s| {
+            if let Ok(e) = wire::decode::<Event>(&s.payload().to_bytes()) {
+                let _ = tx.send((Instant::now(), e));
+            }
+        })
+        .await?;
     let deadline = Instant::now() + Duration::from_secs(60);
     loop {
-        if let Ok(MissionReply::Status(r)) = wire::session::request(&probe, &prefix, &MissionRequest::Status { mission: None }, Duration::from_millis(500)).await {
-            if r.agents.len() >= agents as usize { break; }
+        if let Ok(MissionReply::Status(r)) = wire::session::request(
+            &probe,
+            &prefix,
+            &MissionRequest::Status { mission: None },
+            Duration::from_millis(500),
+        )
+        .await
+        {
+            if r.agents.len() >= agents as usize {
+                break;
+            }
         }
-        if Instant::now() > deadline { return Err("agents did not join".into()); }
+        if Instant::now() > deadline {
+            return Err("agents did not join".into());
+        }
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
     Ok(Deployment { procs, probe, prefix, events, _sub })
@@ -227,17 +318,28 @@ async fn deploy(dir: &PathBuf, tag: &str, agents: u32) -> Res<Deployment> {
 impl Deployment {
     /// Runs a mission; returns (wall time Running -> Completed, completed metrics).
     async fn fly(&self, spec: MissionSpec) -> Res<(Duration, String)> {
-        let mission = match wire::session::request(&self.probe, &self.prefix, &MissionRequest::Start(spec), Duration::from_secs(5)).await? {
+        let mission = match wire::session::request(
+            &self.probe,
+            &self.prefix,
+            &MissionRequest::Start(spec),
+            Duration::from_secs(5),
+        )
+        .await?
+        {
             MissionReply::Accepted { mission, .. } => mission,
             other => return Err(format!("refused: {other:?}").into()),
         };
         let mut running = None;
         loop {
             let (at, e) = tokio::task::block_in_place(|| self.events.recv_timeout(Duration::from_secs(300)))?;
-            if e.mission != mission { continue; }
+            if e.mission != mission {
+                continue;
+            }
             match e.kind {
                 EventKind::MissionState(Lifecycle::Running) => running = Some(at),
-                EventKind::Completed { metrics_json } => return Ok((at - running.unwrap_or(at), metrics_json)),
+                EventKind::Completed { metrics_json } => {
+                    return Ok((at - running.unwrap_or(at), metrics_json))
+                }
                 EventKind::MissionState(Lifecycle::Aborted) => return Err("aborted".into()),
                 _ => {}
             }
@@ -246,27 +348,60 @@ impl Deployment {
 }
 
 fn spec(followers: u32, clock: ClockMode, duration_s: f64, every: u32) -> MissionSpec {
-    let formation = if followers > 8 { FormationSpec::Shape { name: "ring".into(), spacing_m: 10.0 } } else { FormationSpec::Shape { name: "scenario".into(), spacing_m: 1.0 } };
-    MissionSpec { scenario: "path1".into(), controller: "hinf".into(), gamma: None, formation, followers, leader: None, clock, duration_s: Some(duration_s), circumstance: "nominal".into(), publish_every_steps: every, reference: None, weights: None, hinf_gains: None, ibs_gains: None }
+    let formation = if followers > 8 {
+        FormationSpec::Shape { name: "ring".into(), spacing_m: 10.0 }
+    } else {
+        FormationSpec::Shape { name: "scenario".into(), spacing_m: 1.0 }
+    };
+    MissionSpec {
+        scenario: "path1".into(),
+        controller: "hinf".into(),
+        gamma: None,
+        formation,
+        followers,
+        leader: None,
+        clock,
+        duration_s: Some(duration_s),
+        circumstance: "nominal".into(),
+        publish_every_steps: every,
+        reference: None,
+        weights: None,
+        hinf_gains: None,
+        ibs_gains: None,
+    }
 }
 
 /// utime + stime of a process (s) and its resident set (MB), from /proc.
 fn usage(pid: u32) -> (f64, f64) {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
     let fields: Vec<&str> = stat.rsplit(')').next().unwrap_or("").split_whitespace().collect();
-    let ticks: f64 = fields.get(11).and_then(|u| u.parse::<f64>().ok()).unwrap_or(0.0) + fields.get(12).and_then(|s| s.parse::<f64>().ok()).unwrap_or(0.0);
+    let ticks: f64 = fields.get(11).and_then(|u| u.parse::<f64>().ok()).unwrap_or(0.0)
+        + fields.get(12).and_then(|s| s.parse::<f64>().ok()).unwrap_or(0.0);
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
-    let rss_kb: f64 = status.lines().find(|l| l.starts_with("VmRSS:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse().ok()).unwrap_or(0.0);
+    let rss_kb: f64 = status
+        .lines()
+        .find(|l| l.starts_with("VmRSS:"))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.0);
     (ticks / 100.0, rss_kb / 1024.0)
 }
 
-async fn realtime_cpu(dir: &PathBuf, agents: u32, every: u32, duration_s: f64) -> Res<(f64, f64, f64, f64, f64)> {
+async fn realtime_cpu(
+    dir: &PathBuf,
+    agents: u32,
+    every: u32,
+    duration_s: f64,
+) -> Res<(f64, f64, f64, f64, f64)> {
     let d = deploy(dir, &format!("rt{agents}-{every}"), agents).await?;
     let before: Vec<f64> = d.procs.0.iter().map(|c| usage(c.id()).0).collect();
     let (wall, metrics) = d.fly(spec(agents - 1, ClockMode::Realtime, duration_s, every)).await?;
-    let formation = serde_json::from_str::<serde_json::Value>(&metrics)?["formation_rmse_after_m"].as_f64().unwrap_or(f64::NAN);
+    let formation = serde_json::from_str::<serde_json::Value>(&metrics)?["formation_rmse_after_m"]
+        .as_f64()
+        .unwrap_or(f64::NAN);
     let after: Vec<(f64, f64)> = d.procs.0.iter().map(|c| usage(c.id())).collect();
-    let per_agent: Vec<f64> = (1..after.len()).map(|i| (after[i].0 - before[i]) / wall.as_secs_f64() * 100.0).collect();
+    let per_agent: Vec<f64> =
+        (1..after.len()).map(|i| (after[i].0 - before[i]) / wall.as_secs_f64() * 100.0).collect();
     let mean = per_agent.iter().sum::<f64>() / per_agent.len() as f64;
     let agent_rss = after[1..].iter().map(|a| a.1).fold(0.0, f64::max);
     Ok((mean, per_agent.iter().sum(), agent_rss, after[0].1, formation))
@@ -283,7 +418,10 @@ async fn main() -> Res<()> {
         let router = wire::session::open(wire::session::router_config(&[endpoint.clone()], &[])?).await?;
         let [mut raw, mut path, mut woken] = round_trips(&endpoint).await?;
         let (r50, r99) = (percentile(&mut raw, 0.5), percentile(&mut raw, 0.99));
-        table.push(format!("| round trip, raw zenoh pub/sub ({} B) | p50 {r50:.0} us, p99 {r99:.0} us | |", wire::encode(&state(1, 0)).len()));
+        table.push(format!(
+            "| round trip, raw zenoh pub/sub ({} B) | p50 {r50:.0} us, p99 {r99:.0} us | |",
+            wire::encode(&state(1, 0)).len()
+        ));
         let (p50, p99) = (percentile(&mut path, 0.5), percentile(&mut path, 0.99));
         table.push(format!("| round trip, leader -> follower path (realtime: into the slot) | p50 {p50:.0} us, p99 {p99:.0} us | {:.2}x / {:.2}x of raw (target 1.3x / 1.5x) |", p50 / r50, p99 / r99));
         let (w50, w99) = (percentile(&mut woken, 0.5), percentile(&mut woken, 0.99));
@@ -296,7 +434,9 @@ async fn main() -> Res<()> {
         // Longer than the 10 s transient, so the formation error is measured.
         for (every, duration_s) in [(1u32, 15.0), (10, 20.0)] {
             let (wall, metrics) = d.fly(spec(n - 1, ClockMode::Lockstep, duration_s, every)).await?;
-            let formation = serde_json::from_str::<serde_json::Value>(&metrics)?["formation_rmse_after_m"].as_f64().unwrap_or(f64::NAN);
+            let formation = serde_json::from_str::<serde_json::Value>(&metrics)?["formation_rmse_after_m"]
+                .as_f64()
+                .unwrap_or(f64::NAN);
             let steps_per_s = duration_s * 1000.0 / wall.as_secs_f64();
             let rt = duration_s / wall.as_secs_f64();
             table.push(format!(

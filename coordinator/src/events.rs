@@ -20,7 +20,10 @@ use crate::CoordinatorError;
 #[derive(Debug)]
 pub enum Event {
     /// An agent's liveliness token appeared (`alive`) or went away.
-    Presence { agent: AgentId, alive: bool },
+    Presence {
+        agent: AgentId,
+        alive: bool,
+    },
     /// A `MissionRequest` query on the command key.
     Request(Query),
     State(Box<AgentState>),
@@ -65,20 +68,29 @@ fn z(e: zenoh::Error) -> CoordinatorError {
 
 fn presence(key: &str, kind: SampleKind) -> Option<Event> {
     match key.parse::<Key>() {
-        Ok(Key::AgentPresence { agent, .. }) => Some(Event::Presence { agent, alive: kind == SampleKind::Put }),
+        Ok(Key::AgentPresence { agent, .. }) => {
+            Some(Event::Presence { agent, alive: kind == SampleKind::Put })
+        }
         _ => None,
     }
 }
 
 /// Declares the coordinator's subscriptions, queryable and liveliness token.
-pub async fn declare(session: &Session, prefix: &Prefix, sink: &EventSink, decode: &Arc<DecodeStats>) -> Result<Sources, CoordinatorError> {
+pub async fn declare(
+    session: &Session,
+    prefix: &Prefix,
+    sink: &EventSink,
+    decode: &Arc<DecodeStats>,
+) -> Result<Sources, CoordinatorError> {
     let mut subscribers = Vec::new();
     let (s, d) = (sink.clone(), decode.clone());
     subscribers.push(
         session
             .declare_subscriber(Pattern::States { prefix: prefix.clone() }.to_keyexpr()?)
             .callback(move |sample| {
-                if let Some(state) = d.decode::<AgentState>(sample.key_expr().as_str(), &sample.payload().to_bytes()) {
+                if let Some(state) =
+                    d.decode::<AgentState>(sample.key_expr().as_str(), &sample.payload().to_bytes())
+                {
                     s.push(Event::State(Box::new(state)));
                 }
             })
@@ -90,7 +102,9 @@ pub async fn declare(session: &Session, prefix: &Prefix, sink: &EventSink, decod
         session
             .declare_subscriber(Pattern::Acks { prefix: prefix.clone() }.to_keyexpr()?)
             .callback(move |sample| {
-                if let Some(ack) = d.decode::<TickAck>(sample.key_expr().as_str(), &sample.payload().to_bytes()) {
+                if let Some(ack) =
+                    d.decode::<TickAck>(sample.key_expr().as_str(), &sample.payload().to_bytes())
+                {
                     s.push(Event::Ack(ack));
                 }
             })
@@ -102,7 +116,9 @@ pub async fn declare(session: &Session, prefix: &Prefix, sink: &EventSink, decod
     let pattern = Pattern::AgentPresence { prefix: prefix.clone() }.to_keyexpr()?;
     let replies = session.liveliness().get(&pattern).await.map_err(z)?;
     while let Ok(reply) = replies.recv_async().await {
-        if let Some(event) = reply.result().ok().and_then(|sample| presence(sample.key_expr().as_str(), SampleKind::Put)) {
+        if let Some(event) =
+            reply.result().ok().and_then(|sample| presence(sample.key_expr().as_str(), SampleKind::Put))
+        {
             sink.push(event);
         }
     }
@@ -126,6 +142,10 @@ pub async fn declare(session: &Session, prefix: &Prefix, sink: &EventSink, decod
         .callback(move |query| s.push(Event::Request(query)))
         .await
         .map_err(z)?;
-    let token = session.liveliness().declare_token(Key::coordinator_presence(prefix).to_keyexpr()?).await.map_err(z)?;
+    let token = session
+        .liveliness()
+        .declare_token(Key::coordinator_presence(prefix).to_keyexpr()?)
+        .await
+        .map_err(z)?;
     Ok(Sources { _subscribers: subscribers, _queryable: queryable, _token: token })
 }

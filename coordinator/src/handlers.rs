@@ -22,8 +22,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use wire::keys::Key;
 use wire::{
-    AgentId, AgentState, AgentStatus, ClockMode, ClockTick, DecodeStats, EventKind, Lifecycle, MissionReply, MissionRequest, MissionSpec, Mode, Prefix,
-    Role, StatusReport, TickAck,
+    AgentId, AgentState, AgentStatus, ClockMode, ClockTick, DecodeStats, EventKind, Lifecycle, MissionReply,
+    MissionRequest, MissionSpec, Mode, Prefix, Role, StatusReport, TickAck,
 };
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
@@ -85,9 +85,30 @@ fn z(e: zenoh::Error) -> CoordinatorError {
 
 impl Coordinator {
     pub async fn new(session: Session, prefix: Prefix, window_steps: u64) -> Result<Self, CoordinatorError> {
-        let clock = session.declare_publisher(Key::clock(&prefix).to_keyexpr()?).congestion_control(CongestionControl::Block).express(true).await.map_err(z)?;
-        let events = session.declare_publisher(Key::event(&prefix).to_keyexpr()?).congestion_control(CongestionControl::Block).await.map_err(z)?;
-        Ok(Self { session, prefix, clock, events, roster: BTreeMap::new(), mission: None, last_epoch: 0, last_mission: 0, window_steps, pending_reform: None, decode: DecodeStats::new() })
+        let clock = session
+            .declare_publisher(Key::clock(&prefix).to_keyexpr()?)
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .await
+            .map_err(z)?;
+        let events = session
+            .declare_publisher(Key::event(&prefix).to_keyexpr()?)
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(z)?;
+        Ok(Self {
+            session,
+            prefix,
+            clock,
+            events,
+            roster: BTreeMap::new(),
+            mission: None,
+            last_epoch: 0,
+            last_mission: 0,
+            window_steps,
+            pending_reform: None,
+            decode: DecodeStats::new(),
+        })
     }
 
     pub async fn handle(&mut self, event: Event) {
@@ -120,7 +141,10 @@ impl Coordinator {
     }
 
     async fn publish(&self, kind: EventKind) -> Result<(), CoordinatorError> {
-        let (mission, epoch, time_s) = self.mission.as_ref().map_or((0, self.last_epoch, 0.0), |m| (m.id, m.epoch, Self::mission_time_s(m)));
+        let (mission, epoch, time_s) = self
+            .mission
+            .as_ref()
+            .map_or((0, self.last_epoch, 0.0), |m| (m.id, m.epoch, Self::mission_time_s(m)));
         tracing::info!(mission, epoch, ?kind, "event");
         self.events.put(wire::encode(&wire::Event { mission, epoch, time_s, kind })).await.map_err(z)
     }
@@ -128,13 +152,19 @@ impl Coordinator {
     async fn assign(&self, agent: AgentId) -> Result<(), CoordinatorError> {
         let Some(m) = &self.mission else { return Ok(()) };
         let key = Key::assignment(&self.prefix, agent).to_keyexpr()?;
-        self.session.put(key, wire::encode(&m.assignment(agent))).congestion_control(CongestionControl::Block).await.map_err(z)
+        self.session
+            .put(key, wire::encode(&m.assignment(agent)))
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(z)
     }
 
     /// Members that have not reported a state of the current epoch.
     fn unconfirmed(&self) -> Vec<AgentId> {
         let Some(m) = &self.mission else { return Vec::new() };
-        let confirmed = |id: &AgentId| self.roster.get(id).and_then(|e| e.last).is_some_and(|(mi, ep, _)| mi == m.id && ep == m.epoch);
+        let confirmed = |id: &AgentId| {
+            self.roster.get(id).and_then(|e| e.last).is_some_and(|(mi, ep, _)| mi == m.id && ep == m.epoch)
+        };
         m.members().into_iter().filter(|id| !confirmed(id)).collect()
     }
 
@@ -165,14 +195,19 @@ impl Coordinator {
 
     async fn reelect(&mut self, old: AgentId) -> Result<(), CoordinatorError> {
         let Some(m) = self.mission.as_mut() else { return Ok(()) };
-        let remaining: Vec<AgentId> = m.followers.iter().copied().filter(|id| self.roster.contains_key(id)).collect();
+        let remaining: Vec<AgentId> =
+            m.followers.iter().copied().filter(|id| self.roster.contains_key(id)).collect();
         let Some(new) = remaining.iter().copied().min() else {
             return self.finish(Lifecycle::Aborted, "leader lost and no follower left").await;
         };
         let followers: Vec<AgentId> = remaining.into_iter().filter(|id| *id != new).collect();
         let geometries = match geometries_for(&m.plan.spec.formation, &m.plan.scenario, followers.len()) {
             Ok(g) => g,
-            Err(reason) => return self.finish(Lifecycle::Aborted, &format!("cannot re-plan the formation: {reason}")).await,
+            Err(reason) => {
+                return self
+                    .finish(Lifecycle::Aborted, &format!("cannot re-plan the formation: {reason}"))
+                    .await
+            }
         };
         self.last_epoch += 1;
         m.epoch = self.last_epoch;
@@ -191,25 +226,40 @@ impl Coordinator {
     async fn on_request(&mut self, query: Query) -> Result<(), CoordinatorError> {
         let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         let reply = match self.decode.decode::<MissionRequest>(query.key_expr().as_str(), &payload) {
-            None => MissionReply::Refused { reason: format!("the request did not decode (schema version {})", wire::SCHEMA_VERSION) },
+            None => MissionReply::Refused {
+                reason: format!("the request did not decode (schema version {})", wire::SCHEMA_VERSION),
+            },
             Some(MissionRequest::Start(spec)) => self.start(spec).await?,
             Some(MissionRequest::Stop { mission }) => self.stop(mission).await?,
             Some(MissionRequest::Status { mission }) => self.status(mission),
             Some(MissionRequest::Reform { mission, formation, leader }) if self.tick_in_flight() => {
-                if let Some(earlier) = self.pending_reform.replace(PendingReform { query, mission, formation, leader }) {
+                if let Some(earlier) =
+                    self.pending_reform.replace(PendingReform { query, mission, formation, leader })
+                {
                     let reason = "replaced by a later reform request before it took effect".to_owned();
-                    earlier.query.reply(earlier.query.key_expr().clone(), wire::encode(&MissionReply::Refused { reason })).await.map_err(z)?;
+                    earlier
+                        .query
+                        .reply(
+                            earlier.query.key_expr().clone(),
+                            wire::encode(&MissionReply::Refused { reason }),
+                        )
+                        .await
+                        .map_err(z)?;
                 }
                 return Ok(());
             }
-            Some(MissionRequest::Reform { mission, formation, leader }) => self.reform(mission, formation.as_ref(), leader).await?,
+            Some(MissionRequest::Reform { mission, formation, leader }) => {
+                self.reform(mission, formation.as_ref(), leader).await?
+            }
         };
         query.reply(query.key_expr().clone(), wire::encode(&reply)).await.map_err(z)
     }
 
     async fn start(&mut self, spec: MissionSpec) -> Result<MissionReply, CoordinatorError> {
         if let Some(m) = self.mission.as_ref().filter(|m| m.is_active()) {
-            return Ok(MissionReply::Refused { reason: format!("mission {} is {:?}: stop it first", m.id, m.lifecycle) });
+            return Ok(MissionReply::Refused {
+                reason: format!("mission {} is {:?}: stop it first", m.id, m.lifecycle),
+            });
         }
         let live: Vec<AgentId> = self.roster.keys().copied().collect();
         let plan = match plan(&spec, &live) {
@@ -247,17 +297,26 @@ impl Coordinator {
                 self.finish(Lifecycle::Aborted, "stopped by request").await?;
                 Ok(MissionReply::Stopped { mission })
             }
-            Some(m) if m.id == mission => Ok(MissionReply::Refused { reason: format!("mission {mission} is already {:?}", m.lifecycle) }),
+            Some(m) if m.id == mission => Ok(MissionReply::Refused {
+                reason: format!("mission {mission} is already {:?}", m.lifecycle),
+            }),
             _ => Ok(MissionReply::Refused { reason: format!("unknown mission {mission}") }),
         }
     }
 
-    async fn reform(&mut self, mission: u64, formation: Option<&wire::FormationSpec>, leader: Option<AgentId>) -> Result<MissionReply, CoordinatorError> {
+    async fn reform(
+        &mut self,
+        mission: u64,
+        formation: Option<&wire::FormationSpec>,
+        leader: Option<AgentId>,
+    ) -> Result<MissionReply, CoordinatorError> {
         let Some(m) = self.mission.as_mut().filter(|m| m.id == mission) else {
             return Ok(MissionReply::Refused { reason: format!("unknown mission {mission}") });
         };
         if !m.is_active() {
-            return Ok(MissionReply::Refused { reason: format!("mission {mission} is already {:?}", m.lifecycle) });
+            return Ok(MissionReply::Refused {
+                reason: format!("mission {mission} is already {:?}", m.lifecycle),
+            });
         }
         let roster = &self.roster;
         let current = (&m.plan.spec.formation, m.leader, m.followers.as_slice());
@@ -320,7 +379,9 @@ impl Coordinator {
             e.last_seen = Some(Instant::now());
             e.last = Some((s.mission, s.epoch, s.mode));
         }
-        let Some(m) = self.mission.as_mut().filter(|m| m.is_active() && m.id == s.mission) else { return Ok(()) };
+        let Some(m) = self.mission.as_mut().filter(|m| m.is_active() && m.id == s.mission) else {
+            return Ok(());
+        };
         m.observe(&s);
         match (m.lifecycle, m.clock()) {
             (Lifecycle::Assigning, _) if s.mode == Mode::Waiting => self.maybe_run().await,
@@ -346,7 +407,12 @@ impl Coordinator {
 
     async fn maybe_complete(&mut self) -> Result<(), CoordinatorError> {
         let Some(m) = &self.mission else { return Ok(()) };
-        let done = |id: &AgentId| self.roster.get(id).and_then(|e| e.last).is_some_and(|(mi, _, mode)| mi == m.id && mode == Mode::Done);
+        let done = |id: &AgentId| {
+            self.roster
+                .get(id)
+                .and_then(|e| e.last)
+                .is_some_and(|(mi, _, mode)| mi == m.id && mode == Mode::Done)
+        };
         if m.members().iter().all(done) {
             self.finish(Lifecycle::Completed, "every agent flew its duration").await?;
         }
@@ -354,7 +420,11 @@ impl Coordinator {
     }
 
     async fn on_ack(&mut self, ack: TickAck) -> Result<(), CoordinatorError> {
-        let Some(m) = self.mission.as_mut().filter(|m| m.lifecycle == Lifecycle::Running && m.id == ack.mission) else { return Ok(()) };
+        let Some(m) =
+            self.mission.as_mut().filter(|m| m.lifecycle == Lifecycle::Running && m.id == ack.mission)
+        else {
+            return Ok(());
+        };
         if m.tick == Some(ack.step) {
             m.acked.insert(ack.agent);
             self.advance().await?;
@@ -364,7 +434,13 @@ impl Coordinator {
 
     /// Lockstep: the next tick once every live member acknowledged the current one.
     async fn advance(&mut self) -> Result<(), CoordinatorError> {
-        let Some(m) = self.mission.as_ref().filter(|m| m.lifecycle == Lifecycle::Running && m.clock() == ClockMode::Lockstep) else { return Ok(()) };
+        let Some(m) = self
+            .mission
+            .as_ref()
+            .filter(|m| m.lifecycle == Lifecycle::Running && m.clock() == ClockMode::Lockstep)
+        else {
+            return Ok(());
+        };
         if m.members().iter().all(|id| m.acked.contains(id) || !self.roster.contains_key(id)) {
             // Assignments go out before the next tick on the same links, so every agent takes
             // the new epoch at the first step of the next window.
@@ -377,7 +453,10 @@ impl Coordinator {
     /// Lockstep and running with a tick window not yet acknowledged by every live member.
     fn tick_in_flight(&self) -> bool {
         self.mission.as_ref().is_some_and(|m| {
-            m.lifecycle == Lifecycle::Running && m.clock() == ClockMode::Lockstep && m.tick.is_some() && !m.members().iter().all(|id| m.acked.contains(id) || !self.roster.contains_key(id))
+            m.lifecycle == Lifecycle::Running
+                && m.clock() == ClockMode::Lockstep
+                && m.tick.is_some()
+                && !m.members().iter().all(|id| m.acked.contains(id) || !self.roster.contains_key(id))
         })
     }
 
@@ -406,7 +485,9 @@ impl Coordinator {
         let now = Instant::now();
         if m.lifecycle == Lifecycle::Assigning && now - m.created_at > ASSIGN_TIMEOUT {
             let missing = self.unconfirmed();
-            return self.finish(Lifecycle::Aborted, &format!("agents {missing:?} did not report ready")).await;
+            return self
+                .finish(Lifecycle::Aborted, &format!("agents {missing:?} did not report ready"))
+                .await;
         }
         if now - m.assigned_at > RESEND {
             m.assigned_at = now;
@@ -417,10 +498,14 @@ impl Coordinator {
         }
         let Some(m) = self.mission.as_ref() else { return Ok(()) };
         match (m.lifecycle, m.clock(), m.running_since, m.tick) {
-            (Lifecycle::Running, ClockMode::Realtime, Some(t0), _) if now - t0 > Duration::from_secs_f64(m.plan.duration_s) + COMPLETION_GRACE => {
+            (Lifecycle::Running, ClockMode::Realtime, Some(t0), _)
+                if now - t0 > Duration::from_secs_f64(m.plan.duration_s) + COMPLETION_GRACE =>
+            {
                 self.finish(Lifecycle::Completed, "duration elapsed (some agents never reported done)").await
             }
-            (Lifecycle::Running, ClockMode::Lockstep, _, Some(step)) if now - m.tick_sent_at > TICK_RESEND => {
+            (Lifecycle::Running, ClockMode::Lockstep, _, Some(step))
+                if now - m.tick_sent_at > TICK_RESEND =>
+            {
                 let tick = ClockTick { mission: m.id, epoch: m.epoch, step };
                 tracing::warn!(step, "tick not acknowledged by everyone: re-sending");
                 if let Some(m) = self.mission.as_mut() {
@@ -435,7 +520,10 @@ impl Coordinator {
     async fn finish(&mut self, end: Lifecycle, why: &str) -> Result<(), CoordinatorError> {
         if let Some(p) = self.pending_reform.take() {
             let reason = format!("the mission ended ({why}) before the reform took effect");
-            p.query.reply(p.query.key_expr().clone(), wire::encode(&MissionReply::Refused { reason })).await.map_err(z)?;
+            p.query
+                .reply(p.query.key_expr().clone(), wire::encode(&MissionReply::Refused { reason }))
+                .await
+                .map_err(z)?;
         }
         let Some(m) = self.mission.as_mut() else { return Ok(()) };
         m.lifecycle = end;

@@ -36,7 +36,11 @@ pub enum CoordinatorError {
 }
 
 #[derive(Debug, Clone, clap::Parser)]
-#[command(name = "coordinator", version, about = "Swarm coordinator: roster, mission lifecycle, leader election, lockstep clock")]
+#[command(
+    name = "coordinator",
+    version,
+    about = "Swarm coordinator: roster, mission lifecycle, leader election, lockstep clock"
+)]
 pub struct Args {
     /// Deployment prefix: keys live under swarm/{prefix}/.
     #[arg(long)]
@@ -61,14 +65,19 @@ const EVENT_QUEUE: usize = 1 << 16;
 pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<(), CoordinatorError> {
     let config = match &args.listen {
         Some(listen) => wire::session::router_config(std::slice::from_ref(listen), &args.connect)?,
-        None if args.connect.is_empty() => return Err(CoordinatorError::Usage("give --listen ENDPOINT (router) or --connect ENDPOINT".into())),
+        None if args.connect.is_empty() => {
+            return Err(CoordinatorError::Usage(
+                "give --listen ENDPOINT (router) or --connect ENDPOINT".into(),
+            ))
+        }
         None => wire::session::client_config(&args.connect)?,
     };
     let session = wire::session::open(config).await?;
     tracing::info!(prefix = %args.prefix, listen = ?args.listen, "coordinator up");
     let decode = Arc::new(DecodeStats::new());
     let (sink, mut events) = events::EventSink::new(EVENT_QUEUE);
-    let mut coordinator = handlers::Coordinator::new(session.clone(), args.prefix.clone(), args.lockstep_window_steps).await?;
+    let mut coordinator =
+        handlers::Coordinator::new(session.clone(), args.prefix.clone(), args.lockstep_window_steps).await?;
     let sources = events::declare(&session, &args.prefix, &sink, &decode).await?;
     let mut timer = tokio::time::interval(TIMER);
     timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);

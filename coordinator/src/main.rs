@@ -6,7 +6,10 @@ use clap::Parser;
 
 fn main() -> anyhow::Result<()> {
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn".into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "info,zenoh=warn".into()),
+        )
         .with_writer(std::io::stderr)
         .init();
     let args = coordinator::Args::parse();
@@ -15,7 +18,5 @@ fn main() -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("cannot start the async runtime")?;
-    runtime
-        .block_on(coordinator::run(args, wire::session::terminated()))
-        .context("coordinator failed")
+    runtime.block_on(coordinator::run(args, wire::session::terminated())).context("coordinator failed")
 }

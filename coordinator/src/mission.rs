@@ -140,12 +140,19 @@ impl Mission {
             Role::Follower => s.formation_error_m,
             Role::Leader => {
                 let r = self.plan.scenario.reference.sample(s.time_s).p;
-                Some(((r[0] - s.state[0]).powi(2) + (r[1] - s.state[1]).powi(2) + (r[2] - s.state[2]).powi(2)).sqrt())
+                Some(
+                    ((r[0] - s.state[0]).powi(2) + (r[1] - s.state[1]).powi(2) + (r[2] - s.state[2]).powi(2))
+                        .sqrt(),
+                )
             }
             Role::Unassigned => None,
         };
         if let Some(e) = error {
-            self.metrics.agents.entry(s.agent).or_insert_with(|| Track { role: s.role, ..Track::default() }).add(s.role, e);
+            self.metrics
+                .agents
+                .entry(s.agent)
+                .or_insert_with(|| Track { role: s.role, ..Track::default() })
+                .add(s.role, e);
         }
     }
 
@@ -153,7 +160,13 @@ impl Mission {
         let agents: Vec<AgentMetrics> = self.metrics.agents.iter().map(|(id, t)| t.summary(*id)).collect();
         // `None` (null) when no state of that role was flown after the transient, e.g. a mission
         // shorter than it: a 0 would read as a perfect formation.
-        let worst = |role: Role| agents.iter().filter(|a| a.role == role_name(role) && a.samples > 0).map(|a| a.rmse_after_m).reduce(f64::max);
+        let worst = |role: Role| {
+            agents
+                .iter()
+                .filter(|a| a.role == role_name(role) && a.samples > 0)
+                .map(|a| a.rmse_after_m)
+                .reduce(f64::max)
+        };
         let report = Report {
             mission: self.id,
             scenario: self.plan.scenario.name,
@@ -207,7 +220,13 @@ impl Track {
 
     fn summary(&self, id: AgentId) -> AgentMetrics {
         let rmse = if self.samples == 0 { 0.0 } else { (self.sum_sq / self.samples as f64).sqrt() };
-        AgentMetrics { agent: id.get(), role: role_name(self.role), rmse_after_m: rmse, peak_after_m: self.peak, samples: self.samples }
+        AgentMetrics {
+            agent: id.get(),
+            role: role_name(self.role),
+            rmse_after_m: rmse,
+            peak_after_m: self.peak,
+            samples: self.samples,
+        }
     }
 }
 

@@ -75,22 +75,43 @@ pub fn controller(spec: &MissionSpec) -> Result<ControllerSpec, String> {
         (design.w1, design.w2, design.w3, design.w4) = (w.w1.into(), w.w2.into(), w.w3.into(), w.w4.into());
     }
     let g = match &spec.hinf_gains {
-        Some(k) => HinfGains { k_p: k.k_p.into(), k_v: k.k_v.into(), k_zeta: k.k_zeta.into(), k_eta: k.k_eta.into() },
+        Some(k) => {
+            HinfGains { k_p: k.k_p.into(), k_v: k.k_v.into(), k_zeta: k.k_zeta.into(), k_eta: k.k_eta.into() }
+        }
         None => design.design(&j).map_err(|e| format!("gains fail Theorem 2: {e}"))?,
     };
     design.check(&g, &j).map_err(|e| format!("gains fail Theorem 2: {e}"))?;
     Ok(match kind {
-        ControllerKind::Hinf => ControllerSpec::Hinf { k_p: g.k_p.into(), k_v: g.k_v.into(), k_zeta: g.k_zeta.into(), k_eta: g.k_eta.into() },
+        ControllerKind::Hinf => ControllerSpec::Hinf {
+            k_p: g.k_p.into(),
+            k_v: g.k_v.into(),
+            k_zeta: g.k_zeta.into(),
+            k_eta: g.k_eta.into(),
+        },
         ControllerKind::Ibs => {
-            let ibs = spec.ibs_gains.map_or_else(IbsGains::default, |i| IbsGains { b: i.b.into(), c: i.c.into(), k: i.k.into() });
+            let ibs = spec.ibs_gains.map_or_else(IbsGains::default, |i| IbsGains {
+                b: i.b.into(),
+                c: i.c.into(),
+                k: i.k.into(),
+            });
             ibs.validate().map_err(|e| format!("IBS gains: {e}"))?;
-            ControllerSpec::Ibs { b: ibs.b.into(), c: ibs.c.into(), k: ibs.k.into(), k_zeta: g.k_zeta.into(), k_eta: g.k_eta.into() }
+            ControllerSpec::Ibs {
+                b: ibs.b.into(),
+                c: ibs.c.into(),
+                k: ibs.k.into(),
+                k_zeta: g.k_zeta.into(),
+                k_eta: g.k_eta.into(),
+            }
         }
     })
 }
 
 /// The formation's geometries for `n` followers.
-pub fn geometries_for(formation: &FormationSpec, scenario: &Scenario, n: usize) -> Result<Vec<Geometry>, String> {
+pub fn geometries_for(
+    formation: &FormationSpec,
+    scenario: &Scenario,
+    n: usize,
+) -> Result<Vec<Geometry>, String> {
     let geometries = match formation {
         FormationSpec::Shape { name, .. } if name == SCENARIO_SHAPE => spread(&scenario.geometry, n),
         FormationSpec::Shape { name, spacing_m } => shape(name, n, *spacing_m).map_err(|e| e.to_string())?,
@@ -110,7 +131,11 @@ pub fn geometries_for(formation: &FormationSpec, scenario: &Scenario, n: usize) 
 }
 
 /// Geometries and start positions of the mission's followers.
-fn formation(spec: &MissionSpec, scenario: &Scenario, n: usize) -> Result<(Vec<Geometry>, Vec<[f64; 3]>), String> {
+fn formation(
+    spec: &MissionSpec,
+    scenario: &Scenario,
+    n: usize,
+) -> Result<(Vec<Geometry>, Vec<[f64; 3]>), String> {
     if let FormationSpec::Explicit(list) = &spec.formation {
         if list.len() != n {
             return Err(format!("the formation lists {} geometries for {n} followers", list.len()));
@@ -118,7 +143,9 @@ fn formation(spec: &MissionSpec, scenario: &Scenario, n: usize) -> Result<(Vec<G
     }
     let geometries = geometries_for(&spec.formation, scenario, n)?;
     let starts = match &spec.formation {
-        FormationSpec::Shape { name, .. } if name == SCENARIO_SHAPE => scenario.followers(n).into_iter().map(|(_, p)| p.into()).collect(),
+        FormationSpec::Shape { name, .. } if name == SCENARIO_SHAPE => {
+            scenario.followers(n).into_iter().map(|(_, p)| p.into()).collect()
+        }
         _ => geometries
             .iter()
             .map(|g| {
@@ -146,7 +173,11 @@ pub fn plan(spec: &MissionSpec, live: &[AgentId]) -> Result<MissionPlan, String>
     let n = spec.followers as usize;
     let (geometries, follower_starts) = formation(spec, &scenario, n)?;
     if live.len() < n + 1 {
-        return Err(format!("not enough agents: the mission needs {} (1 leader + {n} followers), {} live", n + 1, live.len()));
+        return Err(format!(
+            "not enough agents: the mission needs {} (1 leader + {n} followers), {} live",
+            n + 1,
+            live.len()
+        ));
     }
     let leader = match spec.leader {
         Some(id) if live.contains(&id) => id,
@@ -156,7 +187,16 @@ pub fn plan(spec: &MissionSpec, live: &[AgentId]) -> Result<MissionPlan, String>
     let followers: Vec<AgentId> = live.iter().copied().filter(|id| *id != leader).take(n).collect();
     let mut starts = vec![scenario.leader_start.into()];
     starts.extend(follower_starts);
-    Ok(MissionPlan { spec: spec.clone(), scenario, controller, duration_s, leader, followers, geometries, starts })
+    Ok(MissionPlan {
+        spec: spec.clone(),
+        scenario,
+        controller,
+        duration_s,
+        leader,
+        followers,
+        geometries,
+        starts,
+    })
 }
 
 /// The scenario flown: the named one, or the waypoint path (which needs the name `waypoints`,
@@ -164,7 +204,9 @@ pub fn plan(spec: &MissionSpec, live: &[AgentId]) -> Result<MissionPlan, String>
 pub fn scenario(spec: &MissionSpec) -> Result<Scenario, String> {
     match &spec.reference {
         None => Scenario::named(&spec.scenario).map_err(|e| e.to_string()),
-        Some(_) if spec.scenario != WAYPOINTS => Err(format!("a waypoint reference needs scenario {WAYPOINTS:?}, got {:?}", spec.scenario)),
+        Some(_) if spec.scenario != WAYPOINTS => {
+            Err(format!("a waypoint reference needs scenario {WAYPOINTS:?}, got {:?}", spec.scenario))
+        }
         Some(r) => Scenario::waypoints(&r.points_m, r.cruise_mps).map_err(|e| format!("reference: {e}")),
     }
 }
@@ -198,8 +240,12 @@ pub fn reform(
         Some(id) if id == old => old,
         Some(id) => {
             let Some(slot) = followers.iter().position(|f| *f == id) else {
-                let members: Vec<String> = std::iter::once(old).chain(followers.iter().copied()).map(|a| a.to_string()).collect();
-                return Err(format!("leader {id} is not a member of the mission (members: {})", members.join(", ")));
+                let members: Vec<String> =
+                    std::iter::once(old).chain(followers.iter().copied()).map(|a| a.to_string()).collect();
+                return Err(format!(
+                    "leader {id} is not a member of the mission (members: {})",
+                    members.join(", ")
+                ));
             };
             if !live(id) {
                 return Err(format!("leader {id} is not live"));
@@ -273,10 +319,14 @@ mod tests {
         refuse(&|s| s.controller = "pid".into(), 4, "pid");
         refuse(&|s| s.gamma = Some(0.9), 4, "Theorem 2");
         refuse(&|s| s.gamma = Some(1.0), 4, "gamma");
-        refuse(&|s| {
-            let g = Geometry { d_m: 2.0, rho_rad: 0.0, sigma_rad: 0.0 };
-            s.formation = FormationSpec::Explicit(vec![g, g, g]);
-        }, 4, "apart");
+        refuse(
+            &|s| {
+                let g = Geometry { d_m: 2.0, rho_rad: 0.0, sigma_rad: 0.0 };
+                s.formation = FormationSpec::Explicit(vec![g, g, g]);
+            },
+            4,
+            "apart",
+        );
         refuse(&|s| s.formation = FormationSpec::Shape { name: "star".into(), spacing_m: 1.0 }, 4, "star");
         refuse(&|_| {}, 3, "not enough agents");
         refuse(&|s| s.leader = Some(AgentId(9)), 4, "not live");
@@ -286,7 +336,10 @@ mod tests {
     fn a_waypoint_mission_flies_the_waypoint_path() {
         let mut s = spec();
         s.scenario = WAYPOINTS.into();
-        s.reference = Some(wire::WaypointReference { points_m: vec![[0.0, 0.0, 1.0], [3.0, 0.0, 1.0]], cruise_mps: 1.0 });
+        s.reference = Some(wire::WaypointReference {
+            points_m: vec![[0.0, 0.0, 1.0], [3.0, 0.0, 1.0]],
+            cruise_mps: 1.0,
+        });
         s.duration_s = None;
         let p = plan(&s, &ids(4)).expect("plan");
         assert_eq!(p.scenario.name, WAYPOINTS);
@@ -301,9 +354,26 @@ mod tests {
             assert!(reason.contains(word), "{reason:?} should mention {word:?}");
         };
         refuse(&|t| t.scenario = "path1".into(), "needs scenario \"waypoints\"");
-        refuse(&|t| t.reference = Some(wire::WaypointReference { points_m: vec![[0.0; 3]], cruise_mps: 1.0 }), "at least 2 points");
-        refuse(&|t| t.reference = Some(wire::WaypointReference { points_m: vec![[0.0; 3], [f64::NAN, 0.0, 0.0]], cruise_mps: 1.0 }), "waypoint 1 is not finite");
-        refuse(&|t| t.reference = Some(wire::WaypointReference { points_m: vec![[0.0; 3], [1.0; 3]], cruise_mps: 0.0 }), "cruise speed");
+        refuse(
+            &|t| t.reference = Some(wire::WaypointReference { points_m: vec![[0.0; 3]], cruise_mps: 1.0 }),
+            "at least 2 points",
+        );
+        refuse(
+            &|t| {
+                t.reference = Some(wire::WaypointReference {
+                    points_m: vec![[0.0; 3], [f64::NAN, 0.0, 0.0]],
+                    cruise_mps: 1.0,
+                })
+            },
+            "waypoint 1 is not finite",
+        );
+        refuse(
+            &|t| {
+                t.reference =
+                    Some(wire::WaypointReference { points_m: vec![[0.0; 3], [1.0; 3]], cruise_mps: 0.0 })
+            },
+            "cruise speed",
+        );
         s.reference = None;
         assert!(plan(&s, &ids(4)).expect_err("no such scenario").contains("waypoints"));
     }
@@ -316,10 +386,15 @@ mod tests {
     fn explicit_gains_are_checked_by_theorem_2_and_carried_as_given() {
         let mut s = spec();
         s.hinf_gains = Some(hinf(4.0, [4.5; 3]));
-        let ControllerSpec::Hinf { k_v, k_eta, .. } = controller(&s).expect("admissible") else { panic!("hinf") };
+        let ControllerSpec::Hinf { k_v, k_eta, .. } = controller(&s).expect("admissible") else {
+            panic!("hinf")
+        };
         assert_eq!((k_v, k_eta), ([4.5; 3], [0.2, 0.2, 0.25]));
         s.hinf_gains = Some(hinf(4.0, [4.0, 3.1, 4.0]));
-        assert_eq!(controller(&s).expect_err("violates (17)"), "gains fail Theorem 2: K_v on y: 3.1 < 4 required by (17)");
+        assert_eq!(
+            controller(&s).expect_err("violates (17)"),
+            "gains fail Theorem 2: K_v on y: 3.1 < 4 required by (17)"
+        );
         // A larger gamma needs less; a smaller one more: the same gains fail (15) at gamma 1.2.
         s.hinf_gains = Some(hinf(4.0, [4.5; 3]));
         s.gamma = Some(1.2);
@@ -332,7 +407,8 @@ mod tests {
         s.weights = Some(wire::HinfWeights { w1: [27.0; 3], w2: [3.0; 3], w3: [4.0; 3], w4: [0.01; 3] });
         let ControllerSpec::Hinf { k_p, .. } = controller(&s).expect("design") else { panic!("hinf") };
         assert!((k_p[0] - 6.0).abs() < 1e-12, "sqrt(4/3 * 27) = 6, got {}", k_p[0]);
-        s.weights = Some(wire::HinfWeights { w1: [12.0; 3], w2: [3.0; 3], w3: [4.0, 0.0, 4.0], w4: [0.01; 3] });
+        s.weights =
+            Some(wire::HinfWeights { w1: [12.0; 3], w2: [3.0; 3], w3: [4.0, 0.0, 4.0], w4: [0.01; 3] });
         assert!(controller(&s).expect_err("W3").contains("W3 on y must be > 0"));
         s.weights = None;
         s.controller = "ibs".into();
@@ -352,22 +428,47 @@ mod tests {
         let all_live = |_| true;
         let r = reform(current, &scenario, all_live, None, Some(AgentId(3))).expect("reform");
         assert_eq!(r.leader, AgentId(3));
-        assert_eq!(r.followers, vec![AgentId(2), AgentId(1), AgentId(4)], "the old leader takes the new one's slot");
+        assert_eq!(
+            r.followers,
+            vec![AgentId(2), AgentId(1), AgentId(4)],
+            "the old leader takes the new one's slot"
+        );
         assert_eq!(r.geometries, geometries_for(&line, &scenario, 3).expect("line"));
         let ring = FormationSpec::Shape { name: "ring".into(), spacing_m: 2.0 };
         let r = reform(current, &scenario, all_live, Some(&ring), None).expect("new shape");
         assert_eq!((r.leader, r.followers.as_slice(), &r.formation), (AgentId(1), &followers[..], &ring));
-        assert_eq!(reform(current, &scenario, all_live, None, Some(AgentId(1))).expect("same leader").followers, followers.to_vec());
-        let refuse = |formation: Option<&FormationSpec>, leader: Option<AgentId>, live: &dyn Fn(AgentId) -> bool, word: &str| {
+        assert_eq!(
+            reform(current, &scenario, all_live, None, Some(AgentId(1))).expect("same leader").followers,
+            followers.to_vec()
+        );
+        let refuse = |formation: Option<&FormationSpec>,
+                      leader: Option<AgentId>,
+                      live: &dyn Fn(AgentId) -> bool,
+                      word: &str| {
             let reason = reform(current, &scenario, live, formation, leader).expect_err("refused");
             assert!(reason.contains(word), "{reason:?} should mention {word:?}");
         };
-        refuse(None, Some(AgentId(9)), &all_live, "leader 9 is not a member of the mission (members: 1, 2, 3, 4)");
+        refuse(
+            None,
+            Some(AgentId(9)),
+            &all_live,
+            "leader 9 is not a member of the mission (members: 1, 2, 3, 4)",
+        );
         refuse(None, Some(AgentId(3)), &|id| id != AgentId(3), "leader 3 is not live");
         let g = |sigma_rad| Geometry { d_m: 2.0, rho_rad: 0.0, sigma_rad };
-        refuse(Some(&FormationSpec::Explicit(vec![g(0.0), g(1.0)])), None, &all_live, "2 geometries for 3 followers");
+        refuse(
+            Some(&FormationSpec::Explicit(vec![g(0.0), g(1.0)])),
+            None,
+            &all_live,
+            "2 geometries for 3 followers",
+        );
         refuse(Some(&FormationSpec::Explicit(vec![g(0.0), g(1.0), g(1.01)])), None, &all_live, "apart");
-        refuse(Some(&FormationSpec::Explicit(vec![g(0.0), g(1.0), Geometry { d_m: -1.0, ..g(2.0) }])), None, &all_live, "geometry 2: d must be");
+        refuse(
+            Some(&FormationSpec::Explicit(vec![g(0.0), g(1.0), Geometry { d_m: -1.0, ..g(2.0) }])),
+            None,
+            &all_live,
+            "geometry 2: d must be",
+        );
         refuse(Some(&FormationSpec::Shape { name: "line".into(), spacing_m: 0.1 }), None, &all_live, "apart");
         refuse(Some(&FormationSpec::Shape { name: "star".into(), spacing_m: 1.0 }), None, &all_live, "star");
     }

@@ -81,9 +81,15 @@ impl Sinusoid {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Wind {
-    Constant { force_n: [f64; 3] },
+    Constant {
+        force_n: [f64; 3],
+    },
     /// `mean + amplitude sin(omega t)` per axis.
-    Gust { mean_n: [f64; 3], amplitude_n: [f64; 3], omega_rad_s: f64 },
+    Gust {
+        mean_n: [f64; 3],
+        amplitude_n: [f64; 3],
+        omega_rad_s: f64,
+    },
 }
 
 impl Wind {
@@ -151,7 +157,9 @@ mod tests {
         let s = Sinusoid::paper_attitude();
         assert_eq!(s.at(0.0), 0.01);
         let t = 0.5;
-        let want = 0.01 + 0.01 * (0.024 * std::f64::consts::PI * t).sin() + 0.05 * (1.32 * std::f64::consts::PI * t).sin();
+        let want = 0.01
+            + 0.01 * (0.024 * std::f64::consts::PI * t).sin()
+            + 0.05 * (1.32 * std::f64::consts::PI * t).sin();
         assert_eq!(s.at(t), want);
     }
 

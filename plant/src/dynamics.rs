@@ -41,8 +41,12 @@ fn small_sin_cos(x: f64) -> (f64, f64) {
         let c = 1.0 - x2 * 0.5 * (1.0 - x2 * (1.0 / 12.0));
         return (s, c);
     }
-    let s = x * (1.0 - x2 * (1.0 / 6.0) * (1.0 - x2 * (1.0 / 20.0) * (1.0 - x2 * (1.0 / 42.0) * (1.0 - x2 * (1.0 / 72.0)))));
-    let c = 1.0 - x2 * 0.5 * (1.0 - x2 * (1.0 / 12.0) * (1.0 - x2 * (1.0 / 30.0) * (1.0 - x2 * (1.0 / 56.0))));
+    let s = x
+        * (1.0
+            - x2 * (1.0 / 6.0)
+                * (1.0 - x2 * (1.0 / 20.0) * (1.0 - x2 * (1.0 / 42.0) * (1.0 - x2 * (1.0 / 72.0)))));
+    let c =
+        1.0 - x2 * 0.5 * (1.0 - x2 * (1.0 / 12.0) * (1.0 - x2 * (1.0 / 30.0) * (1.0 - x2 * (1.0 / 56.0))));
     (s, c)
 }
 
@@ -79,7 +83,13 @@ pub fn derivative(x: &State, act: &Actuation, dist: &Disturbance, params: &Vehic
 
 /// [`derivative`] with the sines and cosines of `x.zeta` supplied.
 #[inline]
-pub fn derivative_with(x: &State, trig: &EulerTrig, act: &Actuation, dist: &Disturbance, params: &VehicleParams) -> StateDot {
+pub fn derivative_with(
+    x: &State,
+    trig: &EulerTrig,
+    act: &Actuation,
+    dist: &Disturbance,
+    params: &VehicleParams,
+) -> StateDot {
     derivative_fast(x, trig, act, dist, &Inverses::of(params), params)
 }
 
@@ -99,7 +109,14 @@ impl Inverses {
 }
 
 #[inline]
-fn derivative_fast(x: &State, trig: &EulerTrig, act: &Actuation, dist: &Disturbance, inv: &Inverses, params: &VehicleParams) -> StateDot {
+fn derivative_fast(
+    x: &State,
+    trig: &EulerTrig,
+    act: &Actuation,
+    dist: &Disturbance,
+    inv: &Inverses,
+    params: &VehicleParams,
+) -> StateDot {
     let (s, c) = (&trig.sin, &trig.cos);
     let dir = thrust_direction(s[0], c[0], s[1], c[1], s[2], c[2]);
     let mut v_dot = (dir * act.thrust_n + dist.force_n) * inv.mass;
@@ -108,7 +125,9 @@ fn derivative_fast(x: &State, trig: &EulerTrig, act: &Actuation, dist: &Disturba
     let j = &params.inertia_kg_m2;
     let eta = &x.eta;
     let j_eta = j.component_mul(eta);
-    let rhs = act.torque_nm - eta.cross(&j_eta) - gyroscopic_torque(eta, act.omega_r_rad_s, params.rotor_inertia_kg_m2)
+    let rhs = act.torque_nm
+        - eta.cross(&j_eta)
+        - gyroscopic_torque(eta, act.omega_r_rad_s, params.rotor_inertia_kg_m2)
         + dist.torque_nm;
     StateDot { p: x.v, v: v_dot, zeta: x.eta, eta: rhs.component_mul(&inv.inertia) }
 }
@@ -117,13 +136,26 @@ fn derivative_fast(x: &State, trig: &EulerTrig, act: &Actuation, dist: &Disturba
 /// Returns the new state and the derivative at the start of the step (the acceleration an IMU
 /// would report at `t_k`), which callers publish without recomputing it.
 #[inline]
-pub fn rk4_step(x: &State, act: &Actuation, dist: &Disturbance, params: &VehicleParams, dt_s: f64) -> (State, StateDot) {
+pub fn rk4_step(
+    x: &State,
+    act: &Actuation,
+    dist: &Disturbance,
+    params: &VehicleParams,
+    dt_s: f64,
+) -> (State, StateDot) {
     rk4_step_with(x, &EulerTrig::of(&x.zeta), act, dist, params, dt_s)
 }
 
 /// [`rk4_step`] with the trig of `x.zeta` supplied (the controller already computed it).
 #[inline]
-pub fn rk4_step_with(x: &State, trig: &EulerTrig, act: &Actuation, dist: &Disturbance, params: &VehicleParams, dt_s: f64) -> (State, StateDot) {
+pub fn rk4_step_with(
+    x: &State,
+    trig: &EulerTrig,
+    act: &Actuation,
+    dist: &Disturbance,
+    params: &VehicleParams,
+    dt_s: f64,
+) -> (State, StateDot) {
     let trig = *trig;
     let inv = Inverses::of(params);
     let stage = |d: &StateDot, h: f64| {
@@ -172,7 +204,8 @@ mod tests {
     fn integrate(dt: f64) -> State {
         let params = VehicleParams::TABLE_I;
         let act = mix(&Command { thrust_n: 6.0, torque_nm: Vector3::new(2e-3, -1e-3, 5e-4) }, &params);
-        let dist = Disturbance { force_n: Vector3::new(0.3, -0.2, 0.1), torque_nm: Vector3::new(1e-4, 0.0, -2e-4) };
+        let dist =
+            Disturbance { force_n: Vector3::new(0.3, -0.2, 0.1), torque_nm: Vector3::new(1e-4, 0.0, -2e-4) };
         let mut x = State { eta: Vector3::new(0.5, -0.3, 0.8), ..State::default() };
         let n = (2.0 / dt).round() as usize;
         for _ in 0..n {
@@ -219,7 +252,12 @@ mod tests {
     #[test]
     fn rotational_dynamics_match_component_form() {
         let params = VehicleParams::TABLE_I;
-        let act = Actuation { thrust_n: 0.0, torque_nm: Vector3::new(0.01, 0.02, 0.03), omega_r_rad_s: 12.0, rotor_rad_s: [0.0; 4] };
+        let act = Actuation {
+            thrust_n: 0.0,
+            torque_nm: Vector3::new(0.01, 0.02, 0.03),
+            omega_r_rad_s: 12.0,
+            rotor_rad_s: [0.0; 4],
+        };
         let x = State { eta: Vector3::new(0.3, -0.5, 0.7), ..State::default() };
         let d = derivative(&x, &act, &Disturbance::default(), &params).eta;
         let j = params.inertia_kg_m2;

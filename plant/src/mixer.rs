@@ -47,7 +47,11 @@ pub fn mix(cmd: &Command, params: &VehicleParams) -> Actuation {
     let w = [w_sq[0].sqrt(), w_sq[1].sqrt(), w_sq[2].sqrt(), w_sq[3].sqrt()];
     Actuation {
         thrust_n: kf * (w_sq[0] + w_sq[1] + w_sq[2] + w_sq[3]),
-        torque_nm: Vector3::new(lkf * (w_sq[3] - w_sq[1]), lkf * (w_sq[2] - w_sq[0]), kd * (-w_sq[0] + w_sq[1] - w_sq[2] + w_sq[3])),
+        torque_nm: Vector3::new(
+            lkf * (w_sq[3] - w_sq[1]),
+            lkf * (w_sq[2] - w_sq[0]),
+            kd * (-w_sq[0] + w_sq[1] - w_sq[2] + w_sq[3]),
+        ),
         omega_r_rad_s: -w[0] + w[1] - w[2] + w[3],
         rotor_rad_s: w,
     }

@@ -63,7 +63,12 @@ impl State {
     /// `self + h * d`, the RK4 stage update.
     #[inline]
     pub fn advanced(&self, d: &StateDot, h: f64) -> Self {
-        Self { p: self.p + d.p * h, v: self.v + d.v * h, zeta: self.zeta + d.zeta * h, eta: self.eta + d.eta * h }
+        Self {
+            p: self.p + d.p * h,
+            v: self.v + d.v * h,
+            zeta: self.zeta + d.zeta * h,
+            eta: self.eta + d.eta * h,
+        }
     }
 }
 

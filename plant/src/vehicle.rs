@@ -51,7 +51,14 @@ impl Vehicle {
     }
 
     /// [`Vehicle::step`] with the trig of the current attitude supplied.
-    pub fn step_with(&mut self, k: u64, trig: &EulerTrig, cmd: &Command, dist: &Disturbance, dt_s: f64) -> StepRecord {
+    pub fn step_with(
+        &mut self,
+        k: u64,
+        trig: &EulerTrig,
+        cmd: &Command,
+        dist: &Disturbance,
+        dt_s: f64,
+    ) -> StepRecord {
         if let Some((at, factor)) = self.mass_change {
             if k == at {
                 self.params = self.params.with_mass_factor(factor);
@@ -74,7 +81,8 @@ mod tests {
     #[test]
     fn mass_change_happens_at_its_step() {
         let p = VehicleParams::TABLE_I;
-        let mut v = Vehicle::new(p, State::default()).with_mass_change(MassChange { at_s: 0.002, factor: 1.2 }, 1e-3);
+        let mut v =
+            Vehicle::new(p, State::default()).with_mass_change(MassChange { at_s: 0.002, factor: 1.2 }, 1e-3);
         let cmd = Command { thrust_n: p.hover_thrust_n(), torque_nm: Vector3::zeros() };
         v.step(0, &cmd, &Disturbance::default(), 1e-3);
         v.step(1, &cmd, &Disturbance::default(), 1e-3);

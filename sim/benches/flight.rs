@@ -11,7 +11,8 @@ use sim::{Circumstance, ControllerKind, RunSpec, Scenario};
 use std::time::Duration;
 
 fn spec(name: &str, circumstance: Circumstance, controller: ControllerKind) -> RunSpec {
-    RunSpec::new(Scenario::named(name).expect("known scenario"), circumstance, controller, 1).expect("default gains")
+    RunSpec::new(Scenario::named(name).expect("known scenario"), circumstance, controller, 1)
+        .expect("default gains")
 }
 
 fn agent_step(c: &mut Criterion) {
@@ -41,13 +42,16 @@ fn full_run(c: &mut Criterion) {
     g.sample_size(10).measurement_time(Duration::from_secs(8));
     for kind in [ControllerKind::Hinf, ControllerKind::Ibs] {
         let s = spec("path1", Circumstance::Nominal, kind);
-        g.bench_function(format!("path1_160s_two_vehicles/{kind}"), |b| b.iter(|| black_box(evaluate(&s, &mut []).formation_rmse_m)));
+        g.bench_function(format!("path1_160s_two_vehicles/{kind}"), |b| {
+            b.iter(|| black_box(evaluate(&s, &mut []).formation_rmse_m))
+        });
     }
     g.finish();
 }
 
 fn study(c: &mut Criterion) {
-    let specs: Vec<RunSpec> = matrix().iter().map(|case| spec(case.scenario, case.circumstance, case.controller)).collect();
+    let specs: Vec<RunSpec> =
+        matrix().iter().map(|case| spec(case.scenario, case.circumstance, case.controller)).collect();
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut g = c.benchmark_group("study");
     g.sample_size(10).measurement_time(Duration::from_secs(20));
@@ -81,8 +85,14 @@ fn parts(c: &mut Criterion) {
     let out = agent.controller.update(&x, &target, 0.0);
     let act = plant::mix(&out.command, &params);
     let dist = plant::Disturbance::default();
-    c.bench_function("part/controller", |b| b.iter(|| black_box(agent.controller.update(black_box(&x), &target, 0.0))));
+    c.bench_function("part/controller", |b| {
+        b.iter(|| black_box(agent.controller.update(black_box(&x), &target, 0.0)))
+    });
     c.bench_function("part/mix", |b| b.iter(|| black_box(plant::mix(black_box(&out.command), &params))));
-    c.bench_function("part/rk4", |b| b.iter(|| black_box(plant::rk4_step(black_box(&x), &act, &dist, &params, 1e-3))));
-    c.bench_function("part/disturbance_none", |b| b.iter(|| black_box(agent.disturbance.sample(black_box(5), 1e-3))));
+    c.bench_function("part/rk4", |b| {
+        b.iter(|| black_box(plant::rk4_step(black_box(&x), &act, &dist, &params, 1e-3)))
+    });
+    c.bench_function("part/disturbance_none", |b| {
+        b.iter(|| black_box(agent.disturbance.sample(black_box(5), 1e-3)))
+    });
 }

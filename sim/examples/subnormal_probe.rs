@@ -5,7 +5,8 @@ use std::time::Instant;
 
 fn main() {
     for kind in [ControllerKind::Hinf, ControllerKind::Ibs] {
-        let spec = RunSpec::new(Scenario::named("path1").expect("known"), Circumstance::Nominal, kind, 1).expect("gains");
+        let spec = RunSpec::new(Scenario::named("path1").expect("known"), Circumstance::Nominal, kind, 1)
+            .expect("gains");
         let mut agent = spec.agents(true).remove(0);
         let target = Target::hold(agent.vehicle.state.p + nalgebra::Vector3::new(0.1, -0.1, 0.2), 0.1);
         let mut k = 0u64;
@@ -21,9 +22,16 @@ fn main() {
                     }
                 }
                 let e = (o.target.p - o.state.p).norm();
-                if e != 0.0 { smallest = smallest.min(e * e); }
+                if e != 0.0 {
+                    smallest = smallest.min(e * e);
+                }
             }
-            println!("{kind} t={:>5} s: {:>6.1} ns/step, smallest nonzero |x| {:e}", (window + 1) * 100, t0.elapsed().as_nanos() as f64 / 1e5, smallest);
+            println!(
+                "{kind} t={:>5} s: {:>6.1} ns/step, smallest nonzero |x| {:e}",
+                (window + 1) * 100,
+                t0.elapsed().as_nanos() as f64 / 1e5,
+                smallest
+            );
         }
     }
 }

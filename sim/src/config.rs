@@ -174,13 +174,19 @@ impl RunConfig {
         let circumstance: Circumstance = self.circumstance.as_deref().unwrap_or("nominal").parse()?;
         let followers = self.followers.unwrap_or(1);
         if !(1..=MAX_FOLLOWERS).contains(&followers) {
-            return Err(invalid("followers", format!("must be between 1 and {MAX_FOLLOWERS}, got {followers}")));
+            return Err(invalid(
+                "followers",
+                format!("must be between 1 and {MAX_FOLLOWERS}, got {followers}"),
+            ));
         }
         let parse_kind = |s: &str| s.parse::<ControllerKind>().map_err(|e| invalid("controller", e));
         let controllers = match &self.vehicle_controllers {
             Some(list) => {
                 if list.len() != followers + 1 {
-                    return Err(invalid("vehicle_controllers", format!("needs {} entries (leader first), got {}", followers + 1, list.len())));
+                    return Err(invalid(
+                        "vehicle_controllers",
+                        format!("needs {} entries (leader first), got {}", followers + 1, list.len()),
+                    ));
                 }
                 list.iter().map(|s| parse_kind(s)).collect::<Result<Vec<_>, _>>()?
             }
@@ -201,7 +207,10 @@ impl RunConfig {
         if let Some(dt) = self.dt_s {
             spec.dt_s = positive("dt_s", dt)?;
             if dt > 0.02 {
-                return Err(invalid("dt_s", format!("must be at most 0.02 s for a stable attitude loop, got {dt}")));
+                return Err(invalid(
+                    "dt_s",
+                    format!("must be at most 0.02 s for a stable attitude loop, got {dt}"),
+                ));
             }
         }
         if spec.steps() == 0 {
@@ -219,14 +228,20 @@ impl RunConfig {
         if let Some(h) = &self.hinf {
             let d = &mut spec.hinf_design;
             d.gamma = h.gamma.unwrap_or(d.gamma);
-            for (slot, value) in [(&mut d.w1, h.w1), (&mut d.w2, h.w2), (&mut d.w3, h.w3), (&mut d.w4, h.w4)] {
+            for (slot, value) in [(&mut d.w1, h.w1), (&mut d.w2, h.w2), (&mut d.w3, h.w3), (&mut d.w4, h.w4)]
+            {
                 if let Some(v) = value {
                     *slot = v.vector();
                 }
             }
             spec.hinf_gains = match &h.gains {
                 Some(g) => {
-                    let gains = HinfGains { k_p: g.k_p.vector(), k_v: g.k_v.vector(), k_zeta: g.k_zeta.vector(), k_eta: g.k_eta.vector() };
+                    let gains = HinfGains {
+                        k_p: g.k_p.vector(),
+                        k_v: g.k_v.vector(),
+                        k_zeta: g.k_zeta.vector(),
+                        k_eta: g.k_eta.vector(),
+                    };
                     spec.hinf_design.check(&gains, &spec.params.inertia_kg_m2)?;
                     gains
                 }
@@ -235,7 +250,11 @@ impl RunConfig {
         }
         if let Some(i) = &self.ibs {
             let d = IbsGains::default();
-            spec.ibs_gains = IbsGains { b: i.b.map_or(d.b, Axes::vector), c: i.c.map_or(d.c, Axes::vector), k: i.k.map_or(d.k, Axes::vector) };
+            spec.ibs_gains = IbsGains {
+                b: i.b.map_or(d.b, Axes::vector),
+                c: i.c.map_or(d.c, Axes::vector),
+                k: i.k.map_or(d.k, Axes::vector),
+            };
             spec.ibs_gains.validate().map_err(ConfigError::IbsGains)?;
         }
         Ok((spec, OutputOptions { log_hz }))
@@ -268,7 +287,9 @@ mod tests {
     fn unknown_fields_and_names_are_errors() {
         let err = RunConfig::from_toml("scenaro = \"path1\"").expect_err("typo");
         assert!(err.to_string().contains("scenaro"), "{err}");
-        let bad = |toml: &str| RunConfig::from_toml(toml).expect("parses").resolve().expect_err("invalid").to_string();
+        let bad = |toml: &str| {
+            RunConfig::from_toml(toml).expect("parses").resolve().expect_err("invalid").to_string()
+        };
         assert!(bad("scenario = \"path9\"").contains("path9"));
         assert!(bad("circumstance = \"windy\"").contains("windy"));
         assert!(bad("controller = \"pid\"").contains("pid"));
@@ -276,14 +297,20 @@ mod tests {
         assert!(bad("[hinf]\ngamma = 1.0").contains("gamma"));
         assert!(bad("[hinf]\nw3 = [4.0, 0.0, 4.0]").contains("W3 on y"));
         assert!(bad("[ibs]\nc = -2.0").contains("c on x"));
-        let weak = "[hinf]\ngains = { k_p = 4.0, k_v = [4.0, 3.1, 4.0], k_zeta = 2.0, k_eta = [0.2, 0.2, 0.25] }";
+        let weak =
+            "[hinf]\ngains = { k_p = 4.0, k_v = [4.0, 3.1, 4.0], k_zeta = 2.0, k_eta = [0.2, 0.2, 0.25] }";
         assert_eq!(bad(weak), "H-infinity gains: K_v on y: 3.1 < 4 required by (17)");
     }
 
     #[test]
     fn flags_override_the_file() {
-        let file = RunConfig::from_toml("scenario = \"path2\"\nfollowers = 3\n[hinf]\ngamma = 3.0").expect("parses");
-        let flags = RunConfig { scenario: Some("path1".into()), hinf: Some(HinfConfig { w1: Some(Axes::All(20.0)), ..Default::default() }), ..Default::default() };
+        let file =
+            RunConfig::from_toml("scenario = \"path2\"\nfollowers = 3\n[hinf]\ngamma = 3.0").expect("parses");
+        let flags = RunConfig {
+            scenario: Some("path1".into()),
+            hinf: Some(HinfConfig { w1: Some(Axes::All(20.0)), ..Default::default() }),
+            ..Default::default()
+        };
         let merged = file.overridden_by(flags);
         let (spec, _) = merged.resolve().expect("valid");
         assert_eq!(spec.scenario.name, "path1");

@@ -11,8 +11,9 @@ use crate::runner::{Frame, Observer};
 use std::io::{self, Write};
 
 const FIELDS: [&str; 27] = [
-    "x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "dphi", "dtheta", "dpsi", "thrust_n", "tau_x", "tau_y", "tau_z", "omega_r", "dfx", "dfy", "dfz",
-    "dtx", "dty", "dtz", "ref_x", "ref_y", "ref_z", "ref_psi",
+    "x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "dphi", "dtheta", "dpsi", "thrust_n", "tau_x",
+    "tau_y", "tau_z", "omega_r", "dfx", "dfy", "dfz", "dtx", "dty", "dtz", "ref_x", "ref_y", "ref_z",
+    "ref_psi",
 ];
 
 pub struct CsvLog<W: Write> {
@@ -52,8 +53,16 @@ impl<W: Write> CsvLog<W> {
             for x in o.state.to_array() {
                 write!(self.out, ",{x}")?;
             }
-            write!(self.out, ",{},{},{},{},{}", a.thrust_n, a.torque_nm[0], a.torque_nm[1], a.torque_nm[2], a.omega_r_rad_s)?;
-            write!(self.out, ",{},{},{},{},{},{}", d.force_n[0], d.force_n[1], d.force_n[2], d.torque_nm[0], d.torque_nm[1], d.torque_nm[2])?;
+            write!(
+                self.out,
+                ",{},{},{},{},{}",
+                a.thrust_n, a.torque_nm[0], a.torque_nm[1], a.torque_nm[2], a.omega_r_rad_s
+            )?;
+            write!(
+                self.out,
+                ",{},{},{},{},{},{}",
+                d.force_n[0], d.force_n[1], d.force_n[2], d.torque_nm[0], d.torque_nm[1], d.torque_nm[2]
+            )?;
             write!(self.out, ",{},{},{},{}", o.target.p[0], o.target.p[1], o.target.p[2], o.target.psi_rad)?;
         }
         writeln!(self.out)

@@ -181,7 +181,14 @@ pub struct MetricsObserver {
 
 impl MetricsObserver {
     /// `roles[0]` is the leader; `pulse_starts_s` are the force pulses of the run (0.25 s each).
-    pub fn new(roles: &[Role], design: &HinfDesign, mass_kg: f64, gravity_mps2: f64, pulse_starts_s: &[f64], end_s: f64) -> Self {
+    pub fn new(
+        roles: &[Role],
+        design: &HinfDesign,
+        mass_kg: f64,
+        gravity_mps2: f64,
+        pulse_starts_s: &[f64],
+        end_s: f64,
+    ) -> Self {
         let mut starts = pulse_starts_s.to_vec();
         starts.sort_by(f64::total_cmp);
         let pulses: Vec<PulseTracker> = starts
@@ -212,22 +219,42 @@ impl MetricsObserver {
                 pulses: pulses.clone(),
             })
             .collect();
-        let sqrt_w = [design.w1.map(f64::sqrt), design.w2.map(f64::sqrt), design.w3.map(f64::sqrt), design.w4.map(f64::sqrt)];
+        let sqrt_w = [
+            design.w1.map(f64::sqrt),
+            design.w2.map(f64::sqrt),
+            design.w3.map(f64::sqrt),
+            design.w4.map(f64::sqrt),
+        ];
         Self { tracks, sqrt_w, mass_kg, gravity_mps2, steps: 0, finite: true }
     }
-
 }
 
 /// The performance output `z` of one vehicle at one step.
-fn performance_output(sqrt_w: &[Vector3<f64>; 4], mass_kg: f64, gravity_mps2: f64, o: &StepOutcome) -> SVector<f64, 18> {
+fn performance_output(
+    sqrt_w: &[Vector3<f64>; 4],
+    mass_kg: f64,
+    gravity_mps2: f64,
+    o: &StepOutcome,
+) -> SVector<f64, 18> {
     {
         let [w1, w2, w3, w4] = sqrt_w;
         let x = &o.state;
         let dir = plant::rotation::rotation(&x.zeta).column(2).into_owned();
         let u_t = o.target.a + E3 * gravity_mps2 - dir * (o.record.applied.thrust_n / mass_kg);
-        let g = plant::gyroscopic_torque(&x.eta, o.record.applied.omega_r_rad_s, plant::VehicleParams::TABLE_I.rotor_inertia_kg_m2);
+        let g = plant::gyroscopic_torque(
+            &x.eta,
+            o.record.applied.omega_r_rad_s,
+            plant::VehicleParams::TABLE_I.rotor_inertia_kg_m2,
+        );
         let u_r = g - o.record.applied.torque_nm;
-        let parts = [w1.component_mul(&o.output.p_err), w2.component_mul(&o.output.zeta_err), w3.component_mul(&o.output.v_err), w4.component_mul(&(-x.eta)), u_t, u_r];
+        let parts = [
+            w1.component_mul(&o.output.p_err),
+            w2.component_mul(&o.output.zeta_err),
+            w3.component_mul(&o.output.v_err),
+            w4.component_mul(&(-x.eta)),
+            u_t,
+            u_r,
+        ];
         SVector::<f64, 18>::from_iterator(parts.iter().flat_map(|p| p.iter().copied()))
     }
 }
@@ -253,7 +280,16 @@ impl MetricsObserver {
                     thrust_rms_n: t.thrust.value(),
                     torque_rms_nm: t.torque.value(),
                     l2_gain: (t.l2_den > 0.0).then(|| (t.l2_num / t.l2_den).sqrt()),
-                    pulses: t.pulses.iter().map(|p| PulseMetrics { start_s: p.start_s, peak_m: p.peak, response_peak_m: p.response_peak, recovery_s: p.recovered_at.map(|r| r - p.start_s) }).collect(),
+                    pulses: t
+                        .pulses
+                        .iter()
+                        .map(|p| PulseMetrics {
+                            start_s: p.start_s,
+                            peak_m: p.peak,
+                            response_peak_m: p.response_peak,
+                            recovery_s: p.recovered_at.map(|r| r - p.start_s),
+                        })
+                        .collect(),
                 }
             })
             .collect();

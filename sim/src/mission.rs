@@ -58,7 +58,12 @@ pub struct RunSpec {
 
 impl RunSpec {
     /// The default study setup for a scenario: SPEC gains, 1 kHz, no delay, one follower.
-    pub fn new(scenario: Scenario, circumstance: Circumstance, controller: ControllerKind, followers: usize) -> Result<Self, control::GainError> {
+    pub fn new(
+        scenario: Scenario,
+        circumstance: Circumstance,
+        controller: ControllerKind,
+        followers: usize,
+    ) -> Result<Self, control::GainError> {
         let params = VehicleParams::TABLE_I;
         let hinf_design = HinfDesign::default();
         let hinf_gains = hinf_design.design(&params.inertia_kg_m2)?;
@@ -109,7 +114,9 @@ impl RunSpec {
     /// parameters, no disturbance signals) used for the empirical L2 gain.
     pub fn agents(&self, disturbed: bool) -> Vec<Agent> {
         let mut starts = vec![(Role::Leader, self.scenario.leader_start)];
-        starts.extend(self.scenario.followers(self.followers()).into_iter().map(|(g, p)| (Role::Follower(g), p)));
+        starts.extend(
+            self.scenario.followers(self.followers()).into_iter().map(|(g, p)| (Role::Follower(g), p)),
+        );
         starts
             .into_iter()
             .zip(&self.controllers)
@@ -118,7 +125,12 @@ impl RunSpec {
                 let truth = self.params.scaled(cond.body_factor).with_mass_factor(cond.mass_factor);
                 Agent {
                     vehicle: Vehicle::new(truth, State::at_rest(start, 0.0)),
-                    controller: Controller::new(self.law(*kind), self.attitude_gains(), NominalModel::from(&self.params), self.dt_s),
+                    controller: Controller::new(
+                        self.law(*kind),
+                        self.attitude_gains(),
+                        NominalModel::from(&self.params),
+                        self.dt_s,
+                    ),
                     disturbance: if disturbed { cond.disturbance } else { Default::default() },
                     role,
                 }

@@ -29,7 +29,12 @@ const FIGURE_PERIOD_S: f64 = 0.02;
 
 /// Runs `spec` and writes its outputs into `dir` (created if missing; files it already holds
 /// with the same names are replaced).
-pub fn run_to_dir(spec: &RunSpec, opts: &OutputOptions, dir: &Path, title: &str) -> Result<RunMetrics, OutputError> {
+pub fn run_to_dir(
+    spec: &RunSpec,
+    opts: &OutputOptions,
+    dir: &Path,
+    title: &str,
+) -> Result<RunMetrics, OutputError> {
     let parent = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     fs::create_dir_all(parent).map_err(io_at(parent))?;
     let name = dir.file_name().map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());
@@ -47,11 +52,17 @@ pub fn run_to_dir(spec: &RunSpec, opts: &OutputOptions, dir: &Path, title: &str)
     result
 }
 
-fn write_all(spec: &RunSpec, opts: &OutputOptions, staging: &Path, title: &str) -> Result<RunMetrics, OutputError> {
+fn write_all(
+    spec: &RunSpec,
+    opts: &OutputOptions,
+    staging: &Path,
+    title: &str,
+) -> Result<RunMetrics, OutputError> {
     fs::create_dir_all(staging).map_err(io_at(staging))?;
     let log_path = staging.join("log.csv");
     let file = fs::File::create(&log_path).map_err(io_at(&log_path))?;
-    let mut log = CsvLog::new(BufWriter::with_capacity(1 << 16, file), opts.log_hz, spec.dt_s, spec.followers() + 1);
+    let mut log =
+        CsvLog::new(BufWriter::with_capacity(1 << 16, file), opts.log_hz, spec.dt_s, spec.followers() + 1);
     let roles = spec.agents(false).iter().map(|a| a.role).collect();
     let mut figures = FigureSampler::new(roles, (FIGURE_PERIOD_S / spec.dt_s).round() as u64);
     let metrics = evaluate(spec, &mut [&mut log as &mut dyn Observer, &mut figures]);

@@ -36,19 +36,43 @@ fn quintic(u: f64) -> (f64, f64, f64) {
     let u = u.clamp(0.0, 1.0);
     let u2 = u * u;
     let u3 = u2 * u;
-    (u3 * (10.0 - 15.0 * u + 6.0 * u2), 30.0 * u2 * (1.0 - u) * (1.0 - u), 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u))
+    (
+        u3 * (10.0 - 15.0 * u + 6.0 * u2),
+        30.0 * u2 * (1.0 - u) * (1.0 - u),
+        60.0 * u * (1.0 - u) * (1.0 - 2.0 * u),
+    )
 }
 
 /// One piece of a flight-test reference; every piece starts and ends at rest.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Segment {
     /// Straight line from `from` to `to`.
-    Move { from: Vector3<f64>, to: Vector3<f64>, duration_s: f64 },
+    Move {
+        from: Vector3<f64>,
+        to: Vector3<f64>,
+        duration_s: f64,
+    },
     /// Helix around `center` (x, y) starting at angle `start_rad`, climbing `z_from -> z_to`.
-    Helix { center: Vector3<f64>, radius_m: f64, turns: f64, start_rad: f64, z_from: f64, z_to: f64, duration_s: f64 },
+    Helix {
+        center: Vector3<f64>,
+        radius_m: f64,
+        turns: f64,
+        start_rad: f64,
+        z_from: f64,
+        z_to: f64,
+        duration_s: f64,
+    },
     /// Figure eight (lemniscate of Gerono) `x = c + a sin th`, `y = c + (a/2) sin 2th` at height `z`.
-    Eight { center: Vector3<f64>, half_width_m: f64, loops: f64, duration_s: f64 },
-    Hold { at: Vector3<f64>, duration_s: f64 },
+    Eight {
+        center: Vector3<f64>,
+        half_width_m: f64,
+        loops: f64,
+        duration_s: f64,
+    },
+    Hold {
+        at: Vector3<f64>,
+        duration_s: f64,
+    },
 }
 
 impl Segment {
@@ -139,7 +163,11 @@ impl Reference {
     /// A chain of straight legs through `points` (the first is the start), each leg timed so
     /// its peak speed is `cruise_mps` (a minimum-jerk leg peaks at 15/8 of its mean speed),
     /// with 2 s at rest at the start.
-    pub fn through_waypoints(points: &[Vector3<f64>], cruise_mps: f64, psi_rad: f64) -> Result<Self, WaypointError> {
+    pub fn through_waypoints(
+        points: &[Vector3<f64>],
+        cruise_mps: f64,
+        psi_rad: f64,
+    ) -> Result<Self, WaypointError> {
         if points.len() < 2 {
             return Err(WaypointError::TooFew(points.len()));
         }
@@ -155,7 +183,11 @@ impl Reference {
         let mut segments = vec![Segment::Hold { at: points[0], duration_s: 2.0 }];
         for w in points.windows(2) {
             let length = (w[1] - w[0]).norm();
-            segments.push(Segment::Move { from: w[0], to: w[1], duration_s: (1.875 * length / cruise_mps).max(0.5) });
+            segments.push(Segment::Move {
+                from: w[0],
+                to: w[1],
+                duration_s: (1.875 * length / cruise_mps).max(0.5),
+            });
         }
         Ok(Reference::Segments { segments, psi_rad })
     }
@@ -187,7 +219,13 @@ mod tests {
 
     #[test]
     fn paths_and_flight_tests_are_consistent_twice_differentiable() {
-        let c = Reference::Circle(Circle { radius_m: 4.0, omega_rad_s: std::f64::consts::PI / 40.0, z0_m: 1.0, climb_mps: 0.1, psi_rad: 0.5 });
+        let c = Reference::Circle(Circle {
+            radius_m: 4.0,
+            omega_rad_s: std::f64::consts::PI / 40.0,
+            z0_m: 1.0,
+            climb_mps: 0.1,
+            psi_rad: 0.5,
+        });
         check_derivatives(&c, 20.0);
         for name in ["square", "helix", "eight"] {
             let r = crate::scenario::Scenario::named(name).expect("known").reference;
@@ -221,7 +259,13 @@ mod tests {
 
     #[test]
     fn circle_starts_where_the_paper_says() {
-        let c = Reference::Circle(Circle { radius_m: 2.0, omega_rad_s: std::f64::consts::PI / 80.0, z0_m: 1.0, climb_mps: 0.1, psi_rad: 0.0 });
+        let c = Reference::Circle(Circle {
+            radius_m: 2.0,
+            omega_rad_s: std::f64::consts::PI / 80.0,
+            z0_m: 1.0,
+            climb_mps: 0.1,
+            psi_rad: 0.0,
+        });
         assert_relative_eq!(c.sample(0.0).p, Vector3::new(2.0, 0.0, 1.0));
         assert_relative_eq!(c.sample(40.0).p, Vector3::new(0.0, 2.0, 5.0), epsilon = 1e-12);
     }

@@ -3,8 +3,8 @@
 //! the circumstance has disturbance signals, for the empirical L2 gain.
 
 use crate::fleet::{Agent, LeaderLink, Role, StepOutcome};
-use crate::mission::RunSpec;
 use crate::metrics::{MetricsObserver, RunMetrics};
+use crate::mission::RunSpec;
 use control::Target;
 
 /// One control step of the whole fleet.
@@ -35,7 +35,11 @@ struct Fleet {
 
 impl Fleet {
     fn new(agents: Vec<Agent>, spec: &RunSpec) -> Self {
-        let links = agents.iter().skip(1).map(|_| LeaderLink::new(spec.delay_steps, spec.exchange_every_steps)).collect();
+        let links = agents
+            .iter()
+            .skip(1)
+            .map(|_| LeaderLink::new(spec.delay_steps, spec.exchange_every_steps))
+            .collect();
         let holds = agents.iter().map(|a| Target::hold(a.vehicle.state.p, a.vehicle.state.zeta[2])).collect();
         Self { outcomes: Vec::with_capacity(agents.len()), agents, links, holds }
     }
@@ -62,7 +66,14 @@ impl Fleet {
 /// Runs `spec` with metrics and any `extra` observers; returns the metrics.
 pub fn evaluate(spec: &RunSpec, extra: &mut [&mut dyn Observer]) -> RunMetrics {
     let roles: Vec<Role> = spec.agents(false).iter().map(|a| a.role).collect();
-    let mut metrics = MetricsObserver::new(&roles, &spec.hinf_design, spec.params.mass_kg, spec.params.gravity_mps2, &spec.pulse_starts_s(), spec.duration_s);
+    let mut metrics = MetricsObserver::new(
+        &roles,
+        &spec.hinf_design,
+        spec.params.mass_kg,
+        spec.params.gravity_mps2,
+        &spec.pulse_starts_s(),
+        spec.duration_s,
+    );
     let mut observers: Vec<&mut dyn Observer> = Vec::with_capacity(extra.len() + 1);
     observers.push(&mut metrics);
     for o in extra.iter_mut() {

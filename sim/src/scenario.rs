@@ -62,7 +62,13 @@ impl Scenario {
         let s = match name {
             "path1" => Self {
                 name: "path1",
-                reference: Reference::Circle(Circle { radius_m: 2.0, omega_rad_s: PI / 80.0, z0_m: 1.0, climb_mps: 0.1, psi_rad: 0.0 }),
+                reference: Reference::Circle(Circle {
+                    radius_m: 2.0,
+                    omega_rad_s: PI / 80.0,
+                    z0_m: 1.0,
+                    climb_mps: 0.1,
+                    psi_rad: 0.0,
+                }),
                 leader_start: v(2.0, 0.0, 0.0),
                 follower_start: v(0.5, 0.0, 0.0),
                 geometry: Geometry { d_m: 2.0, rho_rad: -FRAC_PI_6, sigma_rad: FRAC_PI_6 },
@@ -71,7 +77,13 @@ impl Scenario {
             },
             "path2" => Self {
                 name: "path2",
-                reference: Reference::Circle(Circle { radius_m: 4.0, omega_rad_s: PI / 40.0, z0_m: 1.0, climb_mps: 0.1, psi_rad: FRAC_PI_6 }),
+                reference: Reference::Circle(Circle {
+                    radius_m: 4.0,
+                    omega_rad_s: PI / 40.0,
+                    z0_m: 1.0,
+                    climb_mps: 0.1,
+                    psi_rad: FRAC_PI_6,
+                }),
                 leader_start: v(4.0, 0.0, 0.0),
                 follower_start: v(1.4, -1.5, 0.0),
                 geometry: Geometry { d_m: 3.0, rho_rad: 0.0, sigma_rad: FRAC_PI_6 },
@@ -79,7 +91,14 @@ impl Scenario {
                 pulse_times_s: [20.0, 60.0, 100.0],
             },
             "square" => {
-                let (a, b, c, d, e, f) = (v(0.0, 0.0, 0.5), v(0.0, 0.0, 1.5), v(1.0, 0.0, 1.5), v(3.0, 0.0, 1.5), v(3.0, 2.0, 1.5), v(1.0, 2.0, 1.5));
+                let (a, b, c, d, e, f) = (
+                    v(0.0, 0.0, 0.5),
+                    v(0.0, 0.0, 1.5),
+                    v(1.0, 0.0, 1.5),
+                    v(3.0, 0.0, 1.5),
+                    v(3.0, 2.0, 1.5),
+                    v(1.0, 2.0, 1.5),
+                );
                 Self::flight_test(
                     "square",
                     segments(vec![
@@ -102,7 +121,15 @@ impl Scenario {
                     "helix",
                     segments(vec![
                         Segment::Hold { at: a, duration_s: 2.0 },
-                        Segment::Helix { center: v(0.0, 0.0, 0.0), radius_m: 1.0, turns: 2.0, start_rad: 0.0, z_from: 0.5, z_to: 2.0, duration_s: 30.0 },
+                        Segment::Helix {
+                            center: v(0.0, 0.0, 0.0),
+                            radius_m: 1.0,
+                            turns: 2.0,
+                            start_rad: 0.0,
+                            z_from: 0.5,
+                            z_to: 2.0,
+                            duration_s: 30.0,
+                        },
                         mv(top, v(0.0, 0.0, 2.0), 6.0),
                         mv(v(0.0, 0.0, 2.0), v(0.0, 0.0, 0.6), 6.0),
                         Segment::Hold { at: v(0.0, 0.0, 0.6), duration_s: 6.0 },
@@ -131,7 +158,11 @@ impl Scenario {
 
     /// A scenario flying through `points` at `cruise_mps` (see [`Reference::through_waypoints`]):
     /// the leader starts on the first point, followers on their spots at its height.
-    pub fn through_waypoints(points: &[Vector3<f64>], cruise_mps: f64, geometry: Geometry) -> Result<Self, crate::reference::WaypointError> {
+    pub fn through_waypoints(
+        points: &[Vector3<f64>],
+        cruise_mps: f64,
+        geometry: Geometry,
+    ) -> Result<Self, crate::reference::WaypointError> {
         let reference = Reference::through_waypoints(points, cruise_mps, 0.0)?;
         let mut s = Self::flight_test(WAYPOINTS, reference, geometry);
         s.duration_s += 4.0;
@@ -140,7 +171,10 @@ impl Scenario {
 
     /// [`Self::through_waypoints`] from `[x, y, z]` arrays (as the wire carries them), with
     /// [`WAYPOINT_GEOMETRY`].
-    pub fn waypoints(points_m: &[[f64; 3]], cruise_mps: f64) -> Result<Self, crate::reference::WaypointError> {
+    pub fn waypoints(
+        points_m: &[[f64; 3]],
+        cruise_mps: f64,
+    ) -> Result<Self, crate::reference::WaypointError> {
         let points: Vec<Vector3<f64>> = points_m.iter().copied().map(Vector3::from).collect();
         Self::through_waypoints(&points, cruise_mps, WAYPOINT_GEOMETRY)
     }
@@ -243,8 +277,16 @@ impl Circumstance {
                 ForcePulse { axis: Axis::Y, start_s: ty, duration_s: 0.25, force_n: magnitude },
             ]
         };
-        let shaken = |magnitude| DisturbanceModel { pulses: pulses(magnitude), attitude: Some(Sinusoid::paper_attitude()), wind: None };
-        let base = VehicleConditions { disturbance: DisturbanceModel::default(), body_factor: 1.0, mass_factor: 1.0 };
+        let shaken = |magnitude| DisturbanceModel {
+            pulses: pulses(magnitude),
+            attitude: Some(Sinusoid::paper_attitude()),
+            wind: None,
+        };
+        let base = VehicleConditions {
+            disturbance: DisturbanceModel::default(),
+            body_factor: 1.0,
+            mass_factor: 1.0,
+        };
         match self {
             Self::Nominal => base,
             Self::Disturbed => VehicleConditions { disturbance: shaken(2.0), ..base },

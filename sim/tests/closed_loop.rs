@@ -19,8 +19,16 @@ fn path1_nominal_both_controllers_hold_formation_under_5_cm() {
     for c in [ControllerKind::Hinf, ControllerKind::Ibs] {
         let m = fly("path1", Circumstance::Nominal, c);
         assert!(m.finite);
-        assert!(m.vehicles[1].peak_after_m < 0.05, "{c}: peak formation error after transient {}", m.vehicles[1].peak_after_m);
-        assert!(m.vehicles[0].peak_after_m < 0.05, "{c}: peak leader error after transient {}", m.vehicles[0].peak_after_m);
+        assert!(
+            m.vehicles[1].peak_after_m < 0.05,
+            "{c}: peak formation error after transient {}",
+            m.vehicles[1].peak_after_m
+        );
+        assert!(
+            m.vehicles[0].peak_after_m < 0.05,
+            "{c}: peak leader error after transient {}",
+            m.vehicles[0].peak_after_m
+        );
     }
 }
 
@@ -82,11 +90,16 @@ fn two_runs_give_bit_identical_logs() {
 fn golden_metrics_do_not_drift() {
     let m = fly("path1", Circumstance::Disturbed, ControllerKind::Hinf);
     let got = serde_json::to_value(&m).expect("serialisable");
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/path1-disturbed-hinf.json");
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/path1-disturbed-hinf.json");
     if std::env::var_os("UPDATE_GOLDEN").is_some() {
-        std::fs::write(&path, serde_json::to_string_pretty(&got).expect("json") + "\n").expect("write golden");
+        std::fs::write(&path, serde_json::to_string_pretty(&got).expect("json") + "\n")
+            .expect("write golden");
     }
-    let want: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).expect("golden file (UPDATE_GOLDEN=1 writes it)")).expect("json");
+    let want: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(&path).expect("golden file (UPDATE_GOLDEN=1 writes it)"),
+    )
+    .expect("json");
     let mut diffs = Vec::new();
     compare("", &got, &want, &mut diffs);
     assert!(diffs.is_empty(), "metrics drifted from {}:\n{}", path.display(), diffs.join("\n"));

@@ -64,12 +64,26 @@ impl Deployment {
         services.extend((1..=agents).map(|id| Service {
             name: format!("agent {id}"),
             binary: "agent",
-            args: vec!["--id".into(), id.to_string(), "--prefix".into(), prefix.to_string(), "--connect".into(), endpoint.into()],
+            args: vec![
+                "--id".into(),
+                id.to_string(),
+                "--prefix".into(),
+                prefix.to_string(),
+                "--connect".into(),
+                endpoint.into(),
+            ],
         }));
         services.push(Service {
             name: "web".into(),
             binary: "web",
-            args: vec!["--connect".into(), endpoint.into(), "--prefix".into(), prefix.to_string(), "--listen".into(), WEB_LISTEN.into()],
+            args: vec![
+                "--connect".into(),
+                endpoint.into(),
+                "--prefix".into(),
+                prefix.to_string(),
+                "--listen".into(),
+                WEB_LISTEN.into(),
+            ],
         });
         services
     }
@@ -78,12 +92,20 @@ impl Deployment {
         let port = if port == 0 { free_port()? } else { port };
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let prefix: Prefix = format!("demo-{}", std::process::id()).parse().context("prefix")?;
-        let dir = std::env::current_exe().context("current executable")?.parent().map(PathBuf::from).context("executable directory")?;
-        let mut deployment = Self { endpoint: endpoint.clone(), prefix: prefix.clone(), children: Vec::new() };
+        let dir = std::env::current_exe()
+            .context("current executable")?
+            .parent()
+            .map(PathBuf::from)
+            .context("executable directory")?;
+        let mut deployment =
+            Self { endpoint: endpoint.clone(), prefix: prefix.clone(), children: Vec::new() };
         for service in Self::services(&endpoint, &prefix, agents) {
             let path = dir.join(service.binary);
             if !path.exists() && service.binary == "web" {
-                println!("no dashboard: {} not found next to swarm (`cargo build --bins` builds it)", path.display());
+                println!(
+                    "no dashboard: {} not found next to swarm (`cargo build --bins` builds it)",
+                    path.display()
+                );
                 continue;
             }
             if !path.exists() {
@@ -123,7 +145,11 @@ fn free_port() -> anyhow::Result<u16> {
 async fn demo_async(args: DemoArgs) -> anyhow::Result<()> {
     let spec = args.spec.to_spec();
     let deployment = Deployment::start(args.port, spec.followers + 1)?;
-    let remote = Remote { connect: vec![deployment.endpoint.clone()], prefix: deployment.prefix.clone(), timeout_ms: 2000 };
+    let remote = Remote {
+        connect: vec![deployment.endpoint.clone()],
+        prefix: deployment.prefix.clone(),
+        timeout_ms: 2000,
+    };
     let session = wire::session::open(wire::session::client_config(&remote.connect)?).await?;
     let latest: Arc<Mutex<BTreeMap<u32, AgentState>>> = Arc::default();
     let stats = Arc::new(DecodeStats::new());
@@ -153,7 +179,9 @@ async fn demo_async(args: DemoArgs) -> anyhow::Result<()> {
     let need = spec.followers as usize + 1;
     let deadline = Instant::now() + Duration::from_secs(20);
     loop {
-        if let Ok(MissionReply::Status(r)) = crate::remote::ask(&remote, &MissionRequest::Status { mission: None }).await {
+        if let Ok(MissionReply::Status(r)) =
+            crate::remote::ask(&remote, &MissionRequest::Status { mission: None }).await
+        {
             if r.agents.len() >= need {
                 break;
             }
@@ -164,7 +192,9 @@ async fn demo_async(args: DemoArgs) -> anyhow::Result<()> {
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
     match crate::remote::ask(&remote, &MissionRequest::Start(spec.clone())).await? {
-        MissionReply::Accepted { mission, leader, .. } => println!("mission {mission} accepted, leader {leader}"),
+        MissionReply::Accepted { mission, leader, .. } => {
+            println!("mission {mission} accepted, leader {leader}")
+        }
         MissionReply::Refused { reason } => bail!("mission refused: {reason}"),
         other => bail!("unexpected reply {other:?}"),
     }

@@ -17,7 +17,11 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "swarm", version, about = "Leader-follower quadrotor formation flight: H-infinity vs integral backstepping")]
+#[command(
+    name = "swarm",
+    version,
+    about = "Leader-follower quadrotor formation flight: H-infinity vs integral backstepping"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

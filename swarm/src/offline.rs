@@ -81,18 +81,29 @@ impl SimArgs {
 pub fn sim(args: SimArgs) -> Result<(), Failure> {
     let file = match &args.config {
         Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|e| Failure::Usage(format!("{}: {e}", path.display())))?;
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| Failure::Usage(format!("{}: {e}", path.display())))?;
             RunConfig::from_toml(&text).map_err(|e| Failure::Usage(format!("{}: {e}", path.display())))?
         }
         None => RunConfig::default(),
     };
-    let (spec, opts) = file.overridden_by(args.flags()).resolve().map_err(|e| Failure::Usage(e.to_string()))?;
-    let title = format!("{} {} {}", spec.scenario.name, spec.circumstance, spec.controllers.iter().map(|c| c.to_string()).collect::<Vec<_>>().join("/"));
+    let (spec, opts) =
+        file.overridden_by(args.flags()).resolve().map_err(|e| Failure::Usage(e.to_string()))?;
+    let title = format!(
+        "{} {} {}",
+        spec.scenario.name,
+        spec.circumstance,
+        spec.controllers.iter().map(|c| c.to_string()).collect::<Vec<_>>().join("/")
+    );
     let started = Instant::now();
-    let m = sim::output::run_to_dir(&spec, &opts, &args.out, &title).with_context(|| format!("writing {}", args.out.display()))?;
+    let m = sim::output::run_to_dir(&spec, &opts, &args.out, &title)
+        .with_context(|| format!("writing {}", args.out.display()))?;
     println!("{title}: {} steps in {:.3} s", m.steps, started.elapsed().as_secs_f64());
     println!("leader RMSE {:.4} m (after transient {:.2e} m)", m.leader_rmse_m, m.leader_rmse_after_m);
-    println!("formation RMSE {:.4} m (after transient {:.2e} m), distance RMSE {:.4} m", m.formation_rmse_m, m.formation_rmse_after_m, m.distance_rmse_m);
+    println!(
+        "formation RMSE {:.4} m (after transient {:.2e} m), distance RMSE {:.4} m",
+        m.formation_rmse_m, m.formation_rmse_after_m, m.distance_rmse_m
+    );
     println!("wrote {}/{{log.csv, metrics.json, path3d.svg, yaw.svg, distance.svg}}", args.out.display());
     Ok(())
 }
@@ -119,15 +130,26 @@ pub fn reproduce(args: ReproduceArgs) -> Result<(), Failure> {
     let progress = |done: usize, total: usize, case: &study::Case| {
         let width = 30;
         let filled = done * width / total;
-        eprint!("\r[{}{}] {done:>2}/{total} {:<28}", "#".repeat(filled), " ".repeat(width - filled), case.dir_name());
+        eprint!(
+            "\r[{}{}] {done:>2}/{total} {:<28}",
+            "#".repeat(filled),
+            " ".repeat(width - filled),
+            case.dir_name()
+        );
         if done == total {
             eprintln!();
         }
     };
-    let results = study::run_matrix(&cases, &args.out, args.log_hz, threads, &progress).context("running the study")?;
+    let results =
+        study::run_matrix(&cases, &args.out, args.log_hz, threads, &progress).context("running the study")?;
     let wall = started.elapsed().as_secs_f64();
-    let base = sim::RunSpec::new(sim::Scenario::named("path1").map_err(|e| Failure::Run(e.into()))?, sim::Circumstance::Nominal, sim::ControllerKind::Hinf, 1)
-        .map_err(|e| Failure::Run(e.into()))?;
+    let base = sim::RunSpec::new(
+        sim::Scenario::named("path1").map_err(|e| Failure::Run(e.into()))?,
+        sim::Circumstance::Nominal,
+        sim::ControllerKind::Hinf,
+        1,
+    )
+    .map_err(|e| Failure::Run(e.into()))?;
     let report = study::report(&results, &base, wall);
     let path = args.out.join("REPORT.md");
     std::fs::write(&path, report).with_context(|| format!("writing {}", path.display()))?;

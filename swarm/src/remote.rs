@@ -136,7 +136,10 @@ pub struct SpecArgs {
 }
 
 fn parse_geometry(s: &str) -> Result<Geometry, String> {
-    let parts: Vec<f64> = s.split(',').map(|p| p.trim().parse::<f64>().map_err(|e| format!("{p:?}: {e}"))).collect::<Result<_, _>>()?;
+    let parts: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>().map_err(|e| format!("{p:?}: {e}")))
+        .collect::<Result<_, _>>()?;
     match parts.as_slice() {
         [d_m, rho_rad, sigma_rad] => Ok(Geometry { d_m: *d_m, rho_rad: *rho_rad, sigma_rad: *sigma_rad }),
         _ => Err(format!("expected d,rho,sigma, got {s:?}")),
@@ -184,7 +187,9 @@ pub async fn ask(remote: &Remote, request: &MissionRequest) -> anyhow::Result<Mi
         .await
         .context("could not reach the router in time")?
         .context("zenoh session")?;
-    let reply = wire::session::request(&session, &remote.prefix, request, Duration::from_millis(remote.timeout_ms)).await;
+    let reply =
+        wire::session::request(&session, &remote.prefix, request, Duration::from_millis(remote.timeout_ms))
+            .await;
     let _ = session.close().await;
     Ok(reply?)
 }
@@ -219,7 +224,13 @@ pub fn mission(args: MissionArgs) -> Result<(), Failure> {
             let leader = r.leader.map_or("-".to_string(), |l| l.to_string());
             println!("mission {} {:?}, epoch {}, leader {leader}", r.mission, r.lifecycle, r.epoch);
             for a in r.agents {
-                println!("  agent {:>4}  {:<10} {:<8} last seen {} ms ago", a.agent, format!("{:?}", a.role), format!("{:?}", a.mode), a.last_seen_ms);
+                println!(
+                    "  agent {:>4}  {:<10} {:<8} last seen {} ms ago",
+                    a.agent,
+                    format!("{:?}", a.role),
+                    format!("{:?}", a.mode),
+                    a.last_seen_ms
+                );
             }
             Ok(())
         }

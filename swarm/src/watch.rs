@@ -47,13 +47,17 @@ pub fn state_line(s: &AgentState) -> String {
 pub fn event_line(e: &Event) -> String {
     let what = match &e.kind {
         EventKind::MissionState(l) => format!("mission {l:?}"),
-        EventKind::LeaderChanged { old, new } => format!("leader {} -> {new}", old.map_or("-".into(), |o| o.to_string())),
+        EventKind::LeaderChanged { old, new } => {
+            format!("leader {} -> {new}", old.map_or("-".into(), |o| o.to_string()))
+        }
         EventKind::AgentJoined(a) => format!("agent {a} joined"),
         EventKind::AgentLost(a) => format!("agent {a} lost"),
         EventKind::Hold(a) => format!("agent {a} holds (leader state too old)"),
         EventKind::Resumed(a) => format!("agent {a} resumed"),
         EventKind::Completed { metrics_json } => format!("completed: {metrics_json}"),
-        EventKind::FormationChanged { leader, followers } => format!("formation changed: leader {leader}, followers {followers:?}"),
+        EventKind::FormationChanged { leader, followers } => {
+            format!("formation changed: leader {leader}, followers {followers:?}")
+        }
     };
     format!("[event] mission {} epoch {} t {:.3} s: {what}", e.mission, e.epoch, e.time_s)
 }
@@ -67,7 +71,10 @@ async fn watch_async(args: WatchArgs) -> anyhow::Result<()> {
     let _states = session
         .declare_subscriber(Pattern::States { prefix: args.prefix.clone() }.to_keyexpr()?)
         .callback(move |sample| {
-            let Some(s) = st.decode::<AgentState>(sample.key_expr().as_str(), &sample.payload().to_bytes()) else { return };
+            let Some(s) = st.decode::<AgentState>(sample.key_expr().as_str(), &sample.payload().to_bytes())
+            else {
+                return;
+            };
             let mut counts = counts.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
             let n = counts.entry(s.agent.get()).or_insert(0);
             if *n % every == 0 {

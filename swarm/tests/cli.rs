@@ -17,7 +17,20 @@ fn scratch(name: &str) -> PathBuf {
 fn sim_writes_log_metrics_and_figures() {
     let out = scratch("sim");
     let status = swarm()
-        .args(["sim", "--scenario", "path2", "--controller", "ibs", "--circumstance", "disturbed", "--duration-s", "12", "--log-hz", "50", "--out"])
+        .args([
+            "sim",
+            "--scenario",
+            "path2",
+            "--controller",
+            "ibs",
+            "--circumstance",
+            "disturbed",
+            "--duration-s",
+            "12",
+            "--log-hz",
+            "50",
+            "--out",
+        ])
         .arg(&out)
         .status()
         .expect("runs");
@@ -27,8 +40,13 @@ fn sim_writes_log_metrics_and_figures() {
     }
     let log = std::fs::read_to_string(out.join("log.csv")).expect("log");
     assert_eq!(log.lines().count(), 1 + 12 * 50, "header + 50 Hz for 12 s");
-    assert!(log.lines().next().is_some_and(|h| h.starts_with("t_s,v0_x,v0_y,v0_z") && h.ends_with("v1_ref_psi")));
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).expect("metrics")).expect("json");
+    assert!(log
+        .lines()
+        .next()
+        .is_some_and(|h| h.starts_with("t_s,v0_x,v0_y,v0_z") && h.ends_with("v1_ref_psi")));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).expect("metrics"))
+            .expect("json");
     assert!(m["vehicles"][1]["l2_gain"].as_f64().is_some());
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -42,14 +60,25 @@ fn bad_configuration_exits_2_and_writes_nothing() {
         ("scenario = \"path1\"\nfolowers = 2\n", &[], "folowers"),
         ("scenario = \"path7\"\n", &[], "path7"),
         ("[hinf]\ngamma = 0.9\n", &[], "gamma"),
-        ("[hinf]\ngains = { k_p = 4.0, k_v = [4.0, 3.1, 4.0], k_zeta = 2.0, k_eta = 0.25 }\n", &[], "K_v on y: 3.1 < 4 required by (17)"),
+        (
+            "[hinf]\ngains = { k_p = 4.0, k_v = [4.0, 3.1, 4.0], k_zeta = 2.0, k_eta = 0.25 }\n",
+            &[],
+            "K_v on y: 3.1 < 4 required by (17)",
+        ),
         ("", &["--dt-s", "NaN"], "dt_s"),
         ("", &["--circumstance", "storm"], "storm"),
     ];
     for (toml, flags, expect) in cases {
         std::fs::write(&cfg, toml).expect("write config");
         let out = dir.join("out");
-        let o = swarm().args(["sim", "--config"]).arg(&cfg).args(flags).arg("--out").arg(&out).output().expect("runs");
+        let o = swarm()
+            .args(["sim", "--config"])
+            .arg(&cfg)
+            .args(flags)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .expect("runs");
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{toml:?} {flags:?}: {stderr}");
         assert!(stderr.contains(expect), "{toml:?}: stderr {stderr:?} lacks {expect:?}");
@@ -71,9 +100,28 @@ fn reproduce_writes_the_report() {
 
 #[test]
 fn mission_reform_without_a_change_is_a_usage_error() {
-    let out = swarm().args(["mission", "reform", "--connect", "tcp/127.0.0.1:9", "--prefix", "p", "--mission", "1"]).output().expect("runs");
+    let out = swarm()
+        .args(["mission", "reform", "--connect", "tcp/127.0.0.1:9", "--prefix", "p", "--mission", "1"])
+        .output()
+        .expect("runs");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("give --shape, --geometry or --leader"));
-    let both = swarm().args(["mission", "reform", "--connect", "tcp/127.0.0.1:9", "--prefix", "p", "--mission", "1", "--shape", "v", "--geometry", "2,0,0"]).output().expect("runs");
+    let both = swarm()
+        .args([
+            "mission",
+            "reform",
+            "--connect",
+            "tcp/127.0.0.1:9",
+            "--prefix",
+            "p",
+            "--mission",
+            "1",
+            "--shape",
+            "v",
+            "--geometry",
+            "2,0,0",
+        ])
+        .output()
+        .expect("runs");
     assert_eq!(both.status.code(), Some(2), "--shape and --geometry conflict");
 }

@@ -23,7 +23,10 @@ use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, Instant};
 
 use wire::keys::{Key, Pattern};
-use wire::{AgentState, ClockMode, DecodeStats, Event, EventKind, FormationSpec, Lifecycle, MissionReply, MissionRequest, MissionSpec, Prefix};
+use wire::{
+    AgentState, ClockMode, DecodeStats, Event, EventKind, FormationSpec, Lifecycle, MissionReply,
+    MissionRequest, MissionSpec, Prefix,
+};
 
 /// `target/debug` of this build, from the test executable's path (`target/debug/deps/x`).
 fn target_dir() -> PathBuf {
@@ -45,7 +48,18 @@ pub fn bin(name: &str) -> PathBuf {
         // would be rebuilt here and once more by the next plain `cargo build`.
         for (key, _) in std::env::vars_os() {
             let k = key.to_string_lossy();
-            if ["CARGO_MANIFEST_", "CARGO_PKG_", "CARGO_CRATE_", "CARGO_BIN_", "CARGO_PRIMARY_PACKAGE", "CARGO_TARGET_TMPDIR", "OUT_DIR"].iter().any(|p| k.starts_with(p)) {
+            if [
+                "CARGO_MANIFEST_",
+                "CARGO_PKG_",
+                "CARGO_CRATE_",
+                "CARGO_BIN_",
+                "CARGO_PRIMARY_PACKAGE",
+                "CARGO_TARGET_TMPDIR",
+                "OUT_DIR",
+            ]
+            .iter()
+            .any(|p| k.starts_with(p))
+            {
                 build.env_remove(&key);
             }
         }
@@ -73,7 +87,9 @@ pub fn free_port() -> u16 {
 /// A prefix no other test uses.
 pub fn unique_prefix(tag: &str) -> Prefix {
     static N: AtomicU32 = AtomicU32::new(0);
-    format!("t-{tag}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed)).parse().expect("valid prefix")
+    format!("t-{tag}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed))
+        .parse()
+        .expect("valid prefix")
 }
 
 /// Awaits `f` for at most `d`; a timeout fails the test with `what`.
@@ -125,7 +141,12 @@ pub struct Swarm {
 impl Swarm {
     /// Nothing started yet.
     pub fn new(tag: &str) -> Self {
-        Self { endpoint: format!("tcp/127.0.0.1:{}", free_port()), prefix: unique_prefix(tag), coordinator: None, agents: BTreeMap::new() }
+        Self {
+            endpoint: format!("tcp/127.0.0.1:{}", free_port()),
+            prefix: unique_prefix(tag),
+            coordinator: None,
+            agents: BTreeMap::new(),
+        }
     }
 
     pub fn start_coordinator(&mut self) {
@@ -134,7 +155,8 @@ impl Swarm {
 
     /// The coordinator with extra flags, e.g. `["--lockstep-window-steps", "7"]`.
     pub fn start_coordinator_with(&mut self, extra: &[&str]) {
-        let mut args = vec!["--prefix".into(), self.prefix.to_string(), "--listen".into(), self.endpoint.clone()];
+        let mut args =
+            vec!["--prefix".into(), self.prefix.to_string(), "--listen".into(), self.endpoint.clone()];
         args.extend(extra.iter().map(|a| (*a).to_owned()));
         self.coordinator = Some(Proc::spawn("coordinator", &args));
     }
@@ -145,7 +167,14 @@ impl Swarm {
 
     /// An agent with extra flags, e.g. `["--exit-after-step", "20005"]`.
     pub fn start_agent_with(&mut self, id: u32, extra: &[&str]) {
-        let mut args = vec!["--id".into(), id.to_string(), "--prefix".into(), self.prefix.to_string(), "--connect".into(), self.endpoint.clone()];
+        let mut args = vec![
+            "--id".into(),
+            id.to_string(),
+            "--prefix".into(),
+            self.prefix.to_string(),
+            "--connect".into(),
+            self.endpoint.clone(),
+        ];
         args.extend(extra.iter().map(|a| (*a).to_owned()));
         self.agents.insert(id, Proc::spawn("agent", &args));
     }
@@ -178,8 +207,11 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 
 impl Probe {
     pub async fn connect(swarm: &Swarm) -> Self {
-        let config = wire::session::client_config(std::slice::from_ref(&swarm.endpoint)).expect("client config");
-        let session = within(Duration::from_secs(15), "probe connects", wire::session::open(config)).await.expect("probe session");
+        let config =
+            wire::session::client_config(std::slice::from_ref(&swarm.endpoint)).expect("client config");
+        let session = within(Duration::from_secs(15), "probe connects", wire::session::open(config))
+            .await
+            .expect("probe session");
         let states: Arc<Mutex<Vec<(Instant, AgentState)>>> = Arc::default();
         let events: Arc<Mutex<Vec<(Instant, Event)>>> = Arc::default();
         let stats = Arc::new(DecodeStats::new());
@@ -203,11 +235,19 @@ impl Probe {
             })
             .await
             .expect("subscribe events");
-        Self { session, prefix: swarm.prefix.clone(), states, events, _subscribers: vec![states_sub, events_sub] }
+        Self {
+            session,
+            prefix: swarm.prefix.clone(),
+            states,
+            events,
+            _subscribers: vec![states_sub, events_sub],
+        }
     }
 
     pub async fn request(&self, request: &MissionRequest) -> MissionReply {
-        wire::session::request(&self.session, &self.prefix, request, Duration::from_secs(5)).await.expect("coordinator replies")
+        wire::session::request(&self.session, &self.prefix, request, Duration::from_secs(5))
+            .await
+            .expect("coordinator replies")
     }
 
     /// Waits until the coordinator's roster lists at least `n` agents.
@@ -215,7 +255,13 @@ impl Probe {
         within(timeout, "agents join the roster", async {
             loop {
                 // The coordinator may not be up yet: no reply is not an error here.
-                let status = wire::session::request(&self.session, &self.prefix, &MissionRequest::Status { mission: None }, Duration::from_millis(500)).await;
+                let status = wire::session::request(
+                    &self.session,
+                    &self.prefix,
+                    &MissionRequest::Status { mission: None },
+                    Duration::from_millis(500),
+                )
+                .await;
                 if let Ok(MissionReply::Status(r)) = status {
                     if r.agents.len() >= n {
                         return;
@@ -236,7 +282,12 @@ impl Probe {
     }
 
     /// Waits for the first event (received after `since`) matching `pred`.
-    pub async fn wait_event(&self, timeout: Duration, what: &str, pred: impl Fn(&Event) -> bool) -> (Instant, Event) {
+    pub async fn wait_event(
+        &self,
+        timeout: Duration,
+        what: &str,
+        pred: impl Fn(&Event) -> bool,
+    ) -> (Instant, Event) {
         within(timeout, what, async {
             loop {
                 if let Some(found) = lock(&self.events).iter().find(|(_, e)| pred(e)).cloned() {
@@ -267,7 +318,12 @@ impl Probe {
                 let ok = followers.iter().all(|id| {
                     let recent: Vec<f64> = states
                         .iter()
-                        .filter(|(t, s)| s.agent == *id && s.epoch == epoch && s.role == wire::Role::Follower && *t + Duration::from_secs(1) > Instant::now())
+                        .filter(|(t, s)| {
+                            s.agent == *id
+                                && s.epoch == epoch
+                                && s.role == wire::Role::Follower
+                                && *t + Duration::from_secs(1) > Instant::now()
+                        })
                         .filter_map(|(_, s)| s.formation_error_m)
                         .collect();
                     recent.len() >= 50 && recent.iter().all(|e| *e < 0.1)
@@ -285,7 +341,9 @@ impl Probe {
     /// Waits until `mission` enters lifecycle `state`; when the event arrived.
     pub async fn wait_lifecycle(&self, mission: u64, state: Lifecycle, timeout: Duration) -> Instant {
         let what = format!("mission {mission} {state:?}");
-        self.wait_event(timeout, &what, |e| e.mission == mission && e.kind == EventKind::MissionState(state)).await.0
+        self.wait_event(timeout, &what, |e| e.mission == mission && e.kind == EventKind::MissionState(state))
+            .await
+            .0
     }
 
     pub fn states(&self) -> Vec<(Instant, AgentState)> {
@@ -315,5 +373,10 @@ pub fn spec(followers: u32, clock: ClockMode, duration_s: f64, publish_every_ste
 
 /// Runs an async test body on a multi-threaded runtime.
 pub fn block_on<F: Future>(f: F) -> F::Output {
-    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime").block_on(f)
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime")
+        .block_on(f)
 }

@@ -11,11 +11,11 @@ use std::time::{Duration, Instant};
 
 use base64::Engine as _;
 use futures_util::{SinkExt, StreamExt};
+use integration_tests::free_port;
 use serde_json::{json, Value};
 use tokio::io::{AsyncBufReadExt, BufReader};
 use tokio::process::{Child, Command};
 use tokio_tungstenite::tungstenite::Message;
-use integration_tests::free_port;
 use wire::Prefix;
 
 /// The workspace root.
@@ -77,7 +77,9 @@ impl WebProcess {
     }
 
     pub async fn call(&self, method: &str, path: &str, body: &str) -> web::client::Answer {
-        web::client::request(self.addr, method, path, body, &[], Duration::from_secs(10)).await.expect("an answer")
+        web::client::request(self.addr, method, path, body, &[], Duration::from_secs(10))
+            .await
+            .expect("an answer")
     }
 }
 
@@ -102,15 +104,31 @@ impl Drop for TempDir {
 /// The Chromium binary, if installed (`.ci/deps-web.sh` installs it).
 pub fn chromium() -> Option<PathBuf> {
     ["chromium", "chromium-browser", "google-chrome"].iter().find_map(|name| {
-        std::env::var_os("PATH").and_then(|paths| std::env::split_paths(&paths).map(|p| p.join(name)).find(|p| p.is_file()))
+        std::env::var_os("PATH")
+            .and_then(|paths| std::env::split_paths(&paths).map(|p| p.join(name)).find(|p| p.is_file()))
     })
 }
 
 impl Browser {
     pub async fn launch(exe: &Path, width: u32, height: u32) -> Self {
-        let profile = TempDir(std::env::temp_dir().join(format!("web-test-chromium-{}-{}", std::process::id(), free_port())));
+        let profile = TempDir(std::env::temp_dir().join(format!(
+            "web-test-chromium-{}-{}",
+            std::process::id(),
+            free_port()
+        )));
         let mut child = Command::new(exe)
-            .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--disable-dev-shm-usage", "--remote-debugging-port=0"])
+            .args([
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-quic",
+                "--no-first-run",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--disable-dev-shm-usage",
+                "--remote-debugging-port=0",
+            ])
             .arg(format!("--user-data-dir={}", profile.0.display()))
             .arg(format!("--window-size={width},{height}"))
             .arg("about:blank")
@@ -135,11 +153,16 @@ impl Browser {
         let mut b = Self { child, ws, session: String::new(), next_id: 0, _profile: profile };
         let target = b.command(None, "Target.createTarget", json!({"url": "about:blank"})).await;
         let target_id = target["targetId"].as_str().expect("targetId").to_string();
-        let attached = b.command(None, "Target.attachToTarget", json!({"targetId": target_id, "flatten": true})).await;
+        let attached =
+            b.command(None, "Target.attachToTarget", json!({"targetId": target_id, "flatten": true})).await;
         b.session = attached["sessionId"].as_str().expect("sessionId").to_string();
         b.page("Page.enable", json!({})).await;
         b.page("Runtime.enable", json!({})).await;
-        b.page("Emulation.setDeviceMetricsOverride", json!({"width": width, "height": height, "deviceScaleFactor": 1, "mobile": false})).await;
+        b.page(
+            "Emulation.setDeviceMetricsOverride",
+            json!({"width": width, "height": height, "deviceScaleFactor": 1, "mobile": false}),
+        )
+        .await;
         b
     }
 
@@ -152,7 +175,11 @@ impl Browser {
         }
         self.ws.send(Message::Text(msg.to_string().into())).await.expect("CDP send");
         loop {
-            let m = tokio::time::timeout(Duration::from_secs(30), self.ws.next()).await.expect("CDP answers").expect("CDP open").expect("CDP ok");
+            let m = tokio::time::timeout(Duration::from_secs(30), self.ws.next())
+                .await
+                .expect("CDP answers")
+                .expect("CDP open")
+                .expect("CDP ok");
             let Message::Text(t) = m else { continue };
             let v: Value = serde_json::from_str(&t).expect("CDP JSON");
             if v["id"] == id {
@@ -174,7 +201,12 @@ impl Browser {
 
     /// Evaluates `expression` in the page (promises awaited) and returns its value.
     pub async fn eval(&mut self, expression: &str) -> Value {
-        let r = self.page("Runtime.evaluate", json!({"expression": expression, "returnByValue": true, "awaitPromise": true})).await;
+        let r = self
+            .page(
+                "Runtime.evaluate",
+                json!({"expression": expression, "returnByValue": true, "awaitPromise": true}),
+            )
+            .await;
         assert!(r.get("exceptionDetails").is_none(), "{expression}: {r}");
         r["result"]["value"].clone()
     }
@@ -194,7 +226,9 @@ impl Browser {
     /// Saves a PNG screenshot of the viewport to `path`.
     pub async fn screenshot(&mut self, path: &Path) {
         let r = self.page("Page.captureScreenshot", json!({"format": "png"})).await;
-        let png = base64::engine::general_purpose::STANDARD.decode(r["data"].as_str().expect("data")).expect("base64");
+        let png = base64::engine::general_purpose::STANDARD
+            .decode(r["data"].as_str().expect("data"))
+            .expect("base64");
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).expect("artifact dir");
         }

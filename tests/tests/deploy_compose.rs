@@ -67,7 +67,11 @@ fn str_of<'a>(v: &'a Value, what: &str) -> &'a str {
 }
 
 fn strings(v: &Value, what: &str) -> Vec<String> {
-    v.as_sequence().unwrap_or_else(|| panic!("{what} must be a list (exec form), got {v:?}")).iter().map(|x| str_of(x, what).to_string()).collect()
+    v.as_sequence()
+        .unwrap_or_else(|| panic!("{what} must be a list (exec form), got {v:?}"))
+        .iter()
+        .map(|x| str_of(x, what).to_string())
+        .collect()
 }
 
 /// One service of a deployment.
@@ -89,7 +93,11 @@ impl Service<'_> {
             .map(|m| {
                 let parts: Vec<&str> = m.split(':').collect();
                 assert!(parts.len() >= 2, "{}: volume {m:?} is not SOURCE:TARGET[:ro]", self.name);
-                assert!(!matches!(parts.get(2), Some(o) if *o != "ro"), "{}: mount {m:?} should be read-only", self.name);
+                assert!(
+                    !matches!(parts.get(2), Some(o) if *o != "ro"),
+                    "{}: mount {m:?} should be read-only",
+                    self.name
+                );
                 (parts[1].to_string(), parts[0].to_string())
             })
             .collect()
@@ -102,7 +110,16 @@ impl Service<'_> {
     /// Container ports published on the host.
     fn published(&self) -> Vec<u16> {
         let Some(v) = self.get("ports") else { return Vec::new() };
-        strings(v, "ports").iter().map(|p| p.rsplit(':').next().and_then(|c| c.split('/').next()).and_then(|c| c.parse().ok()).unwrap_or_else(|| panic!("{}: port {p:?}", self.name))).collect()
+        strings(v, "ports")
+            .iter()
+            .map(|p| {
+                p.rsplit(':')
+                    .next()
+                    .and_then(|c| c.split('/').next())
+                    .and_then(|c| c.parse().ok())
+                    .unwrap_or_else(|| panic!("{}: port {p:?}", self.name))
+            })
+            .collect()
     }
 }
 
@@ -123,8 +140,21 @@ struct Dockerfile {
 fn dockerfile() -> Dockerfile {
     let text = std::fs::read_to_string(deploy_dir().join("Dockerfile")).expect("deploy/Dockerfile");
     // Join continuation lines, drop comments.
-    let joined = text.lines().filter(|l| !l.trim_start().starts_with('#')).collect::<Vec<_>>().join("\n").replace("\\\n", " ");
-    let mut d = Dockerfile { copies: BTreeMap::new(), built: BTreeSet::new(), installed: BTreeSet::new(), entrypoint: Vec::new(), user: String::new(), env: BTreeMap::new(), from: Vec::new() };
+    let joined = text
+        .lines()
+        .filter(|l| !l.trim_start().starts_with('#'))
+        .collect::<Vec<_>>()
+        .join("\n")
+        .replace("\\\n", " ");
+    let mut d = Dockerfile {
+        copies: BTreeMap::new(),
+        built: BTreeSet::new(),
+        installed: BTreeSet::new(),
+        entrypoint: Vec::new(),
+        user: String::new(),
+        env: BTreeMap::new(),
+        from: Vec::new(),
+    };
     for line in joined.lines().map(str::trim).filter(|l| !l.is_empty()) {
         let (instr, rest) = line.split_once(char::is_whitespace).unwrap_or((line, ""));
         let words: Vec<&str> = rest.split_whitespace().collect();
@@ -135,7 +165,9 @@ fn dockerfile() -> Dockerfile {
                     continue;
                 }
                 for src in &words[1..words.len() - 1] {
-                    d.installed.insert(Path::new(src).file_name().and_then(|f| f.to_str()).expect("file name").to_string());
+                    d.installed.insert(
+                        Path::new(src).file_name().and_then(|f| f.to_str()).expect("file name").to_string(),
+                    );
                 }
             }
             "COPY" => {
@@ -169,7 +201,12 @@ fn locked_zenoh_version() -> String {
     let lock = std::fs::read_to_string(workspace().join("Cargo.lock")).expect("Cargo.lock");
     let at = lock.find("name = \"zenoh\"\n").expect("zenoh in Cargo.lock");
     let version_line = lock[at..].lines().nth(1).expect("version line");
-    version_line.trim().strip_prefix("version = \"").and_then(|v| v.strip_suffix('"')).expect("version = \"...\"").to_string()
+    version_line
+        .trim()
+        .strip_prefix("version = \"")
+        .and_then(|v| v.strip_suffix('"'))
+        .expect("version = \"...\"")
+        .to_string()
 }
 
 /// What a binary's `--help` (for a subcommand path) says: its long flags (true when the flag
@@ -182,7 +219,11 @@ struct Help {
 }
 
 fn help(bin: &str, path: &[String]) -> Help {
-    let out = Command::new(binary(bin)).args(path).arg("--help").output().unwrap_or_else(|e| panic!("{bin} --help: {e}"));
+    let out = Command::new(binary(bin))
+        .args(path)
+        .arg("--help")
+        .output()
+        .unwrap_or_else(|e| panic!("{bin} --help: {e}"));
     assert!(out.status.success(), "{bin} {} --help failed", path.join(" "));
     let text = String::from_utf8_lossy(&out.stdout).to_string();
     let mut h = Help::default();
@@ -211,7 +252,10 @@ fn help(bin: &str, path: &[String]) -> Help {
             }
         }
         let flag_part = t.strip_prefix("-h, ").or_else(|| t.strip_prefix("-V, ")).unwrap_or(t);
-        let flag_part = flag_part.split_once(", ").filter(|(short, _)| short.len() == 2 && short.starts_with('-')).map_or(flag_part, |(_, long)| long);
+        let flag_part = flag_part
+            .split_once(", ")
+            .filter(|(short, _)| short.len() == 2 && short.starts_with('-'))
+            .map_or(flag_part, |(_, long)| long);
         if flag_part.starts_with("--") {
             let mut words = flag_part.split_whitespace();
             let name = words.next().expect("flag").trim_end_matches(',').to_string();
@@ -232,16 +276,30 @@ fn check_command(argv: &[String], what: &str) -> BTreeMap<String, Vec<String>> {
     let (subcommands, flags) = (&argv[1..split], &argv[split..]);
     for (i, sub) in subcommands.iter().enumerate() {
         let parent = help(bin, &subcommands[..i]);
-        assert!(parent.commands.contains(sub), "{what}: `{bin} {}` has no subcommand {sub:?} (it has {:?})", subcommands[..i].join(" "), parent.commands);
+        assert!(
+            parent.commands.contains(sub),
+            "{what}: `{bin} {}` has no subcommand {sub:?} (it has {:?})",
+            subcommands[..i].join(" "),
+            parent.commands
+        );
     }
     let h = help(bin, subcommands);
     let mut values: BTreeMap<String, Vec<String>> = BTreeMap::new();
     let mut i = 0;
     while i < flags.len() {
         let flag = &flags[i];
-        let takes_value = *h.flags.get(flag.as_str()).unwrap_or_else(|| panic!("{what}: `{bin} {}` has no flag {flag} (it has {:?})", subcommands.join(" "), h.flags.keys()));
+        let takes_value = *h.flags.get(flag.as_str()).unwrap_or_else(|| {
+            panic!(
+                "{what}: `{bin} {}` has no flag {flag} (it has {:?})",
+                subcommands.join(" "),
+                h.flags.keys()
+            )
+        });
         if takes_value {
-            let value = flags.get(i + 1).filter(|v| !v.starts_with("--")).unwrap_or_else(|| panic!("{what}: {flag} needs a value"));
+            let value = flags
+                .get(i + 1)
+                .filter(|v| !v.starts_with("--"))
+                .unwrap_or_else(|| panic!("{what}: {flag} needs a value"));
             values.entry(flag.clone()).or_default().push(value.clone());
             i += 2;
         } else {
@@ -250,7 +308,11 @@ fn check_command(argv: &[String], what: &str) -> BTreeMap<String, Vec<String>> {
         }
     }
     for required in &h.required {
-        assert!(values.contains_key(required), "{what}: `{bin} {}` requires {required}", subcommands.join(" "));
+        assert!(
+            values.contains_key(required),
+            "{what}: `{bin} {}` requires {required}",
+            subcommands.join(" ")
+        );
     }
     values
 }
@@ -271,9 +333,15 @@ fn through_entrypoint(args: &[String], hostname: &str) -> Vec<String> {
 
 /// A zenoh config file: parses, scouting off, in the expected mode.
 fn check_zenoh_config(path: &Path, mode: &str) -> zenoh::Config {
-    let config = zenoh::Config::from_file(path).unwrap_or_else(|e| panic!("{} does not parse as a zenoh config: {e}", path.display()));
+    let config = zenoh::Config::from_file(path)
+        .unwrap_or_else(|e| panic!("{} does not parse as a zenoh config: {e}", path.display()));
     for key in ["scouting/multicast/enabled", "scouting/gossip/enabled"] {
-        assert_eq!(config.get_json(key).expect("key").as_str(), "false", "{}: {key} must be false", path.display());
+        assert_eq!(
+            config.get_json(key).expect("key").as_str(),
+            "false",
+            "{}: {key} must be false",
+            path.display()
+        );
     }
     assert_eq!(config.get_json("mode").expect("mode"), format!("\"{mode}\""), "{}: mode", path.display());
     config
@@ -297,7 +365,11 @@ fn resolve(service: &Service<'_>, container_path: &str, image: Option<&Dockerfil
         return path;
     }
     if let Some(path) = image.and_then(|d| d.copies.get(container_path)) {
-        assert!(path.exists(), "the Dockerfile copies {} to {container_path}, but it does not exist", path.display());
+        assert!(
+            path.exists(),
+            "the Dockerfile copies {} to {container_path}, but it does not exist",
+            path.display()
+        );
         return path.clone();
     }
     panic!("{}: {container_path} is neither mounted nor in the image", service.name)
@@ -307,17 +379,31 @@ fn resolve(service: &Service<'_>, container_path: &str, image: Option<&Dockerfil
 fn check_router(services: &BTreeMap<String, Service<'_>>, certs: &Path) -> BTreeSet<(String, u16)> {
     let zenoh = services.get("zenoh").expect("a `zenoh` router service");
     let image = str_of(zenoh.get("image").expect("zenoh image"), "image");
-    assert_eq!(image, format!("eclipse/zenoh:{}", locked_zenoh_version()), "the router image must match the zenoh crate of Cargo.lock");
+    assert_eq!(
+        image,
+        format!("eclipse/zenoh:{}", locked_zenoh_version()),
+        "the router image must match the zenoh crate of Cargo.lock"
+    );
     let command = strings(zenoh.get("command").expect("zenohd command"), "command");
-    assert!(matches!(command.as_slice(), [c, _] if c == "-c" || c == "--config"), "zenohd is started as `-c CONFIG`, got {command:?}");
+    assert!(
+        matches!(command.as_slice(), [c, _] if c == "-c" || c == "--config"),
+        "zenohd is started as `-c CONFIG`, got {command:?}"
+    );
     let config_path = resolve(zenoh, &command[1], None, certs);
     let config = check_zenoh_config(&config_path, "router");
-    for key in ["transport/link/tls/listen_certificate", "transport/link/tls/listen_private_key", "transport/link/tls/root_ca_certificate", "transport/auth/usrpwd/dictionary_file"] {
+    for key in [
+        "transport/link/tls/listen_certificate",
+        "transport/link/tls/listen_private_key",
+        "transport/link/tls/root_ca_certificate",
+        "transport/auth/usrpwd/dictionary_file",
+    ] {
         if let Some(path) = config_str(&config, key) {
             resolve(zenoh, &path, None, certs);
         }
     }
-    let endpoints: Vec<String> = serde_json::from_str(&config.get_json("listen/endpoints").expect("listen endpoints")).expect("a list of endpoints");
+    let endpoints: Vec<String> =
+        serde_json::from_str(&config.get_json("listen/endpoints").expect("listen endpoints"))
+            .expect("a list of endpoints");
     let listens: BTreeSet<(String, u16)> = endpoints
         .iter()
         .map(|e| {
@@ -327,18 +413,29 @@ fn check_router(services: &BTreeMap<String, Service<'_>>, certs: &Path) -> BTree
         })
         .collect();
     for port in zenoh.published() {
-        assert!(listens.iter().any(|(_, p)| *p == port), "zenoh publishes {port}, which {} does not listen on", config_path.display());
+        assert!(
+            listens.iter().any(|(_, p)| *p == port),
+            "zenoh publishes {port}, which {} does not listen on",
+            config_path.display()
+        );
     }
     listens
 }
 
 fn check_deployment(label: &str, doc: &Value, image: &Dockerfile, certs: &Path) {
-    let defs = doc.get("services").and_then(Value::as_mapping).unwrap_or_else(|| panic!("{label}: no services"));
+    let defs =
+        doc.get("services").and_then(Value::as_mapping).unwrap_or_else(|| panic!("{label}: no services"));
     let services: BTreeMap<String, Service<'_>> = defs
         .iter()
         .map(|(k, v)| {
             let name = str_of(k, "service name");
-            (name.to_string(), Service { name, def: v.as_mapping().unwrap_or_else(|| panic!("{label}: {name} is not a mapping")) })
+            (
+                name.to_string(),
+                Service {
+                    name,
+                    def: v.as_mapping().unwrap_or_else(|| panic!("{label}: {name} is not a mapping")),
+                },
+            )
         })
         .collect();
     for s in ["zenoh", "coordinator", "web", "agent"] {
@@ -348,17 +445,33 @@ fn check_deployment(label: &str, doc: &Value, image: &Dockerfile, certs: &Path) 
     let mut prefixes = BTreeSet::new();
     for (name, service) in &services {
         let what = format!("{label}: service {name}");
-        assert_eq!(service.get("init").and_then(Value::as_bool), Some(true), "{what}: `init: true` forwards SIGTERM");
-        assert_eq!(service.get("stop_signal").and_then(Value::as_str), Some("SIGTERM"), "{what}: stop_signal");
+        assert_eq!(
+            service.get("init").and_then(Value::as_bool),
+            Some(true),
+            "{what}: `init: true` forwards SIGTERM"
+        );
+        assert_eq!(
+            service.get("stop_signal").and_then(Value::as_str),
+            Some("SIGTERM"),
+            "{what}: stop_signal"
+        );
         if name == "zenoh" {
             continue;
         }
-        let build = service.get("build").and_then(Value::as_mapping).unwrap_or_else(|| panic!("{what}: builds the swarm image"));
+        let build = service
+            .get("build")
+            .and_then(Value::as_mapping)
+            .unwrap_or_else(|| panic!("{what}: builds the swarm image"));
         let context = deploy_dir().join(str_of(build.get("context").expect("context"), "context"));
         let dockerfile = context.join(str_of(build.get("dockerfile").expect("dockerfile"), "dockerfile"));
-        assert_eq!(dockerfile.canonicalize().ok(), deploy_dir().join("Dockerfile").canonicalize().ok(), "{what}: builds deploy/Dockerfile from the workspace root");
+        assert_eq!(
+            dockerfile.canonicalize().ok(),
+            deploy_dir().join("Dockerfile").canonicalize().ok(),
+            "{what}: builds deploy/Dockerfile from the workspace root"
+        );
 
-        let zenoh_config = service.environment("ZENOH_CONFIG").unwrap_or_else(|| panic!("{what}: sets ZENOH_CONFIG"));
+        let zenoh_config =
+            service.environment("ZENOH_CONFIG").unwrap_or_else(|| panic!("{what}: sets ZENOH_CONFIG"));
         let client = check_zenoh_config(&resolve(service, &zenoh_config, Some(image), certs), "client");
         let tls = config_str(&client, "transport/link/tls/root_ca_certificate");
         if let Some(ca) = &tls {
@@ -370,42 +483,81 @@ fn check_deployment(label: &str, doc: &Value, image: &Dockerfile, certs: &Path) 
         assert!(image.installed.contains(&argv[0]), "{what}: the image does not install {}", argv[0]);
         let flags = check_command(&argv, &what);
         for endpoint in flags.get("--connect").unwrap_or_else(|| panic!("{what}: --connect")) {
-            let ep = EndPoint::from_str(endpoint).unwrap_or_else(|e| panic!("{what}: --connect {endpoint}: {e}"));
+            let ep =
+                EndPoint::from_str(endpoint).unwrap_or_else(|e| panic!("{what}: --connect {endpoint}: {e}"));
             let (host, port) = ep.address().as_str().rsplit_once(':').expect("HOST:PORT");
             assert!(services.contains_key(host), "{what}: --connect {endpoint} names no service");
             let proto = ep.protocol().as_str().to_string();
-            assert!(listens.contains(&(proto.clone(), port.parse().expect("port"))), "{what}: --connect {endpoint}, but the router listens on {listens:?}");
-            assert_eq!(proto == "tls", tls.is_some(), "{what}: a tls/ endpoint needs a TLS client config, and only it");
+            assert!(
+                listens.contains(&(proto.clone(), port.parse().expect("port"))),
+                "{what}: --connect {endpoint}, but the router listens on {listens:?}"
+            );
+            assert_eq!(
+                proto == "tls",
+                tls.is_some(),
+                "{what}: a tls/ endpoint needs a TLS client config, and only it"
+            );
         }
         prefixes.extend(flags.get("--prefix").cloned().unwrap_or_default());
         if let Some(listen) = flags.get("--listen") {
-            let port: u16 = listen[0].rsplit(':').next().and_then(|p| p.parse().ok()).expect("--listen HOST:PORT");
-            assert!(service.published().contains(&port), "{what}: listens on {port}, which it does not publish");
-            assert!(listen[0].starts_with("0.0.0.0:"), "{what}: must listen on all interfaces to be reachable through the published port");
+            let port: u16 =
+                listen[0].rsplit(':').next().and_then(|p| p.parse().ok()).expect("--listen HOST:PORT");
+            assert!(
+                service.published().contains(&port),
+                "{what}: listens on {port}, which it does not publish"
+            );
+            assert!(
+                listen[0].starts_with("0.0.0.0:"),
+                "{what}: must listen on all interfaces to be reachable through the published port"
+            );
         }
 
-        let healthcheck = service.get("healthcheck").map(|h| strings(h.get("test").expect("healthcheck test"), "healthcheck test"));
+        let healthcheck = service
+            .get("healthcheck")
+            .map(|h| strings(h.get("test").expect("healthcheck test"), "healthcheck test"));
         match name.as_str() {
             "coordinator" | "web" => {
                 let test = healthcheck.unwrap_or_else(|| panic!("{what}: needs a healthcheck"));
                 assert_eq!(test.first().map(String::as_str), Some("CMD"), "{what}: healthcheck in exec form");
                 let probe = &test[1..];
                 if probe[0] == "http-ok" {
-                    assert!(image.copies.contains_key("/usr/local/bin/http-ok"), "{what}: http-ok is not in the image");
-                    let port = flags.get("--listen").map(|l| l[0].rsplit(':').next().unwrap_or_default().to_string());
-                    assert_eq!(probe.get(1).and_then(|a| a.rsplit(':').next()).map(str::to_string), port, "{what}: http-ok probes the --listen port");
+                    assert!(
+                        image.copies.contains_key("/usr/local/bin/http-ok"),
+                        "{what}: http-ok is not in the image"
+                    );
+                    let port = flags
+                        .get("--listen")
+                        .map(|l| l[0].rsplit(':').next().unwrap_or_default().to_string());
+                    assert_eq!(
+                        probe.get(1).and_then(|a| a.rsplit(':').next()).map(str::to_string),
+                        port,
+                        "{what}: http-ok probes the --listen port"
+                    );
                 } else {
                     let probe_flags = check_command(probe, &format!("{what} healthcheck"));
-                    assert_eq!(probe_flags.get("--connect"), flags.get("--connect"), "{what}: the healthcheck asks through the same router");
+                    assert_eq!(
+                        probe_flags.get("--connect"),
+                        flags.get("--connect"),
+                        "{what}: the healthcheck asks through the same router"
+                    );
                     prefixes.extend(probe_flags.get("--prefix").cloned().unwrap_or_default());
                 }
             }
             "agent" => {
-                assert!(!command.contains(&"--id".to_string()), "{what}: ids come from the entrypoint, so --scale works");
-                let ids: BTreeSet<String> = ["3f2a9c1b7d4e", "8d0e4a7c2b19", "c0ffee000001"].iter().map(|h| through_entrypoint(&command, h)[2].clone()).collect();
+                assert!(
+                    !command.contains(&"--id".to_string()),
+                    "{what}: ids come from the entrypoint, so --scale works"
+                );
+                let ids: BTreeSet<String> = ["3f2a9c1b7d4e", "8d0e4a7c2b19", "c0ffee000001"]
+                    .iter()
+                    .map(|h| through_entrypoint(&command, h)[2].clone())
+                    .collect();
                 assert_eq!(ids.len(), 3, "{what}: distinct hostnames give distinct ids");
                 for id in &ids {
-                    assert!(id.parse::<u32>().is_ok() && (id == "0" || !id.starts_with('0')), "{what}: id {id} is not a u32 in canonical decimal");
+                    assert!(
+                        id.parse::<u32>().is_ok() && (id == "0" || !id.starts_with('0')),
+                        "{what}: id {id} is not a u32 in canonical decimal"
+                    );
                 }
             }
             _ => {}
@@ -434,20 +586,41 @@ fn compose_files_match_the_binaries_configs_and_dockerfile() {
         }
     }
     let entry = image.entrypoint.first().expect("an ENTRYPOINT");
-    assert!(image.copies.contains_key(&format!("/usr/local/bin/{entry}")), "ENTRYPOINT {entry} is not copied into the image");
-    assert!(!image.user.is_empty() && !image.user.starts_with("root") && !image.user.starts_with('0'), "USER must be non-root, got {:?}", image.user);
+    assert!(
+        image.copies.contains_key(&format!("/usr/local/bin/{entry}")),
+        "ENTRYPOINT {entry} is not copied into the image"
+    );
+    assert!(
+        !image.user.is_empty() && !image.user.starts_with("root") && !image.user.starts_with('0'),
+        "USER must be non-root, got {:?}",
+        image.user
+    );
     let runtime = image.from.last().expect("FROM");
-    assert!(runtime.contains("slim") && runtime.ends_with("AS runtime"), "the runtime stage is a slim image, got {runtime:?}");
-    assert!(image.from.iter().all(|f| !f.starts_with("rust") || f.contains("${DEBIAN}")) && runtime.contains("${DEBIAN}"), "builder and runtime share the DEBIAN release");
+    assert!(
+        runtime.contains("slim") && runtime.ends_with("AS runtime"),
+        "the runtime stage is a slim image, got {runtime:?}"
+    );
+    assert!(
+        image.from.iter().all(|f| !f.starts_with("rust") || f.contains("${DEBIAN}"))
+            && runtime.contains("${DEBIAN}"),
+        "builder and runtime share the DEBIAN release"
+    );
     let default_config = image.env.get("ZENOH_CONFIG").expect("ENV ZENOH_CONFIG");
-    assert!(image.copies.contains_key(default_config), "ENV ZENOH_CONFIG={default_config} is not copied into the image");
+    assert!(
+        image.copies.contains_key(default_config),
+        "ENV ZENOH_CONFIG={default_config} is not copied into the image"
+    );
 
     // Every shipped zenoh config parses (the TLS client template included).
     let mut parsed = 0;
     for entry in std::fs::read_dir(deploy_dir()).expect("deploy/") {
         let path = entry.expect("entry").path();
         if path.extension().is_some_and(|e| e == "json5") {
-            let mode = if path.file_name().is_some_and(|n| n.to_string_lossy().starts_with("zenohd")) { "router" } else { "client" };
+            let mode = if path.file_name().is_some_and(|n| n.to_string_lossy().starts_with("zenohd")) {
+                "router"
+            } else {
+                "client"
+            };
             check_zenoh_config(&path, mode);
             parsed += 1;
         }
@@ -463,7 +636,8 @@ fn compose_files_match_the_binaries_configs_and_dockerfile() {
 
 #[test]
 fn no_key_or_certificate_is_committed() {
-    let run = |args: &[&str]| Command::new("git").args(args).current_dir(workspace()).output().expect("git runs");
+    let run =
+        |args: &[&str]| Command::new("git").args(args).current_dir(workspace()).output().expect("git runs");
     let tracked = run(&["ls-files", "--", "*.pem", "*.key", "deploy/certs"]);
     if !tracked.status.success() {
         eprintln!("skipping: not a git checkout");

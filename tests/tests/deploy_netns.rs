@@ -55,7 +55,13 @@ fn parse_state(line: &str) -> Option<State> {
         return None;
     }
     let error_m = w.iter().position(|x| *x == "err").and_then(|i| w.get(i + 1)).and_then(|e| e.parse().ok());
-    Some(State { time_s: w.get(1)?.parse().ok()?, agent: w.get(4)?.parse().ok()?, role: (*w.get(5)?).to_string(), mode: (*w.get(6)?).to_string(), error_m })
+    Some(State {
+        time_s: w.get(1)?.parse().ok()?,
+        agent: w.get(4)?.parse().ok()?,
+        role: (*w.get(5)?).to_string(),
+        mode: (*w.get(6)?).to_string(),
+        error_m,
+    })
 }
 
 fn states(lines: &Lines) -> Vec<State> {
@@ -96,13 +102,23 @@ fn wait_for<T>(timeout: Duration, what: &str, mut f: impl FnMut() -> Option<T>) 
 
 /// The id the entrypoint gives an agent whose hostname is `hostname`.
 fn entrypoint_id(hostname: &str) -> u32 {
-    let out = Command::new("sh").arg(deploy_dir().join("entrypoint.sh")).arg("agent").env("SWARM_DRY_RUN", "1").env("HOSTNAME", hostname).env_remove("AGENT_ID").output().expect("sh runs");
+    let out = Command::new("sh")
+        .arg(deploy_dir().join("entrypoint.sh"))
+        .arg("agent")
+        .env("SWARM_DRY_RUN", "1")
+        .env("HOSTNAME", hostname)
+        .env_remove("AGENT_ID")
+        .output()
+        .expect("sh runs");
     String::from_utf8_lossy(&out.stdout).lines().nth(2).and_then(|id| id.parse().ok()).expect("agent --id N")
 }
 
 /// The path the compose file's web health check probes.
 fn web_health_path() -> String {
-    let compose: serde_yaml::Value = serde_yaml::from_str(&std::fs::read_to_string(deploy_dir().join("docker-compose.yml")).expect("compose file")).expect("yaml");
+    let compose: serde_yaml::Value = serde_yaml::from_str(
+        &std::fs::read_to_string(deploy_dir().join("docker-compose.yml")).expect("compose file"),
+    )
+    .expect("yaml");
     let test = &compose["services"]["web"]["healthcheck"]["test"];
     assert_eq!(test[1].as_str(), Some("http-ok"), "the web health check is http-ok HOST:PORT PATH");
     test[3].as_str().expect("a path").to_string()
@@ -111,13 +127,24 @@ fn web_health_path() -> String {
 /// Agent ids in the coordinator's roster, from `swarm mission status` run on `ops`; the
 /// command's output goes to `last` (for failure messages).
 fn roster(lab: &Lab, router: &str, prefix: &str, last: &mut String) -> Option<Vec<u32>> {
-    let out = lab.run("ops", &binary("swarm"), &strings(&["mission", "status", "--connect", router, "--prefix", prefix, "--timeout-ms", "2000"]), Duration::from_secs(10));
+    let out = lab.run(
+        "ops",
+        &binary("swarm"),
+        &strings(&["mission", "status", "--connect", router, "--prefix", prefix, "--timeout-ms", "2000"]),
+        Duration::from_secs(10),
+    );
     *last = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     eprintln!("swarm mission status ({}):\n{last}", out.status);
     if !out.status.success() {
         return None;
     }
-    Some(String::from_utf8_lossy(&out.stdout).lines().filter_map(|l| l.trim().strip_prefix("agent ")).filter_map(|r| r.split_whitespace().next()?.parse().ok()).collect())
+    Some(
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .filter_map(|l| l.trim().strip_prefix("agent "))
+            .filter_map(|r| r.split_whitespace().next()?.parse().ok())
+            .collect(),
+    )
 }
 
 #[test]
@@ -134,9 +161,21 @@ fn a_mission_flies_across_namespaces_and_survives_a_cut_link() {
     let prefix = format!("netns-{}", std::process::id());
     let quiet = [("RUST_LOG", "warn")];
 
-    lab.spawn("coordinator", "hub", &binary("coordinator"), &strings(&["--prefix", &prefix, "--listen", &router]), &quiet);
+    lab.spawn(
+        "coordinator",
+        "hub",
+        &binary("coordinator"),
+        &strings(&["--prefix", &prefix, "--listen", &router]),
+        &quiet,
+    );
     let web_addr = format!("{}:8080", lab.host("web").addr);
-    lab.spawn("web", "web", &binary("web"), &strings(&["--connect", &router, "--prefix", &prefix, "--listen", &web_addr]), &quiet);
+    lab.spawn(
+        "web",
+        "web",
+        &binary("web"),
+        &strings(&["--connect", &router, "--prefix", &prefix, "--listen", &web_addr]),
+        &quiet,
+    );
     let bin_dir = binary("agent").parent().expect("bin dir").display().to_string();
     let path = format!("{bin_dir}:{}", std::env::var("PATH").unwrap_or_default());
     let entrypoint = deploy_dir().join("entrypoint.sh").display().to_string();
@@ -145,43 +184,99 @@ fn a_mission_flies_across_namespaces_and_survives_a_cut_link() {
         let hostname = format!("agent-{host}");
         host_of.insert(entrypoint_id(&hostname), host);
         let env = [("PATH", path.as_str()), ("HOSTNAME", hostname.as_str()), ("RUST_LOG", "warn")];
-        lab.spawn(host, host, Path::new("sh"), &strings(&[&entrypoint, "agent", "--connect", &router, "--prefix", &prefix]), &env);
+        lab.spawn(
+            host,
+            host,
+            Path::new("sh"),
+            &strings(&[&entrypoint, "agent", "--connect", &router, "--prefix", &prefix]),
+            &env,
+        );
     }
     assert_eq!(host_of.len(), agents.len(), "the entrypoint gave distinct ids");
 
     // Every agent joins across its link; the coordinator answers (its compose health check).
     let mut status = String::new();
-    let mut ids = wait_for(Duration::from_secs(30), "four agents in the roster", || roster(&lab, &router, &prefix, &mut status).filter(|r| r.len() == agents.len()));
+    let mut ids = wait_for(Duration::from_secs(30), "four agents in the roster", || {
+        roster(&lab, &router, &prefix, &mut status).filter(|r| r.len() == agents.len())
+    });
     ids.sort_unstable();
     assert_eq!(ids, host_of.keys().copied().collect::<Vec<_>>(), "the roster holds the entrypoint's ids");
     // The web service answers its compose health check from another host.
     let health = web_health_path();
     let http_ok = deploy_dir().join("http-ok.sh").display().to_string();
     wait_for(Duration::from_secs(20), "web health check from ops", || {
-        lab.run("ops", Path::new("bash"), &strings(&[&http_ok, &web_addr, &health]), Duration::from_secs(5)).status.success().then_some(())
+        lab.run("ops", Path::new("bash"), &strings(&[&http_ok, &web_addr, &health]), Duration::from_secs(5))
+            .status
+            .success()
+            .then_some(())
     });
 
-    let watch = lab.spawn("watch", "ops", &binary("swarm"), &strings(&["watch", "--connect", &router, "--prefix", &prefix, "--every", "5"]), &quiet);
+    let watch = lab.spawn(
+        "watch",
+        "ops",
+        &binary("swarm"),
+        &strings(&["watch", "--connect", &router, "--prefix", &prefix, "--every", "5"]),
+        &quiet,
+    );
     let _tail = Tail(watch.clone());
-    wait_for(Duration::from_secs(15), "swarm watch sees the agents", || (states(&watch).len() >= agents.len()).then_some(()));
-    let start = lab.run("ops", &binary("swarm"), &strings(&["mission", "start", "--connect", &router, "--prefix", &prefix, "--followers", "3", "--duration", &MISSION_S.to_string()]), Duration::from_secs(15));
+    wait_for(Duration::from_secs(15), "swarm watch sees the agents", || {
+        (states(&watch).len() >= agents.len()).then_some(())
+    });
+    let start = lab.run(
+        "ops",
+        &binary("swarm"),
+        &strings(&[
+            "mission",
+            "start",
+            "--connect",
+            &router,
+            "--prefix",
+            &prefix,
+            "--followers",
+            "3",
+            "--duration",
+            &MISSION_S.to_string(),
+        ]),
+        Duration::from_secs(15),
+    );
     let reply = String::from_utf8_lossy(&start.stdout).to_string();
     assert!(start.status.success(), "mission start: {reply}{}", String::from_utf8_lossy(&start.stderr));
-    let leader: u32 = reply.trim().rsplit(' ').next().and_then(|l| l.parse().ok()).unwrap_or_else(|| panic!("no leader in {reply:?}"));
+    let leader: u32 = reply
+        .trim()
+        .rsplit(' ')
+        .next()
+        .and_then(|l| l.parse().ok())
+        .unwrap_or_else(|| panic!("no leader in {reply:?}"));
     let followers: Vec<u32> = ids.iter().copied().filter(|id| *id != leader).collect();
 
     // In formation after the transient, over the links.
     let flying = |from_s: f64, to_s: f64, who: &[u32]| -> Vec<State> {
-        states(&watch).into_iter().filter(|s| who.contains(&s.agent) && s.time_s >= from_s && s.time_s <= to_s).collect()
+        states(&watch)
+            .into_iter()
+            .filter(|s| who.contains(&s.agent) && s.time_s >= from_s && s.time_s <= to_s)
+            .collect()
     };
-    let leader_time = |lines: &Lines| states(lines).iter().filter(|s| s.agent == leader && s.mode == "Flying").map(|s| s.time_s).fold(0.0, f64::max);
-    wait_for(Duration::from_secs(60), "the mission reaches the cut time", || (leader_time(&watch) >= CUT_AT_S).then_some(()));
+    let leader_time = |lines: &Lines| {
+        states(lines)
+            .iter()
+            .filter(|s| s.agent == leader && s.mode == "Flying")
+            .map(|s| s.time_s)
+            .fold(0.0, f64::max)
+    };
+    wait_for(Duration::from_secs(60), "the mission reaches the cut time", || {
+        (leader_time(&watch) >= CUT_AT_S).then_some(())
+    });
     let check_formation = |samples: &[State], who: &[u32], when: &str| {
         for id in who {
             let mine: Vec<&State> = samples.iter().filter(|s| s.agent == *id).collect();
             assert!(mine.len() >= 10, "{when}: follower {id} published {} samples", mine.len());
             for s in mine {
-                assert_eq!((s.role.as_str(), s.mode.as_str()), ("Follower", "Flying"), "{when}: follower {id} at t {} s", s.time_s);
+                assert_eq!(
+                    (s.role.as_str(), s.mode.as_str()),
+                    ("Follower", "Flying"),
+                    "{when}: follower {id} at t {} s",
+                    s.time_s
+                );
                 let e = s.error_m.unwrap_or(f64::INFINITY);
                 assert!(e < FORMATION_M, "{when}: follower {id} is {e} m off its place at t {} s", s.time_s);
             }
@@ -195,34 +290,65 @@ fn a_mission_flies_across_namespaces_and_survives_a_cut_link() {
     let victim = *followers.iter().max().expect("followers");
     lab.cut(host_of[&victim]);
     let lost_line = format!("agent {victim} lost");
-    let lost = wait_for(Duration::from_secs(40), "the coordinator reports the cut agent lost", || snapshot(&watch).into_iter().find(|l| l.starts_with("[event]") && l.ends_with(&lost_line)));
-    let lost_at_s: f64 = lost.split(" t ").nth(1).and_then(|r| r.split_whitespace().next()).and_then(|t| t.parse().ok()).expect("event time");
-    let roster_after = wait_for(Duration::from_secs(20), "the roster without the cut agent", || roster(&lab, &router, &prefix, &mut status).filter(|r| !r.contains(&victim)));
+    let lost = wait_for(Duration::from_secs(40), "the coordinator reports the cut agent lost", || {
+        snapshot(&watch).into_iter().find(|l| l.starts_with("[event]") && l.ends_with(&lost_line))
+    });
+    let lost_at_s: f64 = lost
+        .split(" t ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|t| t.parse().ok())
+        .expect("event time");
+    let roster_after = wait_for(Duration::from_secs(20), "the roster without the cut agent", || {
+        roster(&lab, &router, &prefix, &mut status).filter(|r| !r.contains(&victim))
+    });
     assert_eq!(roster_after.len(), agents.len() - 1, "only the cut agent left the roster: {roster_after:?}");
 
     // The others fly on, in formation, to the end; the mission completes with its metrics.
     let remaining: Vec<u32> = followers.iter().copied().filter(|id| *id != victim).collect();
-    let completed = wait_for(Duration::from_secs(60), "the mission completes", || snapshot(&watch).into_iter().find_map(|l| l.split_once("completed: ").map(|(_, json)| json.to_string())));
+    let completed = wait_for(Duration::from_secs(60), "the mission completes", || {
+        snapshot(&watch)
+            .into_iter()
+            .find_map(|l| l.split_once("completed: ").map(|(_, json)| json.to_string()))
+    });
     check_formation(&flying(lost_at_s, MISSION_S - 0.5, &remaining), &remaining, "after the loss");
-    let metrics: serde_json::Value = serde_json::from_str(&completed).unwrap_or_else(|e| panic!("metrics {completed}: {e}"));
+    let metrics: serde_json::Value =
+        serde_json::from_str(&completed).unwrap_or_else(|e| panic!("metrics {completed}: {e}"));
     assert_eq!(metrics["leader"].as_u64(), Some(u64::from(leader)), "{metrics}");
     assert_eq!(metrics["leader_changes"].as_u64(), Some(0), "the leader was never lost: {metrics}");
-    assert!(metrics["leader_rmse_after_m"].as_f64().unwrap_or(f64::INFINITY) < FORMATION_M, "leader tracking: {metrics}");
-    let of = |id: u32| metrics["agents"].as_array().and_then(|a| a.iter().find(|x| x["agent"].as_u64() == Some(u64::from(id)))).cloned().unwrap_or_else(|| panic!("no metrics of agent {id}: {metrics}"));
+    assert!(
+        metrics["leader_rmse_after_m"].as_f64().unwrap_or(f64::INFINITY) < FORMATION_M,
+        "leader tracking: {metrics}"
+    );
+    let of = |id: u32| {
+        metrics["agents"]
+            .as_array()
+            .and_then(|a| a.iter().find(|x| x["agent"].as_u64() == Some(u64::from(id))))
+            .cloned()
+            .unwrap_or_else(|| panic!("no metrics of agent {id}: {metrics}"))
+    };
     // The cut follower flew in formation until its cable was pulled. (The others' whole-mission
     // figures include the holds between the cut and the loss, so they are checked from the
     // samples above instead.)
     let cut = of(victim);
-    assert!(cut["samples"].as_u64().unwrap_or(0) > 0 && cut["rmse_after_m"].as_f64().unwrap_or(f64::INFINITY) < FORMATION_M, "cut follower: {cut}");
+    assert!(
+        cut["samples"].as_u64().unwrap_or(0) > 0
+            && cut["rmse_after_m"].as_f64().unwrap_or(f64::INFINITY) < FORMATION_M,
+        "cut follower: {cut}"
+    );
     for id in &remaining {
         assert!(of(*id)["samples"].as_u64().unwrap_or(0) > 100, "follower {id} flew to the end: {metrics}");
     }
 
     // Clean shutdown on SIGTERM, as `docker compose down` sends it.
-    let mut stoppable: Vec<String> = host_of.iter().filter(|(id, _)| **id != victim).map(|(_, h)| (*h).to_string()).collect();
+    let mut stoppable: Vec<String> =
+        host_of.iter().filter(|(id, _)| **id != victim).map(|(_, h)| (*h).to_string()).collect();
     stoppable.extend(["watch", "web", "coordinator"].map(String::from));
     for name in stoppable {
         let status = lab.terminate(&name, Duration::from_secs(10));
-        assert!(status.is_some_and(|s| s.success()), "{name} did not exit cleanly within 10 s of SIGTERM: {status:?}");
+        assert!(
+            status.is_some_and(|s| s.success()),
+            "{name} did not exit cleanly within 10 s of SIGTERM: {status:?}"
+        );
     }
 }

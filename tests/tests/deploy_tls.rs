@@ -25,7 +25,8 @@ fn set(config: &mut Config, key: &str, json5: &str) {
 
 /// Points the file path under `key` at the file of the same name in `dir`; the key must be set.
 fn relocate(config: &mut Config, key: &str, dir: &Path) {
-    let value: String = serde_json::from_str(&config.get_json(key).unwrap_or_else(|e| panic!("{key}: {e}"))).unwrap_or_else(|e| panic!("{key} is not a path: {e}"));
+    let value: String = serde_json::from_str(&config.get_json(key).unwrap_or_else(|e| panic!("{key}: {e}")))
+        .unwrap_or_else(|e| panic!("{key} is not a path: {e}"));
     let name = Path::new(&value).file_name().unwrap_or_else(|| panic!("{key} = {value:?} names no file"));
     let local = dir.join(name);
     assert!(local.exists(), "{key} names {value:?}, but gen-certs.sh wrote no {}", local.display());
@@ -33,8 +34,13 @@ fn relocate(config: &mut Config, key: &str, dir: &Path) {
 }
 
 fn router_config(certs: &Path, port: u16) -> Config {
-    let mut config = Config::from_file(deploy_dir().join("zenohd-tls.json5")).expect("zenohd-tls.json5 parses");
-    for key in ["transport/link/tls/listen_certificate", "transport/link/tls/listen_private_key", "transport/auth/usrpwd/dictionary_file"] {
+    let mut config =
+        Config::from_file(deploy_dir().join("zenohd-tls.json5")).expect("zenohd-tls.json5 parses");
+    for key in [
+        "transport/link/tls/listen_certificate",
+        "transport/link/tls/listen_private_key",
+        "transport/auth/usrpwd/dictionary_file",
+    ] {
         relocate(&mut config, key, certs);
     }
     set(&mut config, "listen/endpoints", &format!(r#"["tls/127.0.0.1:{port}"]"#));
@@ -44,7 +50,8 @@ fn router_config(certs: &Path, port: u16) -> Config {
 /// The generated client config, connecting to the router by name, so that the certificate's
 /// `localhost` is checked; it gives up after 5 s.
 fn client_config(certs: &Path, port: u16) -> Config {
-    let mut config = Config::from_file(certs.join("zenoh-client-tls.json5")).expect("generated zenoh-client-tls.json5 parses");
+    let mut config = Config::from_file(certs.join("zenoh-client-tls.json5"))
+        .expect("generated zenoh-client-tls.json5 parses");
     relocate(&mut config, "transport/link/tls/root_ca_certificate", certs);
     set(&mut config, "connect/endpoints", &format!(r#"["tls/localhost:{port}"]"#));
     set(&mut config, "connect/timeout_ms", "5000");
@@ -81,13 +88,16 @@ async fn tls_with_user_and_password_admits_the_right_client_and_refuses_the_othe
     let router = open(router_config(&certs.0, port)).await.expect("the TLS router starts");
 
     // The right credentials: connects, and samples flow through the router.
-    let subscriber = open(client_config(&certs.0, port)).await.expect("a client with the generated credentials connects");
+    let subscriber =
+        open(client_config(&certs.0, port)).await.expect("a client with the generated credentials connects");
     let publisher = open(client_config(&certs.0, port)).await.expect("a second client connects");
     let samples = subscriber.declare_subscriber("deploy/tls/test").await.expect("subscribe");
     let received = tokio::time::timeout(Duration::from_secs(10), async {
         loop {
             publisher.put("deploy/tls/test", "hello").await.expect("put");
-            if let Ok(Ok(sample)) = tokio::time::timeout(Duration::from_millis(200), samples.recv_async()).await {
+            if let Ok(Ok(sample)) =
+                tokio::time::timeout(Duration::from_millis(200), samples.recv_async()).await
+            {
                 return sample.payload().to_bytes().to_vec();
             }
         }
@@ -97,22 +107,30 @@ async fn tls_with_user_and_password_admits_the_right_client_and_refuses_the_othe
     assert_eq!(received, b"hello");
 
     // No credentials.
-    let anonymous = refused_config(&certs.0, port, |c| set(c, "transport/auth/usrpwd", "{ user: null, password: null }"));
+    let anonymous =
+        refused_config(&certs.0, port, |c| set(c, "transport/auth/usrpwd", "{ user: null, password: null }"));
     assert!(open(anonymous).await.is_err(), "a client without user and password must be refused");
 
     // A wrong password.
-    let wrong = refused_config(&certs.0, port, |c| set(c, "transport/auth/usrpwd/password", r#""not-the-password""#));
+    let wrong =
+        refused_config(&certs.0, port, |c| set(c, "transport/auth/usrpwd/password", r#""not-the-password""#));
     assert!(open(wrong).await.is_err(), "a client with a wrong password must be refused");
 
     // Right credentials, but the CA is not trusted: the TLS handshake fails.
     let other = TempDir::new("tls-other-ca");
     gen_certs(&other.0);
     let other_ca = serde_json::to_string(&other.0.join("ca.pem")).expect("json");
-    let untrusting = refused_config(&certs.0, port, |c| set(c, "transport/link/tls/root_ca_certificate", &other_ca));
-    assert!(open(untrusting).await.is_err(), "a client that does not trust the deployment's CA must not connect");
+    let untrusting =
+        refused_config(&certs.0, port, |c| set(c, "transport/link/tls/root_ca_certificate", &other_ca));
+    assert!(
+        open(untrusting).await.is_err(),
+        "a client that does not trust the deployment's CA must not connect"
+    );
 
     // Plain TCP to the TLS port.
-    let plain = refused_config(&certs.0, port, |c| set(c, "connect/endpoints", &format!(r#"["tcp/127.0.0.1:{port}"]"#)));
+    let plain = refused_config(&certs.0, port, |c| {
+        set(c, "connect/endpoints", &format!(r#"["tcp/127.0.0.1:{port}"]"#))
+    });
     assert!(open(plain).await.is_err(), "plain TCP must not reach the TLS router");
 
     // The refusals were the router's decision: it still admits the right client.
@@ -139,5 +157,7 @@ fn gen_certs_never_overwrites_and_the_keys_are_private() {
     let client = std::fs::read_to_string(certs.0.join("zenoh-client-tls.json5")).expect("client config");
     let password = std::fs::read_to_string(certs.0.join("users.txt")).expect("users");
     let password = password.trim().strip_prefix("swarm:").expect("user swarm");
-    assert!(client.contains(&format!("password: \"{password}\"")) && !client.contains("@SWARM_ZENOH_PASSWORD@"));
+    assert!(
+        client.contains(&format!("password: \"{password}\"")) && !client.contains("@SWARM_ZENOH_PASSWORD@")
+    );
 }

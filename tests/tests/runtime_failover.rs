@@ -21,16 +21,26 @@ fn killing_the_leader_elects_a_new_one_and_the_formation_recovers() {
             leader.kill();
         }
         let (at, change) = probe
-            .wait_event(Duration::from_secs(5), "a new leader", |e| e.mission == mission && matches!(e.kind, EventKind::LeaderChanged { old: Some(_), .. }))
+            .wait_event(Duration::from_secs(5), "a new leader", |e| {
+                e.mission == mission && matches!(e.kind, EventKind::LeaderChanged { old: Some(_), .. })
+            })
             .await;
         let elected_in = at.saturating_duration_since(killed);
         assert!(elected_in < Duration::from_millis(500), "new leader after {elected_in:?}");
-        assert_eq!(change.kind, EventKind::LeaderChanged { old: Some(AgentId(1)), new: AgentId(2) }, "lowest live id leads");
+        assert_eq!(
+            change.kind,
+            EventKind::LeaderChanged { old: Some(AgentId(1)), new: AgentId(2) },
+            "lowest live id leads"
+        );
         let epoch = change.epoch;
         // Every remaining follower: a full second of samples of the new epoch under 10 cm.
         probe.until_in_formation(&[AgentId(3), AgentId(4)], epoch).await;
-        let leader_states = probe.states().into_iter().filter(|(_, s)| s.agent == AgentId(2) && s.epoch == epoch).count();
-        assert!(leader_states > 0 && probe.states().iter().any(|(_, s)| s.agent == AgentId(2) && s.role == Role::Leader));
+        let leader_states =
+            probe.states().into_iter().filter(|(_, s)| s.agent == AgentId(2) && s.epoch == epoch).count();
+        assert!(
+            leader_states > 0
+                && probe.states().iter().any(|(_, s)| s.agent == AgentId(2) && s.role == Role::Leader)
+        );
         println!("new leader after {elected_in:?}, recovered within {:?}", killed.elapsed());
     });
 }
@@ -47,13 +57,38 @@ fn killing_a_follower_leaves_the_others_unaffected() {
         if let Some(follower) = swarm.agents.get_mut(&3) {
             follower.kill();
         }
-        probe.wait_event(Duration::from_secs(5), "the follower is reported lost", |e| e.kind == EventKind::AgentLost(AgentId(3))).await;
-        probe.wait_event(Duration::from_secs(30), "mission completes", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)).await;
+        probe
+            .wait_event(Duration::from_secs(5), "the follower is reported lost", |e| {
+                e.kind == EventKind::AgentLost(AgentId(3))
+            })
+            .await;
+        probe
+            .wait_event(Duration::from_secs(30), "mission completes", |e| {
+                e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)
+            })
+            .await;
         let states = probe.states();
-        assert!(!probe.events.lock().map(|e| e.iter().any(|(_, e)| matches!(e.kind, EventKind::LeaderChanged { old: Some(_), .. }))).unwrap_or(true), "no leader change");
+        assert!(
+            !probe
+                .events
+                .lock()
+                .map(|e| e
+                    .iter()
+                    .any(|(_, e)| matches!(e.kind, EventKind::LeaderChanged { old: Some(_), .. })))
+                .unwrap_or(true),
+            "no leader change"
+        );
         for id in [2u32, 4] {
-            let mine: Vec<_> = states.iter().map(|(_, s)| s).filter(|s| s.mission == mission && s.agent == AgentId(id)).collect();
-            let worst = mine.iter().filter(|s| s.time_s >= 10.0).filter_map(|s| s.formation_error_m).fold(0.0, f64::max);
+            let mine: Vec<_> = states
+                .iter()
+                .map(|(_, s)| s)
+                .filter(|s| s.mission == mission && s.agent == AgentId(id))
+                .collect();
+            let worst = mine
+                .iter()
+                .filter(|s| s.time_s >= 10.0)
+                .filter_map(|s| s.formation_error_m)
+                .fold(0.0, f64::max);
             assert!(worst < 0.1, "follower {id}: {worst} m after the other follower was killed");
             assert!(mine.iter().all(|s| s.epoch == mine[0].epoch), "follower {id} kept its assignment");
             assert!(mine.iter().any(|s| s.mode == Mode::Done), "follower {id} flew to the end");

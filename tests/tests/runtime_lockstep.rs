@@ -9,7 +9,9 @@ use std::time::{Duration, Instant};
 use integration_tests::{block_on, serial, spec, Probe, Swarm};
 use sim::runner::{run, Frame, Observer};
 use sim::{Circumstance, ControllerKind, RunSpec, Scenario};
-use wire::{AgentId, ClockMode, EventKind, FormationSpec, Lifecycle, MissionReply, MissionRequest, Mode, Role};
+use wire::{
+    AgentId, ClockMode, EventKind, FormationSpec, Lifecycle, MissionReply, MissionRequest, Mode, Role,
+};
 
 /// Positions of every vehicle at every step, offline.
 struct Positions(Vec<Vec<[f64; 3]>>);
@@ -23,7 +25,13 @@ impl Observer for Positions {
 }
 
 fn offline(followers: usize, duration_s: f64, exchange_every: u64) -> Vec<Vec<[f64; 3]>> {
-    let mut spec = RunSpec::new(Scenario::named("path1").expect("path1"), Circumstance::Nominal, ControllerKind::Hinf, followers).expect("spec");
+    let mut spec = RunSpec::new(
+        Scenario::named("path1").expect("path1"),
+        Circumstance::Nominal,
+        ControllerKind::Hinf,
+        followers,
+    )
+    .expect("spec");
     spec.duration_s = duration_s;
     spec.delay_steps = 1;
     spec.exchange_every_steps = exchange_every;
@@ -103,20 +111,33 @@ fn killing_the_leader_mid_lockstep_hands_over_without_stalling() {
         }
         let killed = Instant::now();
         let (_, change) = probe
-            .wait_event(Duration::from_secs(5), "a new leader", |e| e.mission == mission && matches!(e.kind, EventKind::LeaderChanged { old: Some(_), .. }))
+            .wait_event(Duration::from_secs(5), "a new leader", |e| {
+                e.mission == mission && matches!(e.kind, EventKind::LeaderChanged { old: Some(_), .. })
+            })
             .await;
         assert_eq!(change.kind, EventKind::LeaderChanged { old: Some(AgentId(1)), new: AgentId(2) });
         probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(120)).await;
         let completed_after = killed.elapsed();
         tokio::time::sleep(Duration::from_millis(200)).await;
         let states = probe.states();
-        let mine = |id: u32| states.iter().map(|(_, s)| s).filter(move |s| s.mission == mission && s.agent == AgentId(id));
+        let mine = |id: u32| {
+            states.iter().map(|(_, s)| s).filter(move |s| s.mission == mission && s.agent == AgentId(id))
+        };
         let killed_at_s = mine(1).map(|s| s.time_s).fold(0.0, f64::max);
-        assert!(killed_at_s < duration_s - 10.0, "the leader was killed mid-run (last state at {killed_at_s} s)");
-        assert!(mine(2).any(|s| s.role == Role::Leader && s.epoch == change.epoch && s.mode == Mode::Flying), "agent 2 leads");
+        assert!(
+            killed_at_s < duration_s - 10.0,
+            "the leader was killed mid-run (last state at {killed_at_s} s)"
+        );
+        assert!(
+            mine(2).any(|s| s.role == Role::Leader && s.epoch == change.epoch && s.mode == Mode::Flying),
+            "agent 2 leads"
+        );
         for id in [3u32, 4] {
             let last_s = mine(id).filter(|s| s.epoch == change.epoch).map(|s| s.time_s).fold(0.0, f64::max);
-            let worst = mine(id).filter(|s| s.epoch == change.epoch && s.time_s >= last_s - 10.0).filter_map(|s| s.formation_error_m).fold(0.0, f64::max);
+            let worst = mine(id)
+                .filter(|s| s.epoch == change.epoch && s.time_s >= last_s - 10.0)
+                .filter_map(|s| s.formation_error_m)
+                .fold(0.0, f64::max);
             assert!(worst < 0.1, "follower {id}: {worst} m over the last 10 s");
             let missed = mine(id).map(|s| s.health.missed_deadlines).max().unwrap_or(0);
             assert_eq!(missed, 0, "follower {id} timed out waiting for a leader sample");
@@ -140,11 +161,17 @@ fn run_with_leader_leaving(leave_after: u64) -> (BTreeMap<(u32, u64), [f64; 12]>
         probe.wait_roster(4, Duration::from_secs(20)).await;
         let mission = probe.start(spec(3, ClockMode::Lockstep, 40.0, 10)).await;
         let (_, change) = probe
-            .wait_event(Duration::from_secs(30), "a new leader", |e| e.mission == mission && matches!(e.kind, EventKind::LeaderChanged { old: Some(_), .. }))
+            .wait_event(Duration::from_secs(30), "a new leader", |e| {
+                e.mission == mission && matches!(e.kind, EventKind::LeaderChanged { old: Some(_), .. })
+            })
             .await;
         probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(60)).await;
         tokio::time::sleep(Duration::from_millis(200)).await;
-        let states = probe.states().into_iter().map(|(_, s)| s).filter(|s| s.mission == mission && s.mode == Mode::Flying && s.agent != AgentId(1));
+        let states = probe
+            .states()
+            .into_iter()
+            .map(|(_, s)| s)
+            .filter(|s| s.mission == mission && s.mode == Mode::Flying && s.agent != AgentId(1));
         (states.map(|s| ((s.agent.get(), s.step), s.state)).collect(), change.kind)
     })
 }
@@ -160,8 +187,14 @@ fn a_lockstep_leader_change_is_deterministic() {
     assert_eq!(change, EventKind::LeaderChanged { old: Some(AgentId(1)), new: AgentId(2) });
     assert_eq!(change_again, change);
     assert_eq!(first.len(), 3 * 4000, "three agents published every exchange step of 40 s");
-    let differing: Vec<_> = first.iter().filter(|(key, state)| second.get(key) != Some(state)).map(|(key, _)| *key).collect();
-    assert!(differing.is_empty(), "{} samples differ between the runs, first {:?}", differing.len(), differing.first());
+    let differing: Vec<_> =
+        first.iter().filter(|(key, state)| second.get(key) != Some(state)).map(|(key, _)| *key).collect();
+    assert!(
+        differing.is_empty(),
+        "{} samples differ between the runs, first {:?}",
+        differing.len(),
+        differing.first()
+    );
     for id in [3u32, 4] {
         let last = first.range((id, 0)..(id + 1, 0)).last().map(|(_, s)| *s).expect("follower states");
         assert!(last.iter().all(|x| x.is_finite()), "follower {id} flew to the end");
@@ -182,7 +215,10 @@ fn a_lockstep_reform_takes_effect_between_windows() {
         probe.wait_lifecycle(mission, Lifecycle::Running, Duration::from_secs(20)).await;
         tokio::time::sleep(Duration::from_millis(200)).await;
         let v = FormationSpec::Shape { name: "v".into(), spacing_m: 2.0 };
-        let MissionReply::Reformed { epoch, leader, .. } = probe.request(&MissionRequest::Reform { mission, formation: Some(v), leader: Some(AgentId(3)) }).await else {
+        let MissionReply::Reformed { epoch, leader, .. } = probe
+            .request(&MissionRequest::Reform { mission, formation: Some(v), leader: Some(AgentId(3)) })
+            .await
+        else {
             panic!("reform refused")
         };
         assert_eq!(leader, AgentId(3));
@@ -190,7 +226,20 @@ fn a_lockstep_reform_takes_effect_between_windows() {
         tokio::time::sleep(Duration::from_millis(200)).await;
         let states = probe.states();
         let firsts: Vec<u64> = (1..=4u32)
-            .map(|id| states.iter().map(|(_, s)| s).filter(|s| s.mission == mission && s.agent == AgentId(id) && s.epoch == epoch && s.mode == Mode::Flying).map(|s| s.step).min().expect("states of the new epoch"))
+            .map(|id| {
+                states
+                    .iter()
+                    .map(|(_, s)| s)
+                    .filter(|s| {
+                        s.mission == mission
+                            && s.agent == AgentId(id)
+                            && s.epoch == epoch
+                            && s.mode == Mode::Flying
+                    })
+                    .map(|s| s.step)
+                    .min()
+                    .expect("states of the new epoch")
+            })
             .collect();
         assert!(firsts.iter().all(|k| *k == firsts[0]), "agents switched at different steps: {firsts:?}");
         assert_eq!(firsts[0] % 1000, 0, "the switch is at the first step of a window");
@@ -198,7 +247,9 @@ fn a_lockstep_reform_takes_effect_between_windows() {
             let worst = states
                 .iter()
                 .map(|(_, s)| s)
-                .filter(|s| s.mission == mission && s.agent == AgentId(id) && s.epoch == epoch && s.time_s >= 290.0)
+                .filter(|s| {
+                    s.mission == mission && s.agent == AgentId(id) && s.epoch == epoch && s.time_s >= 290.0
+                })
                 .filter_map(|s| s.formation_error_m)
                 .fold(f64::NAN, f64::max);
             assert!(worst < 0.1, "follower {id}: {worst} m at the end");

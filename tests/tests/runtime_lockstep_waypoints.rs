@@ -45,23 +45,44 @@ fn a_waypoint_mission_with_explicit_gains_equals_offline() {
         mission_spec.reference = Some(WaypointReference { points_m: points_m.clone(), cruise_mps: 1.0 });
         mission_spec.hinf_gains = Some(gains);
         let mission = probe.start(mission_spec).await;
-        probe.wait_event(Duration::from_secs(60), "waypoint mission completes", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)).await;
+        probe
+            .wait_event(Duration::from_secs(60), "waypoint mission completes", |e| {
+                e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)
+            })
+            .await;
         // Completed follows the last ack, which follows the last state on the same links.
         tokio::time::sleep(Duration::from_millis(200)).await;
 
-        let mut offline = RunSpec::new(Scenario::waypoints(&points_m, 1.0).expect("waypoints"), Circumstance::Nominal, ControllerKind::Hinf, 3).expect("spec");
-        offline.hinf_gains = control::HinfGains { k_p: gains.k_p.into(), k_v: gains.k_v.into(), k_zeta: gains.k_zeta.into(), k_eta: gains.k_eta.into() };
+        let mut offline = RunSpec::new(
+            Scenario::waypoints(&points_m, 1.0).expect("waypoints"),
+            Circumstance::Nominal,
+            ControllerKind::Hinf,
+            3,
+        )
+        .expect("spec");
+        offline.hinf_gains = control::HinfGains {
+            k_p: gains.k_p.into(),
+            k_v: gains.k_v.into(),
+            k_zeta: gains.k_zeta.into(),
+            k_eta: gains.k_eta.into(),
+        };
         offline.duration_s = duration_s;
         offline.delay_steps = 1;
         offline.exchange_every_steps = u64::from(every);
-        let published: Vec<wire::AgentState> = probe.states().into_iter().map(|(_, s)| s).filter(|s| s.mission == mission && s.mode == Mode::Flying).collect();
+        let published: Vec<wire::AgentState> = probe
+            .states()
+            .into_iter()
+            .map(|(_, s)| s)
+            .filter(|s| s.mission == mission && s.mode == Mode::Flying)
+            .collect();
         let mut deviation = Deviation { published: &published, worst_m: 0.0, compared: 0 };
         run(&offline, &mut [&mut deviation]);
         let per_agent = offline.steps().div_ceil(u64::from(every)) as usize;
         assert_eq!(deviation.compared, 4 * per_agent, "every agent published every exchange step");
         assert!(deviation.worst_m <= 1e-9, "lockstep deviates from offline by {:e} m", deviation.worst_m);
         // The leader really flew the waypoint path: it left the first point towards the second.
-        let leader_last = published.iter().filter(|s| s.agent.get() == 1).max_by_key(|s| s.step).expect("leader states");
+        let leader_last =
+            published.iter().filter(|s| s.agent.get() == 1).max_by_key(|s| s.step).expect("leader states");
         assert!(leader_last.state[0] > 0.01 && leader_last.state[2] > 0.5, "{:?}", &leader_last.state[..3]);
     });
 }

@@ -18,7 +18,11 @@ fn a_realtime_mission_completes_in_formation() {
         let probe = Probe::connect(&swarm).await;
         probe.wait_roster(4, Duration::from_secs(20)).await;
         let mission = probe.start(spec(3, ClockMode::Realtime, 20.0, 10)).await;
-        probe.wait_event(Duration::from_secs(40), "mission completes", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)).await;
+        probe
+            .wait_event(Duration::from_secs(40), "mission completes", |e| {
+                e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)
+            })
+            .await;
         let states = probe.states();
         for id in 2..=4 {
             let errors: Vec<f64> = states
@@ -26,7 +30,11 @@ fn a_realtime_mission_completes_in_formation() {
                 .filter(|(_, s)| s.mission == mission && s.agent == AgentId(id) && s.time_s >= TRANSIENT_S)
                 .filter_map(|(_, s)| s.formation_error_m)
                 .collect();
-            assert!(errors.len() > 500, "follower {id} published {} samples after the transient", errors.len());
+            assert!(
+                errors.len() > 500,
+                "follower {id} published {} samples after the transient",
+                errors.len()
+            );
             let worst = errors.iter().copied().fold(0.0, f64::max);
             assert!(worst < 0.1, "follower {id}: {worst} m formation error after the transient");
         }
@@ -42,13 +50,26 @@ fn a_garbage_state_payload_is_counted_and_ignored() {
         let probe = Probe::connect(&swarm).await;
         probe.wait_roster(2, Duration::from_secs(20)).await;
         let mission = probe.start(spec(1, ClockMode::Realtime, 6.0, 10)).await;
-        probe.wait_event(Duration::from_secs(10), "mission runs", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Running)).await;
+        probe
+            .wait_event(Duration::from_secs(10), "mission runs", |e| {
+                e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Running)
+            })
+            .await;
         let leader_key = Key::state(&probe.prefix, AgentId(1)).to_keyexpr().expect("key");
         for garbage in [&b""[..], &[0xff, 0x01, 0x02], &[1, 0xff, 0xff, 0xff]] {
             probe.session.put(&leader_key, garbage.to_vec()).await.expect("put garbage");
         }
-        probe.wait_event(Duration::from_secs(20), "mission completes", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)).await;
-        let follower: Vec<_> = probe.states().into_iter().map(|(_, s)| s).filter(|s| s.mission == mission && s.role == Role::Follower).collect();
+        probe
+            .wait_event(Duration::from_secs(20), "mission completes", |e| {
+                e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)
+            })
+            .await;
+        let follower: Vec<_> = probe
+            .states()
+            .into_iter()
+            .map(|(_, s)| s)
+            .filter(|s| s.mission == mission && s.role == Role::Follower)
+            .collect();
         let counted = follower.iter().map(|s| s.health.decode_errors).max().unwrap_or(0);
         assert!(counted >= 2, "the follower counted {counted} decode errors");
         assert!(follower.iter().all(|s| s.mode != Mode::Hold), "garbage did not disturb the follower");
@@ -69,6 +90,10 @@ fn an_agent_started_before_the_coordinator_joins() {
         swarm.start_agent(8);
         probe.wait_roster(2, Duration::from_secs(15)).await;
         let mission = probe.start(spec(1, ClockMode::Lockstep, 0.5, 10)).await;
-        probe.wait_event(Duration::from_secs(20), "mission completes", |e| e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)).await;
+        probe
+            .wait_event(Duration::from_secs(20), "mission completes", |e| {
+                e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)
+            })
+            .await;
     });
 }

@@ -25,28 +25,55 @@ fn reforming_mid_flight_changes_shape_and_leader_and_the_formation_recovers() {
         let mission = probe.start(spec(3, ClockMode::Realtime, 40.0, 10)).await;
         probe.until_mission_time(mission, 12.0).await;
 
-        let reform = |formation: Option<FormationSpec>, leader: Option<u32>| MissionRequest::Reform { mission, formation, leader: leader.map(AgentId) };
+        let reform = |formation: Option<FormationSpec>, leader: Option<u32>| MissionRequest::Reform {
+            mission,
+            formation,
+            leader: leader.map(AgentId),
+        };
         let reason = refused(probe.request(&reform(None, Some(9))).await);
         assert!(reason.contains("leader 9 is not a member"), "{reason}");
         let g = Geometry { d_m: 2.0, rho_rad: 0.0, sigma_rad: 0.0 };
         let reason = refused(probe.request(&reform(Some(FormationSpec::Explicit(vec![g, g])), None)).await);
         assert!(reason.contains("2 geometries for 3 followers"), "{reason}");
-        let reason = refused(probe.request(&MissionRequest::Reform { mission: mission + 1, formation: None, leader: None }).await);
+        let reason = refused(
+            probe
+                .request(&MissionRequest::Reform { mission: mission + 1, formation: None, leader: None })
+                .await,
+        );
         assert!(reason.contains("unknown mission"), "{reason}");
 
         let v = FormationSpec::Shape { name: "v".into(), spacing_m: 2.0 };
         let asked = Instant::now();
-        let MissionReply::Reformed { mission: m, epoch, leader } = probe.request(&reform(Some(v), Some(3))).await else { panic!("reform refused") };
+        let MissionReply::Reformed { mission: m, epoch, leader } =
+            probe.request(&reform(Some(v), Some(3))).await
+        else {
+            panic!("reform refused")
+        };
         assert_eq!((m, leader), (mission, AgentId(3)));
-        let (_, change) = probe.wait_event(Duration::from_secs(5), "LeaderChanged", |e| e.mission == mission && e.epoch == epoch && matches!(e.kind, EventKind::LeaderChanged { .. })).await;
+        let (_, change) = probe
+            .wait_event(Duration::from_secs(5), "LeaderChanged", |e| {
+                e.mission == mission && e.epoch == epoch && matches!(e.kind, EventKind::LeaderChanged { .. })
+            })
+            .await;
         assert_eq!(change.kind, EventKind::LeaderChanged { old: Some(AgentId(1)), new: AgentId(3) });
-        let (_, formed) = probe.wait_event(Duration::from_secs(5), "FormationChanged", |e| e.mission == mission && matches!(e.kind, EventKind::FormationChanged { .. })).await;
+        let (_, formed) = probe
+            .wait_event(Duration::from_secs(5), "FormationChanged", |e| {
+                e.mission == mission && matches!(e.kind, EventKind::FormationChanged { .. })
+            })
+            .await;
         let swapped = vec![AgentId(2), AgentId(1), AgentId(4)];
-        assert_eq!((formed.epoch, formed.kind), (epoch, EventKind::FormationChanged { leader: AgentId(3), followers: swapped.clone() }), "the old leader takes the new one's slot");
+        assert_eq!(
+            (formed.epoch, formed.kind),
+            (epoch, EventKind::FormationChanged { leader: AgentId(3), followers: swapped.clone() }),
+            "the old leader takes the new one's slot"
+        );
 
         let recovered_after = probe.until_in_formation(&swapped, epoch).await - asked;
         let states = probe.states();
-        assert!(states.iter().any(|(_, s)| s.agent == AgentId(3) && s.epoch == epoch && s.role == Role::Leader), "agent 3 leads");
+        assert!(
+            states.iter().any(|(_, s)| s.agent == AgentId(3) && s.epoch == epoch && s.role == Role::Leader),
+            "agent 3 leads"
+        );
         let worst_right_after = states
             .iter()
             .filter(|(t, s)| s.epoch == epoch && *t >= asked && *t < asked + Duration::from_secs(1))
@@ -68,11 +95,27 @@ fn reforming_mid_flight_changes_shape_and_leader_and_the_formation_recovers() {
         if let Some(leader) = swarm.agents.get_mut(&3) {
             leader.kill();
         }
-        let (_, change) = probe.wait_event(Duration::from_secs(5), "re-election", |e| e.mission == mission && matches!(e.kind, EventKind::LeaderChanged { old: Some(AgentId(3)), .. })).await;
-        assert_eq!(change.kind, EventKind::LeaderChanged { old: Some(AgentId(3)), new: AgentId(1) }, "lowest live id leads");
+        let (_, change) = probe
+            .wait_event(Duration::from_secs(5), "re-election", |e| {
+                e.mission == mission
+                    && matches!(e.kind, EventKind::LeaderChanged { old: Some(AgentId(3)), .. })
+            })
+            .await;
+        assert_eq!(
+            change.kind,
+            EventKind::LeaderChanged { old: Some(AgentId(3)), new: AgentId(1) },
+            "lowest live id leads"
+        );
         probe.until_in_formation(&[AgentId(2), AgentId(4)], change.epoch).await;
         let states = probe.states();
-        let last = |id: AgentId| states.iter().rev().find(|(_, s)| s.agent == id && s.epoch == change.epoch).map(|(_, s)| s.state[2]).expect("a state");
+        let last = |id: AgentId| {
+            states
+                .iter()
+                .rev()
+                .find(|(_, s)| s.agent == id && s.epoch == change.epoch)
+                .map(|(_, s)| s.state[2])
+                .expect("a state")
+        };
         for id in [AgentId(2), AgentId(4)] {
             let dz = last(id) - last(AgentId(1));
             assert!(dz.abs() < 0.2, "follower {id} is {dz:.2} m above the leader: not the v formation");

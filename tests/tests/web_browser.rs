@@ -23,36 +23,101 @@ async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
     web.wait_present(4, Duration::from_secs(30)).await;
     let mut b = Browser::launch(&exe, 1400, 1050).await;
     b.goto(&format!("http://{}/", web.addr)).await;
-    assert!(b.wait_for("document.body && document.body.dataset.ready === '1'", Duration::from_secs(20)).await, "the page did not load its catalog");
-    assert!(b.wait_for("document.getElementById('link').textContent.includes('live')", Duration::from_secs(20)).await, "the telemetry socket did not open");
+    assert!(
+        b.wait_for("document.body && document.body.dataset.ready === '1'", Duration::from_secs(20)).await,
+        "the page did not load its catalog"
+    );
+    assert!(
+        b.wait_for("document.getElementById('link').textContent.includes('live')", Duration::from_secs(20))
+            .await,
+        "the telemetry socket did not open"
+    );
 
     // Fill the form as a person would and press Start.
     b.eval("(() => { const f = (id, v) => { const e = document.getElementById(id); e.value = v; e.dispatchEvent(new Event('change')); }; f('scenario', 'path2'); f('followers', '3'); f('shape', 'v'); f('spacing', '2'); f('circumstance', 'disturbed'); f('duration', '40'); document.getElementById('start').click(); return true; })()").await;
-    let started = b.wait_for("/^[0-9]+$/.test(document.getElementById('mission-id').textContent)", Duration::from_secs(20)).await;
-    assert!(started, "no mission id on the page: {}", b.eval("document.getElementById('form-error').textContent").await);
-    assert!(b.wait_for("Number(document.getElementById('sim-time').textContent) > 3", Duration::from_secs(30)).await, "mission time does not advance on the page");
-    assert!(b.wait_for("document.getElementById('agent-count').textContent === '4'", Duration::from_secs(10)).await, "not every agent shows");
-    assert!(b.wait_for("document.querySelectorAll('#roster tbody tr').length === 4", Duration::from_secs(10)).await, "roster incomplete");
+    let started = b
+        .wait_for(
+            "/^[0-9]+$/.test(document.getElementById('mission-id').textContent)",
+            Duration::from_secs(20),
+        )
+        .await;
+    assert!(
+        started,
+        "no mission id on the page: {}",
+        b.eval("document.getElementById('form-error').textContent").await
+    );
+    assert!(
+        b.wait_for("Number(document.getElementById('sim-time').textContent) > 3", Duration::from_secs(30))
+            .await,
+        "mission time does not advance on the page"
+    );
+    assert!(
+        b.wait_for("document.getElementById('agent-count').textContent === '4'", Duration::from_secs(10))
+            .await,
+        "not every agent shows"
+    );
+    assert!(
+        b.wait_for("document.querySelectorAll('#roster tbody tr').length === 4", Duration::from_secs(10))
+            .await,
+        "roster incomplete"
+    );
     // Telemetry moves: the distances in the roster change over 1.5 s.
     let moved = b.eval("new Promise(r => { const p = () => JSON.stringify([...document.querySelectorAll('#roster tbody tr td:nth-child(6)')].map(td => td.textContent)); const a = p(); setTimeout(() => r(a !== p()), 1500); })").await;
     assert_eq!(moved, serde_json::json!(true), "the leader distances on the page do not change");
-    let frames: f64 = b.eval("Number(document.getElementById('frame-count').textContent)").await.as_f64().unwrap_or(0.0);
+    let frames: f64 =
+        b.eval("Number(document.getElementById('frame-count').textContent)").await.as_f64().unwrap_or(0.0);
     assert!(frames > 20.0, "only {frames} frames reached the page");
     // The formation control reaches the coordinator: a new shape and a new leader.
-    assert!(b.wait_for("document.querySelectorAll('#reform-leader option').length === 5", Duration::from_secs(10)).await, "the leader choice does not list the members");
+    assert!(
+        b.wait_for(
+            "document.querySelectorAll('#reform-leader option').length === 5",
+            Duration::from_secs(10)
+        )
+        .await,
+        "the leader choice does not list the members"
+    );
     b.eval("(() => { const f = (id, v) => { const e = document.getElementById(id); e.value = v; e.dispatchEvent(new Event('change')); }; f('reform-shape', 'line'); f('reform-spacing', '1.5'); f('reform-leader', '2'); document.getElementById('reform').click(); return true; })()").await;
     let applied = b.wait_for("document.getElementById('control-msg').textContent.includes('formation applied') && document.getElementById('leader').textContent === '2'", Duration::from_secs(10)).await;
-    assert!(applied, "reform did not confirm: {}", b.eval("document.getElementById('control-msg').textContent").await);
-    assert!(b.wait_for("document.getElementById('events').textContent.includes('formation changed: leader 2')", Duration::from_secs(10)).await, "no formation-changed event on the page");
+    assert!(
+        applied,
+        "reform did not confirm: {}",
+        b.eval("document.getElementById('control-msg').textContent").await
+    );
+    assert!(
+        b.wait_for(
+            "document.getElementById('events').textContent.includes('formation changed: leader 2')",
+            Duration::from_secs(10)
+        )
+        .await,
+        "no formation-changed event on the page"
+    );
     // Let the trails grow (and the new formation settle) for a readable screenshot.
     tokio::time::sleep(Duration::from_secs(8)).await;
     let shot = root().join("target/artifacts/dashboard.png");
     b.screenshot(&shot).await;
-    assert!(std::fs::metadata(&shot).map(|m| m.len() > 10_000).unwrap_or(false), "screenshot missing or empty");
+    assert!(
+        std::fs::metadata(&shot).map(|m| m.len() > 10_000).unwrap_or(false),
+        "screenshot missing or empty"
+    );
 
     // The Stop button reaches the coordinator.
     b.eval("document.getElementById('stop').click(), true").await;
-    assert!(b.wait_for("document.getElementById('control-msg').textContent.includes('stopped')", Duration::from_secs(10)).await, "stop did not confirm: {}", b.eval("document.getElementById('control-msg').textContent").await);
-    assert!(b.wait_for("document.getElementById('mission-state').textContent === 'aborted'", Duration::from_secs(10)).await, "the page did not see the abort");
+    assert!(
+        b.wait_for(
+            "document.getElementById('control-msg').textContent.includes('stopped')",
+            Duration::from_secs(10)
+        )
+        .await,
+        "stop did not confirm: {}",
+        b.eval("document.getElementById('control-msg').textContent").await
+    );
+    assert!(
+        b.wait_for(
+            "document.getElementById('mission-state').textContent === 'aborted'",
+            Duration::from_secs(10)
+        )
+        .await,
+        "the page did not see the abort"
+    );
     b.close().await;
 }

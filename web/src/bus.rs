@@ -55,10 +55,12 @@ impl ZenohLink {
 impl CommandLink for ZenohLink {
     fn request(&self, request: MissionRequest) -> ReplyFuture<'_> {
         Box::pin(async move {
-            wire::session::request(&self.session, &self.prefix, &request, self.timeout).await.map_err(|e| match e {
-                SessionError::NoReply { .. } => LinkError::NoReply(self.timeout),
-                SessionError::BadReply => LinkError::Decode(e.to_string()),
-                other => LinkError::Zenoh(other.to_string()),
+            wire::session::request(&self.session, &self.prefix, &request, self.timeout).await.map_err(|e| {
+                match e {
+                    SessionError::NoReply { .. } => LinkError::NoReply(self.timeout),
+                    SessionError::BadReply => LinkError::Decode(e.to_string()),
+                    other => LinkError::Zenoh(other.to_string()),
+                }
             })
         })
     }
@@ -67,7 +69,12 @@ impl CommandLink for ZenohLink {
 /// Subscribes to every agent's state, the coordinator's events and the agents' presence
 /// tokens under `prefix`, and forwards them, decoded, to the telemetry task until the
 /// channel closes. Undecodable payloads are counted in `stats` and dropped.
-pub async fn pump(session: Session, prefix: Prefix, tx: mpsc::Sender<Input>, stats: Arc<DecodeStats>) -> Result<(), zenoh::Error> {
+pub async fn pump(
+    session: Session,
+    prefix: Prefix,
+    tx: mpsc::Sender<Input>,
+    stats: Arc<DecodeStats>,
+) -> Result<(), zenoh::Error> {
     let states_ke = Pattern::States { prefix: prefix.clone() }.to_keyexpr()?;
     let event_ke = Key::event(&prefix).to_keyexpr()?;
     let presence_ke = Pattern::AgentPresence { prefix: prefix.clone() }.to_keyexpr()?;

@@ -41,7 +41,14 @@ impl Answer {
 }
 
 /// Sends one request with a JSON body (empty for none) and extra headers.
-pub async fn request(addr: SocketAddr, method: &str, path: &str, body: &str, headers: &[(&str, &str)], timeout: Duration) -> Result<Answer, ClientError> {
+pub async fn request(
+    addr: SocketAddr,
+    method: &str,
+    path: &str,
+    body: &str,
+    headers: &[(&str, &str)],
+    timeout: Duration,
+) -> Result<Answer, ClientError> {
     let work = async {
         let mut stream = TcpStream::connect(addr).await?;
         let mut head = format!("{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n", body.len());
@@ -60,11 +67,19 @@ pub async fn request(addr: SocketAddr, method: &str, path: &str, body: &str, hea
 
 fn parse(raw: &[u8]) -> Result<Answer, ClientError> {
     let text = String::from_utf8_lossy(raw);
-    let (head, rest) = text.split_once("\r\n\r\n").ok_or_else(|| ClientError::Malformed("no end of headers".into()))?;
+    let (head, rest) =
+        text.split_once("\r\n\r\n").ok_or_else(|| ClientError::Malformed("no end of headers".into()))?;
     let mut lines = head.lines();
     let status_line = lines.next().unwrap_or_default();
-    let status = status_line.split_whitespace().nth(1).and_then(|s| s.parse().ok()).ok_or_else(|| ClientError::Malformed(status_line.to_string()))?;
-    let headers: Vec<(String, String)> = lines.filter_map(|l| l.split_once(':')).map(|(n, v)| (n.trim().to_ascii_lowercase(), v.trim().to_string())).collect();
+    let status = status_line
+        .split_whitespace()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| ClientError::Malformed(status_line.to_string()))?;
+    let headers: Vec<(String, String)> = lines
+        .filter_map(|l| l.split_once(':'))
+        .map(|(n, v)| (n.trim().to_ascii_lowercase(), v.trim().to_string()))
+        .collect();
     let chunked = headers.iter().any(|(n, v)| n == "transfer-encoding" && v.contains("chunked"));
     let body = if chunked { dechunk(rest) } else { rest.to_string() };
     Ok(Answer { status, headers, body })
@@ -89,9 +104,13 @@ mod tests {
 
     #[test]
     fn parses_plain_and_chunked_answers() {
-        let a = parse(b"HTTP/1.1 201 Created\r\nLocation: /api/missions/1\r\ncontent-length: 2\r\n\r\n{}").unwrap();
+        let a = parse(b"HTTP/1.1 201 Created\r\nLocation: /api/missions/1\r\ncontent-length: 2\r\n\r\n{}")
+            .unwrap();
         assert_eq!((a.status, a.header("location"), a.body.as_str()), (201, Some("/api/missions/1"), "{}"));
-        let c = parse(b"HTTP/1.1 200 OK\r\nTransfer-Encoding: chunked\r\n\r\n3\r\n{\"a\r\n4\r\n\":1}\r\n0\r\n\r\n").unwrap();
+        let c = parse(
+            b"HTTP/1.1 200 OK\r\nTransfer-Encoding: chunked\r\n\r\n3\r\n{\"a\r\n4\r\n\":1}\r\n0\r\n\r\n",
+        )
+        .unwrap();
         assert_eq!(c.json(), serde_json::json!({"a": 1}));
     }
 }

@@ -70,7 +70,9 @@ impl AppError {
             Self::MissionNotFound(_) | Self::NotFound(_) => (StatusCode::NOT_FOUND, "not-found", "Not found"),
             Self::Conflict(_) => (StatusCode::CONFLICT, "conflict", "Conflict"),
             Self::Unauthorized => (StatusCode::UNAUTHORIZED, "unauthorized", "Unauthorized"),
-            Self::Unavailable(_) => (StatusCode::SERVICE_UNAVAILABLE, "coordinator-unavailable", "Coordinator unavailable"),
+            Self::Unavailable(_) => {
+                (StatusCode::SERVICE_UNAVAILABLE, "coordinator-unavailable", "Coordinator unavailable")
+            }
             Self::Internal(_) => (StatusCode::INTERNAL_SERVER_ERROR, "internal", "Internal error"),
         }
     }
@@ -85,7 +87,13 @@ impl AppError {
             }
             other => (None, other.to_string()),
         };
-        Problem { kind: format!("/problems/{kind}"), title: title.to_string(), status: status.as_u16(), detail, field }
+        Problem {
+            kind: format!("/problems/{kind}"),
+            title: title.to_string(),
+            status: status.as_u16(),
+            detail,
+            field,
+        }
     }
 }
 
@@ -116,6 +124,9 @@ mod tests {
         assert_eq!(p.field.as_deref(), Some("formation.spacing_m"));
         assert!(p.detail.contains("must be > 0"));
         assert_eq!(AppError::MissionNotFound(3).problem().status, 404);
-        assert_eq!(AppError::Malformed { field: "x".into(), reason: "unknown field".into() }.problem().status, 400);
+        assert_eq!(
+            AppError::Malformed { field: "x".into(), reason: "unknown field".into() }.problem().status,
+            400
+        );
     }
 }

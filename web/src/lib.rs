@@ -69,7 +69,10 @@ pub enum LaunchError {
 
 /// Opens the Zenoh session, starts the pump and the telemetry task, and returns the state to
 /// build [`app`] from. Both tasks stop when `shutdown` resolves.
-pub async fn launch(options: &Options, shutdown: impl Future<Output = ()> + Send + 'static) -> Result<AppState, LaunchError> {
+pub async fn launch(
+    options: &Options,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<AppState, LaunchError> {
     if !(options.frame_hz.is_finite() && options.frame_hz > 0.0 && options.frame_hz <= 1000.0) {
         return Err(LaunchError::FrameRate(options.frame_hz));
     }

@@ -63,16 +63,34 @@ async fn shutdown_signal() {
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,web=info".into())).with_writer(std::io::stderr).init();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,web=info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
     let args = Args::parse();
-    let cors_origins = args.cors.iter().map(|o| o.parse().with_context(|| format!("--cors {o:?} is not a valid origin"))).collect::<anyhow::Result<Vec<_>>>()?;
-    let options = web::Options { connect: args.connect, prefix: args.prefix, token: args.token, cors_origins, frame_hz: args.frame_hz, command_timeout: Duration::from_millis(args.command_timeout_ms) };
+    let cors_origins = args
+        .cors
+        .iter()
+        .map(|o| o.parse().with_context(|| format!("--cors {o:?} is not a valid origin")))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let options = web::Options {
+        connect: args.connect,
+        prefix: args.prefix,
+        token: args.token,
+        cors_origins,
+        frame_hz: args.frame_hz,
+        command_timeout: Duration::from_millis(args.command_timeout_ms),
+    };
     let (stop_tx, stop_rx) = watch::channel(false);
     let stopped = |mut rx: watch::Receiver<bool>| async move {
         let _ = rx.wait_for(|s| *s).await;
     };
     let state = web::launch(&options, stopped(stop_rx.clone())).await.context("starting the service")?;
-    let listener = tokio::net::TcpListener::bind(args.listen).await.with_context(|| format!("binding {}", args.listen))?;
+    let listener = tokio::net::TcpListener::bind(args.listen)
+        .await
+        .with_context(|| format!("binding {}", args.listen))?;
     let addr = listener.local_addr().context("reading the bound address")?;
     println!("web: listening on http://{addr}");
     let serve = axum::serve(listener, web::app(state)).with_graceful_shutdown(async move {

@@ -50,7 +50,9 @@ impl Registry {
     pub fn insert(&self, record: MissionRecord, key: Option<String>) {
         let mut inner = self.lock();
         if let Some(key) = key {
-            inner.keys.insert(key, IdempotentAnswer { body: record.body.clone(), created: record.created.clone() });
+            inner
+                .keys
+                .insert(key, IdempotentAnswer { body: record.body.clone(), created: record.created.clone() });
         }
         inner.missions.insert(record.created.id, record);
     }

@@ -9,7 +9,10 @@ use crate::api::body::{Figure, Report};
 use crate::api::catalog::reference_path;
 use crate::telemetry::MissionHistory;
 
-const COLORS: [&str; 10] = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f"];
+const COLORS: [&str; 10] = [
+    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22",
+    "#7f7f7f",
+];
 
 fn name(id: u32, role: Role) -> String {
     match role {
@@ -25,32 +28,79 @@ pub fn build(history: &MissionHistory, scenario: Option<&Scenario>) -> Report {
     let mut side = Vec::new();
     let mut distance = Vec::new();
     let mut error = Vec::new();
-    let end_s = history.agents.iter().filter_map(|(_, h)| h.samples.last()).map(|s| s.t_s).fold(0.0, f64::max);
+    let end_s =
+        history.agents.iter().filter_map(|(_, h)| h.samples.last()).map(|s| s.t_s).fold(0.0, f64::max);
     if let Some(s) = scenario {
         let r = reference_path(s, end_s.min(s.duration_s), 0.1);
-        top.push(Series { name: "reference".into(), color: "#000000", dashed: true, points: r.iter().map(|p| (p[0], p[1])).collect() });
-        side.push(Series { name: "reference z".into(), color: "#000000", dashed: true, points: r.iter().enumerate().map(|(i, p)| (i as f64 * 0.1, p[2])).collect() });
+        top.push(Series {
+            name: "reference".into(),
+            color: "#000000",
+            dashed: true,
+            points: r.iter().map(|p| (p[0], p[1])).collect(),
+        });
+        side.push(Series {
+            name: "reference z".into(),
+            color: "#000000",
+            dashed: true,
+            points: r.iter().enumerate().map(|(i, p)| (i as f64 * 0.1, p[2])).collect(),
+        });
     }
     for (i, (id, h)) in history.agents.iter().enumerate() {
         let color = COLORS[i % COLORS.len()];
         let label = name(id.0, h.role);
-        top.push(Series { name: label.clone(), color, dashed: false, points: h.samples.iter().map(|s| (s.p_m[0], s.p_m[1])).collect() });
-        side.push(Series { name: label.clone(), color, dashed: false, points: h.samples.iter().map(|s| (s.t_s, s.p_m[2])).collect() });
-        let d: Vec<(f64, f64)> = h.samples.iter().filter_map(|s| s.leader_distance_m.map(|d| (s.t_s, d))).collect();
+        top.push(Series {
+            name: label.clone(),
+            color,
+            dashed: false,
+            points: h.samples.iter().map(|s| (s.p_m[0], s.p_m[1])).collect(),
+        });
+        side.push(Series {
+            name: label.clone(),
+            color,
+            dashed: false,
+            points: h.samples.iter().map(|s| (s.t_s, s.p_m[2])).collect(),
+        });
+        let d: Vec<(f64, f64)> =
+            h.samples.iter().filter_map(|s| s.leader_distance_m.map(|d| (s.t_s, d))).collect();
         if !d.is_empty() {
             distance.push(Series { name: label.clone(), color, dashed: false, points: d });
         }
-        let e: Vec<(f64, f64)> = h.samples.iter().filter_map(|s| s.formation_error_m.map(|e| (s.t_s, e))).collect();
+        let e: Vec<(f64, f64)> =
+            h.samples.iter().filter_map(|s| s.formation_error_m.map(|e| (s.t_s, e))).collect();
         if !e.is_empty() {
             error.push(Series { name: label, color, dashed: false, points: e });
         }
     }
     let m = history.snapshot.id;
     let figures = vec![
-        Figure { name: "top.svg".into(), svg: chart(&format!("mission {m}: top view"), "x [m]", "y [m]", &top, true) },
-        Figure { name: "altitude.svg".into(), svg: chart(&format!("mission {m}: altitude"), "t [s]", "z [m]", &side, true) },
-        Figure { name: "distance.svg".into(), svg: chart(&format!("mission {m}: leader-follower distance"), "t [s]", "distance [m]", &distance, true) },
-        Figure { name: "formation_error.svg".into(), svg: chart(&format!("mission {m}: formation error"), "t [s]", "error [m]", &error, true) },
+        Figure {
+            name: "top.svg".into(),
+            svg: chart(&format!("mission {m}: top view"), "x [m]", "y [m]", &top, true),
+        },
+        Figure {
+            name: "altitude.svg".into(),
+            svg: chart(&format!("mission {m}: altitude"), "t [s]", "z [m]", &side, true),
+        },
+        Figure {
+            name: "distance.svg".into(),
+            svg: chart(
+                &format!("mission {m}: leader-follower distance"),
+                "t [s]",
+                "distance [m]",
+                &distance,
+                true,
+            ),
+        },
+        Figure {
+            name: "formation_error.svg".into(),
+            svg: chart(&format!("mission {m}: formation error"), "t [s]", "error [m]", &error, true),
+        },
     ];
-    Report { mission: m, lifecycle: history.snapshot.lifecycle.map(str::to_string), metrics: history.snapshot.final_metrics.clone(), live: history.snapshot.live, figures }
+    Report {
+        mission: m,
+        lifecycle: history.snapshot.lifecycle.map(str::to_string),
+        metrics: history.snapshot.final_metrics.clone(),
+        live: history.snapshot.live,
+        figures,
+    }
 }

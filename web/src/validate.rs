@@ -9,9 +9,14 @@ use control::formation::{check_separation, shape, Geometry, GeometryError};
 use control::GainError;
 use sim::config::{ConfigError, HinfConfig, HinfGainsConfig, IbsConfig, RunConfig};
 use sim::scenario::{Scenario, ScenarioError, WAYPOINTS};
-use wire::{AgentId, ClockMode, FormationSpec, HinfGainSet, HinfWeights, IbsGainSet, MissionSpec, WaypointReference as WireReference};
+use wire::{
+    AgentId, ClockMode, FormationSpec, HinfGainSet, HinfWeights, IbsGainSet, MissionSpec,
+    WaypointReference as WireReference,
+};
 
-use crate::api::body::{ClockBody, FormationBody, FormationChangeBody, GeometryBody, MissionBody, WaypointReference};
+use crate::api::body::{
+    ClockBody, FormationBody, FormationChangeBody, GeometryBody, MissionBody, WaypointReference,
+};
 use crate::error::AppError;
 
 pub use control::formation::MIN_SEPARATION_M;
@@ -80,15 +85,24 @@ fn geometry_error(e: GeometryError, field: &str) -> AppError {
 
 fn check_reference(r: &WaypointReference) -> Result<Scenario, AppError> {
     if r.waypoints.len() < 2 {
-        return Err(AppError::invalid("reference.waypoints", format!("needs at least 2 points, got {}", r.waypoints.len())));
+        return Err(AppError::invalid(
+            "reference.waypoints",
+            format!("needs at least 2 points, got {}", r.waypoints.len()),
+        ));
     }
     for (i, p) in r.waypoints.iter().enumerate() {
         if let Some(x) = p.iter().find(|x| !x.is_finite()) {
-            return Err(AppError::invalid(format!("reference.waypoints[{i}]"), format!("must be finite, got {x}")));
+            return Err(AppError::invalid(
+                format!("reference.waypoints[{i}]"),
+                format!("must be finite, got {x}"),
+            ));
         }
     }
     if !(r.speed_mps.is_finite() && r.speed_mps > 0.0) {
-        return Err(AppError::invalid("reference.speed_mps", format!("must be a finite speed > 0 m/s, got {}", r.speed_mps)));
+        return Err(AppError::invalid(
+            "reference.speed_mps",
+            format!("must be a finite speed > 0 m/s, got {}", r.speed_mps),
+        ));
     }
     // What is left (the speed limit) is the flight core's own rule.
     Scenario::waypoints(&r.waypoints, r.speed_mps).map_err(|e| AppError::invalid("reference.speed_mps", e))
@@ -99,16 +113,24 @@ fn check_reference(r: &WaypointReference) -> Result<Scenario, AppError> {
 pub fn scenario_of(body: &MissionBody) -> Result<Scenario, AppError> {
     match &body.reference {
         Some(r) => check_reference(r),
-        None => Scenario::named(body.scenario.as_deref().unwrap_or("path1")).map_err(|e| AppError::invalid("scenario", e)),
+        None => Scenario::named(body.scenario.as_deref().unwrap_or("path1"))
+            .map_err(|e| AppError::invalid("scenario", e)),
     }
 }
 
 /// Validates a formation for `followers` followers into its wire form.
-pub fn formation(body: Option<&FormationBody>, scenario: &Scenario, followers: u32) -> Result<FormationSpec, AppError> {
+pub fn formation(
+    body: Option<&FormationBody>,
+    scenario: &Scenario,
+    followers: u32,
+) -> Result<FormationSpec, AppError> {
     let n = followers as usize;
     let (spec, geometries) = match body {
         Some(FormationBody { shape: Some(_), geometry: Some(_), .. }) => {
-            return Err(AppError::invalid("formation", "give either shape (with spacing_m) or geometry, not both"));
+            return Err(AppError::invalid(
+                "formation",
+                "give either shape (with spacing_m) or geometry, not both",
+            ));
         }
         Some(FormationBody { geometry: Some(_), spacing_m: Some(_), .. }) => {
             return Err(AppError::invalid("formation.spacing_m", "only applies to a named shape"));
@@ -120,9 +142,15 @@ pub fn formation(body: Option<&FormationBody>, scenario: &Scenario, followers: u
         }
         Some(FormationBody { geometry: Some(list), .. }) => {
             if list.len() != n {
-                return Err(AppError::invalid("formation.geometry", format!("needs one geometry per follower: {n}, got {}", list.len())));
+                return Err(AppError::invalid(
+                    "formation.geometry",
+                    format!("needs one geometry per follower: {n}, got {}", list.len()),
+                ));
             }
-            let gs: Vec<Geometry> = list.iter().map(|g: &GeometryBody| Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad }).collect();
+            let gs: Vec<Geometry> = list
+                .iter()
+                .map(|g: &GeometryBody| Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad })
+                .collect();
             for (i, g) in gs.iter().enumerate() {
                 g.validate().map_err(|e| geometry_error(e, &format!("formation.geometry[{i}]")))?;
             }
@@ -141,7 +169,11 @@ pub fn formation(body: Option<&FormationBody>, scenario: &Scenario, followers: u
 }
 
 fn explicit(gs: &[Geometry]) -> FormationSpec {
-    FormationSpec::Explicit(gs.iter().map(|g| wire::Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad }).collect())
+    FormationSpec::Explicit(
+        gs.iter()
+            .map(|g| wire::Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad })
+            .collect(),
+    )
 }
 
 fn check_leader(leader: Option<u32>, roster: &[AgentId]) -> Result<Option<AgentId>, AppError> {
@@ -161,7 +193,11 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
         return Err(AppError::invalid("reference", "give either scenario or reference, not both"));
     }
     let flown = scenario_of(body)?;
-    let scenario = if body.reference.is_some() { WAYPOINTS.to_string() } else { body.scenario.clone().unwrap_or_else(|| "path1".into()) };
+    let scenario = if body.reference.is_some() {
+        WAYPOINTS.to_string()
+    } else {
+        body.scenario.clone().unwrap_or_else(|| "path1".into())
+    };
     let controller = body.controller.clone().unwrap_or_else(|| "hinf".into());
     let circumstance = body.circumstance.clone().unwrap_or_else(|| "nominal".into());
     let followers = body.followers.unwrap_or(1);
@@ -172,9 +208,18 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
         w2: weights.w2.map(Into::into),
         w3: weights.w3.map(Into::into),
         w4: weights.w4.map(Into::into),
-        gains: body.gains.as_ref().map(|g| HinfGainsConfig { k_p: g.k_p.into(), k_v: g.k_v.into(), k_zeta: g.k_zeta.into(), k_eta: g.k_eta.into() }),
+        gains: body.gains.as_ref().map(|g| HinfGainsConfig {
+            k_p: g.k_p.into(),
+            k_v: g.k_v.into(),
+            k_zeta: g.k_zeta.into(),
+            k_eta: g.k_eta.into(),
+        }),
     });
-    let ibs = body.ibs.as_ref().map(|i| IbsConfig { b: i.b.map(Into::into), c: i.c.map(Into::into), k: i.k.map(Into::into) });
+    let ibs = body.ibs.as_ref().map(|i| IbsConfig {
+        b: i.b.map(Into::into),
+        c: i.c.map(Into::into),
+        k: i.k.map(Into::into),
+    });
     let config = RunConfig {
         // A waypoint mission is checked with path1 in its place: only its gains and timing
         // matter here, and the reference was checked above.
@@ -197,12 +242,25 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
     // The resolved values (defaults filled in per axis) go over the wire, only where the body
     // asked for something: otherwise the coordinator's own defaults apply.
     let d = &run.hinf_design;
-    let weights = body.weights.is_some().then(|| HinfWeights { w1: d.w1.into(), w2: d.w2.into(), w3: d.w3.into(), w4: d.w4.into() });
+    let weights = body.weights.is_some().then(|| HinfWeights {
+        w1: d.w1.into(),
+        w2: d.w2.into(),
+        w3: d.w3.into(),
+        w4: d.w4.into(),
+    });
     let g = &run.hinf_gains;
-    let hinf_gains = body.gains.is_some().then(|| HinfGainSet { k_p: g.k_p.into(), k_v: g.k_v.into(), k_zeta: g.k_zeta.into(), k_eta: g.k_eta.into() });
+    let hinf_gains = body.gains.is_some().then(|| HinfGainSet {
+        k_p: g.k_p.into(),
+        k_v: g.k_v.into(),
+        k_zeta: g.k_zeta.into(),
+        k_eta: g.k_eta.into(),
+    });
     let i = &run.ibs_gains;
     let ibs_gains = body.ibs.is_some().then(|| IbsGainSet { b: i.b.into(), c: i.c.into(), k: i.k.into() });
-    let reference = body.reference.as_ref().map(|r| WireReference { points_m: r.waypoints.clone(), cruise_mps: r.speed_mps });
+    let reference = body
+        .reference
+        .as_ref()
+        .map(|r| WireReference { points_m: r.waypoints.clone(), cruise_mps: r.speed_mps });
     let clock = match body.clock.unwrap_or(ClockBody::Realtime) {
         ClockBody::Lockstep => ClockMode::Lockstep,
         ClockBody::Realtime => ClockMode::Realtime,
@@ -227,7 +285,12 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
 
 /// Validates a formation change of a mission flying `scenario` with `followers` followers
 /// into the `Reform` request's formation and leader (`None`: keep).
-pub fn formation_change(body: &FormationChangeBody, scenario: &Scenario, followers: u32, roster: &[AgentId]) -> Result<(Option<FormationSpec>, Option<AgentId>), AppError> {
+pub fn formation_change(
+    body: &FormationChangeBody,
+    scenario: &Scenario,
+    followers: u32,
+    roster: &[AgentId],
+) -> Result<(Option<FormationSpec>, Option<AgentId>), AppError> {
     if body.formation.is_none() && body.leader.is_none() {
         return Err(AppError::invalid("formation", "give a formation, a leader, or both"));
     }

@@ -30,9 +30,15 @@ pub fn rate(query: Option<&str>) -> Result<Option<Duration>, AppError> {
     for pair in query.split('&').filter(|p| !p.is_empty()) {
         let (name, value) = pair.split_once('=').unwrap_or((pair, ""));
         if name != "hz" {
-            return Err(AppError::Malformed { field: name.to_string(), reason: "unknown query parameter (only hz is accepted)".into() });
+            return Err(AppError::Malformed {
+                field: name.to_string(),
+                reason: "unknown query parameter (only hz is accepted)".into(),
+            });
         }
-        let hz: f64 = value.parse().map_err(|_| AppError::Malformed { field: "hz".into(), reason: format!("{value:?} is not a number") })?;
+        let hz: f64 = value.parse().map_err(|_| AppError::Malformed {
+            field: "hz".into(),
+            reason: format!("{value:?} is not a number"),
+        })?;
         if !(hz.is_finite() && hz > 0.0 && hz <= MAX_HZ) {
             return Err(AppError::invalid("hz", format!("must be a rate in (0, {MAX_HZ}] Hz, got {hz}")));
         }
@@ -44,7 +50,11 @@ pub fn rate(query: Option<&str>) -> Result<Option<Duration>, AppError> {
 /// Telemetry of every mission.
 #[utoipa::path(get, path = "/api/telemetry", tag = "telemetry", params(("hz" = Option<f64>, Query, description = "Frames per second at most")),
     responses((status = 101, description = "WebSocket of JSON frames: seq, mission, built_unix_ms, oldest_sample_unix_ms, dropped, agents[], events[]"), (status = 400, body = crate::error::Problem, content_type = "application/problem+json")))]
-pub async fn all_missions(State(app): State<AppState>, RawQuery(query): RawQuery, ws: WebSocketUpgrade) -> Result<Response, AppError> {
+pub async fn all_missions(
+    State(app): State<AppState>,
+    RawQuery(query): RawQuery,
+    ws: WebSocketUpgrade,
+) -> Result<Response, AppError> {
     let min_interval = rate(query.as_deref())?;
     let rx = app.telemetry.subscribe();
     Ok(ws.on_upgrade(move |socket| client(socket, rx, None, min_interval)))
@@ -53,7 +63,12 @@ pub async fn all_missions(State(app): State<AppState>, RawQuery(query): RawQuery
 /// Telemetry of one mission.
 #[utoipa::path(get, path = "/api/missions/{id}/telemetry", tag = "telemetry", params(("id" = u64, Path, description = "Mission number"), ("hz" = Option<f64>, Query, description = "Frames per second at most")),
     responses((status = 101, description = "WebSocket of JSON frames of this mission"), (status = 400, body = crate::error::Problem, content_type = "application/problem+json"), (status = 404, body = crate::error::Problem, content_type = "application/problem+json")))]
-pub async fn one_mission(State(app): State<AppState>, Path(id): Path<String>, RawQuery(query): RawQuery, ws: WebSocketUpgrade) -> Result<Response, AppError> {
+pub async fn one_mission(
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+    RawQuery(query): RawQuery,
+    ws: WebSocketUpgrade,
+) -> Result<Response, AppError> {
     let id = mission_id(&id)?;
     let min_interval = rate(query.as_deref())?;
     if app.registry.get(id).is_none() && app.telemetry.mission(id).await?.is_none() {
@@ -64,7 +79,12 @@ pub async fn one_mission(State(app): State<AppState>, Path(id): Path<String>, Ra
 }
 
 /// One client's loop; ends when the client goes away or the telemetry stops.
-async fn client(mut socket: WebSocket, mut rx: broadcast::Receiver<Arc<Batch>>, mission: Option<u64>, min_interval: Option<Duration>) {
+async fn client(
+    mut socket: WebSocket,
+    mut rx: broadcast::Receiver<Arc<Batch>>,
+    mission: Option<u64>,
+    min_interval: Option<Duration>,
+) {
     let min_interval = min_interval.unwrap_or(Duration::ZERO);
     let mut dropped = 0u64;
     let mut events: Vec<EventFrame> = Vec::new();
@@ -96,7 +116,15 @@ async fn client(mut socket: WebSocket, mut rx: broadcast::Receiver<Arc<Batch>>, 
             continue;
         }
         let Some(frame) = batch.for_stream(mission) else { continue };
-        let out = Outgoing { seq: frame.seq, mission: frame.mission, built_unix_ms: frame.built_unix_ms, oldest_sample_unix_ms: frame.oldest_sample_unix_ms, dropped, agents: &frame.agents, events: &events };
+        let out = Outgoing {
+            seq: frame.seq,
+            mission: frame.mission,
+            built_unix_ms: frame.built_unix_ms,
+            oldest_sample_unix_ms: frame.oldest_sample_unix_ms,
+            dropped,
+            agents: &frame.agents,
+            events: &events,
+        };
         let text = match serde_json::to_string(&out) {
             Ok(t) => t,
             Err(e) => {

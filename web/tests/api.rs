@@ -11,7 +11,14 @@ use wire::{EventKind, FormationSpec, Lifecycle, MissionRequest, Role};
 #[tokio::test]
 async fn create_answers_201_with_location_and_sends_one_start() {
     let t = test_app(None, &[]);
-    let (status, headers, body) = call(&t.app, post("/api/missions", r#"{"scenario":"path2","followers":2,"formation":{"shape":"v","spacing_m":2.5}}"#)).await;
+    let (status, headers, body) = call(
+        &t.app,
+        post(
+            "/api/missions",
+            r#"{"scenario":"path2","followers":2,"formation":{"shape":"v","spacing_m":2.5}}"#,
+        ),
+    )
+    .await;
     assert_eq!(status, StatusCode::CREATED, "{body}");
     assert_eq!(headers["location"], "/api/missions/1");
     assert_eq!(body["id"], 1);
@@ -29,7 +36,12 @@ async fn create_answers_201_with_location_and_sends_one_start() {
 #[tokio::test]
 async fn an_idempotency_key_never_starts_two_missions() {
     let t = test_app(None, &[]);
-    let req = |key: &str, body: &str| Request::post("/api/missions").header("idempotency-key", key).body(Body::from(body.to_string())).unwrap();
+    let req = |key: &str, body: &str| {
+        Request::post("/api/missions")
+            .header("idempotency-key", key)
+            .body(Body::from(body.to_string()))
+            .unwrap()
+    };
     let (s1, h1, b1) = call(&t.app, req("k-1", r#"{"followers":1}"#)).await;
     let (s2, h2, b2) = call(&t.app, req("k-1", r#"{"followers":1}"#)).await;
     assert_eq!((s1, s2), (StatusCode::CREATED, StatusCode::CREATED));
@@ -72,20 +84,60 @@ async fn bad_input_is_a_problem_naming_the_field_and_nothing_is_sent() {
         (r#"{"controller":"pid"}"#, 422, "controller", "unknown controller"),
         (r#"{"followers":0}"#, 422, "followers", "between 1"),
         (r#"{"duration_s":-3}"#, 422, "duration_s", "> 0"),
-        (r#"{"formation":{"geometry":[{"d_m":0,"rho_rad":0,"sigma_rad":0}]}}"#, 422, "formation.geometry[0].d_m", "d must be"),
-        (r#"{"followers":2,"formation":{"geometry":[{"d_m":2,"rho_rad":0,"sigma_rad":0}]}}"#, 422, "formation.geometry", "one geometry per follower"),
-        (r#"{"followers":2,"formation":{"geometry":[{"d_m":2,"rho_rad":0,"sigma_rad":0},{"d_m":2,"rho_rad":0,"sigma_rad":0.01}]}}"#, 422, "formation", "apart"),
+        (
+            r#"{"formation":{"geometry":[{"d_m":0,"rho_rad":0,"sigma_rad":0}]}}"#,
+            422,
+            "formation.geometry[0].d_m",
+            "d must be",
+        ),
+        (
+            r#"{"followers":2,"formation":{"geometry":[{"d_m":2,"rho_rad":0,"sigma_rad":0}]}}"#,
+            422,
+            "formation.geometry",
+            "one geometry per follower",
+        ),
+        (
+            r#"{"followers":2,"formation":{"geometry":[{"d_m":2,"rho_rad":0,"sigma_rad":0},{"d_m":2,"rho_rad":0,"sigma_rad":0.01}]}}"#,
+            422,
+            "formation",
+            "apart",
+        ),
         (r#"{"formation":{"shape":"v","spacing_m":0}}"#, 422, "formation.spacing_m", "spacing"),
         (r#"{"formation":{"shape":"blob"}}"#, 422, "formation.shape", "unknown formation shape"),
         (r#"{"leader":7}"#, 422, "leader", "unknown agent 7 (known agents: 0, 1)"),
         (r#"{"publish_every_steps":0}"#, 422, "publish_every_steps", "at least 1"),
-        (r#"{"scenario":"path1","reference":{"waypoints":[[0,0,1],[1,0,1]],"speed_mps":1}}"#, 422, "reference", "either"),
+        (
+            r#"{"scenario":"path1","reference":{"waypoints":[[0,0,1],[1,0,1]],"speed_mps":1}}"#,
+            422,
+            "reference",
+            "either",
+        ),
         (r#"{"reference":{"waypoints":[[0,0,1]],"speed_mps":1}}"#, 422, "reference.waypoints", "at least 2"),
-        (r#"{"reference":{"waypoints":[[0,0,1],[1,0,"x"]],"speed_mps":1}}"#, 400, "reference.waypoints[1][2]", "invalid type"),
+        (
+            r#"{"reference":{"waypoints":[[0,0,1],[1,0,"x"]],"speed_mps":1}}"#,
+            400,
+            "reference.waypoints[1][2]",
+            "invalid type",
+        ),
         (r#"{"reference":{"waypoints":[[0,0,1],[1,0,1]],"speed_mps":0}}"#, 422, "reference.speed_mps", "> 0"),
-        (r#"{"reference":{"waypoints":[[0,0,1],[1,0,1]],"speed_mps":9}}"#, 422, "reference.speed_mps", "(0, 5]"),
-        (r#"{"reference":{"waypoints":[[0,0,1],[1,0,1]],"speed_mps":1},"followers":2,"formation":{"shape":"line","spacing_m":0.1}}"#, 422, "formation", "apart"),
-        (r#"{"gamma":1.2,"gains":{"k_p":4,"k_v":4,"k_zeta":2,"k_eta":[0.2,0.2,0.25]}}"#, 422, "gains", "K_p on x: 4 < 6.27 required by (15)"),
+        (
+            r#"{"reference":{"waypoints":[[0,0,1],[1,0,1]],"speed_mps":9}}"#,
+            422,
+            "reference.speed_mps",
+            "(0, 5]",
+        ),
+        (
+            r#"{"reference":{"waypoints":[[0,0,1],[1,0,1]],"speed_mps":1},"followers":2,"formation":{"shape":"line","spacing_m":0.1}}"#,
+            422,
+            "formation",
+            "apart",
+        ),
+        (
+            r#"{"gamma":1.2,"gains":{"k_p":4,"k_v":4,"k_zeta":2,"k_eta":[0.2,0.2,0.25]}}"#,
+            422,
+            "gains",
+            "K_p on x: 4 < 6.27 required by (15)",
+        ),
     ];
     for (body, status, field, detail) in cases {
         let (s, headers, p) = call(&t.app, post("/api/missions", body)).await;
@@ -104,18 +156,39 @@ async fn waypoints_gains_weights_and_ibs_gains_reach_the_coordinator() {
     let body = r#"{"reference":{"waypoints":[[0,0,1],[2,0,1.5],[2,2,1.5]],"speed_mps":0.8},"followers":2,"gains":{"k_p":5,"k_v":5,"k_zeta":3,"k_eta":1}}"#;
     let (s, _, created) = call(&t.app, post("/api/missions", body)).await;
     assert_eq!(s, StatusCode::CREATED, "{created}");
-    let (s, _, created) = call(&t.app, post("/api/missions", r#"{"controller":"ibs","ibs":{"b":3},"weights":{"w1":20,"w3":[4,5,6]},"gamma":3}"#)).await;
+    let (s, _, created) = call(
+        &t.app,
+        post(
+            "/api/missions",
+            r#"{"controller":"ibs","ibs":{"b":3},"weights":{"w1":20,"w3":[4,5,6]},"gamma":3}"#,
+        ),
+    )
+    .await;
     assert_eq!(s, StatusCode::CREATED, "{created}");
     let sent = t.link.sent();
-    let [MissionRequest::Start(waypoints), MissionRequest::Start(tuned)] = sent.as_slice() else { panic!("{sent:?}") };
+    let [MissionRequest::Start(waypoints), MissionRequest::Start(tuned)] = sent.as_slice() else {
+        panic!("{sent:?}")
+    };
     assert_eq!(waypoints.scenario, "waypoints");
-    assert_eq!(waypoints.reference, Some(wire::WaypointReference { points_m: vec![[0.0, 0.0, 1.0], [2.0, 0.0, 1.5], [2.0, 2.0, 1.5]], cruise_mps: 0.8 }));
+    assert_eq!(
+        waypoints.reference,
+        Some(wire::WaypointReference {
+            points_m: vec![[0.0, 0.0, 1.0], [2.0, 0.0, 1.5], [2.0, 2.0, 1.5]],
+            cruise_mps: 0.8
+        })
+    );
     let FormationSpec::Explicit(gs) = &waypoints.formation else { panic!("{:?}", waypoints.formation) };
     assert_eq!(gs.len(), 2, "the default waypoint geometry, spread");
-    assert_eq!(waypoints.hinf_gains, Some(wire::HinfGainSet { k_p: [5.0; 3], k_v: [5.0; 3], k_zeta: [3.0; 3], k_eta: [1.0; 3] }));
+    assert_eq!(
+        waypoints.hinf_gains,
+        Some(wire::HinfGainSet { k_p: [5.0; 3], k_v: [5.0; 3], k_zeta: [3.0; 3], k_eta: [1.0; 3] })
+    );
     assert_eq!((waypoints.weights, waypoints.ibs_gains), (None, None));
     // Per-axis defaults are filled in: the coordinator gets complete sets.
-    assert_eq!(tuned.weights, Some(wire::HinfWeights { w1: [20.0; 3], w2: [3.0; 3], w3: [4.0, 5.0, 6.0], w4: [0.01; 3] }));
+    assert_eq!(
+        tuned.weights,
+        Some(wire::HinfWeights { w1: [20.0; 3], w2: [3.0; 3], w3: [4.0, 5.0, 6.0], w4: [0.01; 3] })
+    );
     assert_eq!(tuned.ibs_gains, Some(wire::IbsGainSet { b: [3.0; 3], c: [2.0; 3], k: [1.0; 3] }));
     assert_eq!((tuned.gamma, tuned.hinf_gains.as_ref()), (Some(3.0), None));
 }
@@ -166,7 +239,8 @@ async fn cors_answers_preflight_for_configured_origins() {
         .unwrap();
     let (_, headers, _) = call(&t.app, req).await;
     assert_eq!(headers["access-control-allow-origin"], "http://localhost:3000");
-    let other = Request::get("/api/missions").header("origin", "http://evil.example").body(Body::empty()).unwrap();
+    let other =
+        Request::get("/api/missions").header("origin", "http://evil.example").body(Body::empty()).unwrap();
     assert!(call(&t.app, other).await.1.get("access-control-allow-origin").is_none());
 }
 
@@ -178,7 +252,12 @@ async fn the_openapi_document_matches_the_routes() {
     assert!(doc["openapi"].as_str().unwrap().starts_with("3."));
     let mut documented: Vec<(String, String)> = Vec::new();
     for (path, item) in doc["paths"].as_object().unwrap() {
-        for method in item.as_object().unwrap().keys().filter(|k| ["get", "post", "put", "delete", "patch"].contains(&k.as_str())) {
+        for method in item
+            .as_object()
+            .unwrap()
+            .keys()
+            .filter(|k| ["get", "post", "put", "delete", "patch"].contains(&k.as_str()))
+        {
             documented.push((method.to_uppercase(), path.clone()));
         }
     }
@@ -204,9 +283,18 @@ async fn the_openapi_document_matches_the_routes() {
     call(&t.app, post("/api/missions", "{}")).await;
     for (method, path) in &documented {
         let uri = path.replace("{id}", "1");
-        let req = Request::builder().method(method.as_str()).uri(&uri).header("content-type", "application/json").body(Body::from("{}")).unwrap();
+        let req = Request::builder()
+            .method(method.as_str())
+            .uri(&uri)
+            .header("content-type", "application/json")
+            .body(Body::from("{}"))
+            .unwrap();
         let (s, _, p) = call(&t.app, req).await;
-        assert!(s != StatusCode::METHOD_NOT_ALLOWED && !(s == StatusCode::NOT_FOUND && p["detail"] == "no such endpoint"), "{method} {uri}: {s} {p}");
+        assert!(
+            s != StatusCode::METHOD_NOT_ALLOWED
+                && !(s == StatusCode::NOT_FOUND && p["detail"] == "no such endpoint"),
+            "{method} {uri}: {s} {p}"
+        );
     }
     for schema in ["MissionBody", "MissionCreated", "Problem", "RosterAgent", "Report"] {
         assert!(doc["components"]["schemas"].get(schema).is_some(), "{schema} missing");
@@ -238,19 +326,46 @@ async fn roster_mission_detail_stop_formation_and_report_follow_the_telemetry() 
     assert_eq!(detail["coordinator"]["lifecycle"], "running");
     assert_eq!(detail["request"]["scenario"], "path1");
 
-    let (s, _, p) = call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"formation":{"shape":"v","spacing_m":-1}}"#)).await;
+    let (s, _, p) = call(
+        &t.app,
+        post(&format!("/api/missions/{id}/formation"), r#"{"formation":{"shape":"v","spacing_m":-1}}"#),
+    )
+    .await;
     assert_eq!((s.as_u16(), p["field"].as_str()), (422, Some("formation.spacing_m")));
     let (s, _, p) = call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"leader":5}"#)).await;
     assert_eq!((s.as_u16(), p["field"].as_str()), (422, Some("leader")));
-    let (s, _, p) = call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"formation":{"geometry":[]}}"#)).await;
-    assert_eq!((s.as_u16(), p["field"].as_str()), (422, Some("formation.geometry")), "the coordinator counts 1 follower: {p}");
-    assert!(!t.link.sent().iter().any(|r| matches!(r, MissionRequest::Reform { .. })), "nothing sent before validation");
-    let (s, _, reformed) = call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"formation":{"shape":"line","spacing_m":1.5},"leader":1}"#)).await;
+    let (s, _, p) =
+        call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"formation":{"geometry":[]}}"#))
+            .await;
+    assert_eq!(
+        (s.as_u16(), p["field"].as_str()),
+        (422, Some("formation.geometry")),
+        "the coordinator counts 1 follower: {p}"
+    );
+    assert!(
+        !t.link.sent().iter().any(|r| matches!(r, MissionRequest::Reform { .. })),
+        "nothing sent before validation"
+    );
+    let (s, _, reformed) = call(
+        &t.app,
+        post(
+            &format!("/api/missions/{id}/formation"),
+            r#"{"formation":{"shape":"line","spacing_m":1.5},"leader":1}"#,
+        ),
+    )
+    .await;
     assert_eq!(s, StatusCode::OK, "{reformed}");
-    assert_eq!((reformed["id"].as_u64(), reformed["epoch"].as_u64(), reformed["leader"].as_u64()), (Some(id), Some(2), Some(1)), "{reformed}");
+    assert_eq!(
+        (reformed["id"].as_u64(), reformed["epoch"].as_u64(), reformed["leader"].as_u64()),
+        (Some(id), Some(2), Some(1)),
+        "{reformed}"
+    );
     let reform = t.link.sent().into_iter().find(|r| matches!(r, MissionRequest::Reform { .. }));
     let shape = wire::FormationSpec::Shape { name: "line".into(), spacing_m: 1.5 };
-    assert_eq!(reform, Some(MissionRequest::Reform { mission: id, formation: Some(shape), leader: Some(wire::AgentId(1)) }));
+    assert_eq!(
+        reform,
+        Some(MissionRequest::Reform { mission: id, formation: Some(shape), leader: Some(wire::AgentId(1)) })
+    );
     *t.link.refuse_reform.lock().unwrap() = Some("leader 1 is not live".into());
     let (s, h, p) = call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"leader":1}"#)).await;
     assert_eq!((s.as_u16(), p["type"].as_str()), (422, Some("/problems/refused")), "{p}");
@@ -263,7 +378,10 @@ async fn roster_mission_detail_stop_formation_and_report_follow_the_telemetry() 
     assert_eq!((s, stopped["stopped"].as_bool()), (StatusCode::OK, Some(true)));
     let done = |kind| web::telemetry::Input::Event(wire::Event { mission: id, epoch: 1, time_s: 2.0, kind });
     t.inputs.send(done(EventKind::MissionState(Lifecycle::Completed))).await.unwrap();
-    t.inputs.send(done(EventKind::Completed { metrics_json: json!({"formation_rmse_m": 0.5}).to_string() })).await.unwrap();
+    t.inputs
+        .send(done(EventKind::Completed { metrics_json: json!({"formation_rmse_m": 0.5}).to_string() }))
+        .await
+        .unwrap();
     let (s, _, report) = call(&t.app, get(&format!("/api/missions/{id}/report"))).await;
     assert_eq!(s, StatusCode::OK, "{report}");
     assert_eq!(report["metrics"]["formation_rmse_m"], 0.5);
@@ -285,6 +403,9 @@ async fn the_dashboard_is_served_without_external_resources() {
         let bytes = http_body_util::BodyExt::collect(resp.into_body()).await.unwrap().to_bytes();
         let text = String::from_utf8(bytes.to_vec()).unwrap();
         assert!(!text.is_empty(), "{path} is empty");
-        assert!(!text.contains("https://") && !text.contains("http://"), "{path} loads something from outside");
+        assert!(
+            !text.contains("https://") && !text.contains("http://"),
+            "{path} loads something from outside"
+        );
     }
 }

@@ -29,9 +29,17 @@ struct World {
 /// A router session, the web service connected to it, and its HTTP address.
 async fn world(frame_hz: f64) -> World {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let hub = wire::session::open(wire::session::router_config(&[endpoint.clone()], &[]).unwrap()).await.unwrap();
+    let hub =
+        wire::session::open(wire::session::router_config(&[endpoint.clone()], &[]).unwrap()).await.unwrap();
     let prefix: Prefix = format!("ws-test-{}", std::process::id() ^ u32::from(free_port())).parse().unwrap();
-    let options = web::Options { connect: vec![endpoint], prefix: prefix.clone(), token: None, cors_origins: vec![], frame_hz, command_timeout: Duration::from_secs(2) };
+    let options = web::Options {
+        connect: vec![endpoint],
+        prefix: prefix.clone(),
+        token: None,
+        cors_origins: vec![],
+        frame_hz,
+        command_timeout: Duration::from_secs(2),
+    };
     let state = web::launch(&options, std::future::pending()).await.unwrap();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let http = listener.local_addr().unwrap();
@@ -42,7 +50,14 @@ async fn world(frame_hz: f64) -> World {
 }
 
 async fn publish_state(w: &World, agent: u32, mission: u64, role: Role, x: f64, t: f64) {
-    let s = common::sample(agent, mission, role, [x, f64::from(agent), 1.0], t, (role == Role::Follower).then_some(0.1));
+    let s = common::sample(
+        agent,
+        mission,
+        role,
+        [x, f64::from(agent), 1.0],
+        t,
+        (role == Role::Follower).then_some(0.1),
+    );
     w.hub.put(Key::state(&w.prefix, AgentId(agent)).to_keyexpr().unwrap(), wire::encode(&s)).await.unwrap();
 }
 
@@ -61,9 +76,12 @@ where
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn frames_carry_live_states_and_events_at_the_asked_rate() {
     let w = world(50.0).await;
-    let (mut all, _) = tokio_tungstenite::connect_async(format!("ws://{}/api/telemetry?hz=20", w.http)).await.unwrap();
+    let (mut all, _) =
+        tokio_tungstenite::connect_async(format!("ws://{}/api/telemetry?hz=20", w.http)).await.unwrap();
     // The mission stream of an unknown mission is a 404 before the upgrade.
-    assert!(tokio_tungstenite::connect_async(format!("ws://{}/api/missions/7/telemetry", w.http)).await.is_err());
+    assert!(tokio_tungstenite::connect_async(format!("ws://{}/api/missions/7/telemetry", w.http))
+        .await
+        .is_err());
 
     let publisher = async {
         for k in 0..100 {
@@ -71,7 +89,12 @@ async fn frames_carry_live_states_and_events_at_the_asked_rate() {
             publish_state(&w, 0, 7, Role::Leader, t, t).await;
             publish_state(&w, 1, 7, Role::Follower, t - 2.0, t).await;
             if k == 50 {
-                let e = Event { mission: 7, epoch: 2, time_s: t, kind: EventKind::LeaderChanged { old: Some(AgentId(0)), new: AgentId(0) } };
+                let e = Event {
+                    mission: 7,
+                    epoch: 2,
+                    time_s: t,
+                    kind: EventKind::LeaderChanged { old: Some(AgentId(0)), new: AgentId(0) },
+                };
                 w.hub.put(Key::event(&w.prefix).to_keyexpr().unwrap(), wire::encode(&e)).await.unwrap();
             }
             tokio::time::sleep(Duration::from_millis(10)).await;
@@ -81,7 +104,11 @@ async fn frames_carry_live_states_and_events_at_the_asked_rate() {
         let start = Instant::now();
         let mut frames = Vec::new();
         while start.elapsed() < Duration::from_millis(1500) {
-            let Ok(Some(Ok(Message::Text(t)))) = tokio::time::timeout(Duration::from_millis(600), all.next()).await else { break };
+            let Ok(Some(Ok(Message::Text(t)))) =
+                tokio::time::timeout(Duration::from_millis(600), all.next()).await
+            else {
+                break;
+            };
             frames.push((Instant::now(), serde_json::from_str::<Value>(&t).unwrap()));
         }
         frames
@@ -96,12 +123,17 @@ async fn frames_carry_live_states_and_events_at_the_asked_rate() {
     assert_eq!(last["dropped"], 0);
     let xs: Vec<f64> = frames.iter().filter_map(|(_, f)| f["agents"][0]["p_m"][0].as_f64()).collect();
     assert!(xs.last().unwrap() > xs.first().unwrap(), "the leader does not move: {xs:?}");
-    assert_eq!(last["agents"][1]["leader_distance_m"].as_f64().map(|d| (d - 5f64.sqrt()).abs() < 1e-9), Some(true), "{last}");
+    assert_eq!(
+        last["agents"][1]["leader_distance_m"].as_f64().map(|d| (d - 5f64.sqrt()).abs() < 1e-9),
+        Some(true),
+        "{last}"
+    );
     let events: Vec<&Value> = frames.iter().flat_map(|(_, f)| f["events"].as_array().unwrap()).collect();
     assert!(events.iter().any(|e| e["kind"] == "leader_changed" && e["mission"] == 7), "{events:?}");
 
     // Now mission 7 is known: its own stream works and carries only its agents.
-    let (mut one, _) = tokio_tungstenite::connect_async(format!("ws://{}/api/missions/7/telemetry", w.http)).await.unwrap();
+    let (mut one, _) =
+        tokio_tungstenite::connect_async(format!("ws://{}/api/missions/7/telemetry", w.http)).await.unwrap();
     publish_state(&w, 0, 7, Role::Leader, 9.0, 2.0).await;
     publish_state(&w, 5, 8, Role::Leader, 0.0, 2.0).await;
     let f = next_frame(&mut one).await;
@@ -121,7 +153,15 @@ async fn a_slow_client_loses_frames_without_slowing_the_others() {
         let mut k = 0u32;
         while start.elapsed() < Duration::from_secs(4) {
             for a in 0..200 {
-                publish_state(&w, a, 1, if a == 0 { Role::Leader } else { Role::Follower }, f64::from(k), f64::from(k) * 0.02).await;
+                publish_state(
+                    &w,
+                    a,
+                    1,
+                    if a == 0 { Role::Leader } else { Role::Follower },
+                    f64::from(k),
+                    f64::from(k) * 0.02,
+                )
+                .await;
             }
             k += 1;
             tokio::time::sleep(Duration::from_millis(20)).await;
@@ -147,7 +187,9 @@ async fn a_slow_client_loses_frames_without_slowing_the_others() {
     let mut dropped = 0;
     while Instant::now() < deadline && dropped == 0 {
         match tokio::time::timeout(Duration::from_secs(2), slow.next()).await {
-            Ok(Some(Ok(Message::Text(t)))) => dropped = serde_json::from_str::<Value>(&t).unwrap()["dropped"].as_u64().unwrap(),
+            Ok(Some(Ok(Message::Text(t)))) => {
+                dropped = serde_json::from_str::<Value>(&t).unwrap()["dropped"].as_u64().unwrap()
+            }
             Ok(Some(Ok(_))) => {}
             _ => {
                 publish_state(&w, 0, 1, Role::Leader, 0.0, 99.0).await;
@@ -166,7 +208,9 @@ async fn missions_start_over_the_real_command_queryable() {
         while let Ok(q) = queryable.recv_async().await {
             let request: MissionRequest = wire::decode(&q.payload().unwrap().to_bytes()).unwrap();
             let reply = match &request {
-                MissionRequest::Start(_) => MissionReply::Accepted { mission: 42, epoch: 1, leader: AgentId(0) },
+                MissionRequest::Start(_) => {
+                    MissionReply::Accepted { mission: 42, epoch: 1, leader: AgentId(0) }
+                }
                 _ => MissionReply::Refused { reason: "test".into() },
             };
             q.reply(q.key_expr().clone(), wire::encode(&reply)).await.unwrap();
@@ -177,12 +221,22 @@ async fn missions_start_over_the_real_command_queryable() {
         }
         got
     });
-    let (status, body) = common::http(w.http, "POST", "/api/missions", r#"{"scenario":"square","followers":2,"clock":"lockstep"}"#).await;
+    let (status, body) = common::http(
+        w.http,
+        "POST",
+        "/api/missions",
+        r#"{"scenario":"square","followers":2,"clock":"lockstep"}"#,
+    )
+    .await;
     assert_eq!(status, 201, "{body}");
     assert_eq!(body["id"], 42);
     let got = tokio::time::timeout(T, answering).await.unwrap().unwrap();
     let [MissionRequest::Start(spec)] = got.as_slice() else { panic!("{got:?}") };
-    assert_eq!((spec.scenario.as_str(), spec.followers, spec.clock), ("square", 2, wire::ClockMode::Lockstep));
-    let (status, body) = common::http(w.http, "POST", "/api/missions", r#"{"followers":1,"gamma":0.9}"#).await;
+    assert_eq!(
+        (spec.scenario.as_str(), spec.followers, spec.clock),
+        ("square", 2, wire::ClockMode::Lockstep)
+    );
+    let (status, body) =
+        common::http(w.http, "POST", "/api/missions", r#"{"followers":1,"gamma":0.9}"#).await;
     assert_eq!((status, body["field"].as_str()), (422, Some("gamma")));
 }

@@ -21,11 +21,7 @@ pub enum MissionRequest {
     Status { mission: Option<u64> },
     /// 3: change the formation and/or the leader of a running mission (a new epoch).
     /// `formation: None` keeps the current one; `leader: None` keeps the current leader.
-    Reform {
-        mission: u64,
-        formation: Option<FormationSpec>,
-        leader: Option<AgentId>,
-    },
+    Reform { mission: u64, formation: Option<FormationSpec>, leader: Option<AgentId> },
 }
 
 /// A mission as a client describes it. Names are resolved and checked by the coordinator,
@@ -101,11 +97,7 @@ pub enum FormationSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum MissionReply {
     /// 0: mission started with this number, first epoch and leader.
-    Accepted {
-        mission: u64,
-        epoch: u64,
-        leader: AgentId,
-    },
+    Accepted { mission: u64, epoch: u64, leader: AgentId },
     /// 1: request refused; the reason says what is wrong.
     Refused { reason: String },
     /// 2: the state of a mission.
@@ -113,11 +105,7 @@ pub enum MissionReply {
     /// 3: the mission is stopped (answer to `Stop`).
     Stopped { mission: u64 },
     /// 4: the formation was changed (answer to `Reform`): the new epoch and leader.
-    Reformed {
-        mission: u64,
-        epoch: u64,
-        leader: AgentId,
-    },
+    Reformed { mission: u64, epoch: u64, leader: AgentId },
 }
 
 /// A mission as the coordinator sees it.

@@ -67,10 +67,7 @@ pub fn encode<T: WireMessage>(msg: &T) -> Vec<u8> {
 pub fn decode<T: WireMessage>(payload: &[u8]) -> Result<T, DecodeError> {
     let (&version, body) = payload.split_first().ok_or(DecodeError::Empty)?;
     if version != SCHEMA_VERSION {
-        return Err(DecodeError::WrongVersion {
-            got: version,
-            want: SCHEMA_VERSION,
-        });
+        return Err(DecodeError::WrongVersion { got: version, want: SCHEMA_VERSION });
     }
     let (msg, rest) = postcard::take_from_bytes(body)?;
     if !rest.is_empty() {

@@ -11,20 +11,9 @@ use crate::ids::AgentId;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum ControllerSpec {
     /// 0: H-infinity law (SPEC section 5).
-    Hinf {
-        k_p: [f64; 3],
-        k_v: [f64; 3],
-        k_zeta: [f64; 3],
-        k_eta: [f64; 3],
-    },
+    Hinf { k_p: [f64; 3], k_v: [f64; 3], k_zeta: [f64; 3], k_eta: [f64; 3] },
     /// 1: integral backstepping (SPEC section 6).
-    Ibs {
-        b: [f64; 3],
-        c: [f64; 3],
-        k: [f64; 3],
-        k_zeta: [f64; 3],
-        k_eta: [f64; 3],
-    },
+    Ibs { b: [f64; 3], c: [f64; 3], k: [f64; 3], k_zeta: [f64; 3], k_eta: [f64; 3] },
 }
 
 /// Everything an agent needs to fly its part of a mission; published on

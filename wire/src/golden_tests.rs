@@ -21,11 +21,7 @@ fn read(path: &str) -> String {
 /// The lines of the fenced code block that follows the line `marker`.
 fn fenced_block_after<'a>(text: &'a str, marker: &str) -> Vec<&'a str> {
     let mut lines = text.lines().skip_while(|l| l.trim() != marker).skip(1);
-    assert_eq!(
-        lines.next().map(str::trim),
-        Some("```"),
-        "no code block after {marker}"
-    );
+    assert_eq!(lines.next().map(str::trim), Some("```"), "no code block after {marker}");
     lines.take_while(|l| l.trim() != "```").collect()
 }
 
@@ -37,14 +33,8 @@ fn golden_state_has_the_documented_encoding() {
     let size = format!("Encoded ({} bytes)", bytes.len());
     assert!(doc.contains(&size), "WIRE.md should say {size:?}");
 
-    let whole: String = fenced_block_after(&doc, "<!-- golden-hex -->")
-        .concat()
-        .split_whitespace()
-        .collect();
-    assert_eq!(
-        whole, encoded,
-        "WIRE.md golden hex is stale; the encoding is:\n{encoded}"
-    );
+    let whole: String = fenced_block_after(&doc, "<!-- golden-hex -->").concat().split_whitespace().collect();
+    assert_eq!(whole, encoded, "WIRE.md golden hex is stale; the encoding is:\n{encoded}");
 
     // Annotated table: `bytes | meaning`; the bytes column, concatenated, is the same payload.
     let annotated: String = fenced_block_after(&doc, "<!-- golden-annotated -->")
@@ -66,10 +56,7 @@ fn python_test_vector_is_the_golden_state() {
         .take_while(|l| l.trim() != "# END golden hex")
         .map(|l| l.trim().trim_matches('"'))
         .collect();
-    assert_eq!(
-        vector, encoded,
-        "python/decode_state.py test vector is stale"
-    );
+    assert_eq!(vector, encoded, "python/decode_state.py test vector is stale");
 }
 
 #[test]
@@ -97,7 +84,15 @@ fn reform_request_and_reply_have_the_documented_encoding() {
             .collect()
     };
     assert_eq!(hex(&encode(&request)), "0203070100046c696e65000000000000f83f0103");
-    assert_eq!(documented("<!-- golden-reform -->"), hex(&encode(&request)), "WIRE.md Reform example is stale");
+    assert_eq!(
+        documented("<!-- golden-reform -->"),
+        hex(&encode(&request)),
+        "WIRE.md Reform example is stale"
+    );
     assert_eq!(hex(&encode(&reply)), "0204070303");
-    assert_eq!(documented("<!-- golden-reformed -->"), hex(&encode(&reply)), "WIRE.md Reformed example is stale");
+    assert_eq!(
+        documented("<!-- golden-reformed -->"),
+        hex(&encode(&reply)),
+        "WIRE.md Reformed example is stale"
+    );
 }

@@ -55,12 +55,9 @@ impl FromStr for AgentId {
     /// Accepts only the canonical spelling (what [`Display`](fmt::Display) writes), so that a
     /// key expression has exactly one form: `7`, never `07` or `+7`.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let bad = || IdError::AgentId {
-            value: s.to_owned(),
-        };
-        let canonical = !s.is_empty()
-            && s.bytes().all(|b| b.is_ascii_digit())
-            && (s == "0" || !s.starts_with('0'));
+        let bad = || IdError::AgentId { value: s.to_owned() };
+        let canonical =
+            !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()) && (s == "0" || !s.starts_with('0'));
         if !canonical {
             return Err(bad());
         }
@@ -164,9 +161,7 @@ mod tests {
         assert_eq!(Prefix::new(""), Err(IdError::EmptyPrefix));
         assert_eq!(
             Prefix::new("a".repeat(PREFIX_MAX_LEN + 1)),
-            Err(IdError::PrefixTooLong {
-                len: PREFIX_MAX_LEN + 1
-            })
+            Err(IdError::PrefixTooLong { len: PREFIX_MAX_LEN + 1 })
         );
         for bad in ["a/b", "*", "**", "a b", "$x", "é", "a?b", "a#b"] {
             assert!(Prefix::new(bad).is_err(), "{bad:?} accepted");

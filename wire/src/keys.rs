@@ -72,62 +72,39 @@ pub enum Key {
 impl Key {
     #[must_use]
     pub fn state(prefix: &Prefix, agent: AgentId) -> Self {
-        Self::State {
-            prefix: prefix.clone(),
-            agent,
-        }
+        Self::State { prefix: prefix.clone(), agent }
     }
     #[must_use]
     pub fn assignment(prefix: &Prefix, agent: AgentId) -> Self {
-        Self::Assignment {
-            prefix: prefix.clone(),
-            agent,
-        }
+        Self::Assignment { prefix: prefix.clone(), agent }
     }
     #[must_use]
     pub fn ack(prefix: &Prefix, agent: AgentId) -> Self {
-        Self::Ack {
-            prefix: prefix.clone(),
-            agent,
-        }
+        Self::Ack { prefix: prefix.clone(), agent }
     }
     #[must_use]
     pub fn history(prefix: &Prefix, agent: AgentId) -> Self {
-        Self::History {
-            prefix: prefix.clone(),
-            agent,
-        }
+        Self::History { prefix: prefix.clone(), agent }
     }
     #[must_use]
     pub fn clock(prefix: &Prefix) -> Self {
-        Self::Clock {
-            prefix: prefix.clone(),
-        }
+        Self::Clock { prefix: prefix.clone() }
     }
     #[must_use]
     pub fn event(prefix: &Prefix) -> Self {
-        Self::Event {
-            prefix: prefix.clone(),
-        }
+        Self::Event { prefix: prefix.clone() }
     }
     #[must_use]
     pub fn command(prefix: &Prefix) -> Self {
-        Self::Command {
-            prefix: prefix.clone(),
-        }
+        Self::Command { prefix: prefix.clone() }
     }
     #[must_use]
     pub fn agent_presence(prefix: &Prefix, agent: AgentId) -> Self {
-        Self::AgentPresence {
-            prefix: prefix.clone(),
-            agent,
-        }
+        Self::AgentPresence { prefix: prefix.clone(), agent }
     }
     #[must_use]
     pub fn coordinator_presence(prefix: &Prefix) -> Self {
-        Self::CoordinatorPresence {
-            prefix: prefix.clone(),
-        }
+        Self::CoordinatorPresence { prefix: prefix.clone() }
     }
 
     /// The deployment prefix the key lives under.
@@ -194,51 +171,25 @@ impl FromStr for Key {
     fn from_str(key: &str) -> Result<Self, Self::Err> {
         let segments: Vec<&str> = key.split('/').collect();
         let [root, prefix, rest @ ..] = segments.as_slice() else {
-            return Err(KeyError::Unknown {
-                key: key.to_owned(),
-            });
+            return Err(KeyError::Unknown { key: key.to_owned() });
         };
         if *root != ROOT {
-            return Err(KeyError::Unknown {
-                key: key.to_owned(),
-            });
+            return Err(KeyError::Unknown { key: key.to_owned() });
         }
-        let id_error = |source| KeyError::Id {
-            key: key.to_owned(),
-            source,
-        };
+        let id_error = |source| KeyError::Id { key: key.to_owned(), source };
         let prefix = Prefix::new(*prefix).map_err(id_error)?;
         let agent = |id: &str| id.parse::<AgentId>().map_err(id_error);
         Ok(match rest {
-            ["agent", id, "state"] => Self::State {
-                prefix,
-                agent: agent(id)?,
-            },
-            ["agent", id, "assignment"] => Self::Assignment {
-                prefix,
-                agent: agent(id)?,
-            },
-            ["agent", id, "ack"] => Self::Ack {
-                prefix,
-                agent: agent(id)?,
-            },
-            ["agent", id, "history"] => Self::History {
-                prefix,
-                agent: agent(id)?,
-            },
+            ["agent", id, "state"] => Self::State { prefix, agent: agent(id)? },
+            ["agent", id, "assignment"] => Self::Assignment { prefix, agent: agent(id)? },
+            ["agent", id, "ack"] => Self::Ack { prefix, agent: agent(id)? },
+            ["agent", id, "history"] => Self::History { prefix, agent: agent(id)? },
             ["clock"] => Self::Clock { prefix },
             ["event"] => Self::Event { prefix },
             ["command"] => Self::Command { prefix },
-            ["presence", "agent", id] => Self::AgentPresence {
-                prefix,
-                agent: agent(id)?,
-            },
+            ["presence", "agent", id] => Self::AgentPresence { prefix, agent: agent(id)? },
             ["presence", "coordinator"] => Self::CoordinatorPresence { prefix },
-            _ => {
-                return Err(KeyError::Unknown {
-                    key: key.to_owned(),
-                })
-            }
+            _ => return Err(KeyError::Unknown { key: key.to_owned() }),
         })
     }
 }
@@ -307,10 +258,7 @@ impl TryFrom<&Pattern> for KeyExpr<'static> {
 }
 
 fn to_keyexpr(key: String) -> Result<KeyExpr<'static>, KeyError> {
-    KeyExpr::try_from(key.clone()).map_err(|e| KeyError::Zenoh {
-        key,
-        reason: e.to_string(),
-    })
+    KeyExpr::try_from(key.clone()).map_err(|e| KeyError::Zenoh { key, reason: e.to_string() })
 }
 
 #[cfg(test)]

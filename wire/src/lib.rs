@@ -52,8 +52,8 @@ mod samples;
 
 pub use agent_to_all::{AgentState, Health, Mode, TickAck};
 pub use client_to_coordinator::{
-    AgentStatus, FormationSpec, HinfGainSet, HinfWeights, IbsGainSet, MissionReply,
-    MissionRequest, MissionSpec, StatusReport,
+    AgentStatus, FormationSpec, HinfGainSet, HinfWeights, IbsGainSet, MissionReply, MissionRequest,
+    MissionSpec, StatusReport,
 };
 pub use codec::{decode, encode, DecodeError, WireMessage, SCHEMA_VERSION};
 pub use common::{ClockMode, Geometry, Lifecycle, Role, WaypointReference};

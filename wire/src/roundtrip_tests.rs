@@ -18,29 +18,19 @@ fn check_all<T: WireMessage + PartialEq + Debug>(msgs: Vec<T>) {
         assert_eq!(decode::<T>(&bytes).as_ref(), Ok(&msg), "{}", T::NAME);
 
         for cut in 0..bytes.len() {
-            assert!(
-                decode::<T>(&bytes[..cut]).is_err(),
-                "{} cut at {cut} decoded",
-                T::NAME
-            );
+            assert!(decode::<T>(&bytes[..cut]).is_err(), "{} cut at {cut} decoded", T::NAME);
         }
         let mut other_version = bytes.clone();
         for version in [0, SCHEMA_VERSION + 1, 0xff] {
             other_version[0] = version;
             assert_eq!(
                 decode::<T>(&other_version),
-                Err(DecodeError::WrongVersion {
-                    got: version,
-                    want: SCHEMA_VERSION
-                })
+                Err(DecodeError::WrongVersion { got: version, want: SCHEMA_VERSION })
             );
         }
         let mut padded = bytes.clone();
         padded.push(0);
-        assert_eq!(
-            decode::<T>(&padded),
-            Err(DecodeError::TrailingBytes { extra: 1 })
-        );
+        assert_eq!(decode::<T>(&padded), Err(DecodeError::TrailingBytes { extra: 1 }));
     }
 }
 
@@ -87,10 +77,7 @@ fn empty_payload_is_its_own_error() {
 #[test]
 fn unknown_enum_variant_is_a_body_error() {
     // MissionRequest has variants 0..=3.
-    assert!(matches!(
-        decode::<MissionRequest>(&[SCHEMA_VERSION, 4, 0]),
-        Err(DecodeError::Body(_))
-    ));
+    assert!(matches!(decode::<MissionRequest>(&[SCHEMA_VERSION, 4, 0]), Err(DecodeError::Body(_))));
 }
 
 /// Decodes `bytes` as every message type; only checks that nothing panics.

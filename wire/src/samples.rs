@@ -11,20 +11,14 @@ pub fn golden_state() -> AgentState {
         seq: 300,
         step: 1000,
         time_s: 1.0,
-        state: [
-            2.0, 0.0, 1.5, 0.5, 0.0, 0.25, 0.0, 0.0, -0.5, 0.0, 0.0, 0.125,
-        ],
+        state: [2.0, 0.0, 1.5, 0.5, 0.0, 0.25, 0.0, 0.0, -0.5, 0.0, 0.0, 0.125],
         accel_mps2: [0.0, 0.0, -9.75],
         yaw_rate_rad_s: 0.125,
         yaw_accel_rad_s2: 0.0,
         thrust_n: 4.875,
         torque_nm: [0.0, 0.0, 0.0],
         mode: Mode::Flying,
-        health: Health {
-            decode_errors: 0,
-            missed_deadlines: 2,
-            leader_age_ms: Some(20),
-        },
+        health: Health { decode_errors: 0, missed_deadlines: 2, leader_age_ms: Some(20) },
         role: Role::Follower,
         epoch: 1,
         formation_error_m: Some(0.125),
@@ -38,57 +32,28 @@ pub fn agent_states() -> Vec<AgentState> {
         seq: 0,
         step: 0,
         time_s: 0.0,
-        state: [
-            f64::MAX,
-            f64::MIN_POSITIVE,
-            -0.0,
-            1e-300,
-            3.0,
-            -4.0,
-            0.1,
-            0.2,
-            0.3,
-            0.4,
-            0.5,
-            0.6,
-        ],
+        state: [f64::MAX, f64::MIN_POSITIVE, -0.0, 1e-300, 3.0, -4.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
         accel_mps2: [1.0, 2.0, 3.0],
         yaw_rate_rad_s: -0.1,
         yaw_accel_rad_s2: 0.01,
         thrust_n: 0.0,
         torque_nm: [1e-3, -1e-3, 0.0],
         mode: Mode::Idle,
-        health: Health {
-            decode_errors: u64::MAX,
-            missed_deadlines: 0,
-            leader_age_ms: None,
-        },
+        health: Health { decode_errors: u64::MAX, missed_deadlines: 0, leader_age_ms: None },
         role: Role::Leader,
         epoch: 0,
         formation_error_m: None,
     };
     let modes = [Mode::Waiting, Mode::Hold, Mode::Done];
     let mut all = vec![golden_state(), leader];
-    all.extend(modes.into_iter().map(|mode| AgentState {
-        mode,
-        role: Role::Unassigned,
-        ..golden_state()
-    }));
+    all.extend(modes.into_iter().map(|mode| AgentState { mode, role: Role::Unassigned, ..golden_state() }));
     all
 }
 
 pub fn tick_acks() -> Vec<TickAck> {
     vec![
-        TickAck {
-            mission: 0,
-            agent: AgentId(0),
-            step: 0,
-        },
-        TickAck {
-            mission: 9,
-            agent: AgentId(300),
-            step: u64::MAX,
-        },
+        TickAck { mission: 0, agent: AgentId(0), step: 0 },
+        TickAck { mission: 9, agent: AgentId(300), step: u64::MAX },
     ]
 }
 
@@ -147,18 +112,7 @@ pub fn assignments() -> Vec<Assignment> {
 }
 
 pub fn clock_ticks() -> Vec<ClockTick> {
-    vec![
-        ClockTick {
-            mission: 1,
-            epoch: 1,
-            step: 0,
-        },
-        ClockTick {
-            mission: 1,
-            epoch: 4,
-            step: 160_000,
-        },
-    ]
+    vec![ClockTick { mission: 1, epoch: 1, step: 0 }, ClockTick { mission: 1, epoch: 4, step: 160_000 }]
 }
 
 pub fn events() -> Vec<Event> {
@@ -168,39 +122,17 @@ pub fn events() -> Vec<Event> {
         EventKind::MissionState(Lifecycle::Running),
         EventKind::MissionState(Lifecycle::Completed),
         EventKind::MissionState(Lifecycle::Aborted),
-        EventKind::LeaderChanged {
-            old: None,
-            new: AgentId(0),
-        },
-        EventKind::LeaderChanged {
-            old: Some(AgentId(0)),
-            new: AgentId(2),
-        },
+        EventKind::LeaderChanged { old: None, new: AgentId(0) },
+        EventKind::LeaderChanged { old: Some(AgentId(0)), new: AgentId(2) },
         EventKind::AgentJoined(AgentId(1)),
         EventKind::AgentLost(AgentId(1)),
         EventKind::Hold(AgentId(3)),
         EventKind::Resumed(AgentId(3)),
-        EventKind::Completed {
-            metrics_json: r#"{"leader_rmse":0.01}"#.into(),
-        },
-        EventKind::FormationChanged {
-            leader: AgentId(3),
-            followers: vec![AgentId(1), AgentId(2)],
-        },
-        EventKind::FormationChanged {
-            leader: AgentId(1),
-            followers: vec![],
-        },
+        EventKind::Completed { metrics_json: r#"{"leader_rmse":0.01}"#.into() },
+        EventKind::FormationChanged { leader: AgentId(3), followers: vec![AgentId(1), AgentId(2)] },
+        EventKind::FormationChanged { leader: AgentId(1), followers: vec![] },
     ];
-    kinds
-        .into_iter()
-        .map(|kind| Event {
-            mission: 5,
-            epoch: 1,
-            time_s: 12.5,
-            kind,
-        })
-        .collect()
+    kinds.into_iter().map(|kind| Event { mission: 5, epoch: 1, time_s: 12.5, kind }).collect()
 }
 
 pub fn mission_spec() -> MissionSpec {
@@ -208,10 +140,7 @@ pub fn mission_spec() -> MissionSpec {
         scenario: "path1".into(),
         controller: "hinf".into(),
         gamma: Some(2.0),
-        formation: FormationSpec::Shape {
-            name: "v".into(),
-            spacing_m: 2.0,
-        },
+        formation: FormationSpec::Shape { name: "v".into(), spacing_m: 2.0 },
         followers: 4,
         leader: Some(AgentId(0)),
         clock: ClockMode::Lockstep,
@@ -226,10 +155,7 @@ pub fn mission_spec() -> MissionSpec {
 }
 
 pub fn waypoint_reference() -> WaypointReference {
-    WaypointReference {
-        points_m: vec![[0.0, 0.0, 1.0], [2.0, 0.0, 1.5], [2.0, 2.0, 1.5]],
-        cruise_mps: 0.5,
-    }
+    WaypointReference { points_m: vec![[0.0, 0.0, 1.0], [2.0, 0.0, 1.5], [2.0, 2.0, 1.5]], cruise_mps: 0.5 }
 }
 
 pub fn mission_requests() -> Vec<MissionRequest> {
@@ -237,16 +163,8 @@ pub fn mission_requests() -> Vec<MissionRequest> {
         controller: "ibs".into(),
         gamma: None,
         formation: FormationSpec::Explicit(vec![
-            Geometry {
-                d_m: 2.0,
-                rho_rad: 0.0,
-                sigma_rad: 0.5,
-            },
-            Geometry {
-                d_m: 3.0,
-                rho_rad: -0.5,
-                sigma_rad: -0.5,
-            },
+            Geometry { d_m: 2.0, rho_rad: 0.0, sigma_rad: 0.5 },
+            Geometry { d_m: 3.0, rho_rad: -0.5, sigma_rad: -0.5 },
         ]),
         leader: None,
         clock: ClockMode::Realtime,
@@ -256,23 +174,14 @@ pub fn mission_requests() -> Vec<MissionRequest> {
     let tuned = MissionSpec {
         scenario: "waypoints".into(),
         reference: Some(waypoint_reference()),
-        weights: Some(HinfWeights {
-            w1: [12.0; 3],
-            w2: [3.0; 3],
-            w3: [4.0, 5.0, 6.0],
-            w4: [0.01; 3],
-        }),
+        weights: Some(HinfWeights { w1: [12.0; 3], w2: [3.0; 3], w3: [4.0, 5.0, 6.0], w4: [0.01; 3] }),
         hinf_gains: Some(HinfGainSet {
             k_p: [4.0; 3],
             k_v: [4.5; 3],
             k_zeta: [2.0; 3],
             k_eta: [0.2, 0.2, 0.25],
         }),
-        ibs_gains: Some(IbsGainSet {
-            b: [2.0; 3],
-            c: [3.0; 3],
-            k: [1.0; 3],
-        }),
+        ibs_gains: Some(IbsGainSet { b: [2.0; 3], c: [3.0; 3], k: [1.0; 3] }),
         ..mission_spec()
     };
     vec![
@@ -284,44 +193,21 @@ pub fn mission_requests() -> Vec<MissionRequest> {
         MissionRequest::Status { mission: Some(7) },
         MissionRequest::Reform {
             mission: 7,
-            formation: Some(FormationSpec::Shape {
-                name: "line".into(),
-                spacing_m: 1.5,
-            }),
+            formation: Some(FormationSpec::Shape { name: "line".into(), spacing_m: 1.5 }),
             leader: Some(AgentId(3)),
         },
-        MissionRequest::Reform {
-            mission: 7,
-            formation: None,
-            leader: None,
-        },
+        MissionRequest::Reform { mission: 7, formation: None, leader: None },
     ]
 }
 
 pub fn mission_replies() -> Vec<MissionReply> {
     let agents = vec![
-        AgentStatus {
-            agent: AgentId(0),
-            role: Role::Leader,
-            mode: Mode::Flying,
-            last_seen_ms: 3,
-        },
-        AgentStatus {
-            agent: AgentId(1),
-            role: Role::Follower,
-            mode: Mode::Hold,
-            last_seen_ms: 250,
-        },
+        AgentStatus { agent: AgentId(0), role: Role::Leader, mode: Mode::Flying, last_seen_ms: 3 },
+        AgentStatus { agent: AgentId(1), role: Role::Follower, mode: Mode::Hold, last_seen_ms: 250 },
     ];
     vec![
-        MissionReply::Accepted {
-            mission: 7,
-            epoch: 1,
-            leader: AgentId(0),
-        },
-        MissionReply::Refused {
-            reason: "unknown scenario \"path9\"".into(),
-        },
+        MissionReply::Accepted { mission: 7, epoch: 1, leader: AgentId(0) },
+        MissionReply::Refused { reason: "unknown scenario \"path9\"".into() },
         MissionReply::Status(StatusReport {
             mission: 7,
             lifecycle: Lifecycle::Running,
@@ -337,10 +223,6 @@ pub fn mission_replies() -> Vec<MissionReply> {
             agents: vec![],
         }),
         MissionReply::Stopped { mission: 7 },
-        MissionReply::Reformed {
-            mission: 7,
-            epoch: 3,
-            leader: AgentId(2),
-        },
+        MissionReply::Reformed { mission: 7, epoch: 3, leader: AgentId(2) },
     ]
 }

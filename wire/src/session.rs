@@ -41,10 +41,9 @@ pub enum SessionError {
 }
 
 fn set(config: &mut Config, key: &str, json5: &str) -> Result<(), SessionError> {
-    config.insert_json5(key, json5).map_err(|e| SessionError::Config {
-        key: key.to_owned(),
-        reason: e.to_string(),
-    })
+    config
+        .insert_json5(key, json5)
+        .map_err(|e| SessionError::Config { key: key.to_owned(), reason: e.to_string() })
 }
 
 /// A JSON array of validated endpoints (endpoints are ASCII without quotes, so `{:?}` is valid
@@ -52,10 +51,8 @@ fn set(config: &mut Config, key: &str, json5: &str) -> Result<(), SessionError> 
 fn endpoint_list(endpoints: &[String]) -> Result<String, SessionError> {
     let mut parts = Vec::with_capacity(endpoints.len());
     for endpoint in endpoints {
-        let parsed = EndPoint::from_str(endpoint).map_err(|e| SessionError::Endpoint {
-            endpoint: endpoint.clone(),
-            reason: e.to_string(),
-        })?;
+        let parsed = EndPoint::from_str(endpoint)
+            .map_err(|e| SessionError::Endpoint { endpoint: endpoint.clone(), reason: e.to_string() })?;
         parts.push(format!("{:?}", parsed.to_string()));
     }
     Ok(format!("[{}]", parts.join(",")))
@@ -98,7 +95,11 @@ pub fn client_config(connect: &[String]) -> Result<Config, SessionError> {
     set(&mut config, "connect/endpoints", &endpoint_list(connect)?)?;
     set(&mut config, "connect/timeout_ms", "-1")?;
     set(&mut config, "connect/exit_on_failure", "false")?;
-    set(&mut config, "connect/retry", "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}")?;
+    set(
+        &mut config,
+        "connect/retry",
+        "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}",
+    )?;
     Ok(config)
 }
 
@@ -113,9 +114,7 @@ pub fn router_config(listen: &[String], connect: &[String]) -> Result<Config, Se
 
 /// Opens a session with `config`.
 pub async fn open(config: Config) -> Result<Session, SessionError> {
-    zenoh::open(config)
-        .await
-        .map_err(|e| SessionError::Zenoh(e.to_string()))
+    zenoh::open(config).await.map_err(|e| SessionError::Zenoh(e.to_string()))
 }
 
 /// Sends `request` to the coordinator of `prefix` and waits up to `timeout` for its reply.
@@ -133,18 +132,15 @@ pub async fn request(
         .await
         .map_err(|e| SessionError::Zenoh(e.to_string()))?;
     let Ok(reply) = replies.recv_async().await else {
-        return Err(SessionError::NoReply {
-            key: key.to_string(),
-            timeout_ms: timeout.as_millis(),
-        });
+        return Err(SessionError::NoReply { key: key.to_string(), timeout_ms: timeout.as_millis() });
     };
     match reply.result() {
         Ok(sample) => DecodeStats::new()
             .decode::<MissionReply>(&key.to_string(), &sample.payload().to_bytes())
             .ok_or(SessionError::BadReply),
-        Err(error) => Err(SessionError::ReplyError(
-            String::from_utf8_lossy(&error.payload().to_bytes()).into_owned(),
-        )),
+        Err(error) => {
+            Err(SessionError::ReplyError(String::from_utf8_lossy(&error.payload().to_bytes()).into_owned()))
+        }
     }
 }
 
@@ -182,14 +178,8 @@ mod tests {
         let client = client_config(&["tcp/127.0.0.1:7447".into()]).expect("client");
         let router = router_config(&["tcp/127.0.0.1:0".into()], &[]).expect("router");
         for config in [client, router] {
-            assert_eq!(
-                config.get_json("scouting/multicast/enabled").expect("key"),
-                "false"
-            );
-            assert_eq!(
-                config.get_json("scouting/gossip/enabled").expect("key"),
-                "false"
-            );
+            assert_eq!(config.get_json("scouting/multicast/enabled").expect("key"), "false");
+            assert_eq!(config.get_json("scouting/gossip/enabled").expect("key"), "false");
         }
     }
 
@@ -202,7 +192,8 @@ mod tests {
         let config = base_from(file.expect("parses"), "client").expect("base");
         assert_eq!(config.get_json("transport/auth/usrpwd/user").expect("key"), "\"u\"");
         assert_eq!(config.get_json("scouting/multicast/enabled").expect("key"), "false");
-        let missing = file_config_from(Some(OsStr::new("/nonexistent/zenoh.json5"))).expect_err("missing file");
+        let missing =
+            file_config_from(Some(OsStr::new("/nonexistent/zenoh.json5"))).expect_err("missing file");
         assert!(missing.to_string().contains("ZENOH_CONFIG=/nonexistent/zenoh.json5"), "{missing}");
     }
 

@@ -91,35 +91,19 @@ mod tests {
     #[test]
     fn each_failure_kind_is_counted_and_success_is_not() {
         let stats = DecodeStats::new();
-        let good = encode(&TickAck {
-            mission: 1,
-            agent: AgentId(2),
-            step: 3,
-        });
+        let good = encode(&TickAck { mission: 1, agent: AgentId(2), step: 3 });
         assert!(stats.decode::<TickAck>("k", &good).is_some());
         assert_eq!(stats.snapshot().total(), 0);
 
         let mut trailing = good.clone();
         trailing.push(0);
         assert!(stats.decode::<TickAck>("k", &[]).is_none());
-        assert!(stats
-            .decode::<TickAck>("k", &[SCHEMA_VERSION + 1, 0, 0, 0])
-            .is_none());
-        assert!(stats
-            .decode::<TickAck>("k", &[SCHEMA_VERSION, 0xff])
-            .is_none());
+        assert!(stats.decode::<TickAck>("k", &[SCHEMA_VERSION + 1, 0, 0, 0]).is_none());
+        assert!(stats.decode::<TickAck>("k", &[SCHEMA_VERSION, 0xff]).is_none());
         assert!(stats.decode::<TickAck>("k", &trailing).is_none());
         assert!(stats.decode::<TickAck>("k", &trailing).is_none());
         let counts = stats.snapshot();
-        assert_eq!(
-            counts,
-            DecodeCounts {
-                empty: 1,
-                wrong_version: 1,
-                body: 1,
-                trailing_bytes: 2
-            }
-        );
+        assert_eq!(counts, DecodeCounts { empty: 1, wrong_version: 1, body: 1, trailing_bytes: 2 });
         assert_eq!(counts.total(), 5);
     }
 

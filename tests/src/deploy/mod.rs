@@ -33,7 +33,11 @@ impl TempDir {
     pub fn new(tag: &str) -> Self {
         use std::sync::atomic::{AtomicU32, Ordering};
         static N: AtomicU32 = AtomicU32::new(0);
-        let dir = std::env::temp_dir().join(format!("swarm-{tag}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed)));
+        let dir = std::env::temp_dir().join(format!(
+            "swarm-{tag}-{}-{}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        ));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("temp dir");
         Self(dir)
@@ -48,8 +52,13 @@ impl Drop for TempDir {
 
 /// Runs `deploy/gen-certs.sh` into `out` and returns its output; panics when it fails.
 pub fn gen_certs(out: &Path) -> String {
-    let output = Command::new("bash").arg(deploy_dir().join("gen-certs.sh")).arg(out).output().expect("bash runs gen-certs.sh");
-    let text = format!("{}{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
+    let output = Command::new("bash")
+        .arg(deploy_dir().join("gen-certs.sh"))
+        .arg(out)
+        .output()
+        .expect("bash runs gen-certs.sh");
+    let text =
+        format!("{}{}", String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
     assert!(output.status.success(), "gen-certs.sh failed:\n{text}");
     text
 }

@@ -24,7 +24,11 @@ pub const HUB_ADDR: Ipv4Addr = Ipv4Addr::new(10, 77, 0, 1);
 
 /// Why the lab cannot be built here: the test skips, it does not fail.
 pub fn unavailable() -> Option<String> {
-    let uid = Command::new("id").arg("-u").output().ok().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+    let uid = Command::new("id")
+        .arg("-u")
+        .output()
+        .ok()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
     if uid.as_deref() != Some("0") {
         return Some("not root (network namespaces need CAP_SYS_ADMIN)".into());
     }
@@ -74,7 +78,8 @@ impl Lab {
         static N: AtomicU32 = AtomicU32::new(0);
         let run = format!("swl{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed));
         let hub = Host { netns: format!("{run}-hub"), addr: HUB_ADDR, hub_end: String::new() };
-        let mut lab = Self { hub: hub.clone(), hosts: BTreeMap::new(), namespaces: Vec::new(), children: Vec::new() };
+        let mut lab =
+            Self { hub: hub.clone(), hosts: BTreeMap::new(), namespaces: Vec::new(), children: Vec::new() };
         ip(&["netns", "add", &hub.netns]);
         lab.namespaces.push(hub.netns.clone());
         ip(&["-n", &hub.netns, "link", "set", "lo", "up"]);
@@ -83,12 +88,29 @@ impl Lab {
         ip(&["-n", &hub.netns, "link", "set", "br0", "up"]);
         for (i, name) in hosts.iter().enumerate() {
             let n = u8::try_from(i + 2).expect("fewer than 250 hosts");
-            let host = Host { netns: format!("{run}-{name}"), addr: Ipv4Addr::new(10, 77, 0, n), hub_end: format!("v{n}") };
+            let host = Host {
+                netns: format!("{run}-{name}"),
+                addr: Ipv4Addr::new(10, 77, 0, n),
+                hub_end: format!("v{n}"),
+            };
             ip(&["netns", "add", &host.netns]);
             lab.namespaces.push(host.netns.clone());
             ip(&["-n", &host.netns, "link", "set", "lo", "up"]);
             // Both ends are created inside their namespaces: no interface name in the root one.
-            ip(&["-n", &hub.netns, "link", "add", &host.hub_end, "type", "veth", "peer", "name", "eth0", "netns", &host.netns]);
+            ip(&[
+                "-n",
+                &hub.netns,
+                "link",
+                "add",
+                &host.hub_end,
+                "type",
+                "veth",
+                "peer",
+                "name",
+                "eth0",
+                "netns",
+                &host.netns,
+            ]);
             ip(&["-n", &hub.netns, "link", "set", &host.hub_end, "master", "br0"]);
             ip(&["-n", &hub.netns, "link", "set", &host.hub_end, "up"]);
             ip(&["-n", &host.netns, "addr", "add", &format!("{}/24", host.addr), "dev", "eth0"]);
@@ -117,7 +139,14 @@ impl Lab {
 
     /// Starts `program` inside `host` (`ip netns exec` execs it, so the child is the program);
     /// its stdout lines are collected, its stderr goes to the test's stderr.
-    pub fn spawn(&mut self, name: &str, host: &str, program: &Path, args: &[String], env: &[(&str, &str)]) -> Lines {
+    pub fn spawn(
+        &mut self,
+        name: &str,
+        host: &str,
+        program: &Path,
+        args: &[String],
+        env: &[(&str, &str)],
+    ) -> Lines {
         let mut child = self
             .command(host, program, args, env)
             .stdout(Stdio::piped())
@@ -136,9 +165,16 @@ impl Lab {
 
     /// Runs `program` inside `host` to completion, killed after `timeout`.
     pub fn run(&self, host: &str, program: &Path, args: &[String], timeout: Duration) -> Output {
-        let mut all = vec!["-k".to_string(), "2".into(), format!("{}", timeout.as_secs_f64()), program.display().to_string()];
+        let mut all = vec![
+            "-k".to_string(),
+            "2".into(),
+            format!("{}", timeout.as_secs_f64()),
+            program.display().to_string(),
+        ];
         all.extend_from_slice(args);
-        self.command(host, Path::new("timeout"), &all, &[]).output().unwrap_or_else(|e| panic!("running {}: {e}", program.display()))
+        self.command(host, Path::new("timeout"), &all, &[])
+            .output()
+            .unwrap_or_else(|e| panic!("running {}: {e}", program.display()))
     }
 
     /// Takes `host`'s link down at the bridge: the host is cut off, its processes keep running.
@@ -148,7 +184,8 @@ impl Lab {
 
     /// Sends SIGTERM to the process started as `name` and waits up to `timeout` for its exit.
     pub fn terminate(&mut self, name: &str, timeout: Duration) -> Option<ExitStatus> {
-        let (_, child) = self.children.iter_mut().find(|(n, _)| n == name).unwrap_or_else(|| panic!("no process {name}"));
+        let (_, child) =
+            self.children.iter_mut().find(|(n, _)| n == name).unwrap_or_else(|| panic!("no process {name}"));
         let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
         let deadline = Instant::now() + timeout;
         while Instant::now() < deadline {

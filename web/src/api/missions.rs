@@ -7,7 +7,10 @@ use axum::response::{IntoResponse, Response};
 use axum::Json;
 use wire::{MissionReply, MissionRequest};
 
-use super::body::{CoordinatorView, FormationChangeBody, MissionAgent, MissionBody, MissionCreated, MissionDetail, MissionSummary, Report, Stopped};
+use super::body::{
+    CoordinatorView, FormationChangeBody, MissionAgent, MissionBody, MissionCreated, MissionDetail,
+    MissionSummary, Report, Stopped,
+};
 use super::{AppState, Authorized};
 use crate::bus::LinkError;
 use crate::error::{AppError, Problem};
@@ -24,7 +27,10 @@ fn link_error(e: LinkError) -> AppError {
 
 /// A mission id from the path; a 400 naming `id` instead of axum's plain-text rejection.
 pub fn mission_id(raw: &str) -> Result<u64, AppError> {
-    raw.parse().map_err(|_| AppError::Malformed { field: "id".into(), reason: format!("{raw:?} is not a mission number") })
+    raw.parse().map_err(|_| AppError::Malformed {
+        field: "id".into(),
+        reason: format!("{raw:?} is not a mission number"),
+    })
 }
 
 fn created(c: &MissionCreated) -> Response {
@@ -56,7 +62,12 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, AppError> {
         (status = 503, description = "The coordinator did not answer", body = Problem, content_type = "application/problem+json"),
     ),
     security((), ("bearer" = [])))]
-pub async fn create(_auth: Authorized, State(app): State<AppState>, headers: HeaderMap, body: Bytes) -> Result<Response, AppError> {
+pub async fn create(
+    _auth: Authorized,
+    State(app): State<AppState>,
+    headers: HeaderMap,
+    body: Bytes,
+) -> Result<Response, AppError> {
     let request: MissionBody = validate::parse(&body)?;
     let key = idempotency_key(&headers)?;
     let _one_at_a_time = app.create_lock.lock().await;
@@ -65,7 +76,10 @@ pub async fn create(_auth: Authorized, State(app): State<AppState>, headers: Hea
             if first.body == request {
                 return Ok(created(&first.created));
             }
-            return Err(AppError::invalid("Idempotency-Key", "was already used for a different request body"));
+            return Err(AppError::invalid(
+                "Idempotency-Key",
+                "was already used for a different request body",
+            ));
         }
     }
     let roster = app.telemetry.known_agents().await?;
@@ -73,8 +87,14 @@ pub async fn create(_auth: Authorized, State(app): State<AppState>, headers: Hea
     let (scenario, followers) = (spec.scenario.clone(), spec.followers);
     match app.link.request(MissionRequest::Start(spec)).await.map_err(link_error)? {
         MissionReply::Accepted { mission, epoch, leader } => {
-            let c = MissionCreated { id: mission, epoch, leader: leader.0, location: format!("/api/missions/{mission}") };
-            app.registry.insert(MissionRecord { created: c.clone(), body: request, scenario, followers }, key);
+            let c = MissionCreated {
+                id: mission,
+                epoch,
+                leader: leader.0,
+                location: format!("/api/missions/{mission}"),
+            };
+            app.registry
+                .insert(MissionRecord { created: c.clone(), body: request, scenario, followers }, key);
             Ok(created(&c))
         }
         MissionReply::Refused { reason } => Err(AppError::Refused(reason)),
@@ -103,7 +123,13 @@ pub async fn list(State(app): State<AppState>) -> Result<Json<Vec<MissionSummary
     let mut ids: Vec<u64> = records.iter().map(|r| r.created.id).chain(snaps.iter().map(|s| s.id)).collect();
     ids.sort_unstable();
     ids.dedup();
-    Ok(Json(ids.into_iter().map(|id| summary(id, records.iter().find(|r| r.created.id == id), snaps.iter().find(|s| s.id == id))).collect()))
+    Ok(Json(
+        ids.into_iter()
+            .map(|id| {
+                summary(id, records.iter().find(|r| r.created.id == id), snaps.iter().find(|s| s.id == id))
+            })
+            .collect(),
+    ))
 }
 
 /// What is known of a mission; 404 if neither this service, the telemetry nor the
@@ -135,7 +161,10 @@ async fn known(app: &AppState, id: u64, ask_coordinator: bool) -> Result<Known, 
 /// One mission: lifecycle, epoch, leader, per-agent mode, live and final metrics.
 #[utoipa::path(get, path = "/api/missions/{id}", tag = "missions", params(("id" = u64, Path, description = "Mission number")),
     responses((status = 200, body = MissionDetail), (status = 400, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json")))]
-pub async fn get_one(State(app): State<AppState>, Path(id): Path<String>) -> Result<Json<MissionDetail>, AppError> {
+pub async fn get_one(
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<MissionDetail>, AppError> {
     let id = mission_id(&id)?;
     let k = known(&app, id, true).await?;
     let (coordinator, coordinator_error) = match k.status {
@@ -144,7 +173,18 @@ pub async fn get_one(State(app): State<AppState>, Path(id): Path<String>) -> Res
                 lifecycle: lifecycle_name(r.lifecycle).into(),
                 epoch: r.epoch,
                 leader: r.leader.map(|a| a.0),
-                agents: r.agents.iter().map(|a| MissionAgent { id: a.agent.0, role: role_name(a.role).into(), mode: mode_name(a.mode).into(), formation_error_m: None, leader_distance_m: None, last_seen_ms: a.last_seen_ms }).collect(),
+                agents: r
+                    .agents
+                    .iter()
+                    .map(|a| MissionAgent {
+                        id: a.agent.0,
+                        role: role_name(a.role).into(),
+                        mode: mode_name(a.mode).into(),
+                        formation_error_m: None,
+                        leader_distance_m: None,
+                        last_seen_ms: a.last_seen_ms,
+                    })
+                    .collect(),
             }),
             None,
         ),
@@ -169,7 +209,11 @@ pub async fn get_one(State(app): State<AppState>, Path(id): Path<String>) -> Res
 #[utoipa::path(post, path = "/api/missions/{id}/stop", tag = "missions", params(("id" = u64, Path, description = "Mission number")),
     responses((status = 200, body = Stopped), (status = 401, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 409, description = "The coordinator refused (e.g. already over)", body = Problem, content_type = "application/problem+json"), (status = 503, body = Problem, content_type = "application/problem+json")),
     security((), ("bearer" = [])))]
-pub async fn stop(_auth: Authorized, State(app): State<AppState>, Path(id): Path<String>) -> Result<Json<Stopped>, AppError> {
+pub async fn stop(
+    _auth: Authorized,
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Stopped>, AppError> {
     let id = mission_id(&id)?;
     known(&app, id, false).await?;
     match app.link.request(MissionRequest::Stop { mission: id }).await.map_err(link_error)? {
@@ -197,7 +241,12 @@ fn current_followers(k: &Known) -> u32 {
 #[utoipa::path(post, path = "/api/missions/{id}/formation", tag = "missions", params(("id" = u64, Path, description = "Mission number")), request_body = FormationChangeBody,
     responses((status = 200, description = "Applied: the mission with its new epoch and leader", body = MissionSummary), (status = 400, body = Problem, content_type = "application/problem+json"), (status = 401, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 422, description = "Invalid value, or refused by the coordinator (e.g. the leader is not a live member, the mission is over)", body = Problem, content_type = "application/problem+json"), (status = 503, body = Problem, content_type = "application/problem+json")),
     security((), ("bearer" = [])))]
-pub async fn change_formation(_auth: Authorized, State(app): State<AppState>, Path(id): Path<String>, body: Bytes) -> Result<Json<MissionSummary>, AppError> {
+pub async fn change_formation(
+    _auth: Authorized,
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+    body: Bytes,
+) -> Result<Json<MissionSummary>, AppError> {
     let id = mission_id(&id)?;
     let request: FormationChangeBody = validate::parse(&body)?;
     let k = known(&app, id, true).await?;
@@ -206,8 +255,14 @@ pub async fn change_formation(_auth: Authorized, State(app): State<AppState>, Pa
         None => validate::scenario_of(&MissionBody::default())?,
     };
     let roster = app.telemetry.known_agents().await?;
-    let (formation, leader) = validate::formation_change(&request, &scenario, current_followers(&k), &roster)?;
-    match app.link.request(MissionRequest::Reform { mission: id, formation, leader }).await.map_err(link_error)? {
+    let (formation, leader) =
+        validate::formation_change(&request, &scenario, current_followers(&k), &roster)?;
+    match app
+        .link
+        .request(MissionRequest::Reform { mission: id, formation, leader })
+        .await
+        .map_err(link_error)?
+    {
         MissionReply::Reformed { mission, epoch, leader } => {
             let mut s = summary(mission, k.record.as_ref(), k.snap.as_ref());
             (s.epoch, s.leader) = (epoch, Some(leader.0));
@@ -225,10 +280,16 @@ pub async fn report(State(app): State<AppState>, Path(id): Path<String>) -> Resu
     let id = mission_id(&id)?;
     let record = app.registry.get(id);
     let Some(history) = app.telemetry.history(id).await? else {
-        return Err(if record.is_some() { AppError::Conflict(format!("mission {id} has no telemetry yet")) } else { AppError::MissionNotFound(id) });
+        return Err(if record.is_some() {
+            AppError::Conflict(format!("mission {id} has no telemetry yet"))
+        } else {
+            AppError::MissionNotFound(id)
+        });
     };
     if !history.snapshot.finished {
-        return Err(AppError::Conflict(format!("mission {id} is still running; its report is ready once it has completed or been aborted")));
+        return Err(AppError::Conflict(format!(
+            "mission {id} is still running; its report is ready once it has completed or been aborted"
+        )));
     }
     // The record's body gives the reference (named or waypoints) of a mission started here.
     let scenario = record.as_ref().and_then(|r| validate::scenario_of(&r.body).ok());

@@ -45,8 +45,20 @@ pub struct AppState(pub Arc<Shared>);
 
 impl AppState {
     #[must_use]
-    pub fn new(link: Arc<dyn CommandLink>, telemetry: TelemetryHandle, token: Option<String>, cors_origins: Vec<HeaderValue>) -> Self {
-        Self(Arc::new(Shared { link, telemetry, registry: Registry::default(), token, cors_origins, create_lock: tokio::sync::Mutex::new(()) }))
+    pub fn new(
+        link: Arc<dyn CommandLink>,
+        telemetry: TelemetryHandle,
+        token: Option<String>,
+        cors_origins: Vec<HeaderValue>,
+    ) -> Self {
+        Self(Arc::new(Shared {
+            link,
+            telemetry,
+            registry: Registry::default(),
+            token,
+            cors_origins,
+            create_lock: tokio::sync::Mutex::new(()),
+        }))
     }
 }
 
@@ -71,7 +83,11 @@ impl FromRequestParts<AppState> for Authorized {
 
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
         let Some(token) = &state.token else { return Ok(Self) };
-        let given = parts.headers.get(header::AUTHORIZATION).and_then(|v| v.to_str().ok()).and_then(|v| v.strip_prefix("Bearer "));
+        let given = parts
+            .headers
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "));
         match given {
             Some(given) if same_secret(given.as_bytes(), token.as_bytes()) => Ok(Self),
             _ => Err(AppError::Unauthorized),
@@ -84,7 +100,10 @@ struct SecurityAddon;
 impl Modify for SecurityAddon {
     fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
         let components = openapi.components.get_or_insert_with(Default::default);
-        components.add_security_scheme("bearer", SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()));
+        components.add_security_scheme(
+            "bearer",
+            SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
+        );
     }
 }
 
@@ -120,7 +139,11 @@ fn cors(origins: &[HeaderValue]) -> CorsLayer {
     CorsLayer::new()
         .allow_origin(AllowOrigin::list(origins.iter().cloned()))
         .allow_methods([Method::GET, Method::POST])
-        .allow_headers([header::CONTENT_TYPE, header::AUTHORIZATION, header::HeaderName::from_static("idempotency-key")])
+        .allow_headers([
+            header::CONTENT_TYPE,
+            header::AUTHORIZATION,
+            header::HeaderName::from_static("idempotency-key"),
+        ])
         .expose_headers([header::LOCATION])
 }
 
@@ -133,13 +156,14 @@ pub fn app(state: AppState) -> Router {
         async move { Json((*doc).clone()).into_response() }
     };
     let origins = state.cors_origins.clone();
-    let router = api.route("/api/openapi.json", axum::routing::get(openapi)).merge(dashboard::routes()).fallback(not_found).with_state(state);
+    let router = api
+        .route("/api/openapi.json", axum::routing::get(openapi))
+        .merge(dashboard::routes())
+        .fallback(not_found)
+        .with_state(state);
     if origins.is_empty() {
         router
     } else {
         router.layer(cors(&origins))
     }
 }
-
-
-

@@ -51,7 +51,15 @@ fn sibling(name: &str) -> anyhow::Result<PathBuf> {
 }
 
 fn spawn(name: &str, args: &[String]) -> anyhow::Result<Child> {
-    Command::new(sibling(name)?).args(args).env("RUST_LOG", "error").stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::null()).kill_on_drop(true).spawn().with_context(|| format!("starting {name}"))
+    Command::new(sibling(name)?)
+        .args(args)
+        .env("RUST_LOG", "error")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .kill_on_drop(true)
+        .spawn()
+        .with_context(|| format!("starting {name}"))
 }
 
 fn free_port() -> anyhow::Result<u16> {
@@ -65,7 +73,14 @@ fn unix_ms() -> f64 {
 /// Resident and peak resident memory of a process (KiB), from `/proc`.
 fn rss_kib(pid: u32) -> (u64, u64) {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
-    let field = |name: &str| status.lines().find(|l| l.starts_with(name)).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse().ok()).unwrap_or(0);
+    let field = |name: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0)
+    };
     (field("VmRSS:"), field("VmHWM:"))
 }
 
@@ -84,8 +99,13 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[i.min(sorted.len() - 1)]
 }
 
-async fn client(addr: SocketAddr, measuring: Arc<Mutex<bool>>, stats: Arc<Mutex<ClientStats>>) -> anyhow::Result<()> {
-    let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/api/telemetry")).await.context("ws connect")?;
+async fn client(
+    addr: SocketAddr,
+    measuring: Arc<Mutex<bool>>,
+    stats: Arc<Mutex<ClientStats>>,
+) -> anyhow::Result<()> {
+    let (mut ws, _) =
+        tokio_tungstenite::connect_async(format!("ws://{addr}/api/telemetry")).await.context("ws connect")?;
     while let Some(msg) = ws.next().await {
         let Message::Text(text) = msg? else { continue };
         let received = unix_ms();
@@ -111,14 +131,35 @@ async fn main() -> anyhow::Result<()> {
     }
     let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
     let prefix = format!("bench-{}", std::process::id());
-    let _coordinator = spawn("coordinator", &["--prefix".into(), prefix.clone(), "--listen".into(), endpoint.clone()])?;
+    let _coordinator =
+        spawn("coordinator", &["--prefix".into(), prefix.clone(), "--listen".into(), endpoint.clone()])?;
     tokio::time::sleep(Duration::from_millis(500)).await;
     let agents = args.followers + 1;
     let mut _agents = Vec::new();
     for id in 1..=agents {
-        _agents.push(spawn("agent", &["--id".into(), id.to_string(), "--prefix".into(), prefix.clone(), "--connect".into(), endpoint.clone()])?);
+        _agents.push(spawn(
+            "agent",
+            &[
+                "--id".into(),
+                id.to_string(),
+                "--prefix".into(),
+                prefix.clone(),
+                "--connect".into(),
+                endpoint.clone(),
+            ],
+        )?);
     }
-    let mut web = spawn("web", &["--connect".into(), endpoint.clone(), "--prefix".into(), prefix.clone(), "--listen".into(), "127.0.0.1:0".into()])?;
+    let mut web = spawn(
+        "web",
+        &[
+            "--connect".into(),
+            endpoint.clone(),
+            "--prefix".into(),
+            prefix.clone(),
+            "--listen".into(),
+            "127.0.0.1:0".into(),
+        ],
+    )?;
     let web_pid = web.id().context("web pid")?;
     let mut lines = BufReader::new(web.stdout.take().context("web stdout")?).lines();
     let addr: SocketAddr = tokio::time::timeout(Duration::from_secs(30), async {
@@ -135,7 +176,8 @@ async fn main() -> anyhow::Result<()> {
     .context("web did not start")?;
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
-        let roster = web::client::request(addr, "GET", "/api/agents", "", &[], Duration::from_secs(5)).await?.json();
+        let roster =
+            web::client::request(addr, "GET", "/api/agents", "", &[], Duration::from_secs(5)).await?.json();
         let present = roster.as_array().map_or(0, |a| a.iter().filter(|x| x["present"] == true).count());
         if present >= agents as usize {
             break;
@@ -163,7 +205,9 @@ async fn main() -> anyhow::Result<()> {
         "duration_s": args.seconds as f64 + 10.0, "publish_every_steps": 1000 / args.hz,
         "formation": {"shape": "ring", "spacing_m": 3.0},
     });
-    let started = web::client::request(addr, "POST", "/api/missions", &body.to_string(), &[], Duration::from_secs(10)).await?;
+    let started =
+        web::client::request(addr, "POST", "/api/missions", &body.to_string(), &[], Duration::from_secs(10))
+            .await?;
     if started.status != 201 {
         bail!("mission not started: {} {}", started.status, started.body);
     }

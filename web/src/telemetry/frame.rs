@@ -62,7 +62,17 @@ pub struct EventFrame {
 impl EventFrame {
     #[must_use]
     pub fn from_wire(e: &wire::Event) -> Self {
-        let mut f = Self { mission: e.mission, epoch: e.epoch, time_s: e.time_s, kind: "", agent: None, old: None, lifecycle: None, metrics: None, followers: None };
+        let mut f = Self {
+            mission: e.mission,
+            epoch: e.epoch,
+            time_s: e.time_s,
+            kind: "",
+            agent: None,
+            old: None,
+            lifecycle: None,
+            metrics: None,
+            followers: None,
+        };
         match &e.kind {
             EventKind::MissionState(l) => {
                 f.kind = "mission_state";

@@ -31,7 +31,10 @@ pub enum Input {
     State(Box<AgentState>, Instant),
     Event(Event),
     /// An agent's liveliness token appeared (`true`) or disappeared.
-    Presence { agent: AgentId, present: bool },
+    Presence {
+        agent: AgentId,
+        present: bool,
+    },
 }
 
 /// A mission as the telemetry sees it, for the REST handlers.
@@ -85,11 +88,16 @@ fn answer(state: &TelemetryState, query: Query) {
         Query::Roster(tx) => drop(tx.send(state.roster(now))),
         Query::KnownAgents(tx) => drop(tx.send(state.known_agents())),
         Query::Mission(id, tx) => drop(tx.send(snapshot(state, id, now))),
-        Query::Missions(tx) => drop(tx.send(state.mission_ids().into_iter().filter_map(|id| snapshot(state, id, now)).collect())),
+        Query::Missions(tx) => {
+            drop(tx.send(state.mission_ids().into_iter().filter_map(|id| snapshot(state, id, now)).collect()))
+        }
         Query::History(id, tx) => {
             let history = snapshot(state, id, now).map(|snapshot| MissionHistory {
                 snapshot,
-                agents: state.mission(id).map(|m| m.history.iter().map(|(a, h)| (*a, h.clone())).collect()).unwrap_or_default(),
+                agents: state
+                    .mission(id)
+                    .map(|m| m.history.iter().map(|(a, h)| (*a, h.clone())).collect())
+                    .unwrap_or_default(),
             });
             drop(tx.send(history));
         }
@@ -105,7 +113,13 @@ fn apply(state: &mut TelemetryState, input: Input) {
 }
 
 /// The task loop: runs until `shutdown` resolves or every [`TelemetryHandle`] is dropped.
-pub async fn run(mut inputs: mpsc::Receiver<Input>, mut queries: mpsc::Receiver<Query>, frames: broadcast::Sender<Arc<Batch>>, period: Duration, shutdown: impl Future<Output = ()>) {
+pub async fn run(
+    mut inputs: mpsc::Receiver<Input>,
+    mut queries: mpsc::Receiver<Query>,
+    frames: broadcast::Sender<Arc<Batch>>,
+    period: Duration,
+    shutdown: impl Future<Output = ()>,
+) {
     let mut state = TelemetryState::new();
     let mut tick = tokio::time::interval(period);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
@@ -143,7 +157,11 @@ pub struct TelemetryHandle {
 }
 
 /// Starts the telemetry task fed by `inputs`, publishing a batch every `period`.
-pub fn spawn(inputs: mpsc::Receiver<Input>, period: Duration, shutdown: impl Future<Output = ()> + Send + 'static) -> (TelemetryHandle, JoinHandle<()>) {
+pub fn spawn(
+    inputs: mpsc::Receiver<Input>,
+    period: Duration,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> (TelemetryHandle, JoinHandle<()>) {
     let (qtx, qrx) = mpsc::channel(64);
     let (ftx, _) = broadcast::channel(BROADCAST_CAPACITY);
     let task = tokio::spawn(run(inputs, qrx, ftx.clone(), period, shutdown));

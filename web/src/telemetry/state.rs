@@ -7,7 +7,9 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use wire::{AgentId, AgentState, Event, EventKind, Lifecycle, Role};
 
-use super::frame::{lifecycle_name, mode_name, parse_metrics, role_name, AgentFrame, Batch, EventFrame, Frame};
+use super::frame::{
+    lifecycle_name, mode_name, parse_metrics, role_name, AgentFrame, Batch, EventFrame, Frame,
+};
 use crate::api::body::{HealthView, LiveMetrics, MissionAgent, RosterAgent};
 
 /// Mission time between two history samples of one agent (s): 20 Hz is plenty for figures.
@@ -53,7 +55,8 @@ impl MissionTrack {
     #[must_use]
     pub fn live(&self) -> LiveMetrics {
         LiveMetrics {
-            formation_error_rms_m: (self.err_count > 0).then(|| (self.err_sq_sum / self.err_count as f64).sqrt()),
+            formation_error_rms_m: (self.err_count > 0)
+                .then(|| (self.err_sq_sum / self.err_count as f64).sqrt()),
             formation_error_max_m: self.err_max,
             samples: self.samples,
             time_s: self.time_s,
@@ -63,7 +66,8 @@ impl MissionTrack {
     /// Whether the mission is over (completed or aborted).
     #[must_use]
     pub fn finished(&self) -> bool {
-        matches!(self.lifecycle, Some(Lifecycle::Completed | Lifecycle::Aborted)) || self.final_metrics.is_some()
+        matches!(self.lifecycle, Some(Lifecycle::Completed | Lifecycle::Aborted))
+            || self.final_metrics.is_some()
     }
 }
 
@@ -114,7 +118,15 @@ fn ms(d: Duration) -> u64 {
 impl TelemetryState {
     #[must_use]
     pub fn new() -> Self {
-        Self { agents: BTreeMap::new(), missions: BTreeMap::new(), pending_events: Vec::new(), oldest_pending: None, dirty: false, seq: 0, origin: (Instant::now(), unix_ms_now()) }
+        Self {
+            agents: BTreeMap::new(),
+            missions: BTreeMap::new(),
+            pending_events: Vec::new(),
+            oldest_pending: None,
+            dirty: false,
+            seq: 0,
+            origin: (Instant::now(), unix_ms_now()),
+        }
     }
 
     fn unix_ms(&self, at: Instant) -> f64 {
@@ -131,7 +143,9 @@ impl TelemetryState {
         self.agents
             .iter()
             .filter_map(|(id, e)| e.latest.as_ref().map(|s| (id, s)))
-            .find(|(id, s)| s.mission == mission && (Some(**id) == leader || (leader.is_none() && s.role == Role::Leader)))
+            .find(|(id, s)| {
+                s.mission == mission && (Some(**id) == leader || (leader.is_none() && s.role == Role::Leader))
+            })
             .map(|(_, s)| xyz(&s.state, 0))
     }
 
@@ -145,7 +159,8 @@ impl TelemetryState {
         }
         track.epoch = track.epoch.max(state.epoch);
         let is_leader = track.leader == Some(state.agent);
-        let leader_distance_m = if is_leader { None } else { self.leader_position(mission).map(|l| dist(l, p)) };
+        let leader_distance_m =
+            if is_leader { None } else { self.leader_position(mission).map(|l| dist(l, p)) };
         let track = self.missions.entry(mission).or_default();
         track.samples += 1;
         track.time_s = track.time_s.max(state.time_s);
@@ -154,14 +169,23 @@ impl TelemetryState {
             track.err_count += 1;
             track.err_max = Some(track.err_max.map_or(e, |m| m.max(e)));
         }
-        let h = track.history.entry(state.agent).or_insert_with(|| AgentHistory { role: state.role, samples: Vec::new(), period_s: HISTORY_PERIOD_S });
+        let h = track.history.entry(state.agent).or_insert_with(|| AgentHistory {
+            role: state.role,
+            samples: Vec::new(),
+            period_s: HISTORY_PERIOD_S,
+        });
         h.role = state.role;
         let due = match h.samples.last() {
             None => true,
             Some(last) => state.time_s - last.t_s >= h.period_s || state.time_s < last.t_s,
         };
         if due {
-            h.samples.push(HistSample { t_s: state.time_s, p_m: p, formation_error_m: state.formation_error_m, leader_distance_m });
+            h.samples.push(HistSample {
+                t_s: state.time_s,
+                p_m: p,
+                formation_error_m: state.formation_error_m,
+                leader_distance_m,
+            });
             if h.samples.len() >= HISTORY_CAP {
                 let thinned = h.samples.iter().step_by(2).copied().collect();
                 h.samples = thinned;
@@ -189,14 +213,19 @@ impl TelemetryState {
         track.epoch = track.epoch.max(event.epoch);
         match &event.kind {
             EventKind::MissionState(l) => track.lifecycle = Some(*l),
-            EventKind::LeaderChanged { new, .. } | EventKind::FormationChanged { leader: new, .. } => track.leader = Some(*new),
+            EventKind::LeaderChanged { new, .. } | EventKind::FormationChanged { leader: new, .. } => {
+                track.leader = Some(*new)
+            }
             EventKind::Completed { metrics_json } => {
                 track.final_metrics = Some(parse_metrics(metrics_json));
                 if !matches!(track.lifecycle, Some(Lifecycle::Aborted)) {
                     track.lifecycle = Some(Lifecycle::Completed);
                 }
             }
-            EventKind::AgentJoined(_) | EventKind::AgentLost(_) | EventKind::Hold(_) | EventKind::Resumed(_) => {}
+            EventKind::AgentJoined(_)
+            | EventKind::AgentLost(_)
+            | EventKind::Hold(_)
+            | EventKind::Resumed(_) => {}
         }
         track.pending_events.push(frame.clone());
         track.dirty = true;
@@ -226,7 +255,11 @@ impl TelemetryState {
             thrust_n: s.thrust_n,
             formation_error_m: s.formation_error_m,
             leader_distance_m: e.leader_distance_m,
-            health: HealthView { decode_errors: s.health.decode_errors, missed_deadlines: s.health.missed_deadlines, leader_age_ms: s.health.leader_age_ms },
+            health: HealthView {
+                decode_errors: s.health.decode_errors,
+                missed_deadlines: s.health.missed_deadlines,
+                leader_age_ms: s.health.leader_age_ms,
+            },
             age_ms: e.received.map_or(0, |r| ms(now.saturating_duration_since(r))),
         })
     }
@@ -239,7 +272,8 @@ impl TelemetryState {
         self.seq += 1;
         let built_unix_ms = self.unix_ms(now);
         let oldest_sample_unix_ms = self.oldest_pending.map(|o| self.unix_ms(o));
-        let agents: Vec<AgentFrame> = self.agents.iter().filter_map(|(id, e)| self.agent_frame(*id, e, now)).collect();
+        let agents: Vec<AgentFrame> =
+            self.agents.iter().filter_map(|(id, e)| self.agent_frame(*id, e, now)).collect();
         let mut missions = Vec::new();
         for (id, track) in &mut self.missions {
             if !track.dirty {
@@ -255,7 +289,14 @@ impl TelemetryState {
                 events: std::mem::take(&mut track.pending_events),
             });
         }
-        let all = Frame { seq: self.seq, mission: None, built_unix_ms, oldest_sample_unix_ms, agents, events: std::mem::take(&mut self.pending_events) };
+        let all = Frame {
+            seq: self.seq,
+            mission: None,
+            built_unix_ms,
+            oldest_sample_unix_ms,
+            agents,
+            events: std::mem::take(&mut self.pending_events),
+        };
         self.dirty = false;
         self.oldest_pending = None;
         Some(Batch { all, missions })
@@ -274,7 +315,11 @@ impl TelemetryState {
                     mission: s.map(|s| s.mission),
                     role: s.map(|s| role_name(s.role).to_string()),
                     mode: s.map(|s| mode_name(s.mode).to_string()),
-                    health: s.map(|s| HealthView { decode_errors: s.health.decode_errors, missed_deadlines: s.health.missed_deadlines, leader_age_ms: s.health.leader_age_ms }),
+                    health: s.map(|s| HealthView {
+                        decode_errors: s.health.decode_errors,
+                        missed_deadlines: s.health.missed_deadlines,
+                        leader_age_ms: s.health.leader_age_ms,
+                    }),
                     last_seen_ms: e.received.map(|r| ms(now.saturating_duration_since(r))),
                 }
             })

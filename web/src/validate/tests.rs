@@ -10,7 +10,14 @@ fn the_default_body_flies_path1_in_the_scenarios_own_geometry() {
     assert_eq!(spec.publish_every_steps, DEFAULT_PUBLISH_EVERY_STEPS);
     let FormationSpec::Explicit(gs) = spec.formation else { panic!("explicit expected") };
     let s = Scenario::named("path1").unwrap();
-    assert_eq!(gs, vec![wire::Geometry { d_m: s.geometry.d_m, rho_rad: s.geometry.rho_rad, sigma_rad: s.geometry.sigma_rad }]);
+    assert_eq!(
+        gs,
+        vec![wire::Geometry {
+            d_m: s.geometry.d_m,
+            rho_rad: s.geometry.rho_rad,
+            sigma_rad: s.geometry.sigma_rad
+        }]
+    );
 }
 
 #[test]

@@ -14,7 +14,10 @@ use tokio::sync::mpsc;
 use tower::ServiceExt;
 use web::bus::{CommandLink, ReplyFuture};
 use web::telemetry::{self, Input};
-use wire::{AgentId, AgentState, AgentStatus, Health, Lifecycle, MissionReply, MissionRequest, Mode, Role, StatusReport};
+use wire::{
+    AgentId, AgentState, AgentStatus, Health, Lifecycle, MissionReply, MissionRequest, Mode, Role,
+    StatusReport,
+};
 
 /// Answers like a coordinator and records every request it got.
 #[derive(Default)]
@@ -44,15 +47,26 @@ impl CommandLink for FakeLink {
             }
             MissionRequest::Stop { mission } => MissionReply::Stopped { mission },
             MissionRequest::Status { mission: Some(m) } if m <= self.next.load(Ordering::SeqCst) => {
-                let agent = |id, role| AgentStatus { agent: AgentId(id), role, mode: Mode::Flying, last_seen_ms: 5 };
+                let agent =
+                    |id, role| AgentStatus { agent: AgentId(id), role, mode: Mode::Flying, last_seen_ms: 5 };
                 let agents = vec![agent(0, Role::Leader), agent(1, Role::Follower)];
-                MissionReply::Status(StatusReport { mission: m, lifecycle: Lifecycle::Running, epoch: 1, leader: Some(AgentId(0)), agents })
+                MissionReply::Status(StatusReport {
+                    mission: m,
+                    lifecycle: Lifecycle::Running,
+                    epoch: 1,
+                    leader: Some(AgentId(0)),
+                    agents,
+                })
             }
             MissionRequest::Status { .. } => MissionReply::Refused { reason: "unknown mission".into() },
-            MissionRequest::Reform { mission, leader, .. } => match self.refuse_reform.lock().unwrap().clone() {
-                Some(reason) => MissionReply::Refused { reason },
-                None => MissionReply::Reformed { mission, epoch: 2, leader: leader.unwrap_or(AgentId(0)) },
-            },
+            MissionRequest::Reform { mission, leader, .. } => {
+                match self.refuse_reform.lock().unwrap().clone() {
+                    Some(reason) => MissionReply::Refused { reason },
+                    None => {
+                        MissionReply::Reformed { mission, epoch: 2, leader: leader.unwrap_or(AgentId(0)) }
+                    }
+                }
+            }
         };
         Box::pin(async move { Ok(reply) })
     }
@@ -69,11 +83,23 @@ pub fn test_app(token: Option<&str>, cors: &[&str]) -> TestApp {
     let link = Arc::new(FakeLink::default());
     let (tx, rx) = mpsc::channel(1024);
     let (handle, _task) = telemetry::spawn(rx, Duration::from_millis(20), std::future::pending());
-    let state = web::AppState::new(link.clone(), handle, token.map(str::to_string), cors.iter().map(|c| c.parse().unwrap()).collect());
+    let state = web::AppState::new(
+        link.clone(),
+        handle,
+        token.map(str::to_string),
+        cors.iter().map(|c| c.parse().unwrap()).collect(),
+    );
     TestApp { app: web::app(state.clone()), link, inputs: tx, state }
 }
 
-pub fn sample(agent: u32, mission: u64, role: Role, p: [f64; 3], time_s: f64, err: Option<f64>) -> AgentState {
+pub fn sample(
+    agent: u32,
+    mission: u64,
+    role: Role,
+    p: [f64; 3],
+    time_s: f64,
+    err: Option<f64>,
+) -> AgentState {
     let mut state = [0.0; 12];
     state[..3].copy_from_slice(&p);
     AgentState {
@@ -89,7 +115,11 @@ pub fn sample(agent: u32, mission: u64, role: Role, p: [f64; 3], time_s: f64, er
         thrust_n: 4.9,
         torque_nm: [0.0; 3],
         mode: Mode::Flying,
-        health: Health { decode_errors: 0, missed_deadlines: 0, leader_age_ms: if role == Role::Leader { None } else { Some(3) } },
+        health: Health {
+            decode_errors: 0,
+            missed_deadlines: 0,
+            leader_age_ms: if role == Role::Leader { None } else { Some(3) },
+        },
         role,
         epoch: 1,
         formation_error_m: err,
@@ -105,7 +135,10 @@ pub async fn present(t: &TestApp, agent: u32) {
 }
 
 /// Sends a request; returns status, headers and the JSON body (Null when empty or not JSON).
-pub async fn call(app: &Router, req: Request<Body>) -> (StatusCode, axum::http::HeaderMap, serde_json::Value) {
+pub async fn call(
+    app: &Router,
+    req: Request<Body>,
+) -> (StatusCode, axum::http::HeaderMap, serde_json::Value) {
     let resp = app.clone().oneshot(req).await.unwrap();
     let status = resp.status();
     let headers = resp.headers().clone();
@@ -122,7 +155,12 @@ pub fn get(uri: &str) -> Request<Body> {
 }
 
 /// A real HTTP request to a running service: status and JSON body.
-pub async fn http(addr: std::net::SocketAddr, method: &str, path: &str, body: &str) -> (u16, serde_json::Value) {
+pub async fn http(
+    addr: std::net::SocketAddr,
+    method: &str,
+    path: &str,
+    body: &str,
+) -> (u16, serde_json::Value) {
     let a = web::client::request(addr, method, path, body, &[], Duration::from_secs(10)).await.unwrap();
     (a.status, a.json())
 }

@@ -33,10 +33,7 @@ fn all_patterns(p: &Prefix) -> Vec<Pattern> {
 #[test]
 fn every_key_has_the_documented_spelling() {
     let p = prefix("t1");
-    let spelled: Vec<String> = all_keys(&p, AgentId(5))
-        .iter()
-        .map(Key::to_string)
-        .collect();
+    let spelled: Vec<String> = all_keys(&p, AgentId(5)).iter().map(Key::to_string).collect();
     assert_eq!(
         spelled,
         [
@@ -55,11 +52,7 @@ fn every_key_has_the_documented_spelling() {
 
 #[test]
 fn every_key_round_trips_through_text_and_zenoh() {
-    for p in [
-        prefix("a"),
-        prefix("Run_2024-07-01"),
-        prefix(&"z".repeat(64)),
-    ] {
+    for p in [prefix("a"), prefix("Run_2024-07-01"), prefix(&"z".repeat(64))] {
         for agent in [AgentId(0), AgentId(17), AgentId(u32::MAX)] {
             for key in all_keys(&p, agent) {
                 let text = key.to_string();
@@ -95,30 +88,16 @@ fn foreign_and_malformed_keys_are_errors() {
         "swarm/p/clock/",
     ];
     for key in unknown {
-        assert!(
-            matches!(key.parse::<Key>(), Err(KeyError::Unknown { .. })),
-            "{key:?}"
-        );
+        assert!(matches!(key.parse::<Key>(), Err(KeyError::Unknown { .. })), "{key:?}");
     }
-    for key in [
-        "swarm/*/clock",
-        "swarm//clock",
-        "swarm/p/agent/*/state",
-        "swarm/p/agent/01/ack",
-    ] {
-        assert!(
-            matches!(key.parse::<Key>(), Err(KeyError::Id { .. })),
-            "{key:?}"
-        );
+    for key in ["swarm/*/clock", "swarm//clock", "swarm/p/agent/*/state", "swarm/p/agent/01/ack"] {
+        assert!(matches!(key.parse::<Key>(), Err(KeyError::Id { .. })), "{key:?}");
     }
 }
 
 #[test]
 fn patterns_have_the_documented_spelling() {
-    let spelled: Vec<String> = all_patterns(&prefix("t1"))
-        .iter()
-        .map(|p| p.to_string())
-        .collect();
+    let spelled: Vec<String> = all_patterns(&prefix("t1")).iter().map(|p| p.to_string()).collect();
     assert_eq!(
         spelled,
         [
@@ -134,19 +113,12 @@ fn patterns_have_the_documented_spelling() {
 #[test]
 fn pattern_matching_agrees_with_zenoh_intersection() {
     let (a, b) = (prefix("a"), prefix("b"));
-    let keys: Vec<Key> = [&a, &b]
-        .into_iter()
-        .flat_map(|p| all_keys(p, AgentId(3)))
-        .collect();
+    let keys: Vec<Key> = [&a, &b].into_iter().flat_map(|p| all_keys(p, AgentId(3))).collect();
     for pattern in all_patterns(&a) {
         let pe = pattern.to_keyexpr().unwrap();
         for key in &keys {
             let ke = key.to_keyexpr().unwrap();
-            assert_eq!(
-                pattern.matches(key),
-                pe.intersects(&ke),
-                "{pattern} vs {key}"
-            );
+            assert_eq!(pattern.matches(key), pe.intersects(&ke), "{pattern} vs {key}");
         }
     }
 }

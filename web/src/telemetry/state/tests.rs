@@ -63,7 +63,12 @@ fn history_is_decimated_and_bounded() {
 #[test]
 fn completion_sets_lifecycle_and_metrics() {
     let mut t = TelemetryState::new();
-    t.on_event(&Event { mission: 3, epoch: 2, time_s: 9.0, kind: EventKind::Completed { metrics_json: r#"{"a":1}"#.into() } });
+    t.on_event(&Event {
+        mission: 3,
+        epoch: 2,
+        time_s: 9.0,
+        kind: EventKind::Completed { metrics_json: r#"{"a":1}"#.into() },
+    });
     let m = t.mission(3).unwrap();
     assert!(m.finished());
     assert_eq!(m.final_metrics, Some(serde_json::json!({"a": 1})));
