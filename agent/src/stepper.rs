@@ -437,7 +437,7 @@ impl<S: Sink> Stepper<S> {
         let dt = f.dt();
         let outcome = f.agent.step(k, target, dt);
         f.next_k = k + 1;
-        if k % f.plan.publish_every == 0 {
+        if k.is_multiple_of(f.plan.publish_every) {
             let h = self.header(Some(f));
             let reliable = f.plan.assignment.clock == ClockMode::Lockstep;
             self.sink.send(Outgoing::State {

@@ -108,7 +108,7 @@ pub fn shape(name: &str, n: usize, spacing_m: f64) -> Result<Vec<Geometry>, Geom
     if !(spacing_m.is_finite() && spacing_m > 0.0) {
         return Err(GeometryError::Spacing(spacing_m));
     }
-    let side = |i: usize| if i % 2 == 0 { 1.0 } else { -1.0 };
+    let side = |i: usize| if i.is_multiple_of(2) { 1.0 } else { -1.0 };
     let rank = |i: usize| (i / 2 + 1) as f64;
     let offsets: Vec<Vector3<f64>> = match name {
         "line" => (0..n).map(|i| Vector3::new(0.0, side(i) * rank(i) * spacing_m, 0.0)).collect(),

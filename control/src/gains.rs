@@ -245,6 +245,9 @@ mod tests {
 
     const J: Vector3<f64> = Vector3::new(4.4e-3, 4.4e-3, 8.8e-3);
 
+    /// A way to spoil one axis of a gain set, and the conditions it must then violate.
+    type Spoil = (fn(&mut HinfGains, usize), &'static [Condition]);
+
     #[test]
     fn default_design_matches_spec() {
         let g = HinfDesign::default().design(&J).expect("default design is valid");
@@ -300,7 +303,7 @@ mod tests {
         fn each_violated_condition_is_reported(gamma in 1.0001f64..=20.0, w1 in weights(), w2 in weights(), w3 in weights(), w4 in weights(), axis in 0usize..3) {
             let d = HinfDesign { gamma, w1, w2, w3, w4 };
             let g = d.design(&J).expect("valid design");
-            let cases: [(fn(&mut HinfGains, usize), &[Condition]); 4] = [
+            let cases: [Spoil; 4] = [
                 (|g, i| g.k_p[i] *= 0.9, &[Condition::Eq15]),
                 (|g, i| g.k_zeta[i] *= 0.9, &[Condition::Eq16]),
                 (|g, i| g.k_v[i] *= 0.9, &[Condition::Eq17]),

@@ -15,7 +15,7 @@
 //! `LOCKSTEP_AGENTS=4,64` only those lockstep sizes, `LOCKSTEP_WINDOW_STEPS=N` sets the
 //! coordinator's lockstep window.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
@@ -68,7 +68,7 @@ impl Drop for Procs {
     }
 }
 
-fn spawn(dir: &PathBuf, name: &str, args: &[String]) -> Res<Child> {
+fn spawn(dir: &Path, name: &str, args: &[String]) -> Res<Child> {
     Ok(Command::new(dir.join(name))
         .args(args)
         .env("RUST_LOG", "error")
@@ -261,7 +261,7 @@ struct Deployment {
     _sub: zenoh::pubsub::Subscriber<()>,
 }
 
-async fn deploy(dir: &PathBuf, tag: &str, agents: u32) -> Res<Deployment> {
+async fn deploy(dir: &Path, tag: &str, agents: u32) -> Res<Deployment> {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
     let prefix: Prefix = format!("bench-{tag}-{}", std::process::id()).parse()?;
     let mut args = vec!["--prefix".into(), prefix.to_string(), "--listen".into(), endpoint.clone()];
@@ -388,7 +388,7 @@ fn usage(pid: u32) -> (f64, f64) {
 }
 
 async fn realtime_cpu(
-    dir: &PathBuf,
+    dir: &Path,
     agents: u32,
     every: u32,
     duration_s: f64,
@@ -415,7 +415,8 @@ async fn main() -> Res<()> {
     if parts.contains("rtt") {
         let port = free_port()?;
         let endpoint = format!("tcp/127.0.0.1:{port}");
-        let router = wire::session::open(wire::session::router_config(&[endpoint.clone()], &[])?).await?;
+        let router =
+            wire::session::open(wire::session::router_config(std::slice::from_ref(&endpoint), &[])?).await?;
         let [mut raw, mut path, mut woken] = round_trips(&endpoint).await?;
         let (r50, r99) = (percentile(&mut raw, 0.5), percentile(&mut raw, 0.99));
         table.push(format!(

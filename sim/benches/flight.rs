@@ -25,7 +25,7 @@ fn agent_step(c: &mut Criterion) {
         c.bench_function(&format!("agent_step/{kind}"), |b| {
             b.iter(|| {
                 let target = &targets[(k % 4096) as usize];
-                if k % 4096 == 0 {
+                if k.is_multiple_of(4096) {
                     // Restart on the path so the measured state never drifts away from it.
                     agent.vehicle.state = plant::State::at_rest(targets[0].p, 0.0);
                 }

@@ -110,7 +110,7 @@ impl FigureSampler {
 
 impl Observer for FigureSampler {
     fn observe(&mut self, frame: &Frame<'_>) {
-        if frame.k % self.every_steps != 0 {
+        if !frame.k.is_multiple_of(self.every_steps) {
             return;
         }
         self.t.push(frame.t_s);

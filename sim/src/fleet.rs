@@ -86,7 +86,7 @@ impl LeaderLink {
 
     /// The leader's sample of step `j`; dropped unless `j` is a publishing step.
     pub fn publish(&mut self, j: u64, sample: LeaderSample) {
-        if j % self.exchange_every == 0 {
+        if j.is_multiple_of(self.exchange_every) {
             self.in_flight.push_back((j, sample));
         }
     }

@@ -80,7 +80,7 @@ impl<W: Write> CsvLog<W> {
 
 impl<W: Write> Observer for CsvLog<W> {
     fn observe(&mut self, frame: &Frame<'_>) {
-        if self.error.is_some() || frame.k % self.every_steps != 0 {
+        if self.error.is_some() || !frame.k.is_multiple_of(self.every_steps) {
             return;
         }
         if let Err(e) = self.write_frame(frame) {

@@ -77,7 +77,7 @@ async fn watch_async(args: WatchArgs) -> anyhow::Result<()> {
             };
             let mut counts = counts.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
             let n = counts.entry(s.agent.get()).or_insert(0);
-            if *n % every == 0 {
+            if n.is_multiple_of(every) {
                 println!("{}", state_line(&s));
             }
             *n += 1;

@@ -1,4 +1,6 @@
 //! REST handlers through `oneshot`: validation, 404, idempotency, auth, CORS, OpenAPI, report.
+// A failed unwrap is a failed test; `allow-unwrap-in-tests` does not reach helper functions.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 

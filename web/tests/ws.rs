@@ -1,6 +1,8 @@
 //! The WebSocket streams with a real client (tokio-tungstenite) against real Zenoh telemetry:
 //! a second zenoh session (a router on a free loopback port) publishes `AgentState`s and
 //! `Event`s and answers the command queryable, as the coordinator and agents would.
+// A failed unwrap is a failed test; `allow-unwrap-in-tests` does not reach helper functions.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 
@@ -30,7 +32,9 @@ struct World {
 async fn world(frame_hz: f64) -> World {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let hub =
-        wire::session::open(wire::session::router_config(&[endpoint.clone()], &[]).unwrap()).await.unwrap();
+        wire::session::open(wire::session::router_config(std::slice::from_ref(&endpoint), &[]).unwrap())
+            .await
+            .unwrap();
     let prefix: Prefix = format!("ws-test-{}", std::process::id() ^ u32::from(free_port())).parse().unwrap();
     let options = web::Options {
         connect: vec![endpoint],
@@ -44,8 +48,18 @@ async fn world(frame_hz: f64) -> World {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let http = listener.local_addr().unwrap();
     tokio::spawn(async move { axum::serve(listener, web::app(state)).await });
-    // Let the subscriptions propagate to the router before publishing.
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    // Publish only once the web service's subscriptions have reached the router: a state or
+    // event key then has a matching subscriber.
+    for key in [Key::state(&prefix, AgentId(0)), Key::event(&prefix)] {
+        let publisher = hub.declare_publisher(key.to_keyexpr().unwrap()).await.unwrap();
+        tokio::time::timeout(T, async {
+            while !publisher.matching_status().await.unwrap().matching() {
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+        })
+        .await
+        .expect("the web service subscribes in time");
+    }
     World { hub, prefix, http }
 }
 

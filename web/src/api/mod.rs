@@ -116,7 +116,6 @@ impl Modify for SecurityAddon {
 struct ApiDoc;
 
 /// The documented API routes and their OpenAPI document, from the same handler attributes.
-#[must_use]
 pub fn api_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(missions::list, missions::create))
