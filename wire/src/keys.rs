@@ -25,6 +25,7 @@
 use std::fmt;
 use std::str::FromStr;
 
+#[cfg(feature = "session")]
 use zenoh::key_expr::KeyExpr;
 
 use crate::ids::{AgentId, IdError, Prefix};
@@ -139,6 +140,7 @@ impl Key {
         }
     }
 
+    #[cfg(feature = "session")]
     /// The key as a zenoh key expression. Never fails for keys built from validated ids; the
     /// error exists so that a bug here is reported instead of panicking.
     pub fn to_keyexpr(&self) -> Result<KeyExpr<'static>, KeyError> {
@@ -194,6 +196,7 @@ impl FromStr for Key {
     }
 }
 
+#[cfg(feature = "session")]
 impl TryFrom<&Key> for KeyExpr<'static> {
     type Error = KeyError;
     fn try_from(key: &Key) -> Result<Self, Self::Error> {
@@ -232,6 +235,7 @@ impl Pattern {
         }
     }
 
+    #[cfg(feature = "session")]
     /// The pattern as a zenoh key expression; see [`Key::to_keyexpr`] about the error.
     pub fn to_keyexpr(&self) -> Result<KeyExpr<'static>, KeyError> {
         to_keyexpr(self.to_string())
@@ -250,6 +254,7 @@ impl fmt::Display for Pattern {
     }
 }
 
+#[cfg(feature = "session")]
 impl TryFrom<&Pattern> for KeyExpr<'static> {
     type Error = KeyError;
     fn try_from(pattern: &Pattern) -> Result<Self, Self::Error> {
@@ -257,9 +262,10 @@ impl TryFrom<&Pattern> for KeyExpr<'static> {
     }
 }
 
+#[cfg(feature = "session")]
 fn to_keyexpr(key: String) -> Result<KeyExpr<'static>, KeyError> {
     KeyExpr::try_from(key.clone()).map_err(|e| KeyError::Zenoh { key, reason: e.to_string() })
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "session"))]
 mod tests;

@@ -9,7 +9,10 @@
 //! - [`codec`]: [`SCHEMA_VERSION`], [`encode`], [`decode`], [`DecodeError`], the sealed
 //!   [`WireMessage`] trait.
 //! - [`stats`]: [`DecodeStats`], the per-kind decode-failure counters every receiver bumps.
-//! - [`session`]: zenoh configurations (client, router; multicast scouting and gossip off)
+//! - [`bounds`]: the documented bound of every number that enters from outside, the
+//!   [`bounds::Bounded`] check of each message and the key-id check.
+//! - `strategies` (feature `strategies`): proptest strategies over the wire types.
+//! - [`session`] (feature `session`, default): zenoh configurations (client, router; multicast scouting and gossip off)
 //!   and the command round trip [`session::request`].
 //! - [`common`]: types shared by several directions ([`Role`], [`ClockMode`], [`Lifecycle`],
 //!   [`Geometry`], [`WaypointReference`]).
@@ -19,6 +22,9 @@
 //!   - [`coordinator_to_all`]: [`Event`] and [`EventKind`].
 //!   - [`client_to_coordinator`]: [`MissionRequest`] / [`MissionReply`] on the command
 //!     queryable.
+//!
+//! Without the default feature `session` the crate has no zenoh dependency (keys are text
+//! only): what the fuzz targets build.
 //!
 //! Payload = `[SCHEMA_VERSION, postcard body...]`. A payload that does not decode is counted
 //! ([`DecodeStats`]) and logged, never a crash. Units are SI and in the field names.
@@ -33,6 +39,7 @@
 //! ```
 
 pub mod agent_to_all;
+pub mod bounds;
 pub mod client_to_coordinator;
 pub mod codec;
 pub mod common;
@@ -40,8 +47,11 @@ pub mod coordinator_to_agent;
 pub mod coordinator_to_all;
 pub mod ids;
 pub mod keys;
+#[cfg(feature = "session")]
 pub mod session;
 pub mod stats;
+#[cfg(any(test, feature = "strategies"))]
+pub mod strategies;
 
 #[cfg(test)]
 mod golden_tests;
@@ -51,6 +61,7 @@ mod roundtrip_tests;
 mod samples;
 
 pub use agent_to_all::{AgentState, Health, Mode, TickAck};
+pub use bounds::{BoundError, Bounded};
 pub use client_to_coordinator::{
     AgentStatus, FormationSpec, HinfGainSet, HinfWeights, IbsGainSet, MissionReply, MissionRequest,
     MissionSpec, StatusReport,

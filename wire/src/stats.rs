@@ -2,10 +2,13 @@
 //!
 //! Policy for every receiver of the system: a payload that does not decode is counted here and
 //! logged (`warn`, with the key and the reason), then dropped. It is never a crash and never
-//! stops a subscriber loop. [`DecodeStats::decode`] does all three in one call.
+//! stops a subscriber loop. [`DecodeStats::decode`] does all three in one call;
+//! [`DecodeStats::accept`] also drops (and counts as `rejected`) a message outside its
+//! documented bounds ([`crate::bounds`]) or whose agent id differs from its key's `{id}`.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
+use crate::bounds::{key_agent, BoundError, Bounded};
 use crate::codec::{decode, DecodeError, WireMessage};
 
 /// Decode-failure counters, one per [`DecodeError`] kind. Shareable (`&self` everywhere, e.g.
@@ -17,6 +20,7 @@ pub struct DecodeStats {
     wrong_version: AtomicU64,
     body: AtomicU64,
     trailing_bytes: AtomicU64,
+    rejected: AtomicU64,
 }
 
 /// A point-in-time copy of [`DecodeStats`].
@@ -26,13 +30,15 @@ pub struct DecodeCounts {
     pub wrong_version: u64,
     pub body: u64,
     pub trailing_bytes: u64,
+    /// Decoded, but out of bounds or sent under another agent's key.
+    pub rejected: u64,
 }
 
 impl DecodeCounts {
     /// All failures together.
     #[must_use]
     pub fn total(&self) -> u64 {
-        self.empty + self.wrong_version + self.body + self.trailing_bytes
+        self.empty + self.wrong_version + self.body + self.trailing_bytes + self.rejected
     }
 }
 
@@ -45,6 +51,7 @@ impl DecodeStats {
             wrong_version: AtomicU64::new(0),
             body: AtomicU64::new(0),
             trailing_bytes: AtomicU64::new(0),
+            rejected: AtomicU64::new(0),
         }
     }
 
@@ -67,6 +74,7 @@ impl DecodeStats {
             wrong_version: self.wrong_version.load(Ordering::Relaxed),
             body: self.body.load(Ordering::Relaxed),
             trailing_bytes: self.trailing_bytes.load(Ordering::Relaxed),
+            rejected: self.rejected.load(Ordering::Relaxed),
         }
     }
 
@@ -77,6 +85,25 @@ impl DecodeStats {
             Err(error) => {
                 self.record(&error);
                 tracing::warn!(key, message = T::NAME, len = payload.len(), %error, "dropped payload");
+                None
+            }
+        }
+    }
+
+    /// Counts one message refused after decoding.
+    pub fn reject(&self, key: &str, message: &str, error: &BoundError) {
+        self.rejected.fetch_add(1, Ordering::Relaxed);
+        tracing::warn!(key, message, %error, "rejected message");
+    }
+
+    /// [`Self::decode`], then the message's bound check and, for messages naming an agent, the
+    /// check that it is the agent of `key`; a failure is counted as `rejected` and logged.
+    pub fn accept<T: WireMessage + Bounded>(&self, key: &str, payload: &[u8]) -> Option<T> {
+        let msg = self.decode::<T>(key, payload)?;
+        match msg.check_bounds().and_then(|()| key_agent(key, msg.agent_id())) {
+            Ok(()) => Some(msg),
+            Err(error) => {
+                self.reject(key, T::NAME, &error);
                 None
             }
         }
@@ -103,7 +130,10 @@ mod tests {
         assert!(stats.decode::<TickAck>("k", &trailing).is_none());
         assert!(stats.decode::<TickAck>("k", &trailing).is_none());
         let counts = stats.snapshot();
-        assert_eq!(counts, DecodeCounts { empty: 1, wrong_version: 1, body: 1, trailing_bytes: 2 });
+        assert_eq!(
+            counts,
+            DecodeCounts { empty: 1, wrong_version: 1, body: 1, trailing_bytes: 2, rejected: 0 }
+        );
         assert_eq!(counts.total(), 5);
     }
 
