@@ -1,6 +1,8 @@
 //! The coordinator's inputs, merged into one stream of [`Event`]s: zenoh callbacks decode what
 //! arrives and push it into one bounded channel (never blocking zenoh: a full channel drops
-//! and counts), which the coordinator task drains.
+//! and counts), which the coordinator task drains. States and acks are bound-checked and
+//! must come on their own agent's key ([`wire::DecodeStats::accept`]): a forged or absurd one
+//! is counted and dropped.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -89,7 +91,7 @@ pub async fn declare(
             .declare_subscriber(Pattern::States { prefix: prefix.clone() }.to_keyexpr()?)
             .callback(move |sample| {
                 if let Some(state) =
-                    d.decode::<AgentState>(sample.key_expr().as_str(), &sample.payload().to_bytes())
+                    d.accept::<AgentState>(sample.key_expr().as_str(), &sample.payload().to_bytes())
                 {
                     s.push(Event::State(Box::new(state)));
                 }
@@ -103,7 +105,7 @@ pub async fn declare(
             .declare_subscriber(Pattern::Acks { prefix: prefix.clone() }.to_keyexpr()?)
             .callback(move |sample| {
                 if let Some(ack) =
-                    d.decode::<TickAck>(sample.key_expr().as_str(), &sample.payload().to_bytes())
+                    d.accept::<TickAck>(sample.key_expr().as_str(), &sample.payload().to_bytes())
                 {
                     s.push(Event::Ack(ack));
                 }

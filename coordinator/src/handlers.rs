@@ -20,10 +20,11 @@
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use wire::bounds::MAX_AGENTS;
 use wire::keys::Key;
 use wire::{
-    AgentId, AgentState, AgentStatus, ClockMode, ClockTick, DecodeStats, EventKind, Lifecycle, MissionReply,
-    MissionRequest, MissionSpec, Mode, Prefix, Role, StatusReport, TickAck,
+    AgentId, AgentState, AgentStatus, BoundError, Bounded, ClockMode, ClockTick, DecodeStats, EventKind,
+    Lifecycle, MissionReply, MissionRequest, MissionSpec, Mode, Prefix, Role, StatusReport, TickAck,
 };
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
@@ -169,6 +170,12 @@ impl Coordinator {
     }
 
     async fn on_join(&mut self, agent: AgentId) -> Result<(), CoordinatorError> {
+        if !self.roster.contains_key(&agent) && self.roster.len() >= MAX_AGENTS {
+            let reason = format!("the roster is full ({MAX_AGENTS} agents): agent ignored");
+            let key = Key::agent_presence(&self.prefix, agent).to_string();
+            self.decode.reject(&key, "presence", &BoundError { field: "agent".into(), reason });
+            return Ok(());
+        }
         if self.roster.insert(agent, Entry::default()).is_none() {
             self.publish(EventKind::AgentJoined(agent)).await?;
         }
@@ -223,16 +230,21 @@ impl Coordinator {
         self.advance().await
     }
 
+    /// Answers every request: one that does not decode, is out of bounds, or whose handling
+    /// fails is refused with the reason; the coordinator keeps serving.
     async fn on_request(&mut self, query: Query) -> Result<(), CoordinatorError> {
         let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-        let reply = match self.decode.decode::<MissionRequest>(query.key_expr().as_str(), &payload) {
-            None => MissionReply::Refused {
-                reason: format!("the request did not decode (schema version {})", wire::SCHEMA_VERSION),
-            },
-            Some(MissionRequest::Start(spec)) => self.start(spec).await?,
-            Some(MissionRequest::Stop { mission }) => self.stop(mission).await?,
-            Some(MissionRequest::Status { mission }) => self.status(mission),
-            Some(MissionRequest::Reform { mission, formation, leader }) if self.tick_in_flight() => {
+        let key = query.key_expr().as_str().to_owned();
+        let request = match self.decode.decode::<MissionRequest>(&key, &payload) {
+            None => Err(format!("the request did not decode (schema version {})", wire::SCHEMA_VERSION)),
+            Some(request) => request.check_bounds().map(|()| request).map_err(|e| {
+                self.decode.reject(&key, "MissionRequest", &e);
+                e.to_string()
+            }),
+        };
+        let reply = match request {
+            Err(reason) => MissionReply::Refused { reason },
+            Ok(MissionRequest::Reform { mission, formation, leader }) if self.tick_in_flight() => {
                 if let Some(earlier) =
                     self.pending_reform.replace(PendingReform { query, mission, formation, leader })
                 {
@@ -248,11 +260,23 @@ impl Coordinator {
                 }
                 return Ok(());
             }
-            Some(MissionRequest::Reform { mission, formation, leader }) => {
-                self.reform(mission, formation.as_ref(), leader).await?
-            }
+            Ok(request) => self.execute(request).await.unwrap_or_else(|error| {
+                tracing::warn!(%error, "request failed");
+                MissionReply::Refused { reason: format!("the coordinator failed to carry it out: {error}") }
+            }),
         };
         query.reply(query.key_expr().clone(), wire::encode(&reply)).await.map_err(z)
+    }
+
+    async fn execute(&mut self, request: MissionRequest) -> Result<MissionReply, CoordinatorError> {
+        match request {
+            MissionRequest::Start(spec) => self.start(spec).await,
+            MissionRequest::Stop { mission } => self.stop(mission).await,
+            MissionRequest::Status { mission } => Ok(self.status(mission)),
+            MissionRequest::Reform { mission, formation, leader } => {
+                self.reform(mission, formation.as_ref(), leader).await
+            }
+        }
     }
 
     async fn start(&mut self, spec: MissionSpec) -> Result<MissionReply, CoordinatorError> {
@@ -262,7 +286,11 @@ impl Coordinator {
             });
         }
         let live: Vec<AgentId> = self.roster.keys().copied().collect();
-        let plan = match plan(&spec, &live) {
+        // Planning is pure: should it ever panic (a bug), the request is refused and the
+        // coordinator keeps its state and keeps serving.
+        let planned = std::panic::catch_unwind(|| plan(&spec, &live))
+            .unwrap_or_else(|_| Err("internal error while planning the mission (logged)".into()));
+        let plan = match planned {
             Ok(plan) => plan,
             Err(reason) => {
                 tracing::info!(%reason, "mission refused");
@@ -271,7 +299,9 @@ impl Coordinator {
         };
         // Mission numbers grow across coordinator restarts (wall clock in ms), so agents that
         // flew for a previous coordinator never take a new mission for an old one.
-        let now_ms = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64);
+        let now_ms = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| u64::try_from(d.as_millis()).unwrap_or(u64::MAX));
         self.last_mission = now_ms.max(self.last_mission + 1);
         self.last_epoch += 1;
         let mut mission = Mission::new(self.last_mission, self.last_epoch, plan);
@@ -362,7 +392,9 @@ impl Coordinator {
                 agent: *id,
                 role: m.filter(|m| m.is_active()).map_or(Role::Unassigned, |m| m.role_of(*id)),
                 mode: e.last.map_or(Mode::Idle, |(_, _, mode)| mode),
-                last_seen_ms: e.last_seen.map_or(u64::MAX, |t| t.elapsed().as_millis() as u64),
+                last_seen_ms: e
+                    .last_seen
+                    .map_or(u64::MAX, |t| u64::try_from(t.elapsed().as_millis()).unwrap_or(u64::MAX)),
             })
             .collect();
         MissionReply::Status(StatusReport {
@@ -425,7 +457,8 @@ impl Coordinator {
         else {
             return Ok(());
         };
-        if m.tick == Some(ack.step) {
+        // Members only: acks of other ids would grow the set without bound.
+        if m.tick == Some(ack.step) && m.role_of(ack.agent) != Role::Unassigned {
             m.acked.insert(ack.agent);
             self.advance().await?;
         }
@@ -499,7 +532,7 @@ impl Coordinator {
         let Some(m) = self.mission.as_ref() else { return Ok(()) };
         match (m.lifecycle, m.clock(), m.running_since, m.tick) {
             (Lifecycle::Running, ClockMode::Realtime, Some(t0), _)
-                if now - t0 > Duration::from_secs_f64(m.plan.duration_s) + COMPLETION_GRACE =>
+                if now - t0 > m.duration().saturating_add(COMPLETION_GRACE) =>
             {
                 self.finish(Lifecycle::Completed, "duration elapsed (some agents never reported done)").await
             }

@@ -2,7 +2,7 @@
 //! the lockstep clock, and the formation metrics accumulated from the agents' states.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use serde::Serialize;
 use wire::{AgentId, AgentState, Assignment, ClockMode, Geometry, Lifecycle, Role};
@@ -64,6 +64,12 @@ impl Mission {
             metrics: Metrics::default(),
             leader_changes: 0,
         }
+    }
+
+    /// The planned duration (bounded by the plan, so the conversion is exact; saturates
+    /// rather than panics all the same).
+    pub fn duration(&self) -> Duration {
+        Duration::try_from_secs_f64(self.plan.duration_s).unwrap_or(Duration::MAX)
     }
 
     pub fn is_active(&self) -> bool {
@@ -131,9 +137,13 @@ impl Mission {
         }
     }
 
-    /// Folds a state of this mission into the metrics.
+    /// Folds a state of this mission into the metrics; only members are tracked, so forged
+    /// ids cannot grow the metrics beyond the mission's size.
     pub fn observe(&mut self, s: &AgentState) {
         if s.mission != self.id || s.time_s < TRANSIENT_S || !matches!(s.mode, wire::Mode::Flying) {
+            return;
+        }
+        if !self.metrics.agents.contains_key(&s.agent) && self.role_of(s.agent) == Role::Unassigned {
             return;
         }
         let error = match s.role {

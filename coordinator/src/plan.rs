@@ -25,11 +25,16 @@ use nalgebra::Vector3;
 use plant::VehicleParams;
 use sim::scenario::WAYPOINTS;
 use sim::{Circumstance, ControllerKind, Scenario};
-use wire::{AgentId, ControllerSpec, FormationSpec, Geometry, MissionSpec};
+use wire::{bounds, AgentId, ControllerSpec, FormationSpec, Geometry, MissionSpec};
 
 pub use control::formation::MIN_SEPARATION_M;
 /// Control and integration step of every mission (SPEC section 2).
 pub const DT_S: f64 = 1e-3;
+// The wire bounds restate limits of the flight core (wire depends on no workspace crate).
+const _: () = assert!(bounds::MAX_FOLLOWERS as usize == sim::config::MAX_FOLLOWERS);
+const _: () = assert!(bounds::MAX_CRUISE_MPS == sim::reference::MAX_CRUISE_MPS);
+const _: () = assert!(bounds::MAX_DT_S >= DT_S && bounds::MIN_DT_S <= DT_S);
+
 /// Shape name that selects the scenario's own geometry.
 pub const SCENARIO_SHAPE: &str = "scenario";
 
@@ -159,19 +164,12 @@ fn formation(
 
 /// Validates `spec` against the live agents (ascending) and plans it; the error is the reason
 /// given to the client.
+///
+/// Every number is first checked against its documented bound ([`wire::bounds::mission_spec`]),
+/// and the follower count against the live roster, before anything is sized by it.
 pub fn plan(spec: &MissionSpec, live: &[AgentId]) -> Result<MissionPlan, String> {
-    let scenario = scenario(spec)?;
-    spec.circumstance.parse::<Circumstance>().map_err(|e| e.to_string())?;
-    let controller = controller(spec)?;
-    if spec.publish_every_steps == 0 {
-        return Err("publish_every_steps must be >= 1".into());
-    }
-    let duration_s = spec.duration_s.unwrap_or(scenario.duration_s);
-    if !(duration_s.is_finite() && duration_s > 0.0) {
-        return Err(format!("duration must be a finite number of seconds > 0, got {duration_s}"));
-    }
+    bounds::mission_spec(spec).map_err(|e| e.to_string())?;
     let n = spec.followers as usize;
-    let (geometries, follower_starts) = formation(spec, &scenario, n)?;
     if live.len() < n + 1 {
         return Err(format!(
             "not enough agents: the mission needs {} (1 leader + {n} followers), {} live",
@@ -179,6 +177,13 @@ pub fn plan(spec: &MissionSpec, live: &[AgentId]) -> Result<MissionPlan, String>
             live.len()
         ));
     }
+    let scenario = scenario(spec)?;
+    spec.circumstance.parse::<Circumstance>().map_err(|e| e.to_string())?;
+    let controller = controller(spec)?;
+    // A waypoint path's own length is bounded too (far points at a low cruise speed).
+    let duration_s = bounds::duration_s("duration_s", spec.duration_s.unwrap_or(scenario.duration_s))
+        .map_err(|e| e.to_string())?;
+    let (geometries, follower_starts) = formation(spec, &scenario, n)?;
     let leader = match spec.leader {
         Some(id) if live.contains(&id) => id,
         Some(id) => return Err(format!("requested leader {id} is not live")),
@@ -265,6 +270,9 @@ pub fn reform(
     let geometries = geometries_for(&formation, scenario, n)?;
     Ok(Reformed { leader: new, followers, geometries, formation })
 }
+
+#[cfg(test)]
+mod bounds_tests;
 
 #[cfg(test)]
 mod tests {
@@ -356,7 +364,7 @@ mod tests {
         refuse(&|t| t.scenario = "path1".into(), "needs scenario \"waypoints\"");
         refuse(
             &|t| t.reference = Some(wire::WaypointReference { points_m: vec![[0.0; 3]], cruise_mps: 1.0 }),
-            "at least 2 points",
+            "reference.points_m: must be between 2 and 1000, got 1",
         );
         refuse(
             &|t| {
@@ -365,14 +373,14 @@ mod tests {
                     cruise_mps: 1.0,
                 })
             },
-            "waypoint 1 is not finite",
+            "reference.points_m[1][0]: must be a finite number",
         );
         refuse(
             &|t| {
                 t.reference =
                     Some(wire::WaypointReference { points_m: vec![[0.0; 3], [1.0; 3]], cruise_mps: 0.0 })
             },
-            "cruise speed",
+            "reference.cruise_mps",
         );
         s.reference = None;
         assert!(plan(&s, &ids(4)).expect_err("no such scenario").contains("waypoints"));
