@@ -234,7 +234,7 @@ mod tests {
             thrust_n: 0.0,
             torque_nm: [0.0; 3],
             mode: Mode::Flying,
-            health: Health { decode_errors: 0, missed_deadlines: 0, leader_age_ms: None },
+            health: Health::default(),
             role: Role::Leader,
             epoch: 1,
             formation_error_m: None,

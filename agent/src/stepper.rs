@@ -203,6 +203,7 @@ impl<S: Sink> Stepper<S> {
             decode_errors: self.decode.snapshot().total(),
             missed_deadlines: self.missed,
             leader_age_ms: self.leader_age_ms,
+            ..Health::default()
         };
         match f {
             Some(f) => Header {

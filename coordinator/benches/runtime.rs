@@ -96,7 +96,7 @@ fn state(agent: u32, seq: u64) -> AgentState {
         thrust_n: 4.9,
         torque_nm: [0.0; 3],
         mode: Mode::Flying,
-        health: Health { decode_errors: 0, missed_deadlines: 0, leader_age_ms: Some(3) },
+        health: Health { leader_age_ms: Some(3), ..Health::default() },
         role: Role::Leader,
         epoch: 1,
         formation_error_m: Some(0.01),
@@ -368,6 +368,7 @@ fn spec(followers: u32, clock: ClockMode, duration_s: f64, every: u32) -> Missio
         weights: None,
         hinf_gains: None,
         ibs_gains: None,
+        failsafe: None,
     }
 }
 

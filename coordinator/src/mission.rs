@@ -114,6 +114,7 @@ impl Mission {
             circumstance: self.plan.spec.circumstance.clone(),
             leader_timeout_ms: LEADER_TIMEOUT_MS,
             reference: self.plan.spec.reference.clone(),
+            failsafe: self.plan.failsafe,
         }
     }
 

@@ -25,7 +25,7 @@ use nalgebra::Vector3;
 use plant::VehicleParams;
 use sim::scenario::WAYPOINTS;
 use sim::{Circumstance, ControllerKind, Scenario};
-use wire::{AgentId, ControllerSpec, FormationSpec, Geometry, MissionSpec};
+use wire::{AgentId, BreachAction, ControllerSpec, Failsafe, FormationSpec, Geofence, Geometry, MissionSpec};
 
 pub use control::formation::MIN_SEPARATION_M;
 /// Control and integration step of every mission (SPEC section 2).
@@ -46,6 +46,8 @@ pub struct MissionPlan {
     pub geometries: Vec<Geometry>,
     /// Start positions, leader first then followers in order.
     pub starts: Vec<[f64; 3]>,
+    /// The spec's failsafe parameters with the geofence resolved (always `Some`).
+    pub failsafe: Failsafe,
 }
 
 impl MissionPlan {
@@ -187,6 +189,7 @@ pub fn plan(spec: &MissionSpec, live: &[AgentId]) -> Result<MissionPlan, String>
     let followers: Vec<AgentId> = live.iter().copied().filter(|id| *id != leader).take(n).collect();
     let mut starts = vec![scenario.leader_start.into()];
     starts.extend(follower_starts);
+    let failsafe = failsafe(spec, &scenario, duration_s, &starts, &geometries)?;
     Ok(MissionPlan {
         spec: spec.clone(),
         scenario,
@@ -196,7 +199,77 @@ pub fn plan(spec: &MissionSpec, live: &[AgentId]) -> Result<MissionPlan, String>
         followers,
         geometries,
         starts,
+        failsafe,
     })
+}
+
+/// Margin of the default geofence around everything the mission plans to fly (m): room for
+/// the transients of the disturbed circumstances without ever fencing a nominal flight.
+pub const GEOFENCE_MARGIN_M: f64 = 10.0;
+/// Lowest z of the default geofence (m): below the ground, so landing never breaches it.
+pub const GEOFENCE_FLOOR_M: f64 = -1.0;
+
+/// The spec's failsafe parameters (defaults for what is not given), checked, with the geofence
+/// resolved: the client's box, which must contain every start, or the default box: the
+/// reference sampled every 0.1 s and the starts, grown by the largest formation distance plus
+/// [`GEOFENCE_MARGIN_M`], from [`GEOFENCE_FLOOR_M`] up.
+pub fn failsafe(
+    spec: &MissionSpec,
+    scenario: &Scenario,
+    duration_s: f64,
+    starts: &[[f64; 3]],
+    geometries: &[Geometry],
+) -> Result<Failsafe, String> {
+    let f = spec.failsafe.unwrap_or_default();
+    if f.land_after_ms == 0 {
+        return Err("failsafe.land_after_ms must be >= 1".into());
+    }
+    if !(f.min_separation_m.is_finite() && f.min_separation_m > 0.0 && f.min_separation_m <= 100.0) {
+        return Err(format!("failsafe.min_separation_m must be in (0, 100] m, got {}", f.min_separation_m));
+    }
+    if !(f.land_speed_mps.is_finite() && f.land_speed_mps > 0.0 && f.land_speed_mps <= 5.0) {
+        return Err(format!("failsafe.land_speed_mps must be in (0, 5] m/s, got {}", f.land_speed_mps));
+    }
+    let fence = match f.geofence {
+        Some(g) => {
+            let finite = g.min_m.iter().chain(&g.max_m).all(|v| v.is_finite());
+            if !finite || (0..3).any(|i| g.min_m[i] >= g.max_m[i]) {
+                return Err("failsafe.geofence needs finite bounds with min_m < max_m on every axis".into());
+            }
+            if let Some(p) = starts.iter().find(|p| (0..3).any(|i| p[i] < g.min_m[i] || p[i] > g.max_m[i])) {
+                return Err(format!("failsafe.geofence does not contain the start position {p:?}"));
+            }
+            g
+        }
+        None => default_geofence(scenario, duration_s, starts, geometries),
+    };
+    Ok(Failsafe { geofence: Some(fence), ..f })
+}
+
+fn default_geofence(
+    scenario: &Scenario,
+    duration_s: f64,
+    starts: &[[f64; 3]],
+    geometries: &[Geometry],
+) -> Geofence {
+    let samples = (duration_s / 0.1).ceil().clamp(1.0, 1e6) as usize;
+    let path = (0..=samples).map(|i| {
+        let p = scenario.reference.sample(duration_s * i as f64 / samples as f64).p;
+        [p.x, p.y, p.z]
+    });
+    let (mut min_m, mut max_m) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for p in path.chain(starts.iter().copied()) {
+        for i in 0..3 {
+            min_m[i] = min_m[i].min(p[i]);
+            max_m[i] = max_m[i].max(p[i]);
+        }
+    }
+    let reach = geometries.iter().map(|g| g.d_m.abs()).fold(0.0, f64::max) + GEOFENCE_MARGIN_M;
+    Geofence {
+        min_m: [min_m[0] - reach, min_m[1] - reach, GEOFENCE_FLOOR_M.min(min_m[2] - reach)],
+        max_m: [max_m[0] + reach, max_m[1] + reach, max_m[2] + reach],
+        on_breach: BreachAction::Hold,
+    }
 }
 
 /// The scenario flown: the named one, or the waypoint path (which needs the name `waypoints`,
@@ -287,6 +360,7 @@ mod tests {
             weights: None,
             hinf_gains: None,
             ibs_gains: None,
+            failsafe: None,
         }
     }
 

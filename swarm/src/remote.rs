@@ -176,6 +176,7 @@ impl SpecArgs {
             weights: None,
             hinf_gains: None,
             ibs_gains: None,
+            failsafe: None,
         }
     }
 }

@@ -58,6 +58,17 @@ pub fn event_line(e: &Event) -> String {
         EventKind::FormationChanged { leader, followers } => {
             format!("formation changed: leader {leader}, followers {followers:?}")
         }
+        EventKind::GeofenceBreach { agent, position_m: p, action } => {
+            format!(
+                "agent {agent} stopped at the geofence at ({:.3}, {:.3}, {:.3}), then {action:?}",
+                p[0], p[1], p[2]
+            )
+        }
+        EventKind::SeparationViolation { agent, neighbour, distance_m } => {
+            format!("agent {agent} holds: neighbour {neighbour} at {distance_m:.3} m")
+        }
+        EventKind::Landing { agent, reason } => format!("agent {agent} landing ({reason:?})"),
+        EventKind::Landed(a) => format!("agent {a} landed"),
     };
     format!("[event] mission {} epoch {} t {:.3} s: {what}", e.mission, e.epoch, e.time_s)
 }

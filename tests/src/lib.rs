@@ -368,6 +368,7 @@ pub fn spec(followers: u32, clock: ClockMode, duration_s: f64, publish_every_ste
         weights: None,
         hinf_gains: None,
         ibs_gains: None,
+        failsafe: None,
     }
 }
 

@@ -280,6 +280,7 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
         weights,
         hinf_gains,
         ibs_gains,
+        failsafe: None,
     })
 }
 

@@ -13,9 +13,9 @@ import json
 import struct
 import sys
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
-MODES = ["Idle", "Waiting", "Flying", "Hold", "Done"]
+MODES = ["Idle", "Waiting", "Flying", "Hold", "Done", "Landing", "Landed"]
 ROLES = ["Leader", "Follower", "Unassigned"]
 
 U32_MAX = (1 << 32) - 1
@@ -109,6 +109,8 @@ def decode_agent_state(payload: bytes) -> dict:
             "decode_errors": r.u64(),
             "missed_deadlines": r.u64(),
             "leader_age_ms": r.option(r.u32),
+            "rejected_payloads": r.u64(),
+            "dropped_commands": r.u64(),
         },
         "role": r.enum(ROLES),
         "epoch": r.u64(),
@@ -127,13 +129,13 @@ def position_m(state: dict) -> list:
 # The encoding of the worked example of WIRE.md section 6 (the same bytes as there).
 GOLDEN_HEX = (
     # BEGIN golden hex (checked by wire/src/golden_tests.rs)
-    "020701ac02e807000000000000f03f0000000000000040000000000000000000"
+    "030701ac02e807000000000000f03f0000000000000040000000000000000000"
     "0000000000f83f000000000000e03f0000000000000000000000000000d03f00"
     "000000000000000000000000000000000000000000e0bf000000000000000000"
     "00000000000000000000000000c03f0000000000000000000000000000000000"
     "000000008023c0000000000000c03f0000000000000000000000000080134000"
-    "0000000000000000000000000000000000000000000000020002011401010100"
-    "0000000000c03f"
+    "0000000000000000000000000000000000000000000000020002011400000101"
+    "01000000000000c03f"
     # END golden hex
 )
 
@@ -153,7 +155,13 @@ def selftest() -> None:
         "thrust_n": 4.875,
         "torque_nm": [0.0, 0.0, 0.0],
         "mode": "Flying",
-        "health": {"decode_errors": 0, "missed_deadlines": 2, "leader_age_ms": 20},
+        "health": {
+            "decode_errors": 0,
+            "missed_deadlines": 2,
+            "leader_age_ms": 20,
+            "rejected_payloads": 0,
+            "dropped_commands": 0,
+        },
         "role": "Follower",
         "epoch": 1,
         "formation_error_m": 0.125,
@@ -168,7 +176,7 @@ def selftest() -> None:
         "wrong version": bytes([1]) + golden[1:],
         "truncated": golden[:-1],
         "trailing byte": golden + b"\x00",
-        "bad mode": golden[:-16] + b"\x09" + golden[-15:],
+        "bad mode": golden[:-18] + b"\x09" + golden[-17:],
     }
     for name, payload in bad_payloads.items():
         try:

@@ -19,10 +19,15 @@ pub enum Mode {
     Hold,
     /// 4: mission over for this agent.
     Done,
+    /// 5: descending to the ground (after a long hold, an e-stop, a land command or a
+    /// geofence breach), or falling with its rotors cut.
+    Landing,
+    /// 6: on the ground, rotors idle; stays there until an assignment of a newer mission.
+    Landed,
 }
 
 /// An agent's view of its own link health; counters are totals since the agent started.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Health {
     /// Payloads received that did not decode (see [`crate::DecodeStats`]).
     pub decode_errors: u64,
@@ -31,6 +36,12 @@ pub struct Health {
     /// Age of the newest leader sample when this state was taken; `None` for the leader, or a
     /// follower that never heard from its leader.
     pub leader_age_ms: Option<u32>,
+    /// Payloads that decoded but were refused: physically absurd or non-finite values, an
+    /// agent id that differs from the key's `{id}`.
+    pub rejected_payloads: u64,
+    /// Commands (assignments, ticks, e-stops) dropped because the agent's bounded command queue
+    /// was full.
+    pub dropped_commands: u64,
 }
 
 /// One sample of an agent's state, published every `publish_every_steps` control steps on

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::agent_to_all::Mode;
-use crate::common::{ClockMode, Geometry, Lifecycle, Role, WaypointReference};
+use crate::common::{ClockMode, Failsafe, Geometry, Lifecycle, Role, WaypointReference};
 use crate::ids::AgentId;
 
 /// What a client asks of the coordinator.
@@ -56,6 +56,9 @@ pub struct MissionSpec {
     pub hinf_gains: Option<HinfGainSet>,
     /// Explicit IBS gains (each > 0); `None` for the defaults b = c = 2, k = 1.
     pub ibs_gains: Option<IbsGainSet>,
+    /// Failsafe parameters; `None` for [`Failsafe::DEFAULT`]. A `None` geofence is a generous
+    /// box around the reference.
+    pub failsafe: Option<Failsafe>,
 }
 
 /// Theorem 2 weights, per axis `[x, y, z]` (W2, W4: `[phi, theta, psi]`); each > 0.

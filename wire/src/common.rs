@@ -64,3 +64,53 @@ pub struct WaypointReference {
     /// Peak speed on each segment (m/s, > 0).
     pub cruise_mps: f64,
 }
+
+/// What an agent does once it has stopped at the geofence boundary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum BreachAction {
+    /// 0: stay at the boundary (`Mode::Hold`) until a new assignment moves the target inside.
+    Hold,
+    /// 1: land where it stopped.
+    Land,
+    /// 2: land, and the coordinator aborts the mission (every member lands).
+    Abort,
+}
+
+/// A box in the world frame an agent must not leave (m, z up). Bounds: finite, `min_m < max_m`
+/// on every axis.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Geofence {
+    /// Lowest corner `[x, y, z]` (m).
+    pub min_m: [f64; 3],
+    /// Highest corner `[x, y, z]` (m).
+    pub max_m: [f64; 3],
+    pub on_breach: BreachAction,
+}
+
+/// The failsafe parameters of a mission (README, failsafe table). The defaults are
+/// [`Failsafe::DEFAULT`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Failsafe {
+    /// Time in `Mode::Hold` after which an agent lands (ms, >= 1).
+    pub land_after_ms: u32,
+    /// A neighbour predicted closer than this makes an agent hold (m, > 0).
+    pub min_separation_m: f64,
+    /// Descent speed while landing (m/s, in (0, 5]).
+    pub land_speed_mps: f64,
+    /// `None` in a `MissionSpec`: a generous box around the reference (the coordinator fills
+    /// it in). `None` in an `Assignment`: no fence.
+    pub geofence: Option<Geofence>,
+}
+
+impl Failsafe {
+    /// PX4's land delay after a hold is 5 s (`COM_OF_LOSS_T` + hold); 0.3 m is the formation
+    /// planner's minimum separation; 0.5 m/s lands gently (PX4 `MPC_LAND_SPEED` 0.7 m/s).
+    pub const DEFAULT: Self =
+        Self { land_after_ms: 5000, min_separation_m: 0.3, land_speed_mps: 0.5, geofence: None };
+}
+
+impl Default for Failsafe {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::common::{ClockMode, Geometry, Role, WaypointReference};
+use crate::common::{ClockMode, Failsafe, Geometry, Role, WaypointReference};
 use crate::ids::AgentId;
 
 /// Controller and its gains, per axis: `[x, y, z]` for translation gains, `[phi, theta, psi]`
@@ -52,6 +52,9 @@ pub struct Assignment {
     /// The leader's reference through waypoints; `Some` exactly when `scenario` is
     /// `"waypoints"`. Every member gets it (a follower may become the leader).
     pub reference: Option<WaypointReference>,
+    /// Land delay, separation, descent speed and the geofence (resolved: the coordinator has
+    /// filled in the default box).
+    pub failsafe: Failsafe,
 }
 
 /// Lockstep clock on `swarm/{prefix}/clock`: "compute control step `step`". The next tick comes

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::common::Lifecycle;
+use crate::common::{BreachAction, Lifecycle};
 use crate::ids::AgentId;
 
 /// Something that happened to a mission.
@@ -18,7 +18,7 @@ pub struct Event {
 }
 
 /// What happened. Variants are encoded by position: only append.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum EventKind {
     /// 0: the mission entered this lifecycle state.
     MissionState(Lifecycle),
@@ -37,6 +37,31 @@ pub enum EventKind {
     /// 7: the formation was changed on request (`Reform`): the leader and the followers in
     /// formation order (follower `i` flies geometry `i`) of the new epoch.
     FormationChanged { leader: AgentId, followers: Vec<AgentId> },
+    /// 8: an agent stopped at its geofence (published by that agent): where it stopped (m) and
+    /// what follows.
+    GeofenceBreach { agent: AgentId, position_m: [f64; 3], action: BreachAction },
+    /// 9: an agent predicted a neighbour closer than `min_separation_m` and holds (published by
+    /// that agent): the neighbour and their distance when it fired (m).
+    SeparationViolation { agent: AgentId, neighbour: AgentId, distance_m: f64 },
+    /// 10: an agent started landing (published by that agent).
+    Landing { agent: AgentId, reason: LandReason },
+    /// 11: an agent is on the ground (published by that agent).
+    Landed(AgentId),
+}
+
+/// Why an agent lands. Variants are encoded by position: only append.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum LandReason {
+    /// 0: it held longer than `land_after_ms`.
+    HoldTimeout,
+    /// 1: an e-stop (or land command) on `swarm/{prefix}/estop` with `EStopAction::Land`.
+    EStop,
+    /// 2: an e-stop with `EStopAction::Cut`: rotors off, it falls.
+    Cut,
+    /// 3: it breached the geofence and `on_breach` is `Land` or `Abort`.
+    Geofence,
+    /// 4: its controller produced a non-finite command it could not recover from.
+    Fault,
 }
 
 crate::codec::wire_messages!(Event => "Event");

@@ -9,6 +9,7 @@
 //! | `swarm/{prefix}/clock` | `ClockTick` | coordinator publishes |
 //! | `swarm/{prefix}/event` | `Event` | coordinator publishes |
 //! | `swarm/{prefix}/command` | `MissionRequest` -> `MissionReply` | coordinator queryable |
+//! | `swarm/{prefix}/estop` | `EStop` | any client publishes, every agent subscribes |
 //! | `swarm/{prefix}/presence/agent/{id}` | none (liveliness token) | agent |
 //! | `swarm/{prefix}/presence/coordinator` | none (liveliness token) | coordinator |
 //!
@@ -65,6 +66,8 @@ pub enum Key {
     Command { prefix: Prefix },
     /// `swarm/{prefix}/presence/agent/{id}`: the agent's liveliness token.
     AgentPresence { prefix: Prefix, agent: AgentId },
+    /// `swarm/{prefix}/estop`: `EStop`, published by any client, subscribed by every agent.
+    EStop { prefix: Prefix },
     /// `swarm/{prefix}/presence/coordinator`: the coordinator's liveliness token.
     CoordinatorPresence { prefix: Prefix },
 }
@@ -99,6 +102,10 @@ impl Key {
         Self::Command { prefix: prefix.clone() }
     }
     #[must_use]
+    pub fn estop(prefix: &Prefix) -> Self {
+        Self::EStop { prefix: prefix.clone() }
+    }
+    #[must_use]
     pub fn agent_presence(prefix: &Prefix, agent: AgentId) -> Self {
         Self::AgentPresence { prefix: prefix.clone(), agent }
     }
@@ -119,6 +126,7 @@ impl Key {
             | Self::Event { prefix }
             | Self::Command { prefix }
             | Self::AgentPresence { prefix, .. }
+            | Self::EStop { prefix }
             | Self::CoordinatorPresence { prefix } => prefix,
         }
     }
@@ -135,6 +143,7 @@ impl Key {
             Self::Clock { .. }
             | Self::Event { .. }
             | Self::Command { .. }
+            | Self::EStop { .. }
             | Self::CoordinatorPresence { .. } => None,
         }
     }
@@ -158,6 +167,7 @@ impl fmt::Display for Key {
             Self::Event { .. } => write!(f, "{ROOT}/{p}/event"),
             Self::Command { .. } => write!(f, "{ROOT}/{p}/command"),
             Self::AgentPresence { agent, .. } => write!(f, "{ROOT}/{p}/presence/agent/{agent}"),
+            Self::EStop { .. } => write!(f, "{ROOT}/{p}/estop"),
             Self::CoordinatorPresence { .. } => write!(f, "{ROOT}/{p}/presence/coordinator"),
         }
     }
@@ -188,6 +198,7 @@ impl FromStr for Key {
             ["event"] => Self::Event { prefix },
             ["command"] => Self::Command { prefix },
             ["presence", "agent", id] => Self::AgentPresence { prefix, agent: agent(id)? },
+            ["estop"] => Self::EStop { prefix },
             ["presence", "coordinator"] => Self::CoordinatorPresence { prefix },
             _ => return Err(KeyError::Unknown { key: key.to_owned() }),
         })

@@ -12,11 +12,12 @@
 //! - [`session`]: zenoh configurations (client, router; multicast scouting and gossip off)
 //!   and the command round trip [`session::request`].
 //! - [`common`]: types shared by several directions ([`Role`], [`ClockMode`], [`Lifecycle`],
-//!   [`Geometry`], [`WaypointReference`]).
+//!   [`Geometry`], [`WaypointReference`], [`Failsafe`] with [`Geofence`]).
 //! - Messages, one module per direction of flow:
 //!   - [`agent_to_all`]: [`AgentState`] (with [`Mode`], [`Health`]) and [`TickAck`].
 //!   - [`coordinator_to_agent`]: [`Assignment`] (with [`ControllerSpec`]) and [`ClockTick`].
 //!   - [`coordinator_to_all`]: [`Event`] and [`EventKind`].
+//!   - [`client_to_agent`]: [`EStop`] (with [`EStopAction`]), straight to the agents.
 //!   - [`client_to_coordinator`]: [`MissionRequest`] / [`MissionReply`] on the command
 //!     queryable.
 //!
@@ -28,11 +29,12 @@
 //!
 //! let ack = TickAck { mission: 1, agent: AgentId(2), step: 3 };
 //! let bytes = encode(&ack);
-//! assert_eq!(bytes, [2, 1, 2, 3]);
+//! assert_eq!(bytes, [3, 1, 2, 3]);
 //! assert_eq!(decode::<TickAck>(&bytes), Ok(ack));
 //! ```
 
 pub mod agent_to_all;
+pub mod client_to_agent;
 pub mod client_to_coordinator;
 pub mod codec;
 pub mod common;
@@ -51,14 +53,15 @@ mod roundtrip_tests;
 mod samples;
 
 pub use agent_to_all::{AgentState, Health, Mode, TickAck};
+pub use client_to_agent::{EStop, EStopAction};
 pub use client_to_coordinator::{
     AgentStatus, FormationSpec, HinfGainSet, HinfWeights, IbsGainSet, MissionReply, MissionRequest,
     MissionSpec, StatusReport,
 };
 pub use codec::{decode, encode, DecodeError, WireMessage, SCHEMA_VERSION};
-pub use common::{ClockMode, Geometry, Lifecycle, Role, WaypointReference};
+pub use common::{BreachAction, ClockMode, Failsafe, Geofence, Geometry, Lifecycle, Role, WaypointReference};
 pub use coordinator_to_agent::{Assignment, ClockTick, ControllerSpec};
-pub use coordinator_to_all::{Event, EventKind};
+pub use coordinator_to_all::{Event, EventKind, LandReason};
 pub use ids::{AgentId, IdError, Prefix, PREFIX_MAX_LEN};
 pub use keys::{Key, KeyError, Pattern};
 pub use stats::{DecodeCounts, DecodeStats};

@@ -60,6 +60,19 @@ fn event_round_trips() {
 }
 
 #[test]
+fn estop_round_trips() {
+    check_all(estops());
+}
+
+#[test]
+fn estop_concerns_all_or_the_listed() {
+    let [all, listed, none] = <[EStop; 3]>::try_from(estops()).unwrap();
+    assert!(all.concerns(AgentId(7)));
+    assert!(listed.concerns(AgentId(1)) && !listed.concerns(AgentId(7)));
+    assert!(!none.concerns(AgentId(1)));
+}
+
+#[test]
 fn mission_request_round_trips() {
     check_all(mission_requests());
 }
@@ -144,7 +157,13 @@ proptest! {
             thrust_n: extra[6],
             torque_nm: [extra[7], extra[0], extra[1]],
             mode: Mode::Flying,
-            health: Health { decode_errors: counters[3], missed_deadlines: counters[0], leader_age_ms },
+            health: Health {
+                decode_errors: counters[3],
+                missed_deadlines: counters[0],
+                leader_age_ms,
+                rejected_payloads: counters[1],
+                dropped_commands: counters[2],
+            },
             role: Role::Follower,
             epoch: counters[1],
             formation_error_m,

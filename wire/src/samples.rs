@@ -18,7 +18,13 @@ pub fn golden_state() -> AgentState {
         thrust_n: 4.875,
         torque_nm: [0.0, 0.0, 0.0],
         mode: Mode::Flying,
-        health: Health { decode_errors: 0, missed_deadlines: 2, leader_age_ms: Some(20) },
+        health: Health {
+            decode_errors: 0,
+            missed_deadlines: 2,
+            leader_age_ms: Some(20),
+            rejected_payloads: 0,
+            dropped_commands: 0,
+        },
         role: Role::Follower,
         epoch: 1,
         formation_error_m: Some(0.125),
@@ -39,12 +45,18 @@ pub fn agent_states() -> Vec<AgentState> {
         thrust_n: 0.0,
         torque_nm: [1e-3, -1e-3, 0.0],
         mode: Mode::Idle,
-        health: Health { decode_errors: u64::MAX, missed_deadlines: 0, leader_age_ms: None },
+        health: Health {
+            decode_errors: u64::MAX,
+            missed_deadlines: 0,
+            leader_age_ms: None,
+            rejected_payloads: 3,
+            dropped_commands: u64::MAX,
+        },
         role: Role::Leader,
         epoch: 0,
         formation_error_m: None,
     };
-    let modes = [Mode::Waiting, Mode::Hold, Mode::Done];
+    let modes = [Mode::Waiting, Mode::Hold, Mode::Done, Mode::Landing, Mode::Landed];
     let mut all = vec![golden_state(), leader];
     all.extend(modes.into_iter().map(|mode| AgentState { mode, role: Role::Unassigned, ..golden_state() }));
     all
@@ -85,6 +97,14 @@ pub fn assignments() -> Vec<Assignment> {
         circumstance: "nominal".into(),
         leader_timeout_ms: 200,
         reference: None,
+        failsafe: Failsafe {
+            geofence: Some(Geofence {
+                min_m: [-20.0, -20.0, -1.0],
+                max_m: [20.0, 20.0, 15.0],
+                on_breach: BreachAction::Hold,
+            }),
+            ..Failsafe::DEFAULT
+        },
     };
     let leader = Assignment {
         agent: AgentId(0),
@@ -101,14 +121,25 @@ pub fn assignments() -> Vec<Assignment> {
         clock: ClockMode::Realtime,
         publish_every_steps: 10,
         circumstance: String::new(),
+        failsafe: Failsafe {
+            land_after_ms: 100,
+            min_separation_m: 0.5,
+            land_speed_mps: 1.0,
+            geofence: Some(Geofence { min_m: [0.0; 3], max_m: [1.0; 3], on_breach: BreachAction::Abort }),
+        },
         ..follower.clone()
     };
     let waypoints = Assignment {
         scenario: "waypoints".into(),
         reference: Some(waypoint_reference()),
+        failsafe: Failsafe {
+            geofence: Some(Geofence { min_m: [0.0; 3], max_m: [1.0; 3], on_breach: BreachAction::Land }),
+            ..Failsafe::DEFAULT
+        },
         ..follower.clone()
     };
-    vec![follower, leader, waypoints]
+    let unfenced = Assignment { failsafe: Failsafe::DEFAULT, ..follower.clone() };
+    vec![follower, leader, waypoints, unfenced]
 }
 
 pub fn clock_ticks() -> Vec<ClockTick> {
@@ -131,6 +162,20 @@ pub fn events() -> Vec<Event> {
         EventKind::Completed { metrics_json: r#"{"leader_rmse":0.01}"#.into() },
         EventKind::FormationChanged { leader: AgentId(3), followers: vec![AgentId(1), AgentId(2)] },
         EventKind::FormationChanged { leader: AgentId(1), followers: vec![] },
+        EventKind::GeofenceBreach {
+            agent: AgentId(2),
+            position_m: [20.0, -1.5, 3.0],
+            action: BreachAction::Hold,
+        },
+        EventKind::GeofenceBreach { agent: AgentId(2), position_m: [0.0; 3], action: BreachAction::Land },
+        EventKind::GeofenceBreach { agent: AgentId(2), position_m: [0.0; 3], action: BreachAction::Abort },
+        EventKind::SeparationViolation { agent: AgentId(1), neighbour: AgentId(4), distance_m: 0.41 },
+        EventKind::Landing { agent: AgentId(1), reason: LandReason::HoldTimeout },
+        EventKind::Landing { agent: AgentId(1), reason: LandReason::EStop },
+        EventKind::Landing { agent: AgentId(1), reason: LandReason::Cut },
+        EventKind::Landing { agent: AgentId(1), reason: LandReason::Geofence },
+        EventKind::Landing { agent: AgentId(1), reason: LandReason::Fault },
+        EventKind::Landed(AgentId(1)),
     ];
     kinds.into_iter().map(|kind| Event { mission: 5, epoch: 1, time_s: 12.5, kind }).collect()
 }
@@ -151,6 +196,7 @@ pub fn mission_spec() -> MissionSpec {
         weights: None,
         hinf_gains: None,
         ibs_gains: None,
+        failsafe: None,
     }
 }
 
@@ -182,6 +228,7 @@ pub fn mission_requests() -> Vec<MissionRequest> {
             k_eta: [0.2, 0.2, 0.25],
         }),
         ibs_gains: Some(IbsGainSet { b: [2.0; 3], c: [3.0; 3], k: [1.0; 3] }),
+        failsafe: Some(Failsafe { land_after_ms: 2000, ..Failsafe::DEFAULT }),
         ..mission_spec()
     };
     vec![
@@ -224,5 +271,13 @@ pub fn mission_replies() -> Vec<MissionReply> {
         }),
         MissionReply::Stopped { mission: 7 },
         MissionReply::Reformed { mission: 7, epoch: 3, leader: AgentId(2) },
+    ]
+}
+
+pub fn estops() -> Vec<EStop> {
+    vec![
+        EStop { agents: None, action: EStopAction::Land },
+        EStop { agents: Some(vec![AgentId(1), AgentId(u32::MAX)]), action: EStopAction::Cut },
+        EStop { agents: Some(vec![]), action: EStopAction::Land },
     ]
 }

@@ -96,6 +96,12 @@ impl EventFrame {
                 f.agent = Some(leader.0);
                 f.followers = Some(followers.iter().map(|a| a.0).collect());
             }
+            EventKind::GeofenceBreach { agent, .. } => (f.kind, f.agent) = ("geofence_breach", Some(agent.0)),
+            EventKind::SeparationViolation { agent, .. } => {
+                (f.kind, f.agent) = ("separation_violation", Some(agent.0));
+            }
+            EventKind::Landing { agent, .. } => (f.kind, f.agent) = ("landing", Some(agent.0)),
+            EventKind::Landed(a) => (f.kind, f.agent) = ("landed", Some(a.0)),
         }
         f
     }
@@ -172,6 +178,8 @@ pub fn mode_name(m: Mode) -> &'static str {
         Mode::Flying => "flying",
         Mode::Hold => "hold",
         Mode::Done => "done",
+        Mode::Landing => "landing",
+        Mode::Landed => "landed",
     }
 }
 

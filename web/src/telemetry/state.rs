@@ -225,7 +225,11 @@ impl TelemetryState {
             EventKind::AgentJoined(_)
             | EventKind::AgentLost(_)
             | EventKind::Hold(_)
-            | EventKind::Resumed(_) => {}
+            | EventKind::Resumed(_)
+            | EventKind::GeofenceBreach { .. }
+            | EventKind::SeparationViolation { .. }
+            | EventKind::Landing { .. }
+            | EventKind::Landed(_) => {}
         }
         track.pending_events.push(frame.clone());
         track.dirty = true;

@@ -119,6 +119,7 @@ pub fn sample(
             decode_errors: 0,
             missed_deadlines: 0,
             leader_age_ms: if role == Role::Leader { None } else { Some(3) },
+            ..Health::default()
         },
         role,
         epoch: 1,

@@ -17,6 +17,7 @@ fn all_keys(p: &Prefix, agent: AgentId) -> Vec<Key> {
         Key::command(p),
         Key::agent_presence(p, agent),
         Key::coordinator_presence(p),
+        Key::estop(p),
     ]
 }
 
@@ -46,6 +47,7 @@ fn every_key_has_the_documented_spelling() {
             "swarm/t1/command",
             "swarm/t1/presence/agent/5",
             "swarm/t1/presence/coordinator",
+            "swarm/t1/estop",
         ]
     );
 }

@@ -17,7 +17,7 @@ fn state(agent: u32, mission: u64, role: Role, x: f64, t: f64) -> AgentState {
         thrust_n: 0.0,
         torque_nm: [0.0; 3],
         mode: Mode::Flying,
-        health: Health { decode_errors: 0, missed_deadlines: 0, leader_age_ms: None },
+        health: Health::default(),
         role,
         epoch: 1,
         formation_error_m: (role == Role::Follower).then_some(0.25),
