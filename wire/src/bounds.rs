@@ -18,7 +18,7 @@ use crate::agent_to_all::{AgentState, TickAck};
 use crate::client_to_coordinator::{
     FormationSpec, HinfGainSet, HinfWeights, IbsGainSet, MissionReply, MissionRequest, MissionSpec,
 };
-use crate::common::{Geometry, WaypointReference};
+use crate::common::{Failsafe, Geometry, WaypointReference};
 use crate::coordinator_to_agent::{Assignment, ClockTick, ControllerSpec};
 use crate::coordinator_to_all::{Event, EventKind};
 use crate::ids::AgentId;
@@ -77,6 +77,12 @@ pub const MAX_ANGULAR_ACCEL_RAD_S2: f64 = 10_000.0;
 pub const MAX_THRUST_N: f64 = 1_000.0;
 pub const MAX_TORQUE_NM: f64 = 100.0;
 /// Latest mission time a state or event may carry (s): a day and an hour of slack.
+/// Longest hold before landing a mission may ask for (ms): an hour.
+pub const MAX_LAND_AFTER_MS: u32 = 3_600_000;
+/// Largest minimum separation a mission may ask for (m).
+pub const MAX_SEPARATION_M: f64 = 100.0;
+/// Fastest descent a mission may ask for while landing (m/s).
+pub const MAX_LAND_SPEED_MPS: f64 = 5.0;
 pub const MAX_TIME_S: f64 = MAX_DURATION_S + 3_600.0;
 
 /// A value outside its documented bound: `field` is the path of the value in the message
@@ -231,6 +237,25 @@ pub fn mission_spec(s: &MissionSpec) -> Result<(), BoundError> {
     if let Some(g) = &s.ibs_gains {
         ibs_gains(g)?;
     }
+    if let Some(f) = &s.failsafe {
+        failsafe("failsafe", f)?;
+    }
+    Ok(())
+}
+
+/// Failsafe parameters: a hold delay in `1..=MAX_LAND_AFTER_MS`, a separation and a descent
+/// speed in `(0, max]`, and a geofence with finite corners, `min_m < max_m` on every axis.
+pub fn failsafe(field: &str, f: &Failsafe) -> Result<(), BoundError> {
+    count(&format!("{field}.land_after_ms"), f.land_after_ms as usize, 1, MAX_LAND_AFTER_MS as usize)?;
+    positive(&format!("{field}.min_separation_m"), f.min_separation_m, MAX_SEPARATION_M)?;
+    positive(&format!("{field}.land_speed_mps"), f.land_speed_mps, MAX_LAND_SPEED_MPS)?;
+    if let Some(g) = &f.geofence {
+        axes(&format!("{field}.geofence.min_m"), &g.min_m, MAX_POSITION_M)?;
+        axes(&format!("{field}.geofence.max_m"), &g.max_m, MAX_POSITION_M)?;
+        if (0..3).any(|i| g.min_m[i] >= g.max_m[i]) {
+            return Err(fail(format!("{field}.geofence"), "needs min_m < max_m on every axis".into()));
+        }
+    }
     Ok(())
 }
 
@@ -263,6 +288,7 @@ pub fn assignment(a: &Assignment) -> Result<(), BoundError> {
     if let Some(r) = &a.reference {
         waypoints("reference", r)?;
     }
+    failsafe("failsafe", &a.failsafe)?;
     Ok(())
 }
 

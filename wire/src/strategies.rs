@@ -9,7 +9,7 @@ use crate::agent_to_all::{AgentState, Health, Mode};
 use crate::client_to_coordinator::{
     FormationSpec, HinfGainSet, HinfWeights, IbsGainSet, MissionRequest, MissionSpec,
 };
-use crate::common::{ClockMode, Geometry, Role, WaypointReference};
+use crate::common::{BreachAction, ClockMode, Failsafe, Geofence, Geometry, Role, WaypointReference};
 use crate::coordinator_to_agent::{Assignment, ControllerSpec};
 use crate::ids::AgentId;
 
@@ -94,11 +94,13 @@ pub fn mission_spec() -> impl Strategy<Value = MissionSpec> {
         proptest::option::of((axes(8.0), axes(8.0), axes(4.0), axes(0.5))),
         proptest::option::of((axes(4.0), axes(4.0), axes(2.0))),
     );
-    (names, numbers, shape).prop_map(
+    // Boxed parts: the value tree of one flat tuple this wide overflows a test thread's stack.
+    (names.boxed(), numbers.boxed(), shape.boxed(), proptest::option::of(failsafe()).boxed()).prop_map(
         |(
             (scenario, controller, circumstance),
             (gamma, followers, duration_s, publish_every_steps, leader, clock),
             (formation, reference, weights, gains, ibs),
+            failsafe,
         )| MissionSpec {
             scenario,
             controller,
@@ -114,6 +116,28 @@ pub fn mission_spec() -> impl Strategy<Value = MissionSpec> {
             weights: weights.map(|(w1, w2, w3, w4)| HinfWeights { w1, w2, w3, w4 }),
             hinf_gains: gains.map(|(k_p, k_v, k_zeta, k_eta)| HinfGainSet { k_p, k_v, k_zeta, k_eta }),
             ibs_gains: ibs.map(|(b, c, k)| IbsGainSet { b, c, k }),
+            failsafe,
+        },
+    )
+}
+
+fn breach_action() -> impl Strategy<Value = BreachAction> {
+    prop_oneof![Just(BreachAction::Hold), Just(BreachAction::Land), Just(BreachAction::Abort)]
+}
+
+pub fn failsafe() -> impl Strategy<Value = Failsafe> {
+    let fence = (
+        [float(200.0), float(200.0), float(50.0)],
+        [float(200.0), float(200.0), float(50.0)],
+        breach_action(),
+    )
+        .prop_map(|(min_m, max_m, on_breach)| Geofence { min_m, max_m, on_breach });
+    (0u32..20_000, positive(2.0), positive(5.0), proptest::option::of(fence)).prop_map(
+        |(land_after_ms, min_separation_m, land_speed_mps, geofence)| Failsafe {
+            land_after_ms,
+            min_separation_m,
+            land_speed_mps,
+            geofence,
         },
     )
 }
@@ -133,7 +157,15 @@ fn role() -> impl Strategy<Value = Role> {
 }
 
 fn mode() -> impl Strategy<Value = Mode> {
-    prop_oneof![Just(Mode::Idle), Just(Mode::Waiting), Just(Mode::Flying), Just(Mode::Hold), Just(Mode::Done)]
+    prop_oneof![
+        Just(Mode::Idle),
+        Just(Mode::Waiting),
+        Just(Mode::Flying),
+        Just(Mode::Hold),
+        Just(Mode::Done),
+        Just(Mode::Landing),
+        Just(Mode::Landed)
+    ]
 }
 
 pub fn controller() -> impl Strategy<Value = ControllerSpec> {
@@ -162,11 +194,12 @@ pub fn assignment() -> impl Strategy<Value = Assignment> {
         count(1000),
         proptest::option::of(waypoints()),
     );
-    (who, what, how).prop_map(
+    (who.boxed(), what.boxed(), how.boxed(), failsafe().boxed()).prop_map(
         |(
             (mission, epoch, agent, leader, role, geometry),
             (controller, scenario, start_position_m, start_yaw_rad, duration_s, dt_s),
             (clock, publish_every_steps, circumstance, leader_timeout_ms, reference),
+            failsafe,
         )| Assignment {
             mission,
             epoch,
@@ -185,6 +218,7 @@ pub fn assignment() -> impl Strategy<Value = Assignment> {
             circumstance,
             leader_timeout_ms,
             reference,
+            failsafe,
         },
     )
 }
@@ -224,7 +258,13 @@ pub fn agent_state() -> impl Strategy<Value = AgentState> {
                 thrust_n,
                 torque_nm,
                 mode,
-                health: Health { decode_errors, missed_deadlines, leader_age_ms },
+                health: Health {
+                    decode_errors,
+                    missed_deadlines,
+                    leader_age_ms,
+                    rejected_payloads: 0,
+                    dropped_commands: 0,
+                },
                 role,
                 epoch,
                 formation_error_m,
