@@ -17,6 +17,32 @@ pub struct ThrustAndTilt {
     pub thrust_n: f64,
     pub phi_d_rad: f64,
     pub theta_d_rad: f64,
+    /// Which limits cut the demand, so an integral can stop winding up against them.
+    pub saturation: Saturation,
+}
+
+/// The limits of the cascade that were active at one update.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Saturation {
+    /// The thrust was clipped at `4 m^ g`: more upward acceleration was asked than given.
+    pub thrust_high: bool,
+    /// The thrust was clipped at its floor: less than none was asked.
+    pub thrust_low: bool,
+    /// A desired tilt was clipped (at [`MAX_TILT_RAD`] or by the `asin` domain): the horizontal
+    /// demand was larger than given.
+    pub tilt: bool,
+}
+
+impl Saturation {
+    /// Conditional integration (anti-windup): whether an integral whose growth raises the
+    /// demand `a` on each axis may integrate the error `p_err` there. An axis is frozen only
+    /// while a limit cuts its demand and the error would push the demand further into it.
+    #[inline]
+    pub fn integrable(&self, a: &Vector3<f64>, p_err: &Vector3<f64>) -> [bool; 3] {
+        let horizontal = |i: usize| !(self.tilt && a[i] * p_err[i] > 0.0);
+        let vertical = !((self.thrust_high && p_err[2] > 0.0) || (self.thrust_low && p_err[2] < 0.0));
+        [horizontal(0), horizontal(1), vertical]
+    }
 }
 
 /// ```text
@@ -35,23 +61,28 @@ pub fn thrust_and_tilt(
     sin_psi: f64,
     cos_psi: f64,
 ) -> ThrustAndTilt {
-    let thrust_n =
-        (mass_kg * a[2] / cos_phi_cos_theta.max(MIN_TILT_COSINE)).clamp(1e-6, 4.0 * mass_kg * gravity_mps2);
+    let (thrust_min_n, thrust_max_n) = (1e-6, 4.0 * mass_kg * gravity_mps2);
+    let demand_n = mass_kg * a[2] / cos_phi_cos_theta.max(MIN_TILT_COSINE);
+    let thrust_n = demand_n.clamp(thrust_min_n, thrust_max_n);
     let u_x = mass_kg * a[0] / thrust_n;
     let u_y = mass_kg * a[1] / thrust_n;
     let s_phi = (u_x * sin_psi - u_y * cos_psi).clamp(-1.0, 1.0);
     let phi_d = s_phi.asin();
     // cos(asin(s)) = sqrt(1 - s^2), cheaper than a cosine; past the tilt limit use the limit's.
+    let phi_clipped = phi_d.abs() > MAX_TILT_RAD;
     let (phi_d, cos_phi_d) = if phi_d.abs() <= MAX_TILT_RAD {
         (phi_d, (1.0 - s_phi * s_phi).sqrt())
     } else {
         (phi_d.signum() * MAX_TILT_RAD, MAX_TILT_RAD.cos())
     };
-    let theta_d = ((u_x * cos_psi + u_y * sin_psi) / cos_phi_d)
-        .clamp(-1.0, 1.0)
-        .asin()
-        .clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
-    ThrustAndTilt { thrust_n, phi_d_rad: phi_d, theta_d_rad: theta_d }
+    let theta_raw = (u_x * cos_psi + u_y * sin_psi) / cos_phi_d;
+    let theta_d = theta_raw.clamp(-1.0, 1.0).asin().clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
+    let saturation = Saturation {
+        thrust_high: demand_n > thrust_max_n,
+        thrust_low: demand_n < thrust_min_n,
+        tilt: phi_clipped || theta_raw.abs() > MAX_TILT_RAD.sin(),
+    };
+    ThrustAndTilt { thrust_n, phi_d_rad: phi_d, theta_d_rad: theta_d, saturation }
 }
 
 /// Attitude errors `zeta~ = [phi_d - phi, theta_d - theta, wrap(psi_d - psi)]`.
@@ -108,10 +139,29 @@ mod tests {
     fn tilt_and_thrust_are_clipped() {
         let out = thrust_and_tilt(&Vector3::new(100.0, 0.0, 1.0), 0.5, 9.81, 1.0, 0.0, 1.0);
         assert_eq!(out.theta_d_rad, MAX_TILT_RAD);
+        assert_eq!(out.saturation, Saturation { tilt: true, ..Saturation::default() });
         let out = thrust_and_tilt(&Vector3::new(0.0, 0.0, -5.0), 0.5, 9.81, 1.0, 0.0, 1.0);
         assert_eq!(out.thrust_n, 1e-6);
+        assert_eq!(out.saturation, Saturation { thrust_low: true, ..Saturation::default() });
         let out = thrust_and_tilt(&Vector3::new(0.0, 0.0, 500.0), 0.5, 9.81, 1.0, 0.0, 1.0);
         assert_eq!(out.thrust_n, 4.0 * 0.5 * 9.81);
+        assert_eq!(out.saturation, Saturation { thrust_high: true, ..Saturation::default() });
+        let out = thrust_and_tilt(&Vector3::new(1.0, -1.0, 9.81), 0.5, 9.81, 1.0, 0.3, 0.95);
+        assert_eq!(out.saturation, Saturation::default());
+    }
+
+    #[test]
+    fn only_an_axis_pushing_into_its_limit_stops_integrating() {
+        let tilt = Saturation { tilt: true, ..Saturation::default() };
+        let a = Vector3::new(8.0, -1.0, 9.81);
+        // x asks for more of what is cut; y's error would reduce its demand; z is not cut.
+        assert_eq!(tilt.integrable(&a, &Vector3::new(1.0, 1.0, 1.0)), [false, true, true]);
+        assert_eq!(tilt.integrable(&a, &Vector3::new(-1.0, -1.0, 1.0)), [true, false, true]);
+        let high = Saturation { thrust_high: true, ..Saturation::default() };
+        assert_eq!(high.integrable(&a, &Vector3::new(1.0, 1.0, 1.0)), [true, true, false]);
+        assert_eq!(high.integrable(&a, &Vector3::new(1.0, 1.0, -1.0)), [true, true, true]);
+        let low = Saturation { thrust_low: true, ..Saturation::default() };
+        assert_eq!(low.integrable(&a, &Vector3::new(0.0, 0.0, -1.0)), [true, true, false]);
     }
 
     #[test]

@@ -1,12 +1,16 @@
-//! The two translational laws and the controller that runs one of them.
+//! The translational laws and the controller that runs one of them.
 //!
 //! - H-infinity (SPEC section 5): `a = a_d + g e + K_p p~ + K_v v~`.
 //! - Integral backstepping (SPEC section 6), per axis with `e1 = p~`, `xi = int e1`,
 //!   `e2 = v~ + b e1 + k xi`: `a = a_d + (1 - b^2 + k) e1 + (b + c) e2 - b k xi + g e`.
+//!   The protected law integrates an axis only while no limit of the cascade cuts the demand
+//!   the integral would raise (conditional integration); the unprotected law is the paper's.
+//! - hinf-i ([`crate::hinf_i`]): `a = a_d + g e + K_p p~ + K_v v~ - delta^`.
 //!
-//! Both continue through the cascade and attitude law of [`crate::cascade`].
+//! All continue through the cascade and attitude law of [`crate::cascade`].
 
 use crate::cascade::{attitude_error, attitude_torque, thrust_and_tilt};
+use crate::hinf_i::{DisturbanceObserver, HinfIGains};
 use crate::{AttitudeGains, HinfGains, IbsGains};
 use nalgebra::Vector3;
 use plant::{Command, EulerTrig, State, VehicleParams};
@@ -47,7 +51,11 @@ impl From<&VehicleParams> for NominalModel {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Law {
     Hinf(HinfGains),
+    /// IBS with conditional integration against thrust and tilt saturation.
     Ibs(IbsGains),
+    /// IBS as the paper has it: the integral winds up while the cascade saturates.
+    IbsUnprotected(IbsGains),
+    HinfI(HinfIGains),
 }
 
 /// Everything one control update computed, for the plant, the log and the metrics.
@@ -62,28 +70,43 @@ pub struct ControlOutput {
     pub zeta_err: Vector3<f64>,
 }
 
-/// A controller at a fixed control period. Its only state is the IBS integral.
+/// A controller at a fixed control period. Its state is the IBS integral and the hinf-i
+/// disturbance observer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Controller {
     pub law: Law,
     pub attitude: AttitudeGains,
     pub model: NominalModel,
-    /// Control period, also the step of the IBS forward-Euler integral.
+    /// Control period, also the step of the IBS forward-Euler integral and of the observer.
     pub dt_s: f64,
     integral: Vector3<f64>,
+    observer: DisturbanceObserver,
 }
 
 impl Controller {
     pub fn new(law: Law, attitude: AttitudeGains, model: NominalModel, dt_s: f64) -> Self {
-        Self { law, attitude, model, dt_s, integral: Vector3::zeros() }
+        Self {
+            law,
+            attitude,
+            model,
+            dt_s,
+            integral: Vector3::zeros(),
+            observer: DisturbanceObserver::default(),
+        }
     }
 
-    /// The IBS integral `xi` (zero for H-infinity).
+    /// The IBS integral `xi` (zero for the other laws).
     pub fn integral(&self) -> Vector3<f64> {
         self.integral
     }
 
-    /// Forgets the integral, for instance when the target jumps to a new leader.
+    /// The hinf-i disturbance estimate `delta^` in m/s^2 (zero for the other laws).
+    pub fn disturbance_estimate(&self) -> Vector3<f64> {
+        self.observer.estimate()
+    }
+
+    /// Forgets the integral, for instance when the target jumps to a new leader. The observer
+    /// keeps its estimate: the vehicle's disturbance does not change with its target.
     pub fn reset(&mut self) {
         self.integral = Vector3::zeros();
     }
@@ -106,25 +129,47 @@ impl Controller {
         let p_err = target.p - x.p;
         let v_err = target.v - x.v;
         let g = self.model.gravity_mps2;
+        let pd = |k: &HinfGains| target.a + k.k_p.component_mul(&p_err) + k.k_v.component_mul(&v_err);
         let mut a = match &self.law {
-            Law::Hinf(k) => target.a + k.k_p.component_mul(&p_err) + k.k_v.component_mul(&v_err),
-            Law::Ibs(k) => {
+            Law::Hinf(k) => pd(k),
+            Law::Ibs(k) | Law::IbsUnprotected(k) => {
                 let xi = self.integral;
                 let e2 = v_err + k.b.component_mul(&p_err) + k.k.component_mul(&xi);
                 let one = Vector3::repeat(1.0);
-                // Forward Euler: xi_{k+1} = xi_k + dt e1_k, used from the next update on.
-                self.integral += p_err * self.dt_s;
                 target.a
                     + (one - k.b.component_mul(&k.b) + k.k).component_mul(&p_err)
                     + (k.b + k.c).component_mul(&e2)
                     - k.b.component_mul(&k.k).component_mul(&xi)
             }
+            Law::HinfI(k) => pd(&k.hinf) - self.observer.update(&x.v, &k.observer_rad_s, g, self.dt_s),
         };
         a[2] += g;
 
         let (sp, cp) = (trig.sin[2], trig.cos[2]);
         let cos_tilt = trig.cos[0] * trig.cos[1];
         let tt = thrust_and_tilt(&a, self.model.mass_kg, g, cos_tilt, sp, cp);
+        match &self.law {
+            Law::Hinf(_) => {}
+            // Forward Euler: xi_{k+1} = xi_k + dt e1_k, used from the next update on. The
+            // integral raises `a` (its coefficient is c k > 0), so an axis whose demand a limit
+            // cuts stops integrating an error that would raise it further.
+            Law::Ibs(_) => {
+                let allowed = tt.saturation.integrable(&a, &p_err);
+                for (i, ok) in allowed.into_iter().enumerate() {
+                    if ok {
+                        self.integral[i] += p_err[i] * self.dt_s;
+                    }
+                }
+            }
+            Law::IbsUnprotected(_) => self.integral += p_err * self.dt_s,
+            Law::HinfI(_) => {
+                // The thrust direction R e of the measured attitude, with the thrust commanded.
+                let (s, c) = (&trig.sin, &trig.cos);
+                let dir =
+                    Vector3::new(cp * s[1] * c[0] + sp * s[0], sp * s[1] * c[0] - cp * s[0], c[1] * c[0]);
+                self.observer.applied(&x.v, &(dir * (tt.thrust_n / self.model.mass_kg)));
+            }
+        }
         let zeta_d = Vector3::new(tt.phi_d_rad, tt.theta_d_rad, target.psi_rad);
         let zeta_err = attitude_error(&zeta_d, &x.zeta);
         let torque_nm =
@@ -146,13 +191,70 @@ mod tests {
     use crate::HinfDesign;
     use approx::assert_relative_eq;
 
-    fn controllers() -> [Controller; 2] {
+    fn controllers() -> [Controller; 4] {
         let p = VehicleParams::TABLE_I;
         let g = HinfDesign::default().design(&p.inertia_kg_m2).expect("valid");
+        let i = crate::HinfIDesign::default().design(&p.inertia_kg_m2).expect("valid");
         [
             Controller::new(Law::Hinf(g), g.attitude(), (&p).into(), 1e-3),
             Controller::new(Law::Ibs(IbsGains::default()), g.attitude(), (&p).into(), 1e-3),
+            Controller::new(Law::IbsUnprotected(IbsGains::default()), g.attitude(), (&p).into(), 1e-3),
+            Controller::new(Law::HinfI(i), i.attitude(), (&p).into(), 1e-3),
         ]
+    }
+
+    /// Flies `c` on a vehicle with `mass_factor` times the nominal mass towards `target` for
+    /// `seconds`, the rotors as SPEC has them; returns the final state.
+    fn fly(
+        c: &mut Controller,
+        mass_factor: f64,
+        start: Vector3<f64>,
+        target: &Target,
+        seconds: f64,
+    ) -> State {
+        let truth = VehicleParams::TABLE_I.with_mass_factor(mass_factor);
+        let mut v = plant::Vehicle::new(truth, State::at_rest(start, 0.0));
+        for k in 0..(seconds / c.dt_s).round() as u64 {
+            let out = c.update(&v.state, target, v.last.omega_r_rad_s);
+            v.step(k, &out.command, &plant::Disturbance::default(), c.dt_s);
+        }
+        v.state
+    }
+
+    #[test]
+    fn hinf_i_removes_the_offset_of_a_wrong_mass_and_h_infinity_does_not() {
+        let target = Target::hold(Vector3::new(0.0, 0.0, 1.0), 0.0);
+        for factor in [1.3, 0.7, 1.2] {
+            let [mut h, _, _, mut i] = controllers();
+            let end = fly(&mut h, factor, target.p, &target, 20.0);
+            // A PD law settles (m/m^ - 1) g / K_p below the target.
+            let expected = (factor - 1.0) * 9.81 / 4.0;
+            assert!((target.p[2] - end.p[2] - expected).abs() < 1e-3, "{factor}: {}", end.p[2]);
+            let end = fly(&mut i, factor, target.p, &target, 20.0);
+            assert!((end.p - target.p).norm() < 1e-6, "hinf-i, mass x{factor}: {:?}", end.p);
+            // Hovering takes factor m^ g: the observer sees the missing (1 - factor) g.
+            let mass_error = (1.0 - factor) * 9.81;
+            assert!(
+                (i.disturbance_estimate()[2] - mass_error).abs() < 1e-6,
+                "{:?}",
+                i.disturbance_estimate()
+            );
+        }
+    }
+
+    #[test]
+    fn saturation_winds_up_only_the_unprotected_integral() {
+        // 30 m away: the tilt saturates for seconds on the way.
+        let target = Target::hold(Vector3::new(30.0, 0.0, 1.0), 0.0);
+        let [_, mut protected, mut unprotected, mut hinf_i] = controllers();
+        fly(&mut protected, 1.0, Vector3::new(0.0, 0.0, 1.0), &target, 3.0);
+        fly(&mut unprotected, 1.0, Vector3::new(0.0, 0.0, 1.0), &target, 3.0);
+        fly(&mut hinf_i, 1.0, Vector3::new(0.0, 0.0, 1.0), &target, 3.0);
+        let (p, u) = (protected.integral()[0], unprotected.integral()[0]);
+        assert!(u > 40.0, "the unprotected integral grows with the error: {u}");
+        assert!(p < 0.2 * u, "protected {p}, unprotected {u}");
+        // The observer sees the applied tilt, not the demand: no disturbance, no estimate.
+        assert!(hinf_i.disturbance_estimate().norm() < 0.05, "{:?}", hinf_i.disturbance_estimate());
     }
 
     #[test]
@@ -167,7 +269,7 @@ mod tests {
 
     #[test]
     fn ibs_law_matches_hand_computation() {
-        let [_, mut c] = controllers();
+        let [_, mut c, _, _] = controllers();
         let x = State::at_rest(Vector3::zeros(), 0.0);
         let target = Target { p: Vector3::new(0.0, 0.0, 0.1), ..Target::default() };
         let first = c.update(&x, &target, 0.0);
@@ -185,7 +287,7 @@ mod tests {
 
     #[test]
     fn hinf_law_matches_hand_computation() {
-        let [mut c, _] = controllers();
+        let [mut c, ..] = controllers();
         let x = State { v: Vector3::new(0.1, 0.0, 0.0), ..State::default() };
         let target =
             Target { p: Vector3::new(0.2, 0.0, 0.0), a: Vector3::new(0.0, 0.5, 0.0), ..Target::default() };

@@ -145,9 +145,13 @@ pub enum GainError {
     NotPositive { name: &'static str, axis: usize, value: f64 },
     #[error("{}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
     Violated(Vec<Violation>),
+    #[error("(D1) hinf-i needs gamma > sqrt 2 (its tracking loop is designed for gamma_T = sqrt(gamma^2 - 1) > 1), got {0}")]
+    IntegralGamma(f64),
+    #[error("(D2) the observer bandwidth L on {axis} must be a finite number > 0 rad/s, got {value}", axis = AXES[*.axis])]
+    ObserverBandwidth { axis: usize, value: f64 },
 }
 
-fn check_positive(name: &'static str, v: &Vector3<f64>) -> Result<(), GainError> {
+pub(crate) fn check_positive(name: &'static str, v: &Vector3<f64>) -> Result<(), GainError> {
     for axis in 0..3 {
         let value = v[axis];
         if !value.is_finite() {
@@ -220,7 +224,7 @@ impl HinfDesign {
 }
 
 /// Three significant digits, without trailing noise: `3.1`, `3.46`, `0.192`, `1.2e-6`.
-fn sig3(x: f64) -> String {
+pub(crate) fn sig3(x: f64) -> String {
     if x == 0.0 || !x.is_finite() {
         return format!("{x}");
     }

@@ -1,5 +1,5 @@
 //! Formation controllers: pure functions of (state, reference, gains) plus the little state a
-//! controller owns (the IBS integral). No I/O, no async; the Zenoh agent wraps this crate.
+//! controller owns (the IBS integral, the hinf-i observer). No I/O, no async; the Zenoh agent wraps this crate.
 //!
 //! # Layout
 //! - [`gains`]: H-infinity gains designed from gamma and W1..W4 by Theorem 2, or checked when
@@ -8,14 +8,18 @@
 //!   and `(d, rho, sigma)` (SPEC section 3), and named shapes for N followers.
 //! - [`cascade`]: desired specific thrust -> thrust and desired tilt; the attitude law
 //!   (SPEC section 4), shared by both controllers.
-//! - [`controller`]: the H-infinity and IBS translational laws and the [`Controller`] that
-//!   runs one of them at the control rate.
+//! - [`hinf_i`]: hinf-i, H-infinity with integral action through a disturbance observer:
+//!   its design (Theorem 2 extended, conditions (D1), (D2)) and the observer.
+//! - [`controller`]: the H-infinity, IBS (protected against windup or as the paper has it)
+//!   and hinf-i translational laws and the [`Controller`] that runs one of them.
 
 pub mod cascade;
 pub mod controller;
 pub mod formation;
 pub mod gains;
+pub mod hinf_i;
 
 pub use controller::{ControlOutput, Controller, Law, NominalModel, Target};
 pub use formation::{follower_target, Geometry, LeaderSample};
 pub use gains::{AttitudeGains, GainError, HinfDesign, HinfGains, IbsGains, Violation};
+pub use hinf_i::{HinfIDesign, HinfIGains};
