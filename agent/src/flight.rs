@@ -4,7 +4,7 @@
 //! The reference is the named scenario's, or the assignment's waypoint path; the gains are the
 //! coordinator's final ones (designed or explicit, already checked), used as they come.
 
-use control::{AttitudeGains, Controller, HinfGains, IbsGains, Law, NominalModel};
+use control::{AttitudeGains, Controller, HinfGains, HinfIGains, IbsGains, Law, NominalModel};
 use nalgebra::Vector3;
 use plant::{State, Vehicle};
 use sim::fleet::{Agent, Role as SimRole};
@@ -135,6 +135,10 @@ pub fn law_of(spec: &ControllerSpec) -> (Law, AttitudeGains) {
             Law::Ibs(IbsGains { b: v(b), c: v(c), k: v(k) }),
             AttitudeGains { k_zeta: v(k_zeta), k_eta: v(k_eta) },
         ),
+        ControllerSpec::HinfI { k_p, k_v, k_zeta, k_eta, observer_rad_s } => {
+            let hinf = HinfGains { k_p: v(k_p), k_v: v(k_v), k_zeta: v(k_zeta), k_eta: v(k_eta) };
+            (Law::HinfI(HinfIGains { hinf, observer_rad_s: v(observer_rad_s) }), hinf.attitude())
+        }
     }
 }
 

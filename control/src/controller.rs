@@ -16,6 +16,9 @@ use nalgebra::Vector3;
 use plant::{Command, EulerTrig, State, VehicleParams};
 use serde::{Deserialize, Serialize};
 
+/// hinf-i's estimate may lower the vertical specific thrust to this fraction of g, no further.
+pub const MIN_COMPENSATED_THRUST: f64 = 0.3;
+
 /// What a vehicle is asked to track at one instant: position, velocity, acceleration, heading.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Target {
@@ -39,11 +42,19 @@ pub struct NominalModel {
     pub mass_kg: f64,
     pub gravity_mps2: f64,
     pub rotor_inertia_kg_m2: f64,
+    /// The nominal vehicle, for its rotor mixer: the thrust four rotors really give when a
+    /// command asks for less than none on one of them, which hinf-i's observer must know.
+    pub mixer: VehicleParams,
 }
 
 impl From<&VehicleParams> for NominalModel {
     fn from(p: &VehicleParams) -> Self {
-        Self { mass_kg: p.mass_kg, gravity_mps2: p.gravity_mps2, rotor_inertia_kg_m2: p.rotor_inertia_kg_m2 }
+        Self {
+            mass_kg: p.mass_kg,
+            gravity_mps2: p.gravity_mps2,
+            rotor_inertia_kg_m2: p.rotor_inertia_kg_m2,
+            mixer: *p,
+        }
     }
 }
 
@@ -141,13 +152,26 @@ impl Controller {
                     + (k.b + k.c).component_mul(&e2)
                     - k.b.component_mul(&k.k).component_mul(&xi)
             }
-            Law::HinfI(k) => pd(&k.hinf) - self.observer.update(&x.v, &k.observer_rad_s, g, self.dt_s),
+            Law::HinfI(k) => {
+                let pd = pd(&k.hinf);
+                let mut a = pd - self.observer.update(&x.v, &k.observer_rad_s, g, self.dt_s);
+                // Cancelling a strong upward push would take the thrust to nothing, and with it
+                // the rotors' authority over the attitude: the estimate may lower the vertical
+                // demand to a floor, the feedback alone as far as it asks (as H-infinity).
+                let floor = MIN_COMPENSATED_THRUST * g - g;
+                a[2] = a[2].max(floor.min(pd[2]));
+                a
+            }
         };
         a[2] += g;
 
         let (sp, cp) = (trig.sin[2], trig.cos[2]);
         let cos_tilt = trig.cos[0] * trig.cos[1];
         let tt = thrust_and_tilt(&a, self.model.mass_kg, g, cos_tilt, sp, cp);
+        let zeta_d = Vector3::new(tt.phi_d_rad, tt.theta_d_rad, target.psi_rad);
+        let zeta_err = attitude_error(&zeta_d, &x.zeta);
+        let torque_nm =
+            attitude_torque(&self.attitude, &zeta_err, &x.eta, omega_r_rad_s, self.model.rotor_inertia_kg_m2);
         match &self.law {
             Law::Hinf(_) => {}
             // Forward Euler: xi_{k+1} = xi_k + dt e1_k, used from the next update on. The
@@ -163,17 +187,16 @@ impl Controller {
             }
             Law::IbsUnprotected(_) => self.integral += p_err * self.dt_s,
             Law::HinfI(_) => {
-                // The thrust direction R e of the measured attitude, with the thrust commanded.
+                // The thrust direction R e of the measured attitude, with the thrust the rotors
+                // give: at a low thrust the mixer's clipping adds to it, and an observer that
+                // believed the command would wind up against the floor.
+                let rotors = plant::mix(&Command { thrust_n: tt.thrust_n, torque_nm }, &self.model.mixer);
                 let (s, c) = (&trig.sin, &trig.cos);
                 let dir =
                     Vector3::new(cp * s[1] * c[0] + sp * s[0], sp * s[1] * c[0] - cp * s[0], c[1] * c[0]);
-                self.observer.applied(&x.v, &(dir * (tt.thrust_n / self.model.mass_kg)));
+                self.observer.applied(&x.v, &(dir * (rotors.thrust_n / self.model.mass_kg)));
             }
         }
-        let zeta_d = Vector3::new(tt.phi_d_rad, tt.theta_d_rad, target.psi_rad);
-        let zeta_err = attitude_error(&zeta_d, &x.zeta);
-        let torque_nm =
-            attitude_torque(&self.attitude, &zeta_err, &x.eta, omega_r_rad_s, self.model.rotor_inertia_kg_m2);
         ControlOutput {
             command: Command { thrust_n: tt.thrust_n, torque_nm },
             specific_thrust: a,

@@ -20,7 +20,7 @@
 //!   in the `handlers` module docs.
 
 use control::formation::{check_separation, shape, spread};
-use control::{HinfDesign, HinfGains, IbsGains};
+use control::{HinfDesign, HinfGains, HinfIDesign, IbsGains};
 use nalgebra::Vector3;
 use plant::VehicleParams;
 use sim::scenario::WAYPOINTS;
@@ -65,7 +65,8 @@ fn to_control(g: &Geometry) -> control::Geometry {
 /// The controller and its final gains. H-infinity: the design of Theorem 2 for `gamma` and the
 /// weights (SPEC defaults for what is not given), or the explicit gains checked against every
 /// condition of it; a refusal names the violated condition. IBS: the explicit or default
-/// gains, validated, with the H-infinity attitude gains (the offline runner's choice).
+/// gains, validated, with the H-infinity attitude gains (the offline runner's choice). hinf-i:
+/// designed from `gamma` and the weights (explicit gains refused); a refusal names (D1).
 pub fn controller(spec: &MissionSpec) -> Result<ControllerSpec, String> {
     let kind: ControllerKind = spec.controller.parse()?;
     let j = VehicleParams::TABLE_I.inertia_kg_m2;
@@ -74,21 +75,31 @@ pub fn controller(spec: &MissionSpec) -> Result<ControllerSpec, String> {
     if let Some(w) = &spec.weights {
         (design.w1, design.w2, design.w3, design.w4) = (w.w1.into(), w.w2.into(), w.w3.into(), w.w4.into());
     }
-    let g = match &spec.hinf_gains {
-        Some(k) => {
-            HinfGains { k_p: k.k_p.into(), k_v: k.k_v.into(), k_zeta: k.k_zeta.into(), k_eta: k.k_eta.into() }
-        }
-        None => design.design(&j).map_err(|e| format!("gains fail Theorem 2: {e}"))?,
+    let hinf_gains = || {
+        let g = match &spec.hinf_gains {
+            Some(k) => HinfGains {
+                k_p: k.k_p.into(),
+                k_v: k.k_v.into(),
+                k_zeta: k.k_zeta.into(),
+                k_eta: k.k_eta.into(),
+            },
+            None => design.design(&j).map_err(|e| format!("gains fail Theorem 2: {e}"))?,
+        };
+        design.check(&g, &j).map_err(|e| format!("gains fail Theorem 2: {e}"))?;
+        Ok::<_, String>(g)
     };
-    design.check(&g, &j).map_err(|e| format!("gains fail Theorem 2: {e}"))?;
     Ok(match kind {
-        ControllerKind::Hinf => ControllerSpec::Hinf {
-            k_p: g.k_p.into(),
-            k_v: g.k_v.into(),
-            k_zeta: g.k_zeta.into(),
-            k_eta: g.k_eta.into(),
-        },
+        ControllerKind::Hinf => {
+            let g = hinf_gains()?;
+            ControllerSpec::Hinf {
+                k_p: g.k_p.into(),
+                k_v: g.k_v.into(),
+                k_zeta: g.k_zeta.into(),
+                k_eta: g.k_eta.into(),
+            }
+        }
         ControllerKind::Ibs => {
+            let g = hinf_gains()?;
             let ibs = spec.ibs_gains.map_or_else(IbsGains::default, |i| IbsGains {
                 b: i.b.into(),
                 c: i.c.into(),
@@ -103,6 +114,24 @@ pub fn controller(spec: &MissionSpec) -> Result<ControllerSpec, String> {
                 k_eta: g.k_eta.into(),
             }
         }
+        ControllerKind::HinfI => {
+            if spec.hinf_gains.is_some() {
+                return Err(
+                    "hinf-i designs its gains from gamma and the weights; explicit gains are for hinf".into(),
+                );
+            }
+            let i = HinfIDesign { hinf: design, ..HinfIDesign::default() }
+                .design(&j)
+                .map_err(|e| format!("gains fail the hinf-i design: {e}"))?;
+            ControllerSpec::HinfI {
+                k_p: i.hinf.k_p.into(),
+                k_v: i.hinf.k_v.into(),
+                k_zeta: i.hinf.k_zeta.into(),
+                k_eta: i.hinf.k_eta.into(),
+                observer_rad_s: i.observer_rad_s.into(),
+            }
+        }
+        ControllerKind::IbsUnprotected => return Err(format!("{kind} is for offline comparison only")),
     })
 }
 

@@ -5,7 +5,7 @@
 //! ```toml
 //! scenario = "path2"            # path1 | path2 | square | helix | eight
 //! circumstance = "disturbed"    # nominal | disturbed | plus30 | minus30 | leader-only | mass20
-//! controller = "hinf"           # hinf | ibs, for every vehicle ...
+//! controller = "hinf"           # hinf | ibs | hinf-i | ibs-unprotected, for every vehicle ...
 //! vehicle_controllers = ["hinf", "ibs"]  # ... or one per vehicle, leader first
 //! followers = 1
 //! duration_s = 120.0
@@ -26,6 +26,9 @@
 //! b = 2.0
 //! c = 2.0
 //! k = 1.0
+//!
+//! [hinf_i]                      # gamma and W1..W4 are [hinf]'s; the tracking loop is designed
+//! observer_rad_s = 10.0         # for sqrt(gamma^2 - 1), so hinf-i needs gamma > sqrt 2 (D1)
 //! ```
 
 use crate::mission::{ControllerKind, RunSpec};
@@ -77,6 +80,17 @@ pub struct HinfConfig {
     pub gains: Option<HinfGainsConfig>,
 }
 
+/// hinf-i's own input; its gamma and weights are those of [`HinfConfig`].
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HinfIConfig {
+    /// Disturbance-observer bandwidth L (rad/s), > 0 and at most [`MAX_OBSERVER_RAD_S`].
+    pub observer_rad_s: Option<Axes>,
+}
+
+/// Beyond this the observer only follows the attitude loop's transients (about 20 rad/s).
+pub const MAX_OBSERVER_RAD_S: f64 = 1000.0;
+
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IbsConfig {
@@ -101,6 +115,7 @@ pub struct RunConfig {
     pub log_hz: Option<f64>,
     pub hinf: Option<HinfConfig>,
     pub ibs: Option<IbsConfig>,
+    pub hinf_i: Option<HinfIConfig>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -113,6 +128,8 @@ pub enum ConfigError {
     Gains(#[from] GainError),
     #[error("IBS gains: {0}")]
     IbsGains(GainError),
+    #[error("hinf-i gains: {0}")]
+    HinfIGains(GainError),
     #[error("{field}: {reason}")]
     Invalid { field: &'static str, reason: String },
 }
@@ -165,6 +182,7 @@ impl RunConfig {
             log_hz: over.log_hz.or(self.log_hz),
             hinf,
             ibs,
+            hinf_i: over.hinf_i.or(self.hinf_i),
         }
     }
 
@@ -257,6 +275,22 @@ impl RunConfig {
             };
             spec.ibs_gains.validate().map_err(ConfigError::IbsGains)?;
         }
+        if let Some(l) = self.hinf_i.as_ref().and_then(|h| h.observer_rad_s) {
+            let l = l.vector();
+            if l.max() > MAX_OBSERVER_RAD_S {
+                return Err(invalid(
+                    "observer_rad_s",
+                    format!("must be at most {MAX_OBSERVER_RAD_S}, got {}", l.max()),
+                ));
+            }
+            spec.hinf_i_design.observer_rad_s = l;
+        }
+        // Designed only when flown: a gamma in (1, sqrt 2] is valid for H-infinity alone.
+        spec.hinf_i_design.hinf = spec.hinf_design;
+        if spec.controllers.contains(&ControllerKind::HinfI) {
+            spec.hinf_i_gains =
+                spec.hinf_i_design.design(&spec.params.inertia_kg_m2).map_err(ConfigError::HinfIGains)?;
+        }
         Ok((spec, OutputOptions { log_hz }))
     }
 }
@@ -300,6 +334,31 @@ mod tests {
         let weak =
             "[hinf]\ngains = { k_p = 4.0, k_v = [4.0, 3.1, 4.0], k_zeta = 2.0, k_eta = [0.2, 0.2, 0.25] }";
         assert_eq!(bad(weak), "H-infinity gains: K_v on y: 3.1 < 4 required by (17)");
+        assert!(bad("controller = \"hinf-i\"\n[hinf]\ngamma = 1.3").starts_with("hinf-i gains: (D1)"));
+        assert!(bad("controller = \"hinf-i\"\n[hinf_i]\nobserver_rad_s = [10, 0, 10]").contains("(D2)"));
+        assert!(bad("[hinf_i]\nobserver_rad_s = 1e6").contains("observer_rad_s"));
+    }
+
+    #[test]
+    fn hinf_i_follows_the_hinf_design_and_its_own_observer() {
+        let cfg = RunConfig::from_toml(
+            "controller = \"hinf-i\"\n[hinf]\ngamma = 3.0\n[hinf_i]\nobserver_rad_s = 20.0",
+        )
+        .expect("parses");
+        let (spec, _) = cfg.resolve().expect("valid");
+        assert_eq!(spec.controllers[0], ControllerKind::HinfI);
+        assert_eq!(spec.hinf_i_design.hinf.gamma, 3.0);
+        assert_eq!(spec.hinf_i_gains.observer_rad_s, Vector3::repeat(20.0));
+        // gamma_T = sqrt 8: a = 8/7, K_p = sqrt(8/7 * 12).
+        approx::assert_relative_eq!(
+            spec.hinf_i_gains.hinf.k_p[0],
+            (8.0f64 / 7.0 * 12.0).sqrt(),
+            epsilon = 1e-12
+        );
+        // H-infinity alone may take a gamma hinf-i refuses.
+        let (spec, _) =
+            RunConfig::from_toml("[hinf]\ngamma = 1.3").expect("parses").resolve().expect("valid");
+        assert_eq!(spec.hinf_design.gamma, 1.3);
     }
 
     #[test]

@@ -3,35 +3,59 @@
 
 use crate::fleet::{Agent, Role};
 use crate::scenario::{Circumstance, Scenario};
-use control::{AttitudeGains, Controller, HinfDesign, HinfGains, IbsGains, Law, NominalModel};
+use control::{
+    AttitudeGains, Controller, HinfDesign, HinfGains, HinfIDesign, HinfIGains, IbsGains, Law, NominalModel,
+};
 use plant::{State, Vehicle, VehicleParams};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
 pub enum ControllerKind {
+    #[serde(rename = "hinf")]
     Hinf,
+    /// IBS with conditional integration against saturation.
+    #[serde(rename = "ibs")]
     Ibs,
+    /// H-infinity with integral action through a disturbance observer (`control::hinf_i`).
+    #[serde(rename = "hinf-i")]
+    HinfI,
+    /// IBS as the paper has it, its integral unprotected against saturation.
+    #[serde(rename = "ibs-unprotected")]
+    IbsUnprotected,
+}
+
+/// Every controller name, as the configuration, the CLI and missions spell them.
+pub const CONTROLLERS: [&str; 4] = ["hinf", "ibs", "hinf-i", "ibs-unprotected"];
+
+impl ControllerKind {
+    pub const ALL: [ControllerKind; 4] = [Self::Hinf, Self::Ibs, Self::HinfI, Self::IbsUnprotected];
+
+    /// Whether missions can fly it: the unprotected IBS exists for the paper's comparison
+    /// offline and has no assignment on the wire.
+    pub fn flies_missions(self) -> bool {
+        self != Self::IbsUnprotected
+    }
 }
 
 impl FromStr for ControllerKind {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "hinf" => Ok(Self::Hinf),
-            "ibs" => Ok(Self::Ibs),
-            other => Err(format!("unknown controller {other:?} (expected hinf or ibs)")),
-        }
+        Self::ALL
+            .into_iter()
+            .find(|k| k.to_string() == s)
+            .ok_or_else(|| format!("unknown controller {s:?} (expected one of {})", CONTROLLERS.join(", ")))
     }
 }
 
 impl fmt::Display for ControllerKind {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
-            Self::Hinf => "hinf",
-            Self::Ibs => "ibs",
+            Self::Hinf => CONTROLLERS[0],
+            Self::Ibs => CONTROLLERS[1],
+            Self::HinfI => CONTROLLERS[2],
+            Self::IbsUnprotected => CONTROLLERS[3],
         })
     }
 }
@@ -46,6 +70,10 @@ pub struct RunSpec {
     /// Designed from `hinf_design`, or given and checked against it.
     pub hinf_gains: HinfGains,
     pub ibs_gains: IbsGains,
+    /// hinf-i's design shares gamma and the weights of `hinf_design`; it adds the observer.
+    pub hinf_i_design: HinfIDesign,
+    /// Designed from `hinf_i_design`.
+    pub hinf_i_gains: HinfIGains,
     pub duration_s: f64,
     pub dt_s: f64,
     /// Steps between the leader publishing a sample and a follower holding it.
@@ -67,6 +95,8 @@ impl RunSpec {
         let params = VehicleParams::TABLE_I;
         let hinf_design = HinfDesign::default();
         let hinf_gains = hinf_design.design(&params.inertia_kg_m2)?;
+        let hinf_i_design = HinfIDesign { hinf: hinf_design, ..HinfIDesign::default() };
+        let hinf_i_gains = hinf_i_design.design(&params.inertia_kg_m2)?;
         Ok(Self {
             duration_s: scenario.duration_s,
             scenario,
@@ -75,6 +105,8 @@ impl RunSpec {
             hinf_design,
             hinf_gains,
             ibs_gains: IbsGains::default(),
+            hinf_i_design,
+            hinf_i_gains,
             dt_s: 1e-3,
             delay_steps: 0,
             exchange_every_steps: 1,
@@ -99,14 +131,20 @@ impl RunSpec {
         (self.duration_s / self.dt_s).round() as u64
     }
 
-    pub fn attitude_gains(&self) -> AttitudeGains {
-        self.hinf_gains.attitude()
+    /// The attitude gains of a controller: hinf-i's own design, H-infinity's for the others.
+    pub fn attitude_gains(&self, kind: ControllerKind) -> AttitudeGains {
+        match kind {
+            ControllerKind::HinfI => self.hinf_i_gains.attitude(),
+            _ => self.hinf_gains.attitude(),
+        }
     }
 
     pub fn law(&self, kind: ControllerKind) -> Law {
         match kind {
             ControllerKind::Hinf => Law::Hinf(self.hinf_gains),
             ControllerKind::Ibs => Law::Ibs(self.ibs_gains),
+            ControllerKind::HinfI => Law::HinfI(self.hinf_i_gains),
+            ControllerKind::IbsUnprotected => Law::IbsUnprotected(self.ibs_gains),
         }
     }
 
@@ -127,7 +165,7 @@ impl RunSpec {
                     vehicle: Vehicle::new(truth, State::at_rest(start, 0.0)),
                     controller: Controller::new(
                         self.law(*kind),
-                        self.attitude_gains(),
+                        self.attitude_gains(*kind),
                         NominalModel::from(&self.params),
                         self.dt_s,
                     ),

@@ -27,7 +27,10 @@ impl Case {
     }
 }
 
-/// Every case of the study, H-infinity and IBS side by side.
+/// The controllers of the study, side by side in every case: the paper's two and hinf-i.
+pub const STUDIED: [ControllerKind; 3] = [ControllerKind::Hinf, ControllerKind::Ibs, ControllerKind::HinfI];
+
+/// Every case of the study, each controller of [`STUDIED`] side by side.
 pub fn matrix() -> Vec<Case> {
     use Circumstance::*;
     let mut pairs: Vec<(&'static str, Circumstance)> = Vec::new();
@@ -44,11 +47,7 @@ pub fn matrix() -> Vec<Case> {
     pairs
         .into_iter()
         .flat_map(|(scenario, circumstance)| {
-            [ControllerKind::Hinf, ControllerKind::Ibs].map(|controller| Case {
-                scenario,
-                circumstance,
-                controller,
-            })
+            STUDIED.map(|controller| Case { scenario, circumstance, controller })
         })
         .collect()
 }
@@ -314,7 +313,7 @@ mod tests {
     #[test]
     fn matrix_has_every_case_once() {
         let m = matrix();
-        assert_eq!(m.len(), 2 * (2 * 5 + 3 * 3));
+        assert_eq!(m.len(), STUDIED.len() * (2 * 5 + 3 * 3));
         let mut names: Vec<String> = m.iter().map(Case::dir_name).collect();
         names.sort();
         names.dedup();

@@ -30,7 +30,7 @@ pub struct SimArgs {
     /// nominal | disturbed | plus30 | minus30 | leader-only | mass20
     #[arg(long)]
     circumstance: Option<String>,
-    /// hinf | ibs, for every vehicle
+    /// hinf | ibs | hinf-i | ibs-unprotected, for every vehicle
     #[arg(long)]
     controller: Option<String>,
     /// One controller per vehicle, leader first, comma separated (e.g. hinf,ibs)
@@ -74,6 +74,7 @@ impl SimArgs {
             log_hz: self.log_hz,
             hinf: self.gamma.map(|g| HinfConfig { gamma: Some(g), ..Default::default() }),
             ibs: None,
+            hinf_i: None,
         }
     }
 }

@@ -54,6 +54,7 @@ fn config_error(e: ConfigError) -> AppError {
         ConfigError::Scenario(ScenarioError::UnknownCircumstance(_)) => AppError::invalid("circumstance", e),
         ConfigError::Gains(g) => gain_error(g, "gains"),
         ConfigError::IbsGains(g) => gain_error(g, "ibs"),
+        ConfigError::HinfIGains(g) => gain_error(g, "gains"),
         ConfigError::Invalid { field, reason } => AppError::invalid(field, reason),
         ConfigError::Parse(reason) => AppError::Malformed { field: "body".into(), reason },
     }
@@ -61,7 +62,8 @@ fn config_error(e: ConfigError) -> AppError {
 
 fn gain_error(e: GainError, group: &str) -> AppError {
     let field = match &e {
-        GainError::Gamma(_) => "gamma".to_string(),
+        GainError::Gamma(_) | GainError::IntegralGamma(_) => "gamma".to_string(),
+        GainError::ObserverBandwidth { .. } => "observer_rad_s".to_string(),
         GainError::NotFinite { name, .. } | GainError::NotPositive { name, .. } => match *name {
             "W1" | "W2" | "W3" | "W4" => format!("weights.{}", name.to_lowercase()),
             "J" => "inertia".to_string(),
@@ -233,6 +235,9 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
         ..RunConfig::default()
     };
     let (run, _) = config.resolve().map_err(config_error)?;
+    if let Some(kind) = run.controllers.iter().find(|k| !k.flies_missions()) {
+        return Err(AppError::invalid("controller", format!("{kind} is for offline comparison only")));
+    }
     let formation = formation(body.formation.as_ref(), &flown, followers)?;
     let leader = check_leader(body.leader, roster)?;
     let publish_every_steps = body.publish_every_steps.unwrap_or(DEFAULT_PUBLISH_EVERY_STEPS);

@@ -30,7 +30,7 @@ pub enum MissionRequest {
 pub struct MissionSpec {
     /// Named scenario, e.g. `"path1"`.
     pub scenario: String,
-    /// `"hinf"` or `"ibs"`.
+    /// `"hinf"`, `"ibs"` or `"hinf-i"`.
     pub controller: String,
     /// H-infinity attenuation level (> 1); `None` for the default design.
     pub gamma: Option<f64>,

@@ -12,8 +12,11 @@ use crate::ids::AgentId;
 pub enum ControllerSpec {
     /// 0: H-infinity law (SPEC section 5).
     Hinf { k_p: [f64; 3], k_v: [f64; 3], k_zeta: [f64; 3], k_eta: [f64; 3] },
-    /// 1: integral backstepping (SPEC section 6).
+    /// 1: integral backstepping (SPEC section 6), protected against integral windup.
     Ibs { b: [f64; 3], c: [f64; 3], k: [f64; 3], k_zeta: [f64; 3], k_eta: [f64; 3] },
+    /// 2: hinf-i, H-infinity with a disturbance observer of bandwidth `observer_rad_s`
+    /// (`docs/MODEL-hinf-i.md`).
+    HinfI { k_p: [f64; 3], k_v: [f64; 3], k_zeta: [f64; 3], k_eta: [f64; 3], observer_rad_s: [f64; 3] },
 }
 
 /// Everything an agent needs to fly its part of a mission; published on

@@ -108,7 +108,17 @@ pub fn assignments() -> Vec<Assignment> {
         reference: Some(waypoint_reference()),
         ..follower.clone()
     };
-    vec![follower, leader, waypoints]
+    let hinf_i = Assignment {
+        controller: ControllerSpec::HinfI {
+            k_p: [4.2426; 3],
+            k_v: [4.3271; 3],
+            k_zeta: [2.1213; 3],
+            k_eta: [0.2037, 0.2037, 0.2606],
+            observer_rad_s: [10.0; 3],
+        },
+        ..follower.clone()
+    };
+    vec![follower, leader, waypoints, hinf_i]
 }
 
 pub fn clock_ticks() -> Vec<ClockTick> {
