@@ -41,10 +41,12 @@ pub struct HinfIDesign {
 }
 
 impl Default for HinfIDesign {
-    /// The H-infinity defaults (gamma = 2, SPEC weights) and L = 10 rad/s on every axis: a
-    /// 0.1 s time constant, fast against the 0.25 s pulses, slow against the attitude loop.
+    /// The H-infinity defaults (gamma = 2, SPEC weights) and L = 20 rad/s on every axis: a
+    /// 50 ms time constant, fast against the 0.25 s pulses and against a vehicle accelerating
+    /// with a wrong mass (the lag leaves `delta' / L`). The observer sees the measured attitude,
+    /// so the attitude loop's lag does not enter it; a noisy velocity would argue for less.
     fn default() -> Self {
-        Self { hinf: HinfDesign::default(), observer_rad_s: Vector3::repeat(10.0) }
+        Self { hinf: HinfDesign::default(), observer_rad_s: Vector3::repeat(20.0) }
     }
 }
 
@@ -157,7 +159,7 @@ mod tests {
             Vector3::repeat((1.5 * (4.0 + 2.0 * 18f64.sqrt())).sqrt()),
             epsilon = 1e-12
         );
-        assert_eq!(g.observer_rad_s, Vector3::repeat(10.0));
+        assert_eq!(g.observer_rad_s, Vector3::repeat(20.0));
     }
 
     #[test]
@@ -173,7 +175,6 @@ mod tests {
         assert_eq!(e, "(D2) the observer bandwidth L on y must be a finite number > 0 rad/s, got 0");
         // H-infinity's own gains are too weak for gamma_T = sqrt 3: (15) names it.
         let weak = HinfIGains { hinf: HinfDesign::default().design(&J).expect("valid"), ..g };
-        let weak = HinfIGains { observer_rad_s: Vector3::repeat(10.0), ..weak };
         let e = d.check(&weak, &J).expect_err("designed for gamma 2, not sqrt 3").to_string();
         assert!(e.contains("K_p on x: 4 < 4.24 required by (15)"), "{e}");
     }

@@ -28,7 +28,7 @@
 //! k = 1.0
 //!
 //! [hinf_i]                      # gamma and W1..W4 are [hinf]'s; the tracking loop is designed
-//! observer_rad_s = 10.0         # for sqrt(gamma^2 - 1), so hinf-i needs gamma > sqrt 2 (D1)
+//! observer_rad_s = 20.0         # for sqrt(gamma^2 - 1), so hinf-i needs gamma > sqrt 2 (D1)
 //! ```
 
 use crate::mission::{ControllerKind, RunSpec};

@@ -14,6 +14,7 @@
 //! - [`output`]: one run written to a directory (log, metrics, figures), atomically.
 //! - [`config`]: the TOML run configuration, validated into a [`RunSpec`].
 //! - [`study`]: `swarm reproduce`, the whole matrix in parallel, and REPORT.md.
+//! - [`targets`]: REPORT.md's verdict on hinf-i and the L2-gain certificate lines.
 
 pub mod config;
 pub mod figures;
@@ -26,6 +27,7 @@ pub mod reference;
 pub mod runner;
 pub mod scenario;
 pub mod study;
+pub mod targets;
 
 pub use mission::{ControllerKind, RunSpec};
 pub use scenario::{Circumstance, Scenario};

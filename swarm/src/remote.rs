@@ -100,7 +100,7 @@ pub struct SpecArgs {
     /// Named scenario: path1, path2, square, helix, eight.
     #[arg(long, default_value = "path1")]
     pub scenario: String,
-    /// hinf or ibs.
+    /// hinf, ibs or hinf-i.
     #[arg(long, default_value = "hinf")]
     pub controller: String,
     /// H-infinity attenuation level (> 1); default design when absent.

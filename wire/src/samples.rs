@@ -114,7 +114,7 @@ pub fn assignments() -> Vec<Assignment> {
             k_v: [4.3271; 3],
             k_zeta: [2.1213; 3],
             k_eta: [0.2037, 0.2037, 0.2606],
-            observer_rad_s: [10.0; 3],
+            observer_rad_s: [20.0; 3],
         },
         ..follower.clone()
     };

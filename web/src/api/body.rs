@@ -101,7 +101,7 @@ pub struct MissionBody {
     pub scenario: Option<String>,
     /// A waypoint reference instead of a named scenario.
     pub reference: Option<WaypointReference>,
-    /// `hinf` or `ibs` (default `hinf`).
+    /// `hinf`, `ibs` or `hinf-i` (default `hinf`).
     pub controller: Option<String>,
     /// H-infinity attenuation level, > 1 (default 2).
     pub gamma: Option<f64>,

@@ -29,7 +29,7 @@ pub async fn scenarios() -> Json<Catalog> {
     Json(Catalog {
         scenarios,
         circumstances: CIRCUMSTANCES.iter().map(ToString::to_string).collect(),
-        controllers: vec!["hinf".into(), "ibs".into()],
+        controllers: vec!["hinf".into(), "ibs".into(), "hinf-i".into()],
         shapes: vec!["line".into(), "v".into(), "column".into(), "ring".into()],
     })
 }
