@@ -174,7 +174,10 @@ mod tests {
         let e = d.check(&g, &J).expect_err("L = 0").to_string();
         assert_eq!(e, "(D2) the observer bandwidth L on y must be a finite number > 0 rad/s, got 0");
         // H-infinity's own gains are too weak for gamma_T = sqrt 3: (15) names it.
-        let weak = HinfIGains { hinf: HinfDesign::default().design(&J).expect("valid"), ..g };
+        let weak = HinfIGains {
+            hinf: HinfDesign::default().design(&J).expect("valid"),
+            observer_rad_s: d.observer_rad_s,
+        };
         let e = d.check(&weak, &J).expect_err("designed for gamma 2, not sqrt 3").to_string();
         assert!(e.contains("K_p on x: 4 < 4.24 required by (15)"), "{e}");
     }

@@ -449,6 +449,27 @@ mod tests {
     }
 
     #[test]
+    fn hinf_i_is_designed_from_gamma_and_refused_by_its_named_conditions() {
+        let mut s = spec();
+        s.controller = "hinf-i".into();
+        let ControllerSpec::HinfI { k_p, observer_rad_s, .. } = controller(&s).expect("design") else {
+            panic!("hinf-i")
+        };
+        // Theorem 2 at gamma_T = sqrt 3: K_p = sqrt(3/2 * 12).
+        assert!((k_p[0] - 18f64.sqrt()).abs() < 1e-12, "{}", k_p[0]);
+        assert_eq!(observer_rad_s, [20.0; 3]);
+        s.gamma = Some(1.3);
+        assert!(controller(&s).expect_err("gamma").contains("(D1)"));
+        s.gamma = None;
+        s.hinf_gains =
+            Some(wire::HinfGainSet { k_p: [5.0; 3], k_v: [5.0; 3], k_zeta: [3.0; 3], k_eta: [1.0; 3] });
+        assert!(controller(&s).expect_err("explicit").contains("explicit gains are for hinf"));
+        s.hinf_gains = None;
+        s.controller = "ibs-unprotected".into();
+        assert!(controller(&s).expect_err("offline").contains("offline comparison only"));
+    }
+
+    #[test]
     fn reform_swaps_the_new_leader_with_the_old_and_lays_out_the_formation() {
         let scenario = Scenario::named("path1").expect("path1");
         let line = FormationSpec::Shape { name: "line".into(), spacing_m: 1.5 };

@@ -24,11 +24,20 @@ impl Observer for Positions {
     }
 }
 
-fn offline(followers: usize, duration_s: f64, exchange_every: u64) -> Vec<Vec<[f64; 3]>> {
+/// The controller and circumstance a comparison flies.
+#[derive(Clone, Copy)]
+struct Flight {
+    controller: ControllerKind,
+    circumstance: Circumstance,
+}
+
+const HINF_NOMINAL: Flight = Flight { controller: ControllerKind::Hinf, circumstance: Circumstance::Nominal };
+
+fn offline(flight: Flight, followers: usize, duration_s: f64, exchange_every: u64) -> Vec<Vec<[f64; 3]>> {
     let mut spec = RunSpec::new(
         Scenario::named("path1").expect("path1"),
-        Circumstance::Nominal,
-        ControllerKind::Hinf,
+        flight.circumstance,
+        flight.controller,
         followers,
     )
     .expect("spec");
@@ -61,7 +70,7 @@ fn check(probe: &Probe, mission: u64, expected: &[Vec<[f64; 3]>], every: u64) {
     }
 }
 
-fn fly_and_compare(window: Option<&str>, runs: &[(f64, u32)]) {
+fn fly_and_compare(flight: Flight, window: Option<&str>, runs: &[(f64, u32)]) {
     block_on(async {
         let mut swarm = Swarm::new("lockstep");
         swarm.start_coordinator_with(&window.map_or(Vec::new(), |w| vec!["--lockstep-window-steps", w]));
@@ -71,11 +80,15 @@ fn fly_and_compare(window: Option<&str>, runs: &[(f64, u32)]) {
         let probe = Probe::connect(&swarm).await;
         probe.wait_roster(4, Duration::from_secs(20)).await;
         for &(duration_s, every) in runs {
-            let mission = probe.start(spec(3, ClockMode::Lockstep, duration_s, every)).await;
+            let mut mission_spec = spec(3, ClockMode::Lockstep, duration_s, every);
+            mission_spec.controller = flight.controller.to_string();
+            mission_spec.circumstance = flight.circumstance.to_string();
+            let mission = probe.start(mission_spec).await;
             probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(60)).await;
             // Completed follows the last ack, which follows the last state on the same links.
             tokio::time::sleep(Duration::from_millis(200)).await;
-            check(&probe, mission, &offline(3, duration_s, u64::from(every)), u64::from(every));
+            let expected = offline(flight, 3, duration_s, u64::from(every));
+            check(&probe, mission, &expected, u64::from(every));
         }
     });
 }
@@ -83,13 +96,21 @@ fn fly_and_compare(window: Option<&str>, runs: &[(f64, u32)]) {
 #[test]
 fn lockstep_equals_offline_with_one_step_delay() {
     let _serial = serial();
-    fly_and_compare(None, &[(3.0, 10), (1.0, 1)]);
+    fly_and_compare(HINF_NOMINAL, None, &[(3.0, 10), (1.0, 1)]);
+}
+
+/// hinf-i carries an observer state across steps; under +30 % mass it is busy from the start.
+#[test]
+fn lockstep_equals_offline_for_hinf_i_under_model_error() {
+    let _serial = serial();
+    let flight = Flight { controller: ControllerKind::HinfI, circumstance: Circumstance::Plus30 };
+    fly_and_compare(flight, None, &[(2.0, 10)]);
 }
 
 #[test]
 fn lockstep_equals_offline_with_windows_ending_between_exchanges() {
     let _serial = serial();
-    fly_and_compare(Some("7"), &[(1.0, 10)]);
+    fly_and_compare(HINF_NOMINAL, Some("7"), &[(1.0, 10)]);
 }
 
 /// (b') Killing the leader mid-lockstep: a new leader takes over, the followers waiting for the

@@ -111,9 +111,9 @@ pub fn assignments() -> Vec<Assignment> {
     let hinf_i = Assignment {
         controller: ControllerSpec::HinfI {
             k_p: [4.2426; 3],
-            k_v: [4.3271; 3],
+            k_v: [4.3276; 3],
             k_zeta: [2.1213; 3],
-            k_eta: [0.2037, 0.2037, 0.2606],
+            k_eta: [0.2074, 0.2074, 0.2665],
             observer_rad_s: [20.0; 3],
         },
         ..follower.clone()
