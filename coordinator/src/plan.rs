@@ -20,7 +20,7 @@
 //!   in the `handlers` module docs.
 
 use control::formation::{check_separation, shape, spread};
-use control::{HinfDesign, HinfGains, IbsGains};
+use control::{HinfDesign, HinfGains, HinfIDesign, IbsGains};
 use nalgebra::Vector3;
 use plant::VehicleParams;
 use sim::scenario::WAYPOINTS;
@@ -74,7 +74,8 @@ fn to_control(g: &Geometry) -> control::Geometry {
 /// The controller and its final gains. H-infinity: the design of Theorem 2 for `gamma` and the
 /// weights (SPEC defaults for what is not given), or the explicit gains checked against every
 /// condition of it; a refusal names the violated condition. IBS: the explicit or default
-/// gains, validated, with the H-infinity attitude gains (the offline runner's choice).
+/// gains, validated, with the H-infinity attitude gains (the offline runner's choice). hinf-i:
+/// designed from `gamma` and the weights (explicit gains refused); a refusal names (D1).
 pub fn controller(spec: &MissionSpec) -> Result<ControllerSpec, String> {
     let kind: ControllerKind = spec.controller.parse()?;
     let j = VehicleParams::TABLE_I.inertia_kg_m2;
@@ -83,21 +84,31 @@ pub fn controller(spec: &MissionSpec) -> Result<ControllerSpec, String> {
     if let Some(w) = &spec.weights {
         (design.w1, design.w2, design.w3, design.w4) = (w.w1.into(), w.w2.into(), w.w3.into(), w.w4.into());
     }
-    let g = match &spec.hinf_gains {
-        Some(k) => {
-            HinfGains { k_p: k.k_p.into(), k_v: k.k_v.into(), k_zeta: k.k_zeta.into(), k_eta: k.k_eta.into() }
-        }
-        None => design.design(&j).map_err(|e| format!("gains fail Theorem 2: {e}"))?,
+    let hinf_gains = || {
+        let g = match &spec.hinf_gains {
+            Some(k) => HinfGains {
+                k_p: k.k_p.into(),
+                k_v: k.k_v.into(),
+                k_zeta: k.k_zeta.into(),
+                k_eta: k.k_eta.into(),
+            },
+            None => design.design(&j).map_err(|e| format!("gains fail Theorem 2: {e}"))?,
+        };
+        design.check(&g, &j).map_err(|e| format!("gains fail Theorem 2: {e}"))?;
+        Ok::<_, String>(g)
     };
-    design.check(&g, &j).map_err(|e| format!("gains fail Theorem 2: {e}"))?;
     Ok(match kind {
-        ControllerKind::Hinf => ControllerSpec::Hinf {
-            k_p: g.k_p.into(),
-            k_v: g.k_v.into(),
-            k_zeta: g.k_zeta.into(),
-            k_eta: g.k_eta.into(),
-        },
+        ControllerKind::Hinf => {
+            let g = hinf_gains()?;
+            ControllerSpec::Hinf {
+                k_p: g.k_p.into(),
+                k_v: g.k_v.into(),
+                k_zeta: g.k_zeta.into(),
+                k_eta: g.k_eta.into(),
+            }
+        }
         ControllerKind::Ibs => {
+            let g = hinf_gains()?;
             let ibs = spec.ibs_gains.map_or_else(IbsGains::default, |i| IbsGains {
                 b: i.b.into(),
                 c: i.c.into(),
@@ -112,6 +123,24 @@ pub fn controller(spec: &MissionSpec) -> Result<ControllerSpec, String> {
                 k_eta: g.k_eta.into(),
             }
         }
+        ControllerKind::HinfI => {
+            if spec.hinf_gains.is_some() {
+                return Err(
+                    "hinf-i designs its gains from gamma and the weights; explicit gains are for hinf".into(),
+                );
+            }
+            let i = HinfIDesign { hinf: design, ..HinfIDesign::default() }
+                .design(&j)
+                .map_err(|e| format!("gains fail the hinf-i design: {e}"))?;
+            ControllerSpec::HinfI {
+                k_p: i.hinf.k_p.into(),
+                k_v: i.hinf.k_v.into(),
+                k_zeta: i.hinf.k_zeta.into(),
+                k_eta: i.hinf.k_eta.into(),
+                observer_rad_s: i.observer_rad_s.into(),
+            }
+        }
+        ControllerKind::IbsUnprotected => return Err(format!("{kind} is for offline comparison only")),
     })
 }
 
@@ -501,6 +530,27 @@ mod tests {
         assert_eq!((b, k_zeta), ([3.0; 3], [2.0; 3]));
         s.ibs_gains = Some(wire::IbsGainSet { b: [3.0; 3], c: [2.0, -1.0, 2.0], k: [1.0; 3] });
         assert!(controller(&s).expect_err("c").contains("IBS gains: c on y must be > 0"));
+    }
+
+    #[test]
+    fn hinf_i_is_designed_from_gamma_and_refused_by_its_named_conditions() {
+        let mut s = spec();
+        s.controller = "hinf-i".into();
+        let ControllerSpec::HinfI { k_p, observer_rad_s, .. } = controller(&s).expect("design") else {
+            panic!("hinf-i")
+        };
+        // Theorem 2 at gamma_T = sqrt 3: K_p = sqrt(3/2 * 12).
+        assert!((k_p[0] - 18f64.sqrt()).abs() < 1e-12, "{}", k_p[0]);
+        assert_eq!(observer_rad_s, [20.0; 3]);
+        s.gamma = Some(1.3);
+        assert!(controller(&s).expect_err("gamma").contains("(D1)"));
+        s.gamma = None;
+        s.hinf_gains =
+            Some(wire::HinfGainSet { k_p: [5.0; 3], k_v: [5.0; 3], k_zeta: [3.0; 3], k_eta: [1.0; 3] });
+        assert!(controller(&s).expect_err("explicit").contains("explicit gains are for hinf"));
+        s.hinf_gains = None;
+        s.controller = "ibs-unprotected".into();
+        assert!(controller(&s).expect_err("offline").contains("offline comparison only"));
     }
 
     #[test]

@@ -264,6 +264,16 @@ fn controller(c: &ControllerSpec) -> Result<(), BoundError> {
         ControllerSpec::Hinf { k_p, k_v, k_zeta, k_eta } => {
             gains("controller.Hinf", &[("k_p", k_p), ("k_v", k_v), ("k_zeta", k_zeta), ("k_eta", k_eta)])
         }
+        ControllerSpec::HinfI { k_p, k_v, k_zeta, k_eta, observer_rad_s } => gains(
+            "controller.HinfI",
+            &[
+                ("k_p", k_p),
+                ("k_v", k_v),
+                ("k_zeta", k_zeta),
+                ("k_eta", k_eta),
+                ("observer_rad_s", observer_rad_s),
+            ],
+        ),
         ControllerSpec::Ibs { b, c, k, k_zeta, k_eta } => {
             gains("controller.Ibs", &[("b", b), ("c", c), ("k", k), ("k_zeta", k_zeta), ("k_eta", k_eta)])
         }

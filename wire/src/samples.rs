@@ -139,7 +139,17 @@ pub fn assignments() -> Vec<Assignment> {
         ..follower.clone()
     };
     let unfenced = Assignment { failsafe: Failsafe::DEFAULT, ..follower.clone() };
-    vec![follower, leader, waypoints, unfenced]
+    let hinf_i = Assignment {
+        controller: ControllerSpec::HinfI {
+            k_p: [4.2426; 3],
+            k_v: [4.3276; 3],
+            k_zeta: [2.1213; 3],
+            k_eta: [0.2074, 0.2074, 0.2665],
+            observer_rad_s: [20.0; 3],
+        },
+        ..follower.clone()
+    };
+    vec![follower, leader, waypoints, unfenced, hinf_i]
 }
 
 pub fn clock_ticks() -> Vec<ClockTick> {

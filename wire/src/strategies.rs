@@ -174,6 +174,15 @@ pub fn controller() -> impl Strategy<Value = ControllerSpec> {
             .prop_map(|(k_p, k_v, k_zeta, k_eta)| ControllerSpec::Hinf { k_p, k_v, k_zeta, k_eta }),
         (axes(4.0), axes(4.0), axes(2.0), axes(4.0), axes(0.5))
             .prop_map(|(b, c, k, k_zeta, k_eta)| ControllerSpec::Ibs { b, c, k, k_zeta, k_eta }),
+        (axes(8.0), axes(8.0), axes(4.0), axes(0.5), axes(50.0)).prop_map(
+            |(k_p, k_v, k_zeta, k_eta, observer_rad_s)| ControllerSpec::HinfI {
+                k_p,
+                k_v,
+                k_zeta,
+                k_eta,
+                observer_rad_s
+            }
+        ),
     ]
 }
 
