@@ -5,7 +5,8 @@
 #
 # The router accepts only TLS links from sessions with a user and password of
 # certs/users.txt; every service connects with tls/zenoh:7447 and certs/zenoh-client-tls.json5.
-# Port 7447 stays published, now TLS only.
+# Port 7447 stays published, now TLS only. Every role shares one user and the router has no
+# access control: docker-compose.secure.yml is the variant that tells roles apart.
 x-tls-client: &tls-client
   environment:
     ZENOH_CONFIG: /etc/swarm/certs/zenoh-client-tls.json5
@@ -30,7 +31,7 @@ services:
 
   web:
     <<: *tls-client
-    command: ["web", "--connect", "tls/zenoh:7447", "--prefix", "fleet", "--listen", "0.0.0.0:8080"]
+    command: ["web", "--connect", "tls/zenoh:7447", "--prefix", "fleet", "--listen", "0.0.0.0:8080", "--insecure-open"]
 
   agent:
     <<: *tls-client

@@ -6,7 +6,9 @@
 #
 # then open http://localhost:8080. Agents get their ids from their container's hostname (see
 # entrypoint.sh); every service stops cleanly on `docker compose down` (SIGTERM). The TLS and
-# user/password variant is docker-compose.tls.yml on top of this file. Commands, flags, ports
+# user/password variant is docker-compose.tls.yml on top of this file; the secure one (a
+# certificate per role and per agent, access control, a web token) is docker-compose.secure.yml.
+# This file is open: any client that reaches port 7447 or 8080 may command the swarm. Commands, flags, ports
 # and paths here are checked against the real binaries by tests/tests/deploy_compose.rs.
 name: swarm
 
@@ -53,7 +55,8 @@ services:
 
   web:
     <<: *swarm
-    command: ["web", "--connect", "tcp/zenoh:7447", "--prefix", "fleet", "--listen", "0.0.0.0:8080"]
+    # Open on purpose, like the plain router: docker-compose.secure.yml gives it a token.
+    command: ["web", "--connect", "tcp/zenoh:7447", "--prefix", "fleet", "--listen", "0.0.0.0:8080", "--insecure-open"]
     ports:
       - "8080:8080"
     healthcheck:

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# gen-certs.sh: the certificates and credentials of the TLS + user/password deployment
-# (docker-compose.tls.yml, zenohd-tls.json5, zenoh-client-tls.json5). Needs openssl.
+# gen-certs.sh: the certificates and credentials of the secure deployment
+# (docker-compose.secure.yml, zenohd-secure.json5: mTLS, one certificate per role and per agent,
+# access control) and of the older TLS + shared user/password variant (docker-compose.tls.yml).
+# Needs openssl.
 #
 #     deploy/gen-certs.sh [OUT_DIR] [SAN ...]
 #
@@ -15,9 +17,19 @@
 #   router-key.pem          its key (P-256)
 #   users.txt               the router's user/password dictionary: `swarm:PASSWORD`
 #   zenoh-client-tls.json5  deploy/zenoh-client-tls.json5 with that password filled in
+#   NAME.pem, NAME-key.pem  a client certificate (2 years) whose common name is NAME, the role
+#                           the router's access control grants (wire::acl, WIRE.md section 8):
+#                           coordinator, operator, web, watcher and agent-ID for each id of
+#                           SWARM_AGENTS (default "1 2 3 4")
+#   NAME.json5              the zenoh client config of NAME inside the containers (certificates
+#                           under SWARM_CERTS_DIR, default /etc/swarm/certs)
+#   NAME.host.json5         the same with the paths of OUT_DIR, for clients on this machine
+#   web-token               the web service's bearer token (32 random hex digits)
 # The password is SWARM_ZENOH_PASSWORD if set, otherwise 32 random hex digits.
-# Keys and users.txt are mode 600 (the zenohd container reads them as root); ca.pem and the
-# client config are world-readable, because the swarm containers run as uid 10001.
+# The CA and router keys and users.txt are mode 600 (the zenohd container reads them as root).
+# The swarm containers run as uid 10001 and read their own key and the token through a bind
+# mount, so those files are mode 644 inside OUT_DIR, which is mode 700: nobody else on the host
+# can reach them. ca.pem and the client configs are world-readable.
 set -euo pipefail
 
 here="$(cd "$(dirname "$0")" && pwd)"
@@ -25,6 +37,7 @@ out="${1:-$here/certs}"
 [ $# -gt 0 ] && shift
 command -v openssl >/dev/null || { echo "gen-certs.sh: openssl is required" >&2; exit 1; }
 mkdir -p "$out"
+chmod 700 "$out"
 cd "$out"
 umask 077
 
@@ -65,4 +78,46 @@ if [ ! -f zenoh-client-tls.json5 ]; then
     sed "s/@SWARM_ZENOH_PASSWORD@/$password/" "$here/zenoh-client-tls.json5" > zenoh-client-tls.json5
     chmod 644 zenoh-client-tls.json5
     echo "gen-certs.sh: wrote $out/zenoh-client-tls.json5"
+fi
+
+# The secure variant: one client certificate per principal, its role as the common name.
+agents="${SWARM_AGENTS:-1 2 3 4}"
+certs_dir="${SWARM_CERTS_DIR:-/etc/swarm/certs}"
+principals="coordinator operator web watcher"
+for id in $agents; do
+    case "$id" in
+        '' | *[!0-9]* | 0?*) echo "gen-certs.sh: agent id $id in SWARM_AGENTS is not a canonical u32" >&2; exit 1 ;;
+    esac
+    principals="$principals agent-$id"
+done
+host_dir="$(pwd)"
+for name in $principals; do
+    if [ ! -f "$name-key.pem" ] || [ ! -f "$name.pem" ]; then
+        openssl genpkey -algorithm EC -pkeyopt ec_paramgen_curve:P-256 -out "$name-key.pem"
+        openssl req -new -key "$name-key.pem" -subj "/CN=$name" -out "$name.csr"
+        printf '%s\n' "basicConstraints=critical,CA:FALSE" "keyUsage=critical,digitalSignature" \
+            "extendedKeyUsage=clientAuth" > "$name.ext"
+        openssl x509 -req -in "$name.csr" -CA ca.pem -CAkey ca-key.pem -sha256 -days 730 \
+            -set_serial "0x$(openssl rand -hex 16)" -extfile "$name.ext" -out "$name.pem" 2>/dev/null
+        rm -f "$name.csr" "$name.ext"
+        chmod 644 "$name.pem" "$name-key.pem"
+        echo "gen-certs.sh: wrote $out/$name.pem (CN=$name)"
+    fi
+    for variant in "$name.json5:$certs_dir" "$name.host.json5:$host_dir"; do
+        file="${variant%%:*}"
+        dir="${variant#*:}"
+        if [ ! -f "$file" ]; then
+            {
+                echo "// The zenoh client config of $name, written by gen-certs.sh from zenoh-client-mtls.json5."
+                sed -e '/^\/\//d' -e "s|@CERTS@|$dir|g" -e "s|@NAME@|$name|g" "$here/zenoh-client-mtls.json5"
+            } > "$file"
+            chmod 644 "$file"
+        fi
+    done
+done
+
+if [ ! -f web-token ]; then
+    openssl rand -hex 16 > web-token
+    chmod 644 web-token
+    echo "gen-certs.sh: wrote $out/web-token"
 fi

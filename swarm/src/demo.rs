@@ -99,6 +99,7 @@ impl Deployment {
             .context("executable directory")?;
         let mut deployment =
             Self { endpoint: endpoint.clone(), prefix: prefix.clone(), children: Vec::new() };
+        println!("open demo: no credentials or access control on {endpoint} (loopback only; README: secure deployment)");
         for service in Self::services(&endpoint, &prefix, agents) {
             let path = dir.join(service.binary);
             if !path.exists() && service.binary == "web" {

@@ -5,9 +5,11 @@
 //! - `swarm mission start|stop|status`: drive a running coordinator over Zenoh.
 //! - `swarm watch`: live decoded telemetry of a deployment.
 //! - `swarm demo`: coordinator (router) + leader + followers as processes on loopback.
+//! - `swarm acl`: the secure router's configuration (TLS, certificates, access control).
 //!
 //! Bad configuration exits with code 2 before anything is written; run-time failures exit 1.
 
+mod acl;
 mod demo;
 mod offline;
 mod remote;
@@ -40,6 +42,9 @@ enum Command {
     /// Fly path1 with H-infinity in realtime on loopback: a coordinator process (also the
     /// zenoh router) and one agent process per quadrotor.
     Demo(demo::DemoArgs),
+    /// Write the secure zenoh router configuration (TLS, client certificates, access control
+    /// from the role table of WIRE.md section 8).
+    Acl(acl::AclArgs),
 }
 
 fn main() -> ExitCode {
@@ -50,6 +55,7 @@ fn main() -> ExitCode {
         Command::Mission(args) => remote::mission(args),
         Command::Watch(args) => watch::watch(args),
         Command::Demo(args) => demo::demo(args),
+        Command::Acl(args) => acl::acl(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -108,8 +108,14 @@ pub struct Proc {
 
 impl Proc {
     pub fn spawn(binary: &str, args: &[String]) -> Self {
+        Self::spawn_with_env(binary, args, &[])
+    }
+
+    /// [`Proc::spawn`] with extra environment variables, e.g. `ZENOH_CONFIG`.
+    pub fn spawn_with_env(binary: &str, args: &[String], env: &[(&str, &std::ffi::OsStr)]) -> Self {
         let child = Command::new(bin(binary))
             .args(args)
+            .envs(env.iter().copied())
             .env("RUST_LOG", std::env::var("RUST_LOG").unwrap_or_else(|_| "warn".into()))
             .stdin(Stdio::null())
             .spawn()
@@ -209,6 +215,11 @@ impl Probe {
     pub async fn connect(swarm: &Swarm) -> Self {
         let config =
             wire::session::client_config(std::slice::from_ref(&swarm.endpoint)).expect("client config");
+        Self::connect_with(config, &swarm.prefix).await
+    }
+
+    /// A probe of `prefix` opened with `config` (e.g. one role's credentials).
+    pub async fn connect_with(config: zenoh::Config, prefix: &Prefix) -> Self {
         let session = within(Duration::from_secs(15), "probe connects", wire::session::open(config))
             .await
             .expect("probe session");
@@ -217,7 +228,7 @@ impl Probe {
         let stats = Arc::new(DecodeStats::new());
         let (s, st) = (states.clone(), stats.clone());
         let states_sub = session
-            .declare_subscriber(Pattern::States { prefix: swarm.prefix.clone() }.to_keyexpr().expect("key"))
+            .declare_subscriber(Pattern::States { prefix: prefix.clone() }.to_keyexpr().expect("key"))
             .callback(move |x| {
                 if let Some(state) = st.decode::<AgentState>(x.key_expr().as_str(), &x.payload().to_bytes()) {
                     lock(&s).push((Instant::now(), state));
@@ -227,7 +238,7 @@ impl Probe {
             .expect("subscribe states");
         let e = events.clone();
         let events_sub = session
-            .declare_subscriber(Key::event(&swarm.prefix).to_keyexpr().expect("key"))
+            .declare_subscriber(Key::event(prefix).to_keyexpr().expect("key"))
             .callback(move |x| {
                 if let Some(event) = stats.decode::<Event>(x.key_expr().as_str(), &x.payload().to_bytes()) {
                     lock(&e).push((Instant::now(), event));
@@ -235,13 +246,7 @@ impl Probe {
             })
             .await
             .expect("subscribe events");
-        Self {
-            session,
-            prefix: swarm.prefix.clone(),
-            states,
-            events,
-            _subscribers: vec![states_sub, events_sub],
-        }
+        Self { session, prefix: prefix.clone(), states, events, _subscribers: vec![states_sub, events_sub] }
     }
 
     pub async fn request(&self, request: &MissionRequest) -> MissionReply {

@@ -632,6 +632,9 @@ fn compose_files_match_the_binaries_configs_and_dockerfile() {
     let mut tls = plain.clone();
     merge(&mut tls, &load("docker-compose.tls.yml"), "");
     check_deployment("docker-compose.yml + docker-compose.tls.yml", &tls, &image, &certs.0);
+    let mut secure = plain.clone();
+    merge(&mut secure, &load("docker-compose.secure.yml"), "");
+    check_deployment("docker-compose.yml + docker-compose.secure.yml", &secure, &image, &certs.0);
 }
 
 #[test]

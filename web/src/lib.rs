@@ -8,6 +8,8 @@
 //!   [`api::body`].
 //! - [`validate`]: request bodies to wire `MissionSpec`s, reusing the core's rules
 //!   (`sim::config::RunConfig::resolve`, Theorem 2, `control::formation`).
+//! - [`auth`]: the bearer token: loaded from a file or the environment, compared in constant
+//!   time, presented by WebSocket clients as a subprotocol.
 //! - [`error`]: [`AppError`], rendered as `application/problem+json`.
 //! - [`bus`]: the [`bus::CommandLink`] to the coordinator's
 //!   queryable, and the pump of states, events and presence into the telemetry task.
@@ -21,6 +23,7 @@
 //! - [`launch`]: wires it all to a real Zenoh session; `main.rs` adds flags and signals.
 
 pub mod api;
+pub mod auth;
 pub mod bus;
 pub mod client;
 pub mod dashboard;

@@ -1,8 +1,11 @@
 //! `web`: the mission API and dashboard.
 //!
 //! ```text
-//! web --connect tcp/127.0.0.1:7447 --prefix demo --listen 127.0.0.1:8080 [--token SECRET] [--cors ORIGIN]...
+//! web --connect tcp/127.0.0.1:7447 --prefix demo --listen 127.0.0.1:8080 [--token-file PATH] [--cors ORIGIN]...
 //! ```
+//! The bearer token comes from `--token-file` or the `SWARM_WEB_TOKEN` environment variable,
+//! never from the command line (visible to every local user). Listening beyond loopback
+//! without a token is refused unless `--insecure-open` is given.
 //! Prints `web: listening on http://ADDR` once it accepts connections (`--listen HOST:0` picks
 //! a free port). Stops cleanly on ctrl-c or SIGTERM.
 
@@ -26,9 +29,13 @@ struct Args {
     /// HTTP address to listen on.
     #[arg(long, default_value = "127.0.0.1:8080")]
     listen: SocketAddr,
-    /// Bearer token required by mutating endpoints (default: none, open).
+    /// File holding the bearer token that mutating endpoints and telemetry require (or set
+    /// SWARM_WEB_TOKEN; default: none, open).
     #[arg(long)]
-    token: Option<String>,
+    token_file: Option<std::path::PathBuf>,
+    /// Serve without a token on a non-loopback address (anyone who reaches it may command).
+    #[arg(long)]
+    insecure_open: bool,
     /// Allowed CORS origin (repeatable), e.g. http://localhost:3000.
     #[arg(long)]
     cors: Vec<String>,
@@ -70,6 +77,18 @@ async fn main() -> anyhow::Result<()> {
         .with_writer(std::io::stderr)
         .init();
     let args = Args::parse();
+    let token = web::auth::load_token(args.token_file.as_deref(), std::env::var(web::auth::TOKEN_ENV).ok())?;
+    match (&token, args.listen.ip().is_loopback(), args.insecure_open) {
+        (None, false, false) => anyhow::bail!(
+            "refusing to serve {} without a token: give --token-file or {}, or --insecure-open",
+            args.listen,
+            web::auth::TOKEN_ENV
+        ),
+        (None, _, _) => {
+            tracing::warn!(listen = %args.listen, "no token: anyone who reaches the service may command")
+        }
+        (Some(_), _, _) => {}
+    }
     let cors_origins = args
         .cors
         .iter()
@@ -78,7 +97,7 @@ async fn main() -> anyhow::Result<()> {
     let options = web::Options {
         connect: args.connect,
         prefix: args.prefix,
-        token: args.token,
+        token,
         cors_origins,
         frame_hz: args.frame_hz,
         command_timeout: Duration::from_millis(args.command_timeout_ms),

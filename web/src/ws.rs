@@ -1,5 +1,7 @@
 //! WebSocket telemetry: `GET /api/telemetry` (every mission) and
 //! `GET /api/missions/{id}/telemetry`, JSON [`Outgoing`] frames, at most `?hz=` per second.
+//! When the service has a token, the upgrade needs it ([`crate::auth`]: a header, or the
+//! `bearer.TOKEN` subprotocol browsers can send); without it the answer is a 401 problem.
 //!
 //! Each client has its own task reading the shared `broadcast` of batches. Frames skipped to
 //! honour the client's rate are merged (their events are carried by the next frame sent);
@@ -17,6 +19,7 @@ use tokio::time::Instant;
 
 use crate::api::missions::mission_id;
 use crate::api::AppState;
+use crate::auth::{TelemetryAuthorized, TELEMETRY_PROTOCOL};
 use crate::error::AppError;
 use crate::telemetry::{Batch, EventFrame, Outgoing};
 
@@ -51,19 +54,21 @@ pub fn rate(query: Option<&str>) -> Result<Option<Duration>, AppError> {
 #[utoipa::path(get, path = "/api/telemetry", tag = "telemetry", params(("hz" = Option<f64>, Query, description = "Frames per second at most")),
     responses((status = 101, description = "WebSocket of JSON frames: seq, mission, built_unix_ms, oldest_sample_unix_ms, dropped, agents[], events[]"), (status = 400, body = crate::error::Problem, content_type = "application/problem+json")))]
 pub async fn all_missions(
+    _auth: TelemetryAuthorized,
     State(app): State<AppState>,
     RawQuery(query): RawQuery,
     ws: WebSocketUpgrade,
 ) -> Result<Response, AppError> {
     let min_interval = rate(query.as_deref())?;
     let rx = app.telemetry.subscribe();
-    Ok(ws.on_upgrade(move |socket| client(socket, rx, None, min_interval)))
+    Ok(ws.protocols([TELEMETRY_PROTOCOL]).on_upgrade(move |socket| client(socket, rx, None, min_interval)))
 }
 
 /// Telemetry of one mission.
 #[utoipa::path(get, path = "/api/missions/{id}/telemetry", tag = "telemetry", params(("id" = u64, Path, description = "Mission number"), ("hz" = Option<f64>, Query, description = "Frames per second at most")),
     responses((status = 101, description = "WebSocket of JSON frames of this mission"), (status = 400, body = crate::error::Problem, content_type = "application/problem+json"), (status = 404, body = crate::error::Problem, content_type = "application/problem+json")))]
 pub async fn one_mission(
+    _auth: TelemetryAuthorized,
     State(app): State<AppState>,
     Path(id): Path<String>,
     RawQuery(query): RawQuery,
@@ -75,7 +80,9 @@ pub async fn one_mission(
         return Err(AppError::MissionNotFound(id));
     }
     let rx = app.telemetry.subscribe();
-    Ok(ws.on_upgrade(move |socket| client(socket, rx, Some(id), min_interval)))
+    Ok(ws
+        .protocols([TELEMETRY_PROTOCOL])
+        .on_upgrade(move |socket| client(socket, rx, Some(id), min_interval)))
 }
 
 /// One client's loop; ends when the client goes away or the telemetry stops.

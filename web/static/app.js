@@ -253,7 +253,11 @@ function onEvent(e) {
 
 function connect() {
   const proto = location.protocol === "https:" ? "wss:" : "ws:";
-  const ws = new WebSocket(`${proto}//${location.host}/api/telemetry?hz=30`);
+  // Browsers cannot set Authorization on a WebSocket: the token travels as a subprotocol.
+  const token = $("token").value.trim();
+  const protocols = token ? ["swarm-telemetry", "bearer." + token] : [];
+  const ws = new WebSocket(`${proto}//${location.host}/api/telemetry?hz=30`, protocols);
+  ui.ws = ws;
   ws.onopen = () => { $("link").textContent = "telemetry: live"; $("link").className = "pill on"; };
   ws.onmessage = (m) => { try { onFrame(JSON.parse(m.data)); } catch (e) { console.error(e); } };
   ws.onclose = () => {
@@ -400,7 +404,10 @@ $("scenario").addEventListener("change", onScenarioChange);
 $("waypoints").addEventListener("input", () => { ui.dirty = true; });
 const saved = localStorage.getItem("swarm-token");
 if (saved) $("token").value = saved;
-$("token").addEventListener("change", () => localStorage.setItem("swarm-token", $("token").value));
+$("token").addEventListener("change", () => {
+  localStorage.setItem("swarm-token", $("token").value);
+  if (ui.ws) ui.ws.close(); // reconnects with the new token
+});
 loadCatalog();
 connect();
 pollRoster();

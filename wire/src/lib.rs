@@ -11,6 +11,8 @@
 //! - [`stats`]: [`DecodeStats`], the per-kind decode-failure counters every receiver bumps.
 //! - [`session`]: zenoh configurations (client, router; multicast scouting and gossip off)
 //!   and the command round trip [`session::request`].
+//! - [`acl`]: the roles of a secure deployment, what each may do per key, and the zenoh
+//!   `access_control` section generated from that one table.
 //! - [`common`]: types shared by several directions ([`Role`], [`ClockMode`], [`Lifecycle`],
 //!   [`Geometry`], [`WaypointReference`]).
 //! - Messages, one module per direction of flow:
@@ -32,6 +34,7 @@
 //! assert_eq!(decode::<TickAck>(&bytes), Ok(ack));
 //! ```
 
+pub mod acl;
 pub mod agent_to_all;
 pub mod client_to_coordinator;
 pub mod codec;

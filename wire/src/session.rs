@@ -91,7 +91,13 @@ fn base_from(mut config: Config, mode: &str) -> Result<Config, SessionError> {
 /// `--listen`). It retries forever (100 ms growing to 1 s), so a process started before its
 /// router joins as soon as the router comes up; `zenoh::open` returns once connected.
 pub fn client_config(connect: &[String]) -> Result<Config, SessionError> {
-    let mut config = base("client")?;
+    client_config_from(file_config()?, connect)
+}
+
+/// [`client_config`] on top of `file` instead of [`CONFIG_ENV`]'s file: a process holding
+/// several credentials (a test, a gateway) opens one session per role.
+pub fn client_config_from(file: Config, connect: &[String]) -> Result<Config, SessionError> {
+    let mut config = base_from(file, "client")?;
     set(&mut config, "connect/endpoints", &endpoint_list(connect)?)?;
     set(&mut config, "connect/timeout_ms", "-1")?;
     set(&mut config, "connect/exit_on_failure", "false")?;
@@ -105,11 +111,111 @@ pub fn client_config(connect: &[String]) -> Result<Config, SessionError> {
 
 /// A router listening on `listen` (and connecting to `connect`, usually nothing): what the
 /// coordinator runs with `--listen`, so a local deployment needs no separate zenoh router.
+///
+/// Without an `access_control` section in [`CONFIG_ENV`]'s file the router is open (any
+/// client may command): fine on loopback, and said so in the log.
 pub fn router_config(listen: &[String], connect: &[String]) -> Result<Config, SessionError> {
     let mut config = base("router")?;
     set(&mut config, "listen/endpoints", &endpoint_list(listen)?)?;
     set(&mut config, "connect/endpoints", &endpoint_list(connect)?)?;
+    if !access_control_enabled(&config) {
+        tracing::warn!(
+            ?listen,
+            "open router: no access control, any client that reaches it may command the swarm \
+             (deploy/README: `swarm acl` for the secure variant)"
+        );
+    }
     Ok(config)
+}
+
+/// What a secure router ([`secure_router_json`]) is made of.
+#[derive(Debug, Clone)]
+pub struct SecureRouter {
+    /// TLS endpoints to listen on, e.g. `tls/0.0.0.0:7447`.
+    pub listen: Vec<String>,
+    /// Directory of the files of `deploy/gen-certs.sh` as the router sees it: `ca.pem`,
+    /// `router.pem`, `router-key.pem` and, for user names, `users.txt`.
+    pub tls_dir: String,
+    /// The one prefix whose keys the principals may use.
+    pub prefix: Prefix,
+    /// Everyone admitted; any other session may do nothing.
+    pub principals: Vec<crate::acl::Principal>,
+    /// How principals are recognised: certificate common names (mTLS: a client without a
+    /// certificate of the CA cannot even connect) or user names of `users.txt`.
+    pub credential: crate::acl::Credential,
+}
+
+/// The whole zenoh configuration (JSON, which is JSON5) of a router that admits only TLS
+/// links and enforces [`crate::acl`] for `router.principals`: what `swarm acl` writes for
+/// `zenohd` or for a coordinator started with `--listen`. Checked by parsing it back.
+pub fn secure_router_json(router: &SecureRouter) -> Result<String, SessionError> {
+    use crate::acl::Credential;
+    let file = |name: &str| format!("{}/{name}", router.tls_dir.trim_end_matches('/'));
+    let listen: Vec<String> = serde_json::from_str(&endpoint_list(&router.listen)?)
+        .map_err(|e| SessionError::Config { key: "listen/endpoints".into(), reason: e.to_string() })?;
+    let mut transport = serde_json::json!({ "link": { "tls": {
+        "root_ca_certificate": file("ca.pem"),
+        "listen_certificate": file("router.pem"),
+        "listen_private_key": file("router-key.pem"),
+        "enable_mtls": router.credential == Credential::CertCommonName,
+    } } });
+    if router.credential == Credential::Username {
+        transport["auth"] = serde_json::json!({ "usrpwd": { "dictionary_file": file("users.txt") } });
+    }
+    let config = serde_json::json!({
+        "mode": "router",
+        "listen": { "endpoints": listen },
+        "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
+        "plugins_loading": { "enabled": false },
+        "transport": transport,
+        "access_control": crate::acl::access_control(&router.prefix, &router.principals, router.credential),
+    });
+    let mut text = String::new();
+    readable_json(&config, 0, &mut text);
+    Config::from_json5(&text)
+        .map_err(|e| SessionError::Config { key: "(router)".into(), reason: e.to_string() })?;
+    Ok(text)
+}
+
+/// `value` as JSON, one line per flat object or list (a rule, a subject), nested ones indented:
+/// a generated router file a person can review rule by rule.
+fn readable_json(value: &serde_json::Value, indent: usize, out: &mut String) {
+    use serde_json::Value;
+    let flat = |v: &Value| match v {
+        Value::Array(items) => items.iter().all(|i| !i.is_array() && !i.is_object()),
+        Value::Object(_) => false,
+        _ => true,
+    };
+    let pad = "  ".repeat(indent + 1);
+    match value {
+        Value::Object(map) if map.values().all(flat) => out.push_str(&value.to_string()),
+        Value::Object(map) => {
+            out.push_str("{\n");
+            for (i, (key, item)) in map.iter().enumerate() {
+                out.push_str(&format!("{pad}{}: ", Value::String(key.clone())));
+                readable_json(item, indent + 1, out);
+                out.push_str(if i + 1 < map.len() { ",\n" } else { "\n" });
+            }
+            out.push_str(&format!("{}}}", "  ".repeat(indent)));
+        }
+        Value::Array(items) if !flat(value) => {
+            out.push_str("[\n");
+            for (i, item) in items.iter().enumerate() {
+                out.push_str(&pad);
+                readable_json(item, indent + 1, out);
+                out.push_str(if i + 1 < items.len() { ",\n" } else { "\n" });
+            }
+            out.push_str(&format!("{}]", "  ".repeat(indent)));
+        }
+        other => out.push_str(&other.to_string()),
+    }
+}
+
+/// Whether `config` enforces access control; a router without it lets every client that
+/// reaches it command the swarm.
+#[must_use]
+pub fn access_control_enabled(config: &Config) -> bool {
+    config.get_json("access_control/enabled").is_ok_and(|v| v == "true")
 }
 
 /// Opens a session with `config`.

@@ -73,25 +73,11 @@ impl std::ops::Deref for AppState {
 /// Taken as the first argument of every mutating handler, so auth fails before parsing.
 pub struct Authorized;
 
-/// Compares without an early exit, so the time taken does not reveal a matching prefix.
-fn same_secret(a: &[u8], b: &[u8]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
-}
-
 impl FromRequestParts<AppState> for Authorized {
     type Rejection = AppError;
 
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
-        let Some(token) = &state.token else { return Ok(Self) };
-        let given = parts
-            .headers
-            .get(header::AUTHORIZATION)
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "));
-        match given {
-            Some(given) if same_secret(given.as_bytes(), token.as_bytes()) => Ok(Self),
-            _ => Err(AppError::Unauthorized),
-        }
+        crate::auth::check(state.token.as_deref(), crate::auth::bearer(&parts.headers)).map(|()| Self)
     }
 }
 
