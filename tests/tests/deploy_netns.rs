@@ -173,7 +173,7 @@ fn a_mission_flies_across_namespaces_and_survives_a_cut_link() {
         "web",
         "web",
         &binary("web"),
-        &strings(&["--connect", &router, "--prefix", &prefix, "--listen", &web_addr]),
+        &strings(&["--connect", &router, "--prefix", &prefix, "--listen", &web_addr, "--insecure-open"]),
         &quiet,
     );
     let bin_dir = binary("agent").parent().expect("bin dir").display().to_string();
