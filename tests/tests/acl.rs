@@ -108,15 +108,18 @@ async fn open(config: Config, who: &str) -> Session {
         .unwrap_or_else(|e| panic!("{who}: {e}"))
 }
 
+/// (key, payload) of every sample received, in order.
+type Samples = Arc<Mutex<Vec<(String, Vec<u8>)>>>;
+
 /// Every sample under `swarm/{prefix}/**` an operator session receives.
 struct Witness {
-    samples: Arc<Mutex<Vec<(String, Vec<u8>)>>>,
+    samples: Samples,
     _subscriber: zenoh::pubsub::Subscriber<()>,
 }
 
 impl Witness {
     async fn new(session: &Session, prefix: &Prefix) -> Self {
-        let samples: Arc<Mutex<Vec<(String, Vec<u8>)>>> = Arc::default();
+        let samples: Samples = Arc::default();
         let sink = samples.clone();
         let subscriber = session
             .declare_subscriber(format!("swarm/{prefix}/**"))
@@ -338,6 +341,43 @@ fn only_who_may_command_commands() {
             other => panic!("the operator's Stop: {other:?}"),
         }
         operator.wait_lifecycle(mission, Lifecycle::Aborted, Duration::from_secs(10)).await;
+    });
+}
+
+/// The deployment's shape: the router is not the coordinator (zenohd in `deploy/`; here an
+/// in-process router from the same `swarm acl` file), so the coordinator's own grants are
+/// enforced too. A lockstep mission (assignments, clock, acks, events, presence) completes.
+#[test]
+fn a_mission_completes_when_every_process_is_a_filtered_client() {
+    let _serial = serial();
+    block_on(async {
+        let certs = TempDir::new("acl-clients");
+        gen_certs(&certs.0);
+        let endpoint = format!("tls/127.0.0.1:{}", free_port());
+        let prefix = unique_prefix("acl-clients");
+        let router = Config::from_file(write_router_config(&certs.0, &prefix, &endpoint)).expect("router");
+        let _router = open(router, "the router").await;
+        let p = prefix.to_string();
+        let env = |name: &str| certs.0.join(format!("{name}.host.json5"));
+        let coordinator_config = env("coordinator");
+        let mut procs = vec![Proc::spawn_with_env(
+            "coordinator",
+            &["--prefix".into(), p.clone(), "--connect".into(), endpoint.clone()],
+            &[("ZENOH_CONFIG", coordinator_config.as_os_str())],
+        )];
+        for id in 1..=3 {
+            let config = env(&format!("agent-{id}"));
+            let args = ["--id", &id.to_string(), "--prefix", &p, "--connect", &endpoint].map(str::to_owned);
+            procs.push(Proc::spawn_with_env("agent", &args, &[("ZENOH_CONFIG", config.as_os_str())]));
+        }
+        let file = Config::from_file(env("operator")).expect("operator config");
+        let config =
+            wire::session::client_config_from(file, std::slice::from_ref(&endpoint)).expect("config");
+        let operator = Probe::connect_with(config, &prefix).await;
+        operator.wait_roster(3, Duration::from_secs(30)).await;
+        let mission = operator.start(spec(2, ClockMode::Lockstep, 2.0, 10)).await;
+        operator.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(60)).await;
+        drop(procs);
     });
 }
 

@@ -220,56 +220,55 @@ pub enum Credential {
     Username,
 }
 
-/// The zenoh `access_control` section for `principals` under `prefix`: default deny, one
-/// subject per principal, one rule per (principal, message, flow).
+/// The key expressions `principal` needs per (zenoh message, flow), in table order.
 ///
 /// Publishers and queriers are also allowed to learn, in egress, where the subscribers and
 /// queryables of the prefix are (declarations only, no data): a zenoh client sends a sample or
 /// a query only towards a declared subscriber or queryable, and a wildcard subscription such
 /// as the coordinator's `agent/*/state` is included in no single agent's own keys.
+fn messages(prefix: &Prefix, principal: Principal) -> Vec<((&'static str, &'static str), Vec<String>)> {
+    let mut by_message: Vec<((&str, &str), Vec<String>)> = Vec::new();
+    let mut allow = |message, key: String| match by_message.iter_mut().find(|(m, _)| *m == message) {
+        Some((_, keys)) if keys.contains(&key) => {}
+        Some((_, keys)) => keys.push(key),
+        None => by_message.push((message, vec![key])),
+    };
+    for grant in grants(principal) {
+        for &message in grant.access.messages() {
+            allow(message, key_expr(prefix, principal, grant));
+        }
+    }
+    let granted = |access: Access| grants(principal).iter().any(|grant| grant.access == access);
+    if granted(Publish) {
+        allow(("declare_subscriber", "egress"), format!("{ROOT}/{prefix}/**"));
+    }
+    if granted(Query) {
+        allow(("declare_queryable", "egress"), format!("{ROOT}/{prefix}/**"));
+    }
+    by_message
+}
+
+/// The zenoh `access_control` section for `principals` under `prefix`: default deny, one
+/// subject and one policy per principal, one rule per (principal, message, flow) whose id is
+/// `principal/message/flow`.
 #[must_use]
 pub fn access_control(prefix: &Prefix, principals: &[Principal], credential: Credential) -> Value {
-    let mut rules = Vec::new();
-    let mut subjects = Vec::new();
-    let mut policies = Vec::new();
+    let (mut rules, mut subjects, mut policies) = (Vec::new(), Vec::new(), Vec::new());
     for &principal in principals {
         let name = principal.to_string();
-        let mut rule_ids = Vec::new();
-        let mut rule = |message: &str, flow: &str, key_exprs: Vec<String>| {
+        let mut ids = Vec::new();
+        for ((message, flow), key_exprs) in messages(prefix, principal) {
             let id = format!("{name}/{message}/{flow}");
             rules.push(json!({
                 "id": id, "permission": "allow", "messages": [message], "flows": [flow], "key_exprs": key_exprs,
             }));
-            rule_ids.push(id);
-        };
-        let mut by_message: Vec<((&str, &str), Vec<String>)> = Vec::new();
-        for grant in grants(principal) {
-            for &message in grant.access.messages() {
-                let key = key_expr(prefix, principal, grant);
-                match by_message.iter_mut().find(|(m, _)| *m == message) {
-                    Some((_, keys)) if !keys.contains(&key) => keys.push(key),
-                    Some(_) => {}
-                    None => by_message.push((message, vec![key])),
-                }
-            }
+            ids.push(id);
         }
-        let everything = vec![format!("{ROOT}/{prefix}/**")];
-        let grants_of = |access: Access| grants(principal).iter().any(|grant| grant.access == access);
-        if grants_of(Publish) {
-            by_message.push((("declare_subscriber", "egress"), everything.clone()));
-        }
-        if grants_of(Query) {
-            by_message.push((("declare_queryable", "egress"), everything));
-        }
-        for ((message, flow), keys) in by_message {
-            rule(message, flow, keys);
-        }
-        let subject = match credential {
+        subjects.push(match credential {
             Credential::CertCommonName => json!({ "id": name, "cert_common_names": [name] }),
             Credential::Username => json!({ "id": name, "usernames": [name] }),
-        };
-        subjects.push(subject);
-        policies.push(json!({ "id": name, "rules": rule_ids, "subjects": [name] }));
+        });
+        policies.push(json!({ "id": name, "rules": ids, "subjects": [name] }));
     }
     json!({
         "enabled": true,
