@@ -38,6 +38,8 @@ struct Secure {
     endpoint: String,
     prefix: Prefix,
     _procs: Vec<Proc>,
+    /// The router, when it is this process rather than the coordinator.
+    _router: Option<Session>,
 }
 
 /// Writes the router configuration with `swarm acl` for agents `1-3` into `certs`.
@@ -53,37 +55,57 @@ fn write_router_config(certs: &Path, prefix: &Prefix, endpoint: &str) -> std::pa
     out
 }
 
+/// The client configuration of `name` from the files gen-certs.sh wrote into `certs`,
+/// connecting to `endpoint`; it fails rather than retrying forever, so that a refused
+/// credential ends the test instead of hanging it.
+fn role_config(certs: &Path, name: &str, endpoint: &str) -> Config {
+    let path = certs.join(format!("{name}.host.json5"));
+    let file = Config::from_file(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut config = wire::session::client_config_from(file, &[endpoint.to_owned()]).expect("client config");
+    set(&mut config, "connect/timeout_ms", "20000");
+    set(&mut config, "connect/exit_on_failure", "true");
+    config
+}
+
+/// How the router of a test is run.
+enum RouterIs {
+    /// The coordinator started with `--listen` (the loopback and netns shape).
+    Coordinator,
+    /// This process, with the coordinator as one more client (zenohd's shape in `deploy/`).
+    Separate,
+}
+
 impl Secure {
-    fn start(tag: &str) -> Self {
+    async fn start(tag: &str, router_is: RouterIs) -> Self {
         let certs = TempDir::new(tag);
         gen_certs(&certs.0);
         let endpoint = format!("tls/127.0.0.1:{}", free_port());
         let prefix = unique_prefix(tag);
         let router = write_router_config(&certs.0, &prefix, &endpoint);
         let p = prefix.to_string();
+        let (coordinator_flag, coordinator_config, router_session) = match router_is {
+            RouterIs::Coordinator => ("--listen", router, None),
+            RouterIs::Separate => {
+                let session = open(Config::from_file(&router).expect("router config"), "the router").await;
+                ("--connect", certs.0.join("coordinator.host.json5"), Some(session))
+            }
+        };
         let mut procs = vec![Proc::spawn_with_env(
             "coordinator",
-            &["--prefix".into(), p.clone(), "--listen".into(), endpoint.clone()],
-            &[("ZENOH_CONFIG", router.as_os_str())],
+            &["--prefix".into(), p.clone(), coordinator_flag.into(), endpoint.clone()],
+            &[("ZENOH_CONFIG", coordinator_config.as_os_str())],
         )];
         for id in 1..=3 {
             let config = certs.0.join(format!("agent-{id}.host.json5"));
             let args = ["--id", &id.to_string(), "--prefix", &p, "--connect", &endpoint].map(str::to_owned);
             procs.push(Proc::spawn_with_env("agent", &args, &[("ZENOH_CONFIG", config.as_os_str())]));
         }
-        Self { certs, endpoint, prefix, _procs: procs }
+        Self { certs, endpoint, prefix, _procs: procs, _router: router_session }
     }
 
-    /// The client configuration of `name` (a file gen-certs.sh wrote), connecting here.
+    /// The client configuration of `name`, connecting here.
     fn role(&self, name: &str) -> Config {
-        let path = self.certs.0.join(format!("{name}.host.json5"));
-        let file = Config::from_file(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        let mut config = wire::session::client_config_from(file, std::slice::from_ref(&self.endpoint))
-            .expect("client config");
-        // Fail rather than retry forever: a refused credential must end the test, not hang it.
-        set(&mut config, "connect/timeout_ms", "20000");
-        set(&mut config, "connect/exit_on_failure", "true");
-        config
+        role_config(&self.certs.0, name, &self.endpoint)
     }
 
     fn key(&self, key: fn(&Prefix, AgentId) -> Key, id: u32) -> String {
@@ -195,7 +217,7 @@ fn latest_time_s(operator: &Probe, mission: u64) -> f64 {
 fn only_who_may_command_commands() {
     let _serial = serial();
     block_on(async {
-        let s = Secure::start("acl");
+        let s = Secure::start("acl", RouterIs::Coordinator).await;
         let operator = Probe::connect_with(s.role("operator"), &s.prefix).await;
         let witness = Witness::new(&operator.session, &s.prefix).await;
         operator.wait_roster(3, Duration::from_secs(30)).await;
@@ -327,9 +349,7 @@ fn only_who_may_command_commands() {
         assert!(wire::session::open(anonymous).await.is_err(), "a client without a certificate connected");
         let other = TempDir::new("acl-other-ca");
         gen_certs(&other.0);
-        let foreign = Config::from_file(other.0.join("operator.host.json5")).expect("config");
-        let foreign =
-            once(wire::session::client_config_from(foreign, std::slice::from_ref(&s.endpoint)).expect("c"));
+        let foreign = once(role_config(&other.0, "operator", &s.endpoint));
         assert!(
             wire::session::open(foreign).await.is_err(),
             "an operator certificate of another CA connected"
@@ -351,33 +371,11 @@ fn only_who_may_command_commands() {
 fn a_mission_completes_when_every_process_is_a_filtered_client() {
     let _serial = serial();
     block_on(async {
-        let certs = TempDir::new("acl-clients");
-        gen_certs(&certs.0);
-        let endpoint = format!("tls/127.0.0.1:{}", free_port());
-        let prefix = unique_prefix("acl-clients");
-        let router = Config::from_file(write_router_config(&certs.0, &prefix, &endpoint)).expect("router");
-        let _router = open(router, "the router").await;
-        let p = prefix.to_string();
-        let env = |name: &str| certs.0.join(format!("{name}.host.json5"));
-        let coordinator_config = env("coordinator");
-        let mut procs = vec![Proc::spawn_with_env(
-            "coordinator",
-            &["--prefix".into(), p.clone(), "--connect".into(), endpoint.clone()],
-            &[("ZENOH_CONFIG", coordinator_config.as_os_str())],
-        )];
-        for id in 1..=3 {
-            let config = env(&format!("agent-{id}"));
-            let args = ["--id", &id.to_string(), "--prefix", &p, "--connect", &endpoint].map(str::to_owned);
-            procs.push(Proc::spawn_with_env("agent", &args, &[("ZENOH_CONFIG", config.as_os_str())]));
-        }
-        let file = Config::from_file(env("operator")).expect("operator config");
-        let config =
-            wire::session::client_config_from(file, std::slice::from_ref(&endpoint)).expect("config");
-        let operator = Probe::connect_with(config, &prefix).await;
+        let s = Secure::start("acl-clients", RouterIs::Separate).await;
+        let operator = Probe::connect_with(s.role("operator"), &s.prefix).await;
         operator.wait_roster(3, Duration::from_secs(30)).await;
         let mission = operator.start(spec(2, ClockMode::Lockstep, 2.0, 10)).await;
         operator.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(60)).await;
-        drop(procs);
     });
 }
 
@@ -397,10 +395,7 @@ fn access_control_overhead_on_a_round_trip() {
             let mut router = Config::from_file(&path).expect("router config");
             set(&mut router, "access_control/enabled", if enabled { "true" } else { "false" });
             let _router = open(router, "router").await;
-            let client = |name: &str| {
-                let file = Config::from_file(certs.0.join(format!("{name}.host.json5"))).expect("config");
-                wire::session::client_config_from(file, std::slice::from_ref(&endpoint)).expect("client")
-            };
+            let client = |name: &str| role_config(&certs.0, name, &endpoint);
             let coordinator = open(client("coordinator"), "coordinator").await;
             let operator = open(client("operator"), "operator").await;
             let key = Key::command(&prefix).to_string();
