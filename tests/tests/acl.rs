@@ -379,6 +379,73 @@ fn a_mission_completes_when_every_process_is_a_filtered_client() {
     });
 }
 
+/// `swarm acl --credential user`: the same rules for user names of `users.txt` (TLS without
+/// client certificates). The watcher's query ends unanswered at once, the operator's is
+/// answered, and a user not in the dictionary gets no link.
+#[test]
+fn user_names_can_name_the_roles_instead_of_certificates() {
+    let _serial = serial();
+    block_on(async {
+        let certs = TempDir::new("acl-users");
+        gen_certs(&certs.0);
+        std::fs::write(certs.0.join("users.txt"), "coordinator:c-pass\noperator:o-pass\nwatcher:w-pass\n")
+            .expect("users.txt");
+        let prefix = unique_prefix("acl-users");
+        let endpoint = format!("tls/127.0.0.1:{}", free_port());
+        let out = certs.0.join("router.json5");
+        let status = Command::new(bin("swarm"))
+            .args(["acl", "--prefix", prefix.as_str(), "--agents", "1", "--listen", &endpoint])
+            .args(["--credential", "user", "--tls-dir", certs.0.to_str().expect("utf-8")])
+            .args(["--out", out.to_str().expect("utf-8")])
+            .status()
+            .expect("swarm acl runs");
+        assert!(status.success());
+        let _router = open(Config::from_file(&out).expect("router config"), "the router").await;
+        let user = |name: &str, password: &str| {
+            let mut config = role_config(&certs.0, "watcher", &endpoint);
+            // TLS without a client certificate, user and password instead.
+            set(&mut config, "transport/link/tls/enable_mtls", "false");
+            set(
+                &mut config,
+                "transport/auth/usrpwd",
+                &format!("{{ user: {name:?}, password: {password:?} }}"),
+            );
+            config
+        };
+        let coordinator = open(user("coordinator", "c-pass"), "coordinator").await;
+        let key = Key::command(&prefix).to_string();
+        let reply_key = key.clone();
+        let _queryable = coordinator
+            .declare_queryable(&key)
+            .callback(move |q| {
+                let _ = zenoh::Wait::wait(
+                    q.reply(&reply_key, wire::encode(&MissionReply::Stopped { mission: 1 })),
+                );
+            })
+            .await
+            .expect("queryable");
+        let operator = open(user("operator", "o-pass"), "operator").await;
+        let stop = MissionRequest::Stop { mission: 1 };
+        let answered = within(Duration::from_secs(10), "the operator is answered", async {
+            loop {
+                let reply =
+                    wire::session::request(&operator, &prefix, &stop, Duration::from_millis(500)).await;
+                if let Ok(reply) = reply {
+                    return reply;
+                }
+            }
+        })
+        .await;
+        assert_eq!(answered, MissionReply::Stopped { mission: 1 });
+        let watcher = open(user("watcher", "w-pass"), "watcher").await;
+        stop_unanswered(&watcher, &prefix, 1, "the watcher (user name)").await;
+        assert!(
+            wire::session::open(once(user("operator", "wrong"))).await.is_err(),
+            "a wrong password connected"
+        );
+    });
+}
+
 /// The cost of access control on one command round trip: the same TLS + mTLS router with and
 /// without its `access_control` section, a queryable with the coordinator's certificate and a
 /// querier with the operator's, in this process. Printed, not asserted (BENCHMARKS.md).
