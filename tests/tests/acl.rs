@@ -448,7 +448,7 @@ fn user_names_can_name_the_roles_instead_of_certificates() {
 
 /// The cost of access control on one command round trip: the same TLS + mTLS router with and
 /// without its `access_control` section, a queryable with the coordinator's certificate and a
-/// querier with the operator's, in this process. Printed, not asserted (BENCHMARKS.md).
+/// querier with the operator's, in this process. Printed, not asserted (SECURITY.md, Cost).
 #[test]
 fn access_control_overhead_on_a_round_trip() {
     let _serial = serial();

@@ -304,6 +304,30 @@ mod tests {
     }
 
     #[test]
+    fn a_secure_router_needs_client_certificates_or_users_and_enforces_access_control() {
+        use crate::acl::{Credential, Principal};
+        for (credential, mtls) in [(Credential::CertCommonName, "true"), (Credential::Username, "false")] {
+            let router = SecureRouter {
+                listen: vec!["tls/0.0.0.0:7447".into()],
+                tls_dir: "/etc/zenoh/certs/".into(),
+                prefix: Prefix::new("fleet").expect("prefix"),
+                principals: vec![Principal::Operator, Principal::Agent(crate::AgentId(1))],
+                credential,
+            };
+            let config = Config::from_json5(&secure_router_json(&router).expect("valid")).expect("parses");
+            assert!(access_control_enabled(&config));
+            assert_eq!(config.get_json("transport/link/tls/enable_mtls").expect("key"), mtls);
+            assert_eq!(
+                config.get_json("transport/link/tls/listen_certificate").expect("key"),
+                "\"/etc/zenoh/certs/router.pem\""
+            );
+            assert_eq!(config.get_json("scouting/multicast/enabled").expect("key"), "false");
+        }
+        let open = router_config(&["tcp/127.0.0.1:0".into()], &[]).expect("router");
+        assert!(!access_control_enabled(&open), "the plain router is open");
+    }
+
+    #[test]
     fn a_bad_endpoint_is_an_error_that_names_it() {
         let error = client_config(&["nonsense".into()]).expect_err("bad endpoint");
         assert!(error.to_string().contains("nonsense"), "{error}");
