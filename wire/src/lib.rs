@@ -14,6 +14,8 @@
 //! - `strategies` (feature `strategies`): proptest strategies over the wire types.
 //! - [`session`] (feature `session`, default): zenoh configurations (client, router; multicast scouting and gossip off)
 //!   and the command round trip [`session::request`].
+//! - [`acl`] (feature `session`): the roles of a secure deployment, what each may do per key, and the zenoh
+//!   `access_control` section generated from that one table.
 //! - [`common`]: types shared by several directions ([`Role`], [`ClockMode`], [`Lifecycle`],
 //!   [`Geometry`], [`WaypointReference`], [`Failsafe`] with [`Geofence`]).
 //! - Messages, one module per direction of flow:
@@ -39,6 +41,8 @@
 //! assert_eq!(decode::<TickAck>(&bytes), Ok(ack));
 //! ```
 
+#[cfg(feature = "session")]
+pub mod acl;
 pub mod agent_to_all;
 pub mod bounds;
 pub mod client_to_agent;
