@@ -179,6 +179,7 @@ mod tests {
             circumstance: "nominal".into(),
             leader_timeout_ms: 500,
             reference: None,
+            transition: None,
         }
     }
 

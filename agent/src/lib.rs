@@ -23,6 +23,7 @@ pub mod link;
 pub mod net;
 pub mod stepper;
 pub mod telemetry;
+pub mod transition;
 
 use std::future::Future;
 use std::path::PathBuf;

@@ -5,16 +5,23 @@
 //! # Layout
 //! - [`plan`]: mission validation (refusals with a reason) and formation planning.
 //! - [`mission`]: one mission: lifecycle, epoch, members, lockstep clock, metrics.
+//! - [`transition`]: Hungarian slot assignment and the bounded-speed move of a reform.
+//! - [`separation`]: the distance between members as flown, for the metrics.
+//! - [`core`]: every decision as a state machine without I/O: `handle_*(now, ..)` in,
+//!   [`core::Action`]s out; the election, reform, transition and adoption rules are there.
 //! - [`events`]: the [`events::Event`] enum and the zenoh sources merged into one channel.
-//! - [`handlers`]: the [`handlers::Coordinator`] state and one handler per event; the
-//!   election rule is documented there.
+//! - [`handlers`]: the zenoh shell: [`handlers::Coordinator`] feeds events to the core and
+//!   carries out its actions.
 //!
 //! One task owns all state and loops over the merged events ([`run`]).
 
+pub mod core;
 pub mod events;
 pub mod handlers;
 pub mod mission;
 pub mod plan;
+pub mod separation;
+pub mod transition;
 
 use std::future::Future;
 use std::sync::Arc;
@@ -54,6 +61,19 @@ pub struct Args {
     /// Lockstep: control steps per clock tick (one ack barrier per window).
     #[arg(long, default_value_t = mission::LOCKSTEP_WINDOW_STEPS, value_parser = clap::value_parser!(u64).range(1..))]
     pub lockstep_window_steps: u64,
+    /// Peak speed of a formation transition (reform, re-election), m/s; 0 jumps at once.
+    #[arg(long, default_value_t = transition::TRANSITION_SPEED_MPS, value_parser = parse_speed)]
+    pub transition_speed_mps: f64,
+}
+
+/// A transition speed: finite, in [0, 10] m/s (faster than any formation flies).
+fn parse_speed(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if v.is_finite() && (0.0..=10.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("the transition speed must be in [0, 10] m/s, got {v}"))
+    }
 }
 
 /// Period of the housekeeping timer (re-sends, timeouts, realtime completion).
@@ -76,8 +96,11 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<(), C
     tracing::info!(prefix = %args.prefix, listen = ?args.listen, "coordinator up");
     let decode = Arc::new(DecodeStats::new());
     let (sink, mut events) = events::EventSink::new(EVENT_QUEUE);
-    let mut coordinator =
-        handlers::Coordinator::new(session.clone(), args.prefix.clone(), args.lockstep_window_steps).await?;
+    let config = core::Config {
+        window_steps: args.lockstep_window_steps,
+        transition_speed_mps: args.transition_speed_mps,
+    };
+    let mut coordinator = handlers::Coordinator::new(session.clone(), args.prefix.clone(), config).await?;
     let sources = events::declare(&session, &args.prefix, &sink, &decode).await?;
     let mut timer = tokio::time::interval(TIMER);
     timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);

@@ -1,5 +1,8 @@
 //! One mission as the coordinator runs it: lifecycle, epoch, current leader and followers,
-//! the lockstep clock, and the formation metrics accumulated from the agents' states.
+//! the lockstep clock, the transition of the current epoch, and the formation metrics
+//! accumulated from the agents' states. A mission adopted after a coordinator restart has no
+//! plan (its members, epoch and clock come from the agents' states): it can be reported,
+//! stopped and completed, not re-planned.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
@@ -8,6 +11,8 @@ use serde::Serialize;
 use wire::{AgentId, AgentState, Assignment, ClockMode, Geometry, Lifecycle, Role};
 
 use crate::plan::{MissionPlan, DT_S};
+use crate::separation::Separation;
+use crate::transition::Transition;
 
 /// Leader state older than this makes a follower hold (SPEC default, WIRE.md).
 pub const LEADER_TIMEOUT_MS: u32 = 500;
@@ -23,7 +28,9 @@ pub const TRANSIENT_S: f64 = sim::metrics::TRANSIENT_S;
 #[derive(Debug, Clone)]
 pub struct Mission {
     pub id: u64,
-    pub plan: MissionPlan,
+    /// `None` for an adopted mission.
+    pub plan: Option<MissionPlan>,
+    pub clock: ClockMode,
     pub lifecycle: Lifecycle,
     pub epoch: u64,
     pub leader: AgentId,
@@ -40,20 +47,38 @@ pub struct Mission {
     /// Control steps per lockstep tick (>= 1).
     pub window_steps: u64,
     pub metrics: Metrics,
+    pub separation: Separation,
     pub leader_changes: u32,
+    /// The move into the current epoch's formation, when it has one.
+    pub transition: Option<Transition>,
 }
 
 impl Mission {
-    pub fn new(id: u64, epoch: u64, plan: MissionPlan) -> Self {
-        let now = Instant::now();
+    pub fn new(id: u64, epoch: u64, plan: MissionPlan, now: Instant) -> Self {
+        let mut m = Self::adopted(id, epoch, plan.spec.clock, plan.leader, plan.followers.clone(), now);
+        m.geometries = plan.geometries.clone();
+        m.plan = Some(plan);
+        m
+    }
+
+    /// A mission found running after a coordinator restart, from its members' states.
+    pub fn adopted(
+        id: u64,
+        epoch: u64,
+        clock: ClockMode,
+        leader: AgentId,
+        followers: Vec<AgentId>,
+        now: Instant,
+    ) -> Self {
         Self {
             id,
             epoch,
             lifecycle: Lifecycle::Created,
-            leader: plan.leader,
-            followers: plan.followers.clone(),
-            geometries: plan.geometries.clone(),
-            plan,
+            leader,
+            followers,
+            geometries: Vec::new(),
+            plan: None,
+            clock,
             created_at: now,
             assigned_at: now,
             running_since: None,
@@ -62,7 +87,9 @@ impl Mission {
             tick_sent_at: now,
             window_steps: LOCKSTEP_WINDOW_STEPS,
             metrics: Metrics::default(),
+            separation: Separation::default(),
             leader_changes: 0,
+            transition: None,
         }
     }
 
@@ -71,7 +98,7 @@ impl Mission {
     }
 
     pub fn clock(&self) -> ClockMode {
-        self.plan.spec.clock
+        self.clock
     }
 
     /// Leader first, then the followers in formation order.
@@ -89,32 +116,34 @@ impl Mission {
         }
     }
 
-    /// The current epoch's assignment for a member.
-    pub fn assignment(&self, agent: AgentId) -> Assignment {
+    /// The current epoch's assignment for a member; `None` for an adopted mission.
+    pub fn assignment(&self, agent: AgentId) -> Option<Assignment> {
+        let plan = self.plan.as_ref()?;
         let role = self.role_of(agent);
         let index = self.followers.iter().position(|f| *f == agent);
         // The original start slot: only used by an agent on its first assignment of a mission.
-        let start_slot = self.plan.followers.iter().position(|f| *f == agent).map_or(0, |i| i + 1);
-        let start = if agent == self.plan.leader { 0 } else { start_slot };
-        Assignment {
+        let start_slot = plan.followers.iter().position(|f| *f == agent).map_or(0, |i| i + 1);
+        let start = if agent == plan.leader { 0 } else { start_slot };
+        Some(Assignment {
             mission: self.id,
             epoch: self.epoch,
             agent,
             leader: self.leader,
             role,
             geometry: index.map(|i| self.geometries[i]),
-            controller: self.plan.controller,
-            scenario: self.plan.scenario.name.to_owned(),
-            start_position_m: self.plan.starts[start],
+            controller: plan.controller,
+            scenario: plan.scenario.name.to_owned(),
+            start_position_m: plan.starts[start],
             start_yaw_rad: 0.0,
-            duration_s: self.plan.duration_s,
+            duration_s: plan.duration_s,
             dt_s: DT_S,
             clock: self.clock(),
-            publish_every_steps: self.plan.spec.publish_every_steps,
-            circumstance: self.plan.spec.circumstance.clone(),
+            publish_every_steps: plan.spec.publish_every_steps,
+            circumstance: plan.spec.circumstance.clone(),
             leader_timeout_ms: LEADER_TIMEOUT_MS,
-            reference: self.plan.spec.reference.clone(),
-        }
+            reference: plan.spec.reference.clone(),
+            transition: self.transition.as_ref().and_then(|t| t.wire_for(agent)),
+        })
     }
 
     /// Lockstep: the tick after `current` ("compute every step up to s"): windows of
@@ -122,7 +151,7 @@ impl Mission {
     /// same flight: a follower waits for exactly the leader sample each step needs, wherever
     /// the window ends.
     pub fn next_tick(&self, current: Option<u64>) -> Option<u64> {
-        let last = self.plan.steps().checked_sub(1)?;
+        let last = self.plan.as_ref()?.steps().checked_sub(1)?;
         let w = self.window_steps.max(1);
         match current {
             None => Some((w - 1).min(last)),
@@ -133,19 +162,26 @@ impl Mission {
 
     /// Folds a state of this mission into the metrics.
     pub fn observe(&mut self, s: &AgentState) {
-        if s.mission != self.id || s.time_s < TRANSIENT_S || !matches!(s.mode, wire::Mode::Flying) {
+        if s.mission != self.id || !matches!(s.mode, wire::Mode::Flying | wire::Mode::Hold) {
             return;
         }
-        let error = match s.role {
-            Role::Follower => s.formation_error_m,
-            Role::Leader => {
-                let r = self.plan.scenario.reference.sample(s.time_s).p;
+        if self.role_of(s.agent) != Role::Unassigned {
+            self.separation.observe(s);
+        }
+        if s.time_s < TRANSIENT_S || s.mode != wire::Mode::Flying {
+            return;
+        }
+        let error = match (s.role, &self.plan) {
+            (Role::Follower, _) => s.formation_error_m,
+            (Role::Leader, None) => None,
+            (Role::Leader, Some(plan)) => {
+                let r = plan.scenario.reference.sample(s.time_s).p;
                 Some(
                     ((r[0] - s.state[0]).powi(2) + (r[1] - s.state[1]).powi(2) + (r[2] - s.state[2]).powi(2))
                         .sqrt(),
                 )
             }
-            Role::Unassigned => None,
+            (Role::Unassigned, _) => None,
         };
         if let Some(e) = error {
             self.metrics
@@ -169,13 +205,16 @@ impl Mission {
         };
         let report = Report {
             mission: self.id,
-            scenario: self.plan.scenario.name,
+            scenario: self.plan.as_ref().map(|p| p.scenario.name),
             clock: if self.clock() == ClockMode::Lockstep { "lockstep" } else { "realtime" },
-            duration_s: self.plan.duration_s,
+            duration_s: self.plan.as_ref().map(|p| p.duration_s),
+            adopted: self.plan.is_none(),
             leader: self.leader.get(),
             leader_changes: self.leader_changes,
             leader_rmse_after_m: worst(Role::Leader),
             formation_rmse_after_m: worst(Role::Follower),
+            min_separation_m: self.separation.min_m(),
+            transitions: self.separation.transitions().to_vec(),
             agents,
         };
         serde_json::to_string(&report).unwrap_or_else(|e| format!("{{\"error\":{:?}}}", e.to_string()))
@@ -235,13 +274,20 @@ impl Track {
 #[derive(Debug, Serialize)]
 struct Report {
     mission: u64,
-    scenario: &'static str,
+    /// `None` (with `duration_s`) for a mission adopted after a coordinator restart.
+    scenario: Option<&'static str>,
     clock: &'static str,
-    duration_s: f64,
+    duration_s: Option<f64>,
+    adopted: bool,
     leader: u32,
     leader_changes: u32,
     leader_rmse_after_m: Option<f64>,
     formation_rmse_after_m: Option<f64>,
+    /// Smallest distance between two members flown (m, states of the same step compared).
+    min_separation_m: Option<f64>,
+    /// Each formation transition (reform, re-election) with its planned and flown minimum
+    /// separation.
+    transitions: Vec<crate::separation::TransitionReport>,
     agents: Vec<AgentMetrics>,
 }
 

@@ -52,6 +52,9 @@ pub struct Assignment {
     /// The leader's reference through waypoints; `Some` exactly when `scenario` is
     /// `"waypoints"`. Every member gets it (a follower may become the leader).
     pub reference: Option<WaypointReference>,
+    /// After a reform or a re-election: the bounded-speed move from the agent's old slot to
+    /// this epoch's (see [`Transition`]); `None` flies the epoch's target at once.
+    pub transition: Option<Transition>,
 }
 
 /// Lockstep clock on `swarm/{prefix}/clock`: "compute control step `step`". The next tick comes
@@ -63,4 +66,75 @@ pub struct ClockTick {
     pub step: u64,
 }
 
+/// A bounded-speed move to the slot of a new epoch (a reform or a re-election), so that members
+/// change places without crossing at full authority. The agent starts it at the step at which
+/// it takes the assignment (in lockstep the same step for every agent) and moves its offset
+/// `delta` from `from_delta_m` to the epoch's own on a minimum-jerk profile over `duration_s`:
+/// a follower its `delta` to the new leader (then the assignment's `geometry`), the leader its
+/// `delta` from its reference (then zero: target `p_ref - Rz(psi_ref) delta`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Transition {
+    /// `delta` at the start (m), in the leader's heading frame (SPEC section 3).
+    pub from_delta_m: [f64; 3],
+    /// Length of the move (s, finite and > 0).
+    pub duration_s: f64,
+}
+
+impl Transition {
+    /// Peak over mean speed of the minimum-jerk profile `10 t^3 - 15 t^4 + 6 t^5`.
+    pub const PEAK_OVER_MEAN_SPEED: f64 = 1.875;
+
+    /// Progress `s` in [0, 1] and its first two time derivatives (1/s, 1/s^2) `elapsed_s`
+    /// after the start; 1, 0, 0 from the end on (and for a degenerate duration).
+    #[must_use]
+    pub fn progress(&self, elapsed_s: f64) -> (f64, f64, f64) {
+        let d = self.duration_s;
+        if !(d.is_finite() && d > 0.0) || elapsed_s >= d {
+            return (1.0, 0.0, 0.0);
+        }
+        let t = (elapsed_s / d).max(0.0);
+        let (t2, t3) = (t * t, t * t * t);
+        let s = t3 * (10.0 - 15.0 * t + 6.0 * t2);
+        let ds = 30.0 * t2 * (1.0 - t) * (1.0 - t) / d;
+        let dds = 60.0 * t * (1.0 - 3.0 * t + 2.0 * t2) / (d * d);
+        (s, ds, dds)
+    }
+
+    /// `delta` towards `to_delta_m` and its first two time derivatives `elapsed_s` after the
+    /// start (m, m/s, m/s^2, heading frame).
+    #[must_use]
+    pub fn delta_at(&self, to_delta_m: [f64; 3], elapsed_s: f64) -> [[f64; 3]; 3] {
+        let (s, ds, dds) = self.progress(elapsed_s);
+        let mut out = [[0.0; 3]; 3];
+        for i in 0..3 {
+            let change = to_delta_m[i] - self.from_delta_m[i];
+            out[0][i] = self.from_delta_m[i] + change * s;
+            out[1][i] = change * ds;
+            out[2][i] = change * dds;
+        }
+        out
+    }
+}
+
 crate::codec::wire_messages!(Assignment => "Assignment", ClockTick => "ClockTick");
+
+#[cfg(test)]
+mod tests {
+    use super::Transition;
+
+    #[test]
+    fn the_profile_starts_and_ends_at_rest_and_peaks_at_the_documented_ratio() {
+        let t = Transition { from_delta_m: [2.0, 0.0, 0.0], duration_s: 4.0 };
+        assert_eq!(t.progress(0.0), (0.0, 0.0, 0.0));
+        assert_eq!(t.progress(4.0), (1.0, 0.0, 0.0));
+        assert_eq!(t.progress(-1.0).0, 0.0);
+        let (s, ds, dds) = t.progress(2.0);
+        assert!((s - 0.5).abs() < 1e-12 && dds.abs() < 1e-12);
+        assert!((ds * 4.0 - Transition::PEAK_OVER_MEAN_SPEED).abs() < 1e-12, "{ds}");
+        let [delta, rate, _] = t.delta_at([0.0, 2.0, 0.0], 2.0);
+        assert_eq!(delta, [1.0, 1.0, 0.0]);
+        assert!((rate[1] + rate[0]).abs() < 1e-12 && rate[1] > 0.0);
+        let degenerate = Transition { from_delta_m: [1.0; 3], duration_s: 0.0 };
+        assert_eq!(degenerate.delta_at([0.0; 3], 0.0)[0], [0.0; 3], "jumps to the end");
+    }
+}

@@ -57,6 +57,7 @@ pub use client_to_coordinator::{
 };
 pub use codec::{decode, encode, DecodeError, WireMessage, SCHEMA_VERSION};
 pub use common::{ClockMode, Geometry, Lifecycle, Role, WaypointReference};
+pub use coordinator_to_agent::Transition;
 pub use coordinator_to_agent::{Assignment, ClockTick, ControllerSpec};
 pub use coordinator_to_all::{Event, EventKind};
 pub use ids::{AgentId, IdError, Prefix, PREFIX_MAX_LEN};

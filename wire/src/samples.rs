@@ -85,6 +85,7 @@ pub fn assignments() -> Vec<Assignment> {
         circumstance: "nominal".into(),
         leader_timeout_ms: 200,
         reference: None,
+        transition: None,
     };
     let leader = Assignment {
         agent: AgentId(0),
@@ -106,6 +107,7 @@ pub fn assignments() -> Vec<Assignment> {
     let waypoints = Assignment {
         scenario: "waypoints".into(),
         reference: Some(waypoint_reference()),
+        transition: Some(Transition { from_delta_m: [1.5, -0.5, 0.0], duration_s: 5.625 }),
         ..follower.clone()
     };
     vec![follower, leader, waypoints]
