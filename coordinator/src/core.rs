@@ -249,7 +249,8 @@ impl Core {
         else {
             return;
         };
-        if m.tick == Some(ack.step) {
+        // Members only: acks of other ids would grow the set without bound.
+        if m.tick == Some(ack.step) && m.role_of(ack.agent) != Role::Unassigned {
             m.acked.insert(ack.agent);
             self.advance(now);
         }
@@ -278,11 +279,8 @@ impl Core {
             }
         }
         let Some(m) = self.mission.as_ref() else { return };
-        let overdue = match (&m.plan, m.running_since) {
-            (Some(plan), Some(t0)) => {
-                now.saturating_duration_since(t0)
-                    > Duration::from_secs_f64(plan.duration_s) + COMPLETION_GRACE
-            }
+        let overdue = match (m.duration(), m.running_since) {
+            (Some(d), Some(t0)) => now.saturating_duration_since(t0) > d.saturating_add(COMPLETION_GRACE),
             _ => false,
         };
         let tick = ClockTick { mission: m.id, epoch: m.epoch, step: m.tick.unwrap_or(0) };
@@ -411,15 +409,19 @@ impl Core {
             };
         }
         let live: Vec<AgentId> = self.roster.keys().copied().collect();
-        let plan = match plan(&spec, &live) {
+        // Planning is pure: should it ever panic (a bug), the request is refused and the
+        // coordinator keeps its state and keeps serving.
+        let planned = std::panic::catch_unwind(|| plan(&spec, &live))
+            .unwrap_or_else(|_| Err("internal error while planning the mission (logged)".into()));
+        let plan = match planned {
             Ok(plan) => plan,
             Err(reason) => {
                 tracing::info!(%reason, "mission refused");
                 return MissionReply::Refused { reason };
             }
         };
-        let unix_ms =
-            self.unix_ms_at_start + now.saturating_duration_since(self.started_at).as_millis() as u64;
+        let since_start_ms = u64::try_from(now.saturating_duration_since(self.started_at).as_millis());
+        let unix_ms = self.unix_ms_at_start.saturating_add(since_start_ms.unwrap_or(u64::MAX));
         self.last_mission = unix_ms.max(self.last_mission + 1);
         self.last_epoch += 1;
         let mut mission = Mission::new(self.last_mission, self.last_epoch, plan, now);
@@ -463,9 +465,9 @@ impl Core {
                 agent: *id,
                 role: m.filter(|m| m.is_active()).map_or(Role::Unassigned, |m| m.role_of(*id)),
                 mode: e.last.map_or(Mode::Idle, |(_, _, mode)| mode),
-                last_seen_ms: e
-                    .last_seen
-                    .map_or(u64::MAX, |t| now.saturating_duration_since(t).as_millis() as u64),
+                last_seen_ms: e.last_seen.map_or(u64::MAX, |t| {
+                    u64::try_from(now.saturating_duration_since(t).as_millis()).unwrap_or(u64::MAX)
+                }),
             })
             .collect();
         MissionReply::Status(StatusReport {

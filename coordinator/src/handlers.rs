@@ -6,8 +6,9 @@
 use std::collections::BTreeMap;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
+use wire::bounds::MAX_AGENTS;
 use wire::keys::Key;
-use wire::{DecodeStats, MissionRequest, Prefix};
+use wire::{BoundError, Bounded, DecodeStats, MissionRequest, Prefix};
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
 use zenoh::query::Query;
@@ -62,13 +63,16 @@ impl Coordinator {
     pub async fn handle(&mut self, event: Event) {
         let now = Instant::now();
         match event {
+            Event::Presence { agent, alive: true }
+                if !self.core.roster().any(|id| id == agent) && self.core.roster().count() >= MAX_AGENTS =>
+            {
+                let reason = format!("the roster is full ({MAX_AGENTS} agents): agent ignored");
+                let key = Key::agent_presence(&self.prefix, agent).to_string();
+                self.decode.reject(&key, "presence", &BoundError { field: "agent".into(), reason });
+            }
             Event::Presence { agent, alive } => self.core.handle_presence(now, agent, alive),
             Event::Request(query) => {
-                let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-                let decoded =
-                    self.decode.decode::<MissionRequest>(query.key_expr().as_str(), &payload).ok_or_else(
-                        || format!("the request did not decode (schema version {})", wire::SCHEMA_VERSION),
-                    );
+                let decoded = self.read(&query);
                 let id = self.next_request;
                 self.next_request += 1;
                 self.queries.insert(id, query);
@@ -79,6 +83,20 @@ impl Coordinator {
             Event::Timer => self.core.handle_timeout(now),
         }
         self.flush().await;
+    }
+
+    /// The request a query carries; one that does not decode or is out of bounds is refused
+    /// with the reason (bounds are checked where requests enter).
+    fn read(&self, query: &Query) -> Result<MissionRequest, String> {
+        let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        let key = query.key_expr().as_str();
+        let Some(request) = self.decode.decode::<MissionRequest>(key, &payload) else {
+            return Err(format!("the request did not decode (schema version {})", wire::SCHEMA_VERSION));
+        };
+        request.check_bounds().map(|()| request).map_err(|e| {
+            self.decode.reject(key, "MissionRequest", &e);
+            e.to_string()
+        })
     }
 
     /// Aborts the running mission (coordinator shutting down).

@@ -5,7 +5,7 @@
 //! stopped and completed, not re-planned.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use serde::Serialize;
 use wire::{AgentId, AgentState, Assignment, ClockMode, Geometry, Lifecycle, Role};
@@ -93,6 +93,13 @@ impl Mission {
         }
     }
 
+    /// The planned duration (bounded by the plan, so the conversion is exact; saturates
+    /// rather than panics all the same); `None` for an adopted mission.
+    pub fn duration(&self) -> Option<Duration> {
+        let plan = self.plan.as_ref()?;
+        Some(Duration::try_from_secs_f64(plan.duration_s).unwrap_or(Duration::MAX))
+    }
+
     pub fn is_active(&self) -> bool {
         matches!(self.lifecycle, Lifecycle::Created | Lifecycle::Assigning | Lifecycle::Running)
     }
@@ -160,12 +167,17 @@ impl Mission {
         }
     }
 
-    /// Folds a state of this mission into the metrics.
+    /// Folds a state of this mission into the metrics; only members are tracked, so forged
+    /// ids cannot grow the metrics beyond the mission's size.
     pub fn observe(&mut self, s: &AgentState) {
         if s.mission != self.id || !matches!(s.mode, wire::Mode::Flying | wire::Mode::Hold) {
             return;
         }
-        if self.role_of(s.agent) != Role::Unassigned {
+        let member = self.role_of(s.agent) != Role::Unassigned;
+        if !self.metrics.agents.contains_key(&s.agent) && !member {
+            return;
+        }
+        if member {
             self.separation.observe(s);
         }
         if s.time_s < TRANSIENT_S || s.mode != wire::Mode::Flying {
