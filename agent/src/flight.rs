@@ -180,6 +180,7 @@ mod tests {
             leader_timeout_ms: 500,
             reference: None,
             transition: None,
+            failsafe: wire::Failsafe::DEFAULT,
         }
     }
 

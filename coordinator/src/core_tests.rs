@@ -25,6 +25,7 @@ fn spec(followers: u32, clock: ClockMode) -> MissionSpec {
         weights: None,
         hinf_gains: None,
         ibs_gains: None,
+        failsafe: None,
     }
 }
 
@@ -42,7 +43,13 @@ fn state(agent: u32, mission: u64, epoch: u64, mode: Mode, role: Role, step: u64
         thrust_n: 0.0,
         torque_nm: [0.0; 3],
         mode,
-        health: Health { decode_errors: 0, missed_deadlines: 0, leader_age_ms: None },
+        health: Health {
+            decode_errors: 0,
+            missed_deadlines: 0,
+            leader_age_ms: None,
+            rejected_payloads: 0,
+            dropped_commands: 0,
+        },
         role,
         epoch,
         formation_error_m: None,

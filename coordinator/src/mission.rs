@@ -149,6 +149,7 @@ impl Mission {
             circumstance: plan.spec.circumstance.clone(),
             leader_timeout_ms: LEADER_TIMEOUT_MS,
             reference: plan.spec.reference.clone(),
+            failsafe: plan.failsafe,
             transition: self.transition.as_ref().and_then(|t| t.wire_for(agent)),
         })
     }

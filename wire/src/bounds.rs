@@ -263,6 +263,10 @@ pub fn assignment(a: &Assignment) -> Result<(), BoundError> {
     if let Some(r) = &a.reference {
         waypoints("reference", r)?;
     }
+    if let Some(t) = &a.transition {
+        axes("transition.from_delta_m", &t.from_delta_m, MAX_POSITION_M)?;
+        duration_s("transition.duration_s", t.duration_s)?;
+    }
     Ok(())
 }
 

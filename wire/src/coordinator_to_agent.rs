@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::common::{ClockMode, Geometry, Role, WaypointReference};
+use crate::common::{ClockMode, Failsafe, Geometry, Role, WaypointReference};
 use crate::ids::AgentId;
 
 /// Controller and its gains, per axis: `[x, y, z]` for translation gains, `[phi, theta, psi]`
@@ -55,6 +55,9 @@ pub struct Assignment {
     /// After a reform or a re-election: the bounded-speed move from the agent's old slot to
     /// this epoch's (see [`Transition`]); `None` flies the epoch's target at once.
     pub transition: Option<Transition>,
+    /// Land delay, separation, descent speed and the geofence (resolved: the coordinator has
+    /// filled in the default box).
+    pub failsafe: Failsafe,
 }
 
 /// Lockstep clock on `swarm/{prefix}/clock`: "compute control step `step`". The next tick comes

@@ -114,6 +114,7 @@ pub fn mission_spec() -> impl Strategy<Value = MissionSpec> {
             weights: weights.map(|(w1, w2, w3, w4)| HinfWeights { w1, w2, w3, w4 }),
             hinf_gains: gains.map(|(k_p, k_v, k_zeta, k_eta)| HinfGainSet { k_p, k_v, k_zeta, k_eta }),
             ibs_gains: ibs.map(|(b, c, k)| IbsGainSet { b, c, k }),
+            failsafe: None,
         },
     )
 }
@@ -161,12 +162,13 @@ pub fn assignment() -> impl Strategy<Value = Assignment> {
         name(&["nominal", "disturbed", "plus30", "minus30", "leader-only", "mass20"]),
         count(1000),
         proptest::option::of(waypoints()),
+        proptest::option::of(([float(10.0), float(10.0), float(10.0)], positive(30.0))),
     );
     (who, what, how).prop_map(
         |(
             (mission, epoch, agent, leader, role, geometry),
             (controller, scenario, start_position_m, start_yaw_rad, duration_s, dt_s),
-            (clock, publish_every_steps, circumstance, leader_timeout_ms, reference),
+            (clock, publish_every_steps, circumstance, leader_timeout_ms, reference, transition),
         )| Assignment {
             mission,
             epoch,
@@ -185,6 +187,9 @@ pub fn assignment() -> impl Strategy<Value = Assignment> {
             circumstance,
             leader_timeout_ms,
             reference,
+            failsafe: crate::Failsafe::DEFAULT,
+            transition: transition
+                .map(|(from_delta_m, duration_s)| crate::Transition { from_delta_m, duration_s }),
         },
     )
 }
@@ -224,7 +229,13 @@ pub fn agent_state() -> impl Strategy<Value = AgentState> {
                 thrust_n,
                 torque_nm,
                 mode,
-                health: Health { decode_errors, missed_deadlines, leader_age_ms },
+                health: Health {
+                    decode_errors,
+                    missed_deadlines,
+                    leader_age_ms,
+                    rejected_payloads: 0,
+                    dropped_commands: 0,
+                },
                 role,
                 epoch,
                 formation_error_m,
