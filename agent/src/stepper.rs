@@ -32,6 +32,7 @@ use wire::{
 use crate::flight::Plan;
 use crate::link::{Following, LeaderSlot, Outgoing, Received, Sink, Waited, LOCKSTEP_KEEP, REALTIME_KEEP};
 use crate::telemetry::{self, Header};
+use crate::transition;
 
 /// What the network side hands the stepping thread, in arrival order.
 #[derive(Debug, Clone)]
@@ -75,6 +76,8 @@ struct Flight {
     /// (a re-sent assignment every 500 ms) do not restart the wait's timeout.
     waiting: Option<(u64, Instant)>,
     last: Option<StepOutcome>,
+    /// A reform's move into this epoch's slot, from the step the assignment was taken.
+    transition: Option<transition::Active>,
 }
 
 impl Flight {
@@ -268,6 +271,7 @@ impl<S: Sink> Stepper<S> {
                 f.new_leader = f.plan.assignment.leader != a.leader;
                 f.plan = plan;
                 f.since = now;
+                f.transition = a.transition.map(|t| transition::Active { transition: t, start_k: f.next_k });
                 f
             }
             _ => match plan.fresh_agent() {
@@ -285,6 +289,7 @@ impl<S: Sink> Stepper<S> {
                         horizon: None,
                         waiting: None,
                         last: None,
+                        transition: None,
                     }
                 }
                 Err(error) => {
@@ -402,7 +407,8 @@ impl<S: Sink> Stepper<S> {
     /// the wait.
     fn lockstep_target(&mut self, f: &mut Flight, k: u64) -> Option<Target> {
         let SimRole::Follower(g) = f.agent.role else {
-            return Some(f.plan.scenario.reference.sample(k as f64 * f.dt()));
+            let reference = f.plan.scenario.reference.sample(k as f64 * f.dt());
+            return Some(transition::leader_target(f.transition.as_ref(), reference, k, f.dt()));
         };
         if k == 0 {
             return Some(Agent::follower_target(&g, None, &f.hold));
@@ -431,7 +437,9 @@ impl<S: Sink> Stepper<S> {
         };
         self.slot.release_before(need);
         self.leader_age_ms = got.map(|r| ((k - r.step) as f64 * f.dt() * 1e3) as u32);
-        Some(Agent::follower_target(&g, got.as_ref().map(|r| &r.sample), &f.hold))
+        let moving =
+            got.and_then(|r| transition::follower_target(f.transition.as_ref(), &g, &r.sample, k, f.dt()));
+        Some(moving.unwrap_or_else(|| Agent::follower_target(&g, got.as_ref().map(|r| &r.sample), &f.hold)))
     }
 
     fn step(&mut self, f: &mut Flight, k: u64, target: &Target) {
@@ -473,7 +481,10 @@ impl<S: Sink> Stepper<S> {
                 if self.fault_exit(&f) {
                     break;
                 }
-                let target = target.unwrap_or_else(|| f.plan.scenario.reference.sample(k as f64 * dt));
+                let target = target.unwrap_or_else(|| {
+                    let reference = f.plan.scenario.reference.sample(k as f64 * dt);
+                    transition::leader_target(f.transition.as_ref(), reference, k, dt)
+                });
                 self.step(&mut f, k, &target);
             }
         }
@@ -503,7 +514,12 @@ impl<S: Sink> Stepper<S> {
             tracing::info!("fresh leader state: resuming");
             self.event(f, EventKind::Resumed(self.id));
         }
-        Some(Agent::follower_target(&g, latest.as_ref().map(|r| &r.sample), &f.hold))
+        let moving = latest.and_then(|r| {
+            transition::follower_target(f.transition.as_ref(), &g, &r.sample, f.next_k, f.dt())
+        });
+        Some(
+            moving.unwrap_or_else(|| Agent::follower_target(&g, latest.as_ref().map(|r| &r.sample), &f.hold)),
+        )
     }
 
     /// Heartbeat state while not stepping, so the coordinator sees the agent and its epoch.

@@ -1,7 +1,7 @@
 //! Reform mid-flight (realtime, 1 + 3 real processes): a new shape and a new leader at once.
 //! The coordinator answers with the new epoch, publishes `LeaderChanged` and
-//! `FormationChanged`, the new leader's old slot goes to the old leader, and every follower is
-//! back under 10 cm of its new geometry within 15 s. Bad reforms are refused with a reason.
+//! `FormationChanged` (every other member on one slot), and every follower is back under
+//! 10 cm of its new geometry within 15 s. Bad reforms are refused with a reason.
 
 use std::time::{Duration, Instant};
 
@@ -61,11 +61,15 @@ fn reforming_mid_flight_changes_shape_and_leader_and_the_formation_recovers() {
                 e.mission == mission && matches!(e.kind, EventKind::FormationChanged { .. })
             })
             .await;
-        let swapped = vec![AgentId(2), AgentId(1), AgentId(4)];
+        let EventKind::FormationChanged { leader: formed_leader, followers: swapped } = formed.kind else {
+            panic!("{formed:?}")
+        };
+        let mut members = swapped.clone();
+        members.sort_unstable();
         assert_eq!(
-            (formed.epoch, formed.kind),
-            (epoch, EventKind::FormationChanged { leader: AgentId(3), followers: swapped.clone() }),
-            "the old leader takes the new one's slot"
+            (formed.epoch, formed_leader, members),
+            (epoch, AgentId(3), vec![AgentId(1), AgentId(2), AgentId(4)]),
+            "every other member takes one slot (the nearest, by the Hungarian assignment)"
         );
 
         let recovered_after = probe.until_in_formation(&swapped, epoch).await - asked;
