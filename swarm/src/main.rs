@@ -3,6 +3,7 @@
 //! - `swarm sim`: one offline run (log, metrics, figures) from a TOML file and/or flags.
 //! - `swarm reproduce`: the paper's whole study and REPORT.md.
 //! - `swarm mission start|stop|status`: drive a running coordinator over Zenoh.
+//! - `swarm estop`: land (or cut) every agent of a prefix, or some, straight over Zenoh.
 //! - `swarm watch`: live decoded telemetry of a deployment.
 //! - `swarm demo`: coordinator (router) + leader + followers as processes on loopback.
 //!
@@ -35,6 +36,9 @@ enum Command {
     Reproduce(offline::ReproduceArgs),
     /// Start, stop or query a mission on a running coordinator (exit 2 when refused).
     Mission(remote::MissionArgs),
+    /// Emergency stop: every agent of the prefix (or --ids) lands at once, or drops with --cut;
+    /// published straight to the agents, so it works without a coordinator.
+    Estop(remote::EStopArgs),
     /// Print live telemetry of a deployment, decoded.
     Watch(watch::WatchArgs),
     /// Fly path1 with H-infinity in realtime on loopback: a coordinator process (also the
@@ -48,6 +52,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => offline::sim(args),
         Command::Reproduce(args) => offline::reproduce(args),
         Command::Mission(args) => remote::mission(args),
+        Command::Estop(args) => remote::estop(args),
         Command::Watch(args) => watch::watch(args),
         Command::Demo(args) => demo::demo(args),
     };

@@ -5,7 +5,10 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
-use wire::{AgentId, ClockMode, FormationSpec, Geometry, MissionReply, MissionRequest, MissionSpec, Prefix};
+use wire::{
+    AgentId, ClockMode, EStop, EStopAction, FormationSpec, Geometry, MissionReply, MissionRequest, MissionSpec,
+    Prefix,
+};
 
 use crate::offline::Failure;
 
@@ -179,6 +182,47 @@ impl SpecArgs {
             failsafe: None,
         }
     }
+}
+
+/// `swarm estop`: lands (or with `--cut` drops) every agent of the prefix, or the listed ones.
+#[derive(Args, Debug)]
+pub struct EStopArgs {
+    #[command(flatten)]
+    remote: Remote,
+    /// Only these agents, e.g. `--ids 2,3` (default: every agent of the prefix).
+    #[arg(long, value_delimiter = ',', num_args = 1..)]
+    ids: Vec<AgentId>,
+    /// Cut the rotors instead of landing: the vehicles fall.
+    #[arg(long)]
+    cut: bool,
+}
+
+/// Publishes the e-stop straight on `swarm/{prefix}/estop`: the agents take it themselves, so
+/// it works with the coordinator dead. Nothing answers; the agents' `Landing` events and modes
+/// show it took effect (`swarm watch`).
+pub fn estop(args: EStopArgs) -> Result<(), Failure> {
+    if args.ids.len() > EStop::MAX_AGENTS {
+        return Err(Failure::Usage(format!("at most {} ids", EStop::MAX_AGENTS)));
+    }
+    let action = if args.cut { EStopAction::Cut } else { EStopAction::Land };
+    let estop = EStop { agents: (!args.ids.is_empty()).then(|| args.ids.clone()), action };
+    let runtime = tokio::runtime::Runtime::new().context("async runtime")?;
+    runtime.block_on(async {
+        let timeout = Duration::from_millis(args.remote.timeout_ms);
+        let config = wire::session::client_config(&args.remote.connect).context("zenoh configuration")?;
+        let session = tokio::time::timeout(timeout, wire::session::open(config))
+            .await
+            .context("could not reach the router in time")?
+            .context("zenoh session")?;
+        wire::session::estop(&session, &args.remote.prefix, &estop).await.context("publishing the e-stop")?;
+        let _ = session.close().await;
+        anyhow::Ok(())
+    })?;
+    let whom = estop.agents.map_or("every agent".to_owned(), |ids| {
+        ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", ")
+    });
+    println!("e-stop ({action:?}) published on {} for {whom}", wire::Key::estop(&args.remote.prefix));
+    Ok(())
 }
 
 /// Sends one request and returns the reply.

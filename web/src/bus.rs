@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 use wire::keys::{Key, Pattern};
 use wire::session::SessionError;
-use wire::{AgentState, DecodeStats, Event, MissionReply, MissionRequest, Prefix};
+use wire::{AgentState, DecodeStats, EStop, Event, MissionReply, MissionRequest, Prefix};
 use zenoh::sample::SampleKind;
 use zenoh::Session;
 
@@ -32,9 +32,19 @@ pub enum LinkError {
 /// A future answering one command.
 pub type ReplyFuture<'a> = Pin<Box<dyn Future<Output = Result<MissionReply, LinkError>> + Send + 'a>>;
 
-/// Sends a [`MissionRequest`] to the coordinator and waits for its [`MissionReply`].
+/// A future publishing one e-stop.
+pub type PublishFuture<'a> = Pin<Box<dyn Future<Output = Result<(), LinkError>> + Send + 'a>>;
+
+/// Sends a [`MissionRequest`] to the coordinator and waits for its [`MissionReply`]; publishes
+/// e-stops straight to the agents.
 pub trait CommandLink: Send + Sync + 'static {
     fn request(&self, request: MissionRequest) -> ReplyFuture<'_>;
+
+    /// Publishes on `swarm/{prefix}/estop`. A link that cannot (a test fake) says so.
+    fn estop(&self, estop: EStop) -> PublishFuture<'_> {
+        drop(estop);
+        Box::pin(async { Err(LinkError::Zenoh("this link cannot publish e-stops".into())) })
+    }
 }
 
 /// The command link over a zenoh session.
@@ -62,6 +72,14 @@ impl CommandLink for ZenohLink {
                     other => LinkError::Zenoh(other.to_string()),
                 }
             })
+        })
+    }
+
+    fn estop(&self, estop: EStop) -> PublishFuture<'_> {
+        Box::pin(async move {
+            wire::session::estop(&self.session, &self.prefix, &estop)
+                .await
+                .map_err(|e| LinkError::Zenoh(e.to_string()))
         })
     }
 }

@@ -170,6 +170,14 @@ async function stopMission() {
   message(r.ok ? `mission ${ui.mission} stopped` : problemText(r));
 }
 
+// E-stop: published straight to the agents by the web service; the roster's mode column shows
+// each agent landing, landed (or, before that, holding).
+async function estop() {
+  const body = $("estop-cut").checked ? { cut: true } : {};
+  const r = await api("POST", "/api/estop", body);
+  message(r.ok ? `e-stop sent (${r.data.action}) to every agent` : problemText(r));
+}
+
 async function reform() {
   if (ui.mission === null) return;
   const body = {};
@@ -395,6 +403,7 @@ function render() {
 
 $("mission-form").addEventListener("submit", startMission);
 $("stop").addEventListener("click", stopMission);
+$("estop").addEventListener("click", estop);
 $("reform").addEventListener("click", reform);
 $("scenario").addEventListener("change", onScenarioChange);
 $("waypoints").addEventListener("input", () => { ui.dirty = true; });

@@ -144,6 +144,25 @@ pub async fn request(
     }
 }
 
+/// Publishes an e-stop on `swarm/{prefix}/estop`, straight to the agents (no coordinator in the
+/// path): reliable, at the highest priority and without batching, blocking rather than dropped
+/// under congestion. The id list is bounded by [`EStop::MAX_AGENTS`](crate::EStop::MAX_AGENTS).
+pub async fn estop(session: &Session, prefix: &Prefix, estop: &crate::EStop) -> Result<(), SessionError> {
+    if estop.agents.as_ref().is_some_and(|ids| ids.len() > crate::EStop::MAX_AGENTS) {
+        return Err(SessionError::Zenoh(format!(
+            "an e-stop lists at most {} agents",
+            crate::EStop::MAX_AGENTS
+        )));
+    }
+    session
+        .put(Key::estop(prefix).to_keyexpr()?, crate::encode(estop))
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .priority(zenoh::qos::Priority::RealTime)
+        .express(true)
+        .await
+        .map_err(|e| SessionError::Zenoh(e.to_string()))
+}
+
 /// Resolves on ctrl-c or SIGTERM (what docker and process supervisors send): the shutdown
 /// future every binary of the system passes to its `run`.
 pub async fn terminated() {

@@ -3,6 +3,7 @@
 
 pub mod body;
 pub mod catalog;
+pub mod estop;
 pub mod missions;
 
 use std::sync::Arc;
@@ -125,6 +126,7 @@ pub fn api_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .routes(routes!(missions::change_formation))
         .routes(routes!(missions::report))
         .routes(routes!(catalog::agents))
+        .routes(routes!(estop::estop))
         .routes(routes!(catalog::scenarios))
         .routes(routes!(ws::all_missions))
         .routes(routes!(ws::one_mission))

@@ -1,0 +1,68 @@
+//! `POST /api/estop`: the emergency stop, published straight to the agents on
+//! `swarm/{prefix}/estop` (they subscribe themselves), so it works with the coordinator dead.
+
+use axum::body::Bytes;
+use axum::extract::State;
+use axum::http::StatusCode;
+use axum::Json;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+use wire::{AgentId, EStop, EStopAction};
+
+use super::{AppState, Authorized};
+use crate::error::{AppError, Problem};
+use crate::validate;
+
+/// Who stops and how; `{}` lands every agent of the prefix.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct EStopBody {
+    /// Only these agents (at most 4096 ids); absent for every agent of the prefix.
+    #[serde(default)]
+    pub agents: Option<Vec<u32>>,
+    /// Cut the rotors instead of landing: the vehicles fall.
+    #[serde(default)]
+    pub cut: bool,
+}
+
+/// What was published.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct EStopSent {
+    /// `"land"` or `"cut"`.
+    pub action: &'static str,
+    /// The agents concerned; `null` for every agent of the prefix.
+    pub agents: Option<Vec<u32>>,
+}
+
+/// The wire message of a body, bounded: at most [`EStop::MAX_AGENTS`] ids.
+pub fn to_wire(body: &EStopBody) -> Result<EStop, AppError> {
+    if body.agents.as_ref().is_some_and(|ids| ids.len() > EStop::MAX_AGENTS) {
+        return Err(AppError::invalid("agents", format!("at most {} ids", EStop::MAX_AGENTS)));
+    }
+    Ok(EStop {
+        agents: body.agents.as_ref().map(|ids| ids.iter().copied().map(AgentId).collect()),
+        action: if body.cut { EStopAction::Cut } else { EStopAction::Land },
+    })
+}
+
+/// Emergency stop: every agent (or the listed ones) lands at once, or drops with `cut`.
+#[utoipa::path(post, path = "/api/estop", tag = "agents", request_body = EStopBody,
+    responses(
+        (status = 202, description = "Published to the agents (their modes show it took effect)", body = EStopSent),
+        (status = 400, description = "Malformed body or unknown field", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Too many ids", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Could not publish", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = [])))]
+pub async fn estop(
+    _auth: Authorized,
+    State(app): State<AppState>,
+    body: Bytes,
+) -> Result<(StatusCode, Json<EStopSent>), AppError> {
+    let request: EStopBody = if body.is_empty() { EStopBody::default() } else { validate::parse(&body)? };
+    let message = to_wire(&request)?;
+    app.link.estop(message).await.map_err(|e| AppError::Unavailable(e.to_string()))?;
+    let action = if request.cut { "cut" } else { "land" };
+    Ok((StatusCode::ACCEPTED, Json(EStopSent { action, agents: request.agents })))
+}
