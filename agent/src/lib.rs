@@ -8,7 +8,11 @@
 //!   the offline runner builds it.
 //! - [`link`]: the hand-offs between network and control loop: the [`link::LeaderSlot`] of
 //!   leader samples and the [`link::Sink`] the stepping thread publishes through.
-//! - [`stepper`]: the stepping thread (lockstep and realtime clocks, sample-and-hold, hold).
+//! - [`mode`]: the flight mode and failsafe ladder (hold, land, e-stop, geofence, separation)
+//!   as a pure state machine, unit-tested transition by transition.
+//! - [`guard`]: what the agent refuses to receive (implausible states, ids not the key's).
+//! - [`stepper`]: the stepping thread (lockstep and realtime clocks, sample-and-hold), feeding
+//!   the mode machine and flying what it says.
 //! - [`telemetry`]: the published `AgentState` built from a step.
 //! - [`net`]: the zenoh adapter (subscriptions, liveliness token, [`net::Link`]).
 //!
@@ -19,18 +23,18 @@
 
 pub mod args;
 pub mod flight;
+pub mod guard;
 pub mod link;
+pub mod mode;
 pub mod net;
 pub mod stepper;
 pub mod telemetry;
 
 use std::future::Future;
 use std::path::PathBuf;
-use std::sync::Arc;
 
 pub use args::{Args, Settings};
 use wire::keys::Key;
-use wire::DecodeStats;
 
 /// Why the agent stopped.
 #[derive(Debug, thiserror::Error)]
@@ -61,20 +65,20 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> Resu
     let (id, prefix) = (settings.id, settings.prefix.clone());
     tracing::info!(agent = %id, %prefix, "connected");
 
-    let decode = Arc::new(DecodeStats::new());
-    let slot = Arc::new(link::LeaderSlot::default());
-    let (commands, commands_rx) = std::sync::mpsc::channel();
-    let sink = net::Link::declare(&session, &prefix, id, &slot, &decode).await?;
+    let inputs = stepper::Inputs::new(id);
+    let (commands, commands_rx) = std::sync::mpsc::sync_channel(stepper::COMMAND_QUEUE);
+    let sink = net::Link::declare(&session, &prefix, id, &inputs).await?;
     // Subscriptions before the token: once the coordinator sees the token, the assignment
     // subscription already exists at the router (same link, in order).
-    let subs = net::command_subscribers(&session, &prefix, id, &commands, &slot, &decode).await?;
+    let subs = net::command_subscribers(&session, &prefix, id, &commands, &inputs).await?;
     let token = session
         .liveliness()
         .declare_token(Key::agent_presence(&prefix, id).to_keyexpr()?)
         .await
         .map_err(|e| AgentError::Zenoh(e.to_string()))?;
 
-    let stepper = stepper::Stepper::new(id, commands_rx, slot.clone(), sink, decode.clone(), settings.timing);
+    let slot = inputs.slot.clone();
+    let stepper = stepper::Stepper::new(id, commands_rx, inputs, sink, settings.timing);
     let (stopped_tx, stopped) = tokio::sync::oneshot::channel::<()>();
     let thread = std::thread::Builder::new()
         .name(format!("agent-{id}-step"))
@@ -90,7 +94,11 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> Resu
         () = &mut shutdown => {}
         _ = stopped => {}
     }
-    let _ = commands.send(stepper::Command::Shutdown);
+    // The queue is bounded: wait for room rather than lose the shutdown (the thread drains it).
+    while let Err(std::sync::mpsc::TrySendError::Full(_)) = commands.try_send(stepper::Command::Shutdown) {
+        slot.interrupt();
+        tokio::time::sleep(std::time::Duration::from_millis(1)).await;
+    }
     slot.interrupt();
     // The thread exits within one command wait; join it off the async runtime.
     let failures = match tokio::task::spawn_blocking(move || thread.join()).await {

@@ -12,14 +12,23 @@
 //! A command for the stepping thread (assignment, tick, lifecycle) also [`LeaderSlot::interrupt`]s
 //! a lockstep wait, so a follower waiting for a leader that is gone sees the new assignment at
 //! once instead of after its wait timeout.
+//!
+//! - [`Neighbours`]: the newest state of every other agent of the prefix, for the separation
+//!   check; bounded by [`MAX_NEIGHBOURS`].
+//! - [`EStopLatch`]: a received e-stop, outside the bounded command queue so that a full queue
+//!   can never lose it.
+//! - [`InputCounters`]: payloads refused and commands dropped, for the published `Health`.
 
-use std::collections::VecDeque;
+use std::collections::{HashMap, VecDeque};
+use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::sync::{Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use control::LeaderSample;
 use nalgebra::Vector3;
-use wire::{AgentId, AgentState, Event, Mode, TickAck};
+use wire::{AgentId, AgentState, EStopAction, Event, Mode, TickAck};
+
+use crate::mode::Neighbour;
 
 /// Samples a realtime follower keeps: only the newest is ever used.
 pub const REALTIME_KEEP: usize = 4;
@@ -215,6 +224,129 @@ impl Sink for Vec<Outgoing> {
         self.push(msg);
     }
 }
+/// Agents whose newest state [`Neighbours`] keeps at most (beyond it, new ones are ignored
+/// until the mission changes): a forged flood of ids cannot grow the agent's memory.
+pub const MAX_NEIGHBOURS: usize = 4096;
+/// A neighbour's state further than this from the agent's own mission time is not compared
+/// (s): lockstep agents may be a tick window apart, and a heartbeat's time stands still.
+pub const NEIGHBOUR_MAX_SKEW_S: f64 = 0.1;
+
+#[derive(Debug, Clone, Copy)]
+struct Seen {
+    mission: u64,
+    time_s: f64,
+    p: Vector3<f64>,
+    v: Vector3<f64>,
+}
+
+/// The newest state of every other agent, written by the zenoh callback of every state of
+/// the prefix, read by the stepping thread on exchange steps.
+#[derive(Debug)]
+pub struct Neighbours {
+    me: AgentId,
+    seen: Mutex<HashMap<AgentId, Seen>>,
+}
+
+impl Neighbours {
+    #[must_use]
+    pub fn new(me: AgentId) -> Self {
+        Self { me, seen: Mutex::new(HashMap::new()) }
+    }
+
+    fn lock(&self) -> MutexGuard<'_, HashMap<AgentId, Seen>> {
+        // Plain values: a panic elsewhere mid-insert leaves nothing half-written that matters.
+        self.seen.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Records a (plausible, already checked) state of another agent.
+    pub fn offer(&self, state: &AgentState) {
+        if state.agent == self.me {
+            return;
+        }
+        let s = &state.state;
+        let seen = Seen {
+            mission: state.mission,
+            time_s: state.time_s,
+            p: Vector3::new(s[0], s[1], s[2]),
+            v: Vector3::new(s[3], s[4], s[5]),
+        };
+        let mut map = self.lock();
+        if map.len() >= MAX_NEIGHBOURS && !map.contains_key(&state.agent) {
+            map.retain(|_, old| old.mission == state.mission);
+            if map.len() >= MAX_NEIGHBOURS {
+                return;
+            }
+        }
+        map.insert(state.agent, seen);
+    }
+
+    /// The neighbours flying `mission` near mission time `t_s`, moved to `t_s` at their
+    /// velocity.
+    pub fn at(&self, mission: u64, t_s: f64) -> Vec<Neighbour> {
+        self.lock()
+            .iter()
+            .filter(|(_, s)| s.mission == mission && (t_s - s.time_s).abs() <= NEIGHBOUR_MAX_SKEW_S)
+            .map(|(agent, s)| Neighbour { agent: *agent, p: s.p + s.v * (t_s - s.time_s), v: s.v })
+            .collect()
+    }
+}
+
+/// The strongest e-stop received and not yet applied (`Cut` over `Land`).
+#[derive(Debug, Default)]
+pub struct EStopLatch(AtomicU8);
+
+impl EStopLatch {
+    pub fn set(&self, action: EStopAction) {
+        let level = match action {
+            EStopAction::Land => 1,
+            EStopAction::Cut => 2,
+        };
+        self.0.fetch_max(level, Ordering::SeqCst);
+    }
+
+    /// The pending e-stop, cleared.
+    pub fn take(&self) -> Option<EStopAction> {
+        match self.0.swap(0, Ordering::SeqCst) {
+            0 => None,
+            1 => Some(EStopAction::Land),
+            _ => Some(EStopAction::Cut),
+        }
+    }
+}
+
+/// What the agent's receivers refused or could not queue, totals since the start.
+#[derive(Debug, Default)]
+pub struct InputCounters {
+    rejected: AtomicU64,
+    dropped: AtomicU64,
+}
+
+impl InputCounters {
+    /// A payload decoded but was refused (implausible values, an id not the key's).
+    pub fn reject(&self, what: &str, reason: &dyn std::fmt::Display) {
+        let n = self.rejected.fetch_add(1, Ordering::Relaxed) + 1;
+        if n.is_power_of_two() {
+            tracing::warn!(what, %reason, rejected = n, "payload refused");
+        }
+    }
+
+    /// A command did not fit into the stepping thread's queue.
+    pub fn drop_command(&self) {
+        let n = self.dropped.fetch_add(1, Ordering::Relaxed) + 1;
+        if n.is_power_of_two() {
+            tracing::warn!(dropped = n, "command queue full: command dropped");
+        }
+    }
+
+    pub fn rejected(&self) -> u64 {
+        self.rejected.load(Ordering::Relaxed)
+    }
+
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -313,6 +445,42 @@ mod tests {
         assert_eq!(held, [10, 20, 30, 40, 50, 60]);
         assert_eq!(slot.newest_up_to(35).map(|r| r.step), Some(30));
         assert_eq!(slot.latest().map(|r| r.step), Some(60));
+    }
+
+    #[test]
+    fn neighbours_are_brought_to_the_asked_time_and_old_ones_skipped() {
+        let n = Neighbours::new(AgentId(9));
+        let mut s = state(1, 0);
+        s.state = [0.0; 12];
+        s.state[3] = 2.0;
+        s.time_s = 1.0;
+        n.offer(&s);
+        n.offer(&AgentState { agent: AgentId(9), ..s.clone() });
+        n.offer(&AgentState { agent: AgentId(3), time_s: 0.5, ..s.clone() });
+        n.offer(&AgentState { agent: AgentId(4), mission: 2, ..s.clone() });
+        let seen = n.at(1, 1.05);
+        assert_eq!(seen.len(), 1, "not itself, not too old, not another mission");
+        assert_eq!(seen[0].agent, AgentId(1));
+        assert!((seen[0].p[0] - 0.1).abs() < 1e-12, "moved on for 50 ms at 2 m/s");
+    }
+
+    #[test]
+    fn neighbours_are_bounded() {
+        let n = Neighbours::new(AgentId(u32::MAX));
+        for id in 0..(MAX_NEIGHBOURS as u32 + 10) {
+            n.offer(&state(id, 0));
+        }
+        assert_eq!(n.at(1, 0.0).len(), MAX_NEIGHBOURS);
+    }
+
+    #[test]
+    fn the_estop_latch_keeps_the_strongest_until_taken() {
+        let l = EStopLatch::default();
+        assert_eq!(l.take(), None);
+        l.set(EStopAction::Cut);
+        l.set(EStopAction::Land);
+        assert_eq!(l.take(), Some(EStopAction::Cut));
+        assert_eq!(l.take(), None);
     }
 
     #[test]

@@ -20,49 +20,74 @@
 //! comes live. The run stays deterministic across a leader change.
 
 use std::collections::VecDeque;
-use std::sync::mpsc::Sender;
+use std::sync::mpsc::{SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use wire::keys::Key;
-use wire::{AgentId, AgentState, Assignment, ClockTick, DecodeStats, Event, EventKind, Prefix};
+use wire::keys::{Key, Pattern};
+use wire::{AgentId, AgentState, Assignment, ClockTick, DecodeStats, EStop, Event, EventKind, Prefix};
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::query::{ConsolidationMode, Queryable};
 use zenoh::{Session, Wait};
 
-use crate::link::{Following, LeaderSlot, Outgoing, Sink};
-use crate::stepper::Command;
+use crate::guard;
+use crate::link::{Following, InputCounters, LeaderSlot, Outgoing, Sink};
+use crate::stepper::{Command, Inputs};
 use crate::AgentError;
 
 fn z(e: zenoh::Error) -> AgentError {
     AgentError::Zenoh(e.to_string())
 }
 
-/// Hands a command to the stepping thread and wakes it if it waits for a leader sample.
+/// Hands a command to the stepping thread (bounded queue: dropped and counted when full)
+/// and wakes it if it waits for a leader sample.
 #[derive(Clone)]
 struct Mailbox {
-    tx: Sender<Command>,
+    tx: SyncSender<Command>,
     slot: Arc<LeaderSlot>,
+    counters: Arc<InputCounters>,
 }
 
 impl Mailbox {
     fn post(&self, cmd: Command) {
-        let _ = self.tx.send(cmd);
+        if let Err(TrySendError::Full(_)) = self.tx.try_send(cmd) {
+            self.counters.drop_command();
+        }
         self.slot.interrupt();
     }
 }
 
-/// Declares the subscribers that feed `commands`. They live as long as the returned handles.
+/// A state that decoded, came from the agent its key names and is physically plausible;
+/// anything else is counted and dropped.
+fn checked_state(
+    key: &str,
+    payload: &[u8],
+    decode: &DecodeStats,
+    counters: &InputCounters,
+) -> Option<AgentState> {
+    let state = decode.decode::<AgentState>(key, payload)?;
+    match guard::key_agent(key, state.agent).and_then(|()| guard::plausible_state(&state)) {
+        Ok(()) => Some(state),
+        Err(reason) => {
+            counters.reject("AgentState", &reason);
+            None
+        }
+    }
+}
+
+/// Declares the subscribers that feed `commands`, the e-stop latch and the neighbours. They
+/// live as long as the returned handles.
 pub async fn command_subscribers(
     session: &Session,
     prefix: &Prefix,
     id: AgentId,
-    commands: &Sender<Command>,
-    slot: &Arc<LeaderSlot>,
-    decode: &Arc<DecodeStats>,
+    commands: &SyncSender<Command>,
+    inputs: &Inputs,
 ) -> Result<Vec<Subscriber<()>>, AgentError> {
-    let mailbox = Mailbox { tx: commands.clone(), slot: slot.clone() };
+    let decode = &inputs.decode;
+    let mailbox =
+        Mailbox { tx: commands.clone(), slot: inputs.slot.clone(), counters: inputs.counters.clone() };
     let mut subs = Vec::new();
     let (mb, stats) = (mailbox.clone(), decode.clone());
     subs.push(
@@ -70,7 +95,44 @@ pub async fn command_subscribers(
             .declare_subscriber(Key::assignment(prefix, id).to_keyexpr()?)
             .callback(move |s| {
                 if let Some(a) = stats.decode::<Assignment>(s.key_expr().as_str(), &s.payload().to_bytes()) {
-                    mb.post(Command::Assign(Box::new(a)));
+                    match guard::key_agent(s.key_expr().as_str(), a.agent) {
+                        Ok(()) => mb.post(Command::Assign(Box::new(a))),
+                        Err(reason) => mb.counters.reject("Assignment", &reason),
+                    }
+                }
+            })
+            .await
+            .map_err(z)?,
+    );
+    // Straight from any client: the coordinator may be dead. The latch keeps it even if the
+    // queue is full; the command only wakes the thread.
+    let (mb, stats, latch) = (mailbox.clone(), decode.clone(), inputs.estop.clone());
+    subs.push(
+        session
+            .declare_subscriber(Key::estop(prefix).to_keyexpr()?)
+            .callback(move |s| {
+                let Some(e) = stats.decode::<EStop>(s.key_expr().as_str(), &s.payload().to_bytes()) else {
+                    return;
+                };
+                if e.agents.as_ref().is_some_and(|ids| ids.len() > EStop::MAX_AGENTS) {
+                    mb.counters.reject("EStop", &format!("more than {} agents listed", EStop::MAX_AGENTS));
+                } else if e.concerns(id) {
+                    latch.set(e.action);
+                    mb.post(Command::EStop);
+                }
+            })
+            .await
+            .map_err(z)?,
+    );
+    let (neighbours, stats, counters) = (inputs.neighbours.clone(), decode.clone(), inputs.counters.clone());
+    subs.push(
+        session
+            .declare_subscriber(Pattern::States { prefix: prefix.clone() }.to_keyexpr()?)
+            .callback(move |s| {
+                if let Some(state) =
+                    checked_state(s.key_expr().as_str(), &s.payload().to_bytes(), &stats, &counters)
+                {
+                    neighbours.offer(&state);
                 }
             })
             .await
@@ -105,19 +167,20 @@ pub async fn command_subscribers(
     Ok(subs)
 }
 
-/// The subscription that writes `leader`'s decoded states into `slot`.
+/// The subscription that writes `leader`'s checked states into `slot`.
 fn follow(
     session: &Session,
     prefix: &Prefix,
     leader: AgentId,
-    slot: &Arc<LeaderSlot>,
-    decode: &Arc<DecodeStats>,
+    inputs: &Inputs,
 ) -> Result<Subscriber<()>, AgentError> {
-    let (slot, stats) = (slot.clone(), decode.clone());
+    let (slot, stats, counters) = (inputs.slot.clone(), inputs.decode.clone(), inputs.counters.clone());
     session
         .declare_subscriber(Key::state(prefix, leader).to_keyexpr()?)
         .callback(move |s| {
-            if let Some(state) = stats.decode::<AgentState>(s.key_expr().as_str(), &s.payload().to_bytes()) {
+            if let Some(state) =
+                checked_state(s.key_expr().as_str(), &s.payload().to_bytes(), &stats, &counters)
+            {
                 slot.offer(&state, Instant::now());
             }
         })
@@ -169,8 +232,7 @@ async fn declare_history(
 pub struct Link {
     session: Session,
     prefix: Prefix,
-    slot: Arc<LeaderSlot>,
-    decode: Arc<DecodeStats>,
+    inputs: Inputs,
     state_realtime: Publisher<'static>,
     state_lockstep: Publisher<'static>,
     ack: Publisher<'static>,
@@ -186,8 +248,7 @@ impl Link {
         session: &Session,
         prefix: &Prefix,
         id: AgentId,
-        slot: &Arc<LeaderSlot>,
-        decode: &Arc<DecodeStats>,
+        inputs: &Inputs,
     ) -> Result<Self, AgentError> {
         let declare = |key: Key, congestion: CongestionControl, express: bool| async move {
             session
@@ -203,8 +264,7 @@ impl Link {
             history,
             session: session.clone(),
             prefix: prefix.clone(),
-            slot: slot.clone(),
-            decode: decode.clone(),
+            inputs: inputs.clone(),
             state_realtime: declare(Key::state(prefix, id), CongestionControl::Drop, true).await?,
             state_lockstep: declare(Key::state(prefix, id), CongestionControl::Block, false).await?,
             ack: declare(Key::ack(prefix, id), CongestionControl::Block, true).await?,
@@ -221,12 +281,12 @@ impl Link {
     }
 
     fn refollow(&mut self, following: Option<Following>) -> Result<(), AgentError> {
-        self.slot.follow(following);
+        self.inputs.slot.follow(following);
         if let Some(old) = self.leader.take() {
             old.undeclare().wait().map_err(z)?;
         }
         if let Some(f) = following {
-            self.leader = Some(follow(&self.session, &self.prefix, f.leader, &self.slot, &self.decode)?);
+            self.leader = Some(follow(&self.session, &self.prefix, f.leader, &self.inputs)?);
             if f.backfill {
                 self.backfill(f.leader, f.epoch)?;
             }
@@ -248,10 +308,9 @@ impl Link {
         let mut received = 0;
         while let Ok(reply) = replies.recv() {
             let Ok(sample) = reply.result() else { continue };
-            if let Some(state) =
-                self.decode.decode::<AgentState>(sample.key_expr().as_str(), &sample.payload().to_bytes())
-            {
-                self.slot.offer(&state, Instant::now());
+            let (key, payload) = (sample.key_expr().as_str(), sample.payload().to_bytes());
+            if let Some(state) = checked_state(key, &payload, &self.inputs.decode, &self.inputs.counters) {
+                self.inputs.slot.offer(&state, Instant::now());
                 received += 1;
             }
         }

@@ -14,9 +14,14 @@
 //!   and catches up every control step that is due, holding the newest leader sample over the
 //!   wake (sample-and-hold between exchanges, as the offline runner models it). Waking at the
 //!   exchange rate rather than at 1 kHz is what lets 100 agents share two cores.
-//! - **Hold** (realtime followers): leader sample older than `leader_timeout_ms` (or none that
-//!   long after the start or the last assignment) -> hover where the follower is, `Mode::Hold`,
-//!   an `EventKind::Hold` event; a fresh sample or a new assignment resumes.
+//! - **Modes and failsafes** are decided by [`ModeMachine`] (`mode`), a pure state machine
+//!   this thread feeds with mission time: the leader's age (realtime followers: older than
+//!   `leader_timeout_ms`, or none that long after the start or the last assignment, is stale),
+//!   the neighbours' states on exchange steps, e-stops, the geofence and the hold timeout.
+//!   Every control step flies what it says ([`Guidance`]).
+//! - **Own clock**: a lockstep agent that starts landing leaves the coordinator's clock (it
+//!   acknowledges ticks at once from then on) and steps on the wall clock like a realtime one,
+//!   so it lands even when the coordinator is dead. A landing runs past the mission's end.
 
 use std::sync::mpsc::{Receiver, RecvTimeoutError, TryRecvError};
 use std::sync::Arc;
@@ -25,21 +30,58 @@ use std::time::{Duration, Instant};
 use control::Target;
 use sim::fleet::{Agent, Role as SimRole, StepOutcome};
 use wire::{
-    AgentId, Assignment, ClockMode, ClockTick, DecodeStats, Event, EventKind, Health, Lifecycle, Mode, Role,
-    TickAck,
+    AgentId, Assignment, ClockMode, ClockTick, DecodeStats, Event, Health, Lifecycle, Mode, Role, TickAck,
 };
 
 use crate::flight::Plan;
-use crate::link::{Following, LeaderSlot, Outgoing, Received, Sink, Waited, LOCKSTEP_KEEP, REALTIME_KEEP};
+use crate::link::{
+    EStopLatch, Following, InputCounters, LeaderSlot, Neighbours, Outgoing, Received, Sink, Waited,
+    LOCKSTEP_KEEP, REALTIME_KEEP,
+};
+use crate::mode::{Guidance, ModeMachine};
 use crate::telemetry::{self, Header};
+
+/// Commands the stepping thread's queue holds at most; beyond it the newest is dropped and
+/// counted (`Health::dropped_commands`). Far more than ever queue in practice: assignments come
+/// every 0.5 s at most, ticks one per window, lifecycle events a few per mission.
+pub const COMMAND_QUEUE: usize = 1024;
 
 /// What the network side hands the stepping thread, in arrival order.
 #[derive(Debug, Clone)]
 pub enum Command {
     Assign(Box<Assignment>),
     Tick(ClockTick),
-    Lifecycle { mission: u64, state: Lifecycle },
+    Lifecycle {
+        mission: u64,
+        state: Lifecycle,
+    },
+    /// An e-stop is in the [`EStopLatch`] (the latch holds it, so losing this wake-up loses
+    /// nothing).
+    EStop,
     Shutdown,
+}
+
+/// What the stepping thread reads besides its command queue, shared with the zenoh callbacks.
+#[derive(Debug, Clone)]
+pub struct Inputs {
+    pub slot: Arc<LeaderSlot>,
+    pub neighbours: Arc<Neighbours>,
+    pub estop: Arc<EStopLatch>,
+    pub decode: Arc<DecodeStats>,
+    pub counters: Arc<InputCounters>,
+}
+
+impl Inputs {
+    #[must_use]
+    pub fn new(id: AgentId) -> Self {
+        Self {
+            slot: Arc::default(),
+            neighbours: Arc::new(Neighbours::new(id)),
+            estop: Arc::default(),
+            decode: Arc::new(DecodeStats::new()),
+            counters: Arc::default(),
+        }
+    }
 }
 
 /// Timing knobs of the stepping thread.
@@ -58,11 +100,13 @@ struct Flight {
     plan: Plan,
     agent: Agent,
     next_k: u64,
-    mode: Mode,
-    /// Hover target used before any leader sample, and while holding.
+    machine: ModeMachine,
+    /// Hover target used before any leader sample.
     hold: Target,
-    /// Realtime: when step 0 was due.
+    /// Realtime (or own clock): when step 0 was due.
     started: Option<Instant>,
+    /// A lockstep flight that left the coordinator's clock to land.
+    own_clock: bool,
     /// Start of the current epoch, for the leader age before any sample arrived.
     since: Instant,
     /// Lockstep: the leader changed and none of its samples arrived yet. Its samples start
@@ -84,12 +128,33 @@ impl Flight {
     fn dt(&self) -> f64 {
         self.plan.assignment.dt_s
     }
+    fn mode(&self) -> Mode {
+        self.machine.mode()
+    }
+    fn now_s(&self) -> f64 {
+        self.next_k as f64 * self.dt()
+    }
+    /// Steps run on the wall clock: realtime, or a lockstep flight that left the clock.
+    fn wall_clock(&self) -> bool {
+        self.own_clock || self.plan.assignment.clock == ClockMode::Realtime
+    }
+    /// The last step to compute (exclusive): the mission's, unless landing.
+    fn end_k(&self) -> u64 {
+        if self.machine.is_down() {
+            u64::MAX
+        } else {
+            self.plan.steps
+        }
+    }
 }
 
 pub struct Stepper<S: Sink> {
     id: AgentId,
     commands: Receiver<Command>,
     slot: Arc<LeaderSlot>,
+    neighbours: Arc<Neighbours>,
+    estop: Arc<EStopLatch>,
+    counters: Arc<InputCounters>,
     sink: S,
     /// Whose samples the slot accepts (followers).
     following: Option<Following>,
@@ -105,21 +170,17 @@ pub struct Stepper<S: Sink> {
 }
 
 impl<S: Sink> Stepper<S> {
-    pub fn new(
-        id: AgentId,
-        commands: Receiver<Command>,
-        slot: Arc<LeaderSlot>,
-        sink: S,
-        decode: Arc<DecodeStats>,
-        timing: Timing,
-    ) -> Self {
+    pub fn new(id: AgentId, commands: Receiver<Command>, inputs: Inputs, sink: S, timing: Timing) -> Self {
         Self {
             id,
             commands,
-            slot,
+            slot: inputs.slot,
+            neighbours: inputs.neighbours,
+            estop: inputs.estop,
+            counters: inputs.counters,
             sink,
             following: None,
-            decode,
+            decode: inputs.decode,
             timing,
             flight: None,
             newest: (0, 0),
@@ -154,6 +215,8 @@ impl<S: Sink> Stepper<S> {
                     Err(TryRecvError::Empty) => break,
                 }
             }
+            // The latch, not only its wake-up command (which a full queue may have dropped).
+            self.apply_estop();
             self.lockstep();
             self.realtime(Instant::now());
             self.heartbeat(Instant::now());
@@ -178,6 +241,7 @@ impl<S: Sink> Stepper<S> {
             Command::Assign(a) => self.assign(*a),
             Command::Tick(t) => self.tick(t),
             Command::Lifecycle { mission, state } => self.lifecycle(mission, state),
+            Command::EStop => self.apply_estop(),
             Command::Shutdown => {}
         }
     }
@@ -185,7 +249,7 @@ impl<S: Sink> Stepper<S> {
     fn next_wake(&self, now: Instant) -> Instant {
         let beat = self.last_heartbeat.map_or(now, |t| t + self.timing.heartbeat);
         match &self.flight {
-            Some(f) if matches!(f.mode, Mode::Flying | Mode::Hold) => match f.started {
+            Some(f) if f.machine.is_stepping() => match f.started {
                 Some(t0) => {
                     let e = f.plan.publish_every;
                     let wake_step = f.next_k.div_ceil(e) * e;
@@ -203,7 +267,8 @@ impl<S: Sink> Stepper<S> {
             decode_errors: self.decode.snapshot().total(),
             missed_deadlines: self.missed,
             leader_age_ms: self.leader_age_ms,
-            ..Health::default()
+            rejected_payloads: self.counters.rejected(),
+            dropped_commands: self.counters.dropped(),
         };
         match f {
             Some(f) => Header {
@@ -212,7 +277,7 @@ impl<S: Sink> Stepper<S> {
                 epoch: f.plan.assignment.epoch,
                 seq: self.seq,
                 role: f.plan.assignment.role,
-                mode: f.mode,
+                mode: f.mode(),
                 health,
             },
             None => Header {
@@ -227,14 +292,18 @@ impl<S: Sink> Stepper<S> {
         }
     }
 
-    fn event(&mut self, f: &Flight, kind: EventKind) {
-        let a = &f.plan.assignment;
-        self.sink.send(Outgoing::Event(Event {
-            mission: a.mission,
-            epoch: a.epoch,
-            time_s: f.next_k as f64 * a.dt_s,
-            kind,
-        }));
+    /// Publishes what the mode machine has to say.
+    fn events(&mut self, f: &mut Flight) {
+        while let Some(kind) = f.machine.poll_event() {
+            let a = &f.plan.assignment;
+            tracing::info!(?kind, mission = a.mission, "failsafe event");
+            self.sink.send(Outgoing::Event(Event {
+                mission: a.mission,
+                epoch: a.epoch,
+                time_s: f.next_k as f64 * a.dt_s,
+                kind,
+            }));
+        }
     }
 
     fn assign(&mut self, a: Assignment) {
@@ -260,10 +329,8 @@ impl<S: Sink> Stepper<S> {
                     return;
                 }
                 let s = f.agent.vehicle.state;
-                if f.mode == Mode::Hold {
-                    f.mode = Mode::Flying;
-                    self.event(&f, EventKind::Resumed(self.id));
-                }
+                f.machine.handle_reassigned(a.failsafe);
+                self.events(&mut f);
                 f.hold = Target::hold(s.p, s.zeta[2]);
                 f.new_leader = f.plan.assignment.leader != a.leader;
                 f.plan = plan;
@@ -277,9 +344,10 @@ impl<S: Sink> Stepper<S> {
                         plan,
                         agent,
                         next_k: 0,
-                        mode: Mode::Waiting,
+                        machine: ModeMachine::new(self.id, a.failsafe),
                         hold: Target::hold(s.p, s.zeta[2]),
                         started: None,
+                        own_clock: false,
                         since: now,
                         new_leader: false,
                         horizon: None,
@@ -326,19 +394,23 @@ impl<S: Sink> Stepper<S> {
     fn lifecycle(&mut self, mission: u64, state: Lifecycle) {
         let Some(f) = self.flight.as_mut().filter(|f| f.plan.assignment.mission == mission) else { return };
         match state {
-            Lifecycle::Running if f.mode == Mode::Waiting => {
-                f.mode = Mode::Flying;
+            Lifecycle::Running if f.mode() == Mode::Waiting => {
+                f.machine.handle_start();
                 f.since = Instant::now();
                 if f.plan.assignment.clock == ClockMode::Realtime {
                     f.started = Some(f.since);
                 }
                 tracing::info!(mission, "running");
             }
-            Lifecycle::Completed | Lifecycle::Aborted if f.mode != Mode::Done => {
-                f.mode = Mode::Done;
-                f.horizon = None;
-                self.following = None;
-                self.sink.send(Outgoing::Follow(None));
+            Lifecycle::Completed | Lifecycle::Aborted if f.mode() != Mode::Done => {
+                f.machine.handle_finished();
+                if !f.own_clock {
+                    f.horizon = None;
+                }
+                if !f.machine.is_down() {
+                    self.following = None;
+                    self.sink.send(Outgoing::Follow(None));
+                }
                 self.last_heartbeat = None;
                 tracing::info!(mission, ?state, "mission over");
             }
@@ -346,15 +418,56 @@ impl<S: Sink> Stepper<S> {
         }
     }
 
+    /// Applies a latched e-stop to the flight, if any. A flight that starts landing leaves the
+    /// lockstep clock (acknowledging the tick in progress) and says so at once, without waiting
+    /// for the next exchange step: an operator watches for it.
+    fn apply_estop(&mut self) {
+        let Some(action) = self.estop.take() else { return };
+        let Some(mut f) = self.flight.take() else {
+            tracing::info!(?action, "e-stop while idle: nothing to stop");
+            return;
+        };
+        tracing::warn!(?action, "e-stop");
+        let state = f.agent.vehicle.state;
+        f.machine.handle_estop(f.now_s(), &state, action);
+        self.events(&mut f);
+        self.take_own_clock(&mut f, Instant::now());
+        let h = self.header(Some(&f));
+        let msg = telemetry::heartbeat(&h, f.next_k, f.dt(), &state);
+        self.sink.send(Outgoing::State { state: Box::new(msg), reliable: false });
+        self.flight = Some(f);
+    }
+
+    /// A landing flight steps on the wall clock from now on (see the module docs).
+    fn take_own_clock(&mut self, f: &mut Flight, now: Instant) {
+        if !f.machine.is_stepping() {
+            return;
+        }
+        if f.started.is_none() || !f.wall_clock() {
+            f.started = now.checked_sub(Duration::from_secs_f64(f.now_s()));
+            f.started.get_or_insert(now);
+        }
+        if f.plan.assignment.clock == ClockMode::Lockstep && !f.own_clock {
+            f.own_clock = true;
+            if let Some(step) = f.horizon.take() {
+                let mission = f.plan.assignment.mission;
+                self.sink.send(Outgoing::Ack(TickAck { mission, agent: self.id, step }));
+            }
+        }
+    }
+
     fn tick(&mut self, t: ClockTick) {
         let Some(f) = self.flight.as_mut() else { return };
         let a = &f.plan.assignment;
-        if t.mission != a.mission || a.clock != ClockMode::Lockstep || f.mode == Mode::Done {
+        if t.mission != a.mission || a.clock != ClockMode::Lockstep || f.mode() == Mode::Done {
             return;
         }
-        if f.mode == Mode::Waiting {
-            f.mode = Mode::Flying;
+        if f.own_clock {
+            // Landing on its own clock: never hold up the others' window.
+            self.sink.send(Outgoing::Ack(TickAck { mission: t.mission, agent: self.id, step: t.step }));
+            return;
         }
+        f.machine.handle_start();
         // A re-sent tick of a window already done is acknowledged again.
         f.horizon = Some(f.horizon.map_or(t.step, |h| h.max(t.step)));
     }
@@ -366,18 +479,18 @@ impl<S: Sink> Stepper<S> {
 
     /// Whether a lockstep window has steps (or its acknowledgement) outstanding.
     fn lockstep_due(&self) -> bool {
-        self.flight.as_ref().is_some_and(|f| f.horizon.is_some())
+        self.flight.as_ref().is_some_and(|f| f.horizon.is_some() && !f.own_clock)
     }
 
     /// Lockstep: computes the steps of the current window, then acknowledges it. Returns early
     /// (window still due) when a command interrupts a wait for the leader.
     fn lockstep(&mut self) {
         let Some(mut f) = self.flight.take() else { return };
-        if let Some(horizon) = f.horizon {
+        if let (Some(horizon), false) = (f.horizon, f.own_clock) {
             let last = horizon.min(f.plan.steps.saturating_sub(1));
             let mut interrupted = false;
             while f.next_k <= last && f.next_k < f.plan.steps {
-                if self.fault_exit(&f) {
+                if self.fault_exit(&f) || f.own_clock {
                     self.flight = Some(f);
                     return;
                 }
@@ -388,7 +501,7 @@ impl<S: Sink> Stepper<S> {
                 };
                 self.step(&mut f, k, &target);
             }
-            if !interrupted {
+            if !interrupted && !f.own_clock {
                 f.horizon = None;
                 let mission = f.plan.assignment.mission;
                 self.sink.send(Outgoing::Ack(TickAck { mission, agent: self.id, step: horizon }));
@@ -434,11 +547,31 @@ impl<S: Sink> Stepper<S> {
         Some(Agent::follower_target(&g, got.as_ref().map(|r| &r.sample), &f.hold))
     }
 
-    fn step(&mut self, f: &mut Flight, k: u64, target: &Target) {
+    /// Control step `k` towards `track` (the target of normal flight), as the mode machine
+    /// guides it. Neighbours are looked at on exchange steps, when fresh states arrive.
+    fn step(&mut self, f: &mut Flight, k: u64, track: &Target) {
         let dt = f.dt();
-        let outcome = f.agent.step(k, target, dt);
+        let now_s = k as f64 * dt;
+        let here = f.agent.vehicle.state;
+        let exchange = k % f.plan.publish_every == 0;
+        if exchange {
+            let neighbours = self.neighbours.at(f.plan.assignment.mission, now_s);
+            f.machine.handle_neighbours(now_s, &here, &neighbours);
+        }
+        let outcome = match f.machine.guide(now_s, &here, *track) {
+            Guidance::Fly(target) => f.agent.step(k, &target, dt),
+            Guidance::Idle => f.agent.step_idle(k, &Target::hold(here.p, here.zeta[2]), dt),
+        };
+        if outcome.fault {
+            tracing::error!(k, "non-finite controller command: hover thrust flown");
+            f.machine.handle_fault(now_s, &here);
+        }
+        self.events(f);
+        if f.machine.is_down() {
+            self.take_own_clock(f, Instant::now());
+        }
         f.next_k = k + 1;
-        if k % f.plan.publish_every == 0 {
+        if exchange {
             let h = self.header(Some(f));
             let reliable = f.plan.assignment.clock == ClockMode::Lockstep;
             self.sink.send(Outgoing::State {
@@ -447,8 +580,10 @@ impl<S: Sink> Stepper<S> {
             });
         }
         f.last = Some(outcome);
-        if f.next_k >= f.plan.steps {
-            f.mode = Mode::Done;
+        if f.next_k >= f.plan.steps && !f.machine.is_down() {
+            f.machine.handle_finished();
+        }
+        if !f.machine.is_stepping() {
             self.last_heartbeat = None;
         }
     }
@@ -456,13 +591,13 @@ impl<S: Sink> Stepper<S> {
     /// Realtime: catch up every control step due by `now`.
     fn realtime(&mut self, now: Instant) {
         let Some(mut f) = self.flight.take() else { return };
-        let (Some(t0), true) = (f.started, matches!(f.mode, Mode::Flying | Mode::Hold)) else {
+        let (Some(t0), true) = (f.started, f.machine.is_stepping() && f.wall_clock()) else {
             self.flight = Some(f);
             return;
         };
         let dt = f.dt();
         let elapsed = now.saturating_duration_since(t0).as_secs_f64();
-        let due = ((elapsed / dt).floor() as u64 + 1).min(f.plan.steps);
+        let due = ((elapsed / dt).floor() as u64 + 1).min(f.end_k());
         if due > f.next_k {
             let period = f.plan.publish_every as f64 * dt;
             if elapsed - f.next_k as f64 * dt > 2.0 * period {
@@ -470,7 +605,7 @@ impl<S: Sink> Stepper<S> {
             }
             let target = if f.is_follower() { self.realtime_target(&mut f, now) } else { None };
             for k in f.next_k..due {
-                if self.fault_exit(&f) {
+                if self.fault_exit(&f) || !f.machine.is_stepping() {
                     break;
                 }
                 let target = target.unwrap_or_else(|| f.plan.scenario.reference.sample(k as f64 * dt));
@@ -480,7 +615,8 @@ impl<S: Sink> Stepper<S> {
         self.flight = Some(f);
     }
 
-    /// Realtime follower target for one wake, with the hold logic.
+    /// Realtime follower target for one wake; tells the mode machine whether the leader's
+    /// newest state is stale.
     fn realtime_target(&mut self, f: &mut Flight, now: Instant) -> Option<Target> {
         let SimRole::Follower(g) = f.agent.role else { return None };
         let latest = self.slot.latest();
@@ -488,27 +624,15 @@ impl<S: Sink> Stepper<S> {
             latest.map_or(now.saturating_duration_since(f.since), |r| now.saturating_duration_since(r.at));
         self.leader_age_ms = latest.map(|_| age.as_millis().min(u128::from(u32::MAX)) as u32);
         let timeout = Duration::from_millis(u64::from(f.plan.assignment.leader_timeout_ms));
-        if age > timeout {
-            if f.mode != Mode::Hold {
-                let s = f.agent.vehicle.state;
-                f.mode = Mode::Hold;
-                f.hold = Target::hold(s.p, s.zeta[2]);
-                tracing::warn!(age_ms = age.as_millis(), "leader state too old: holding");
-                self.event(f, EventKind::Hold(self.id));
-            }
-            return Some(f.hold);
-        }
-        if f.mode == Mode::Hold {
-            f.mode = Mode::Flying;
-            tracing::info!("fresh leader state: resuming");
-            self.event(f, EventKind::Resumed(self.id));
-        }
+        let state = f.agent.vehicle.state;
+        f.machine.handle_leader(f.now_s(), &state, age > timeout);
+        self.events(f);
         Some(Agent::follower_target(&g, latest.as_ref().map(|r| &r.sample), &f.hold))
     }
 
     /// Heartbeat state while not stepping, so the coordinator sees the agent and its epoch.
     fn heartbeat(&mut self, now: Instant) {
-        let stepping = self.flight.as_ref().is_some_and(|f| matches!(f.mode, Mode::Flying | Mode::Hold));
+        let stepping = self.flight.as_ref().is_some_and(|f| f.machine.is_stepping());
         if stepping || self.last_heartbeat.is_some_and(|t| now < t + self.timing.heartbeat) {
             return;
         }

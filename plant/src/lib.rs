@@ -8,12 +8,14 @@
 //!   rotors can actually apply, and the rotor residual `Omega_r`.
 //! - [`dynamics`]: the equations of motion and one classical RK4 step.
 //! - [`disturbance`]: force pulses, attitude sinusoid, wind, and scheduled parameter changes.
+//! - [`ground`]: ground contact at z = 0 (a landed or falling vehicle rests there).
 //! - [`vehicle`]: a vehicle = true parameters + state, stepped with a held command.
 //!
 //! Units: SI everywhere, angles in radians; world frame z up.
 
 pub mod disturbance;
 pub mod dynamics;
+pub mod ground;
 pub mod mixer;
 pub mod params;
 pub mod rotation;
@@ -22,6 +24,7 @@ pub mod vehicle;
 
 pub use disturbance::{Axis, Disturbance, DisturbanceModel, ForcePulse, Sinusoid, Wind};
 pub use dynamics::{derivative, derivative_with, gyroscopic_torque, rk4_step, rk4_step_with, EulerTrig};
+pub use ground::GROUND_Z_M;
 pub use mixer::{mix, Actuation, Command};
 pub use params::VehicleParams;
 pub use state::{State, StateDot};

@@ -43,7 +43,8 @@ impl Vehicle {
         self
     }
 
-    /// Applies `cmd` through the mixer and advances the state by `dt_s`. `k` is the step index,
+    /// Applies `cmd` through the mixer and advances the state by `dt_s`, on the ground at most
+    /// ([`crate::ground`]). `k` is the step index,
     /// used only for scheduled parameter changes.
     pub fn step(&mut self, k: u64, cmd: &Command, dist: &Disturbance, dt_s: f64) -> StepRecord {
         let trig = EulerTrig::of(&self.state.zeta);
@@ -66,7 +67,8 @@ impl Vehicle {
             }
         }
         let applied = mix(cmd, &self.params);
-        let (next, derivative) = rk4_step_with(&self.state, trig, &applied, dist, &self.params, dt_s);
+        let (mut next, derivative) = rk4_step_with(&self.state, trig, &applied, dist, &self.params, dt_s);
+        crate::ground::contact(&mut next, &applied, &self.params);
         self.state = next;
         self.last = applied;
         StepRecord { applied, derivative }

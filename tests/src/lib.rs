@@ -117,6 +117,11 @@ impl Proc {
         Self { name: format!("{binary} {}", args.join(" ")), child }
     }
 
+    /// The process id (for signals such as `SIGSTOP`).
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
     /// Kills the process (as a crash would) and reaps it.
     pub fn kill(&mut self) {
         let _ = self.child.kill();
