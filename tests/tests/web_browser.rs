@@ -1,6 +1,7 @@
 //! End to end in a real headless browser: real `coordinator` and `agent` processes (the
 //! runtime harness) and the real `web` process; Chromium opens the dashboard, starts a mission
-//! from the form, and sees telemetry move on the page. The screenshot is saved to
+//! from the form, sees telemetry move on the page, reforms, presses the red E-STOP (every
+//! agent's failsafe mode shows landing) and stops the mission. The screenshot is saved to
 //! `target/artifacts/dashboard.png`. Needs Debian's `chromium` (`.ci/deps-web.sh`).
 
 #[path = "../src/web.rs"]
@@ -98,6 +99,25 @@ async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
     assert!(
         std::fs::metadata(&shot).map(|m| m.len() > 10_000).unwrap_or(false),
         "screenshot missing or empty"
+    );
+
+    // The red E-STOP button reaches the agents directly: every roster row shows its failsafe
+    // mode going to landing (or already landed).
+    b.eval("document.getElementById('estop').click(), true").await;
+    assert!(
+        b.wait_for(
+            "document.getElementById('control-msg').textContent.includes('e-stop sent (land)')",
+            Duration::from_secs(10)
+        )
+        .await,
+        "e-stop did not confirm: {}",
+        b.eval("document.getElementById('control-msg').textContent").await
+    );
+    let landing = "[...document.querySelectorAll('#roster tbody tr .badge')].filter(e => /mode-(landing|landed)/.test(e.className)).length === 4";
+    assert!(
+        b.wait_for(landing, Duration::from_secs(10)).await,
+        "not every agent shows landing: {}",
+        b.eval("[...document.querySelectorAll('#roster tbody tr .badge')].map(e => e.textContent).join(',')").await
     );
 
     // The Stop button reaches the coordinator.
