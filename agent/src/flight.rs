@@ -183,6 +183,7 @@ mod tests {
             circumstance: "nominal".into(),
             leader_timeout_ms: 500,
             reference: None,
+            transition: None,
             failsafe: wire::Failsafe::DEFAULT,
         }
     }

@@ -299,6 +299,10 @@ pub fn assignment(a: &Assignment) -> Result<(), BoundError> {
         waypoints("reference", r)?;
     }
     failsafe("failsafe", &a.failsafe)?;
+    if let Some(t) = &a.transition {
+        axes("transition.from_delta_m", &t.from_delta_m, MAX_POSITION_M)?;
+        duration_s("transition.duration_s", t.duration_s)?;
+    }
     Ok(())
 }
 

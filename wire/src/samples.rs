@@ -97,6 +97,7 @@ pub fn assignments() -> Vec<Assignment> {
         circumstance: "nominal".into(),
         leader_timeout_ms: 200,
         reference: None,
+        transition: None,
         failsafe: Failsafe {
             geofence: Some(Geofence {
                 min_m: [-20.0, -20.0, -1.0],
@@ -132,6 +133,7 @@ pub fn assignments() -> Vec<Assignment> {
     let waypoints = Assignment {
         scenario: "waypoints".into(),
         reference: Some(waypoint_reference()),
+        transition: Some(Transition { from_delta_m: [1.5, -0.5, 0.0], duration_s: 5.625 }),
         failsafe: Failsafe {
             geofence: Some(Geofence { min_m: [0.0; 3], max_m: [1.0; 3], on_breach: BreachAction::Land }),
             ..Failsafe::DEFAULT

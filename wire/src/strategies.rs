@@ -202,12 +202,13 @@ pub fn assignment() -> impl Strategy<Value = Assignment> {
         name(&["nominal", "disturbed", "plus30", "minus30", "leader-only", "mass20"]),
         count(1000),
         proptest::option::of(waypoints()),
+        proptest::option::of(([float(10.0), float(10.0), float(10.0)], positive(30.0))),
     );
     (who.boxed(), what.boxed(), how.boxed(), failsafe().boxed()).prop_map(
         |(
             (mission, epoch, agent, leader, role, geometry),
             (controller, scenario, start_position_m, start_yaw_rad, duration_s, dt_s),
-            (clock, publish_every_steps, circumstance, leader_timeout_ms, reference),
+            (clock, publish_every_steps, circumstance, leader_timeout_ms, reference, transition),
             failsafe,
         )| Assignment {
             mission,
@@ -228,6 +229,8 @@ pub fn assignment() -> impl Strategy<Value = Assignment> {
             leader_timeout_ms,
             reference,
             failsafe,
+            transition: transition
+                .map(|(from_delta_m, duration_s)| crate::Transition { from_delta_m, duration_s }),
         },
     )
 }

@@ -89,10 +89,10 @@ proptest! {
                     prop_assert_eq!(p.followers.len(), s.followers as usize);
                     prop_assert_eq!(p.geometries.len(), p.followers.len());
                     prop_assert_eq!(p.starts.len(), p.followers.len() + 1);
-                    let mission = Mission::new(1, 1, p);
+                    let mission = Mission::new(1, 1, p, std::time::Instant::now());
                     prop_assert!(mission.next_tick(None).is_some());
                     for agent in mission.members() {
-                        let a = mission.assignment(agent);
+                        let a = mission.assignment(agent).expect("a planned mission");
                         prop_assert_eq!(bounds::assignment(&a), Ok(()), "{:?}", a);
                     }
                 }
@@ -111,7 +111,7 @@ proptest! {
 
     #[test]
     fn metrics_track_only_the_missions_members(states in proptest::collection::vec(strategies::agent_state(), 1..40)) {
-        let mut mission = Mission::new(7, 1, plan(&spec(), &ids(4)).expect("plan"));
+        let mut mission = Mission::new(7, 1, plan(&spec(), &ids(4)).expect("plan"), std::time::Instant::now());
         for mut s in states {
             s.mission = 7;
             mission.observe(&s);
