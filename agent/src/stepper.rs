@@ -553,7 +553,7 @@ impl<S: Sink> Stepper<S> {
         let dt = f.dt();
         let now_s = k as f64 * dt;
         let here = f.agent.vehicle.state;
-        let exchange = k % f.plan.publish_every == 0;
+        let exchange = k.is_multiple_of(f.plan.publish_every);
         if exchange {
             let neighbours = self.neighbours.at(f.plan.assignment.mission, now_s);
             f.machine.handle_neighbours(now_s, &here, &neighbours);
