@@ -10,7 +10,6 @@
 //!   leader samples and the [`link::Sink`] the stepping thread publishes through.
 //! - [`mode`]: the flight mode and failsafe ladder (hold, land, e-stop, geofence, separation)
 //!   as a pure state machine, unit-tested transition by transition.
-//! - [`guard`]: what the agent refuses to receive (implausible states, ids not the key's).
 //! - [`stepper`]: the stepping thread (lockstep and realtime clocks, sample-and-hold), feeding
 //!   the mode machine and flying what it says.
 //! - [`telemetry`]: the published `AgentState` built from a step.
@@ -23,7 +22,6 @@
 
 pub mod args;
 pub mod flight;
-pub mod guard;
 pub mod link;
 pub mod mode;
 pub mod net;

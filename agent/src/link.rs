@@ -322,7 +322,8 @@ pub struct InputCounters {
 }
 
 impl InputCounters {
-    /// A payload decoded but was refused (implausible values, an id not the key's).
+    /// A payload decoded but was refused beyond `wire::bounds` (an e-stop listing too many ids;
+    /// implausible states and ids not the key's are counted by `DecodeStats::accept`).
     pub fn reject(&self, what: &str, reason: &dyn std::fmt::Display) {
         let n = self.rejected.fetch_add(1, Ordering::Relaxed) + 1;
         if n.is_power_of_two() {

@@ -263,11 +263,12 @@ impl<S: Sink> Stepper<S> {
 
     fn header(&mut self, f: Option<&Flight>) -> Header {
         self.seq += 1;
+        let decode = self.decode.snapshot();
         let health = Health {
-            decode_errors: self.decode.snapshot().total(),
+            decode_errors: decode.total() - decode.rejected,
             missed_deadlines: self.missed,
             leader_age_ms: self.leader_age_ms,
-            rejected_payloads: self.counters.rejected(),
+            rejected_payloads: decode.rejected + self.counters.rejected(),
             dropped_commands: self.counters.dropped(),
         };
         match f {
