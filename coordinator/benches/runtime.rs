@@ -17,15 +17,16 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::{mpsc, Arc};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use agent::link::{Following, LeaderSlot, Outgoing, Sink, Waited, REALTIME_KEEP};
+use agent::link::{Following, Outgoing, Sink, Waited, REALTIME_KEEP};
 use agent::net::Link;
+use agent::stepper::Inputs;
 use wire::keys::Key;
 use wire::{
-    AgentId, AgentState, ClockMode, DecodeStats, Event, EventKind, FormationSpec, Health, Lifecycle,
-    MissionReply, MissionRequest, MissionSpec, Mode, Prefix, Role,
+    AgentId, AgentState, ClockMode, Event, EventKind, FormationSpec, Health, Lifecycle, MissionReply,
+    MissionRequest, MissionSpec, Mode, Prefix, Role,
 };
 use zenoh::{Session, Wait};
 
@@ -171,12 +172,12 @@ fn following(leader: u32) -> Option<Following> {
 /// `Link` (see [`Echo`]); the first thread waits on its slot for the answer.
 async fn project_rtt(endpoint: &str, echo: Echo) -> Res<RoundTrips> {
     let prefix: Prefix = format!("bench-path-{}", echo as u8).parse()?;
-    let decode = Arc::new(DecodeStats::new());
     let (a, b) = (client(endpoint).await?, client(endpoint).await?);
-    let (a_slot, b_slot) = (Arc::new(LeaderSlot::default()), Arc::new(LeaderSlot::default()));
-    let mut a_link = Link::declare(&a, &prefix, AgentId(1), &a_slot, &decode).await?;
+    let (a_inputs, b_inputs) = (Inputs::new(AgentId(1)), Inputs::new(AgentId(2)));
+    let (a_slot, b_slot, decode) = (a_inputs.slot.clone(), b_inputs.slot.clone(), b_inputs.decode.clone());
+    let mut a_link = Link::declare(&a, &prefix, AgentId(1), &a_inputs).await?;
     a_link.send(Outgoing::Follow(following(2)));
-    let mut b_link = Link::declare(&b, &prefix, AgentId(2), &b_slot, &decode).await?;
+    let mut b_link = Link::declare(&b, &prefix, AgentId(2), &b_inputs).await?;
     let mut keep: Vec<Box<dyn std::any::Any + Send>> = vec![Box::new(a), Box::new(b.clone())];
     match echo {
         Echo::InCallback => {
