@@ -31,7 +31,6 @@ use zenoh::qos::CongestionControl;
 use zenoh::query::{ConsolidationMode, Queryable};
 use zenoh::{Session, Wait};
 
-use crate::guard;
 use crate::link::{Following, InputCounters, LeaderSlot, Outgoing, Sink};
 use crate::stepper::{Command, Inputs};
 use crate::AgentError;
@@ -58,22 +57,10 @@ impl Mailbox {
     }
 }
 
-/// A state that decoded, came from the agent its key names and is physically plausible;
-/// anything else is counted and dropped.
-fn checked_state(
-    key: &str,
-    payload: &[u8],
-    decode: &DecodeStats,
-    counters: &InputCounters,
-) -> Option<AgentState> {
-    let state = decode.decode::<AgentState>(key, payload)?;
-    match guard::key_agent(key, state.agent).and_then(|()| guard::plausible_state(&state)) {
-        Ok(()) => Some(state),
-        Err(reason) => {
-            counters.reject("AgentState", &reason);
-            None
-        }
-    }
+/// A state that decoded, came from the agent its key names and is physically plausible
+/// (`wire::bounds::agent_state`); anything else is counted and dropped, never flown after.
+fn checked_state(key: &str, payload: &[u8], decode: &DecodeStats) -> Option<AgentState> {
+    decode.accept::<AgentState>(key, payload)
 }
 
 /// Declares the subscribers that feed `commands`, the e-stop latch and the neighbours. They
@@ -94,11 +81,8 @@ pub async fn command_subscribers(
         session
             .declare_subscriber(Key::assignment(prefix, id).to_keyexpr()?)
             .callback(move |s| {
-                if let Some(a) = stats.decode::<Assignment>(s.key_expr().as_str(), &s.payload().to_bytes()) {
-                    match guard::key_agent(s.key_expr().as_str(), a.agent) {
-                        Ok(()) => mb.post(Command::Assign(Box::new(a))),
-                        Err(reason) => mb.counters.reject("Assignment", &reason),
-                    }
+                if let Some(a) = stats.accept::<Assignment>(s.key_expr().as_str(), &s.payload().to_bytes()) {
+                    mb.post(Command::Assign(Box::new(a)));
                 }
             })
             .await
@@ -124,14 +108,12 @@ pub async fn command_subscribers(
             .await
             .map_err(z)?,
     );
-    let (neighbours, stats, counters) = (inputs.neighbours.clone(), decode.clone(), inputs.counters.clone());
+    let (neighbours, stats) = (inputs.neighbours.clone(), decode.clone());
     subs.push(
         session
             .declare_subscriber(Pattern::States { prefix: prefix.clone() }.to_keyexpr()?)
             .callback(move |s| {
-                if let Some(state) =
-                    checked_state(s.key_expr().as_str(), &s.payload().to_bytes(), &stats, &counters)
-                {
+                if let Some(state) = checked_state(s.key_expr().as_str(), &s.payload().to_bytes(), &stats) {
                     neighbours.offer(&state);
                 }
             })
@@ -174,13 +156,11 @@ fn follow(
     leader: AgentId,
     inputs: &Inputs,
 ) -> Result<Subscriber<()>, AgentError> {
-    let (slot, stats, counters) = (inputs.slot.clone(), inputs.decode.clone(), inputs.counters.clone());
+    let (slot, stats) = (inputs.slot.clone(), inputs.decode.clone());
     session
         .declare_subscriber(Key::state(prefix, leader).to_keyexpr()?)
         .callback(move |s| {
-            if let Some(state) =
-                checked_state(s.key_expr().as_str(), &s.payload().to_bytes(), &stats, &counters)
-            {
+            if let Some(state) = checked_state(s.key_expr().as_str(), &s.payload().to_bytes(), &stats) {
                 slot.offer(&state, Instant::now());
             }
         })
@@ -309,7 +289,7 @@ impl Link {
         while let Ok(reply) = replies.recv() {
             let Ok(sample) = reply.result() else { continue };
             let (key, payload) = (sample.key_expr().as_str(), sample.payload().to_bytes());
-            if let Some(state) = checked_state(key, &payload, &self.inputs.decode, &self.inputs.counters) {
+            if let Some(state) = checked_state(key, &payload, &self.inputs.decode) {
                 self.inputs.slot.offer(&state, Instant::now());
                 received += 1;
             }

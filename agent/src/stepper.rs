@@ -266,11 +266,12 @@ impl<S: Sink> Stepper<S> {
 
     fn header(&mut self, f: Option<&Flight>) -> Header {
         self.seq += 1;
+        let decode = self.decode.snapshot();
         let health = Health {
-            decode_errors: self.decode.snapshot().total(),
+            decode_errors: decode.total() - decode.rejected,
             missed_deadlines: self.missed,
             leader_age_ms: self.leader_age_ms,
-            rejected_payloads: self.counters.rejected(),
+            rejected_payloads: decode.rejected + self.counters.rejected(),
             dropped_commands: self.counters.dropped(),
         };
         match f {
@@ -561,7 +562,7 @@ impl<S: Sink> Stepper<S> {
         let dt = f.dt();
         let now_s = k as f64 * dt;
         let here = f.agent.vehicle.state;
-        let exchange = k % f.plan.publish_every == 0;
+        let exchange = k.is_multiple_of(f.plan.publish_every);
         if exchange {
             let neighbours = self.neighbours.at(f.plan.assignment.mission, now_s);
             f.machine.handle_neighbours(now_s, &here, &neighbours);
