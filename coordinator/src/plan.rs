@@ -180,6 +180,7 @@ pub fn plan(spec: &MissionSpec, live: &[AgentId]) -> Result<MissionPlan, String>
     let scenario = scenario(spec)?;
     spec.circumstance.parse::<Circumstance>().map_err(|e| e.to_string())?;
     let controller = controller(spec)?;
+    bounds::controller(&controller).map_err(|e| format!("the designed gains are out of bounds: {e}"))?;
     // A waypoint path's own length is bounded too (far points at a low cruise speed).
     let duration_s = bounds::duration_s("duration_s", spec.duration_s.unwrap_or(scenario.duration_s))
         .map_err(|e| e.to_string())?;
@@ -325,7 +326,7 @@ mod tests {
         refuse(&|s| s.scenario = "path9".into(), 4, "path9");
         refuse(&|s| s.circumstance = "windy".into(), 4, "windy");
         refuse(&|s| s.controller = "pid".into(), 4, "pid");
-        refuse(&|s| s.gamma = Some(0.9), 4, "Theorem 2");
+        refuse(&|s| s.gamma = Some(0.9), 4, "gamma: must be a finite number in [1.01, 1000]");
         refuse(&|s| s.gamma = Some(1.0), 4, "gamma");
         refuse(
             &|s| {

@@ -32,9 +32,9 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
         "{}",
         bad.body
     );
-    // Refusals by the coordinator come back as 422 with its reason.
+    // Refusals by the coordinator (the swarm's state decides) come back as 409 with its reason.
     let refused = web.call("POST", "/api/missions", r#"{"followers":5}"#).await;
-    assert_eq!(refused.status, 422, "{}", refused.body);
+    assert_eq!(refused.status, 409, "{}", refused.body);
     assert!(
         refused.json()["detail"].as_str().unwrap_or_default().contains("not enough agents"),
         "{}",
@@ -62,9 +62,9 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
         reformed.body
     );
     let not_member = web.call("POST", &format!("/api/missions/{id}/formation"), r#"{"leader":9}"#).await;
-    assert_eq!(
-        (not_member.status, not_member.json()["field"].as_str()),
-        (422, Some("leader")),
+    assert_eq!(not_member.status, 409, "an unknown leader is a conflict: {}", not_member.body);
+    assert!(
+        not_member.json()["detail"].as_str().unwrap_or_default().contains("leader"),
         "{}",
         not_member.body
     );
@@ -142,7 +142,7 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
     assert!(matches!(stop_again.status, 200 | 409), "{}", stop_again.body);
     let late =
         web.call("POST", &format!("/api/missions/{id}/formation"), r#"{"formation":{"shape":"v"}}"#).await;
-    assert_eq!(late.status, 422, "a finished mission cannot be re-formed: {}", late.body);
+    assert_eq!(late.status, 409, "a finished mission cannot be re-formed: {}", late.body);
     assert!(late.json()["detail"].as_str().unwrap_or_default().contains("already"), "{}", late.body);
 
     // Waypoints and explicit gains fly; gains violating Theorem 2 are refused by name.

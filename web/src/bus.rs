@@ -6,17 +6,11 @@
 
 use std::future::Future;
 use std::pin::Pin;
-use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use tokio::sync::mpsc;
-use wire::keys::{Key, Pattern};
-use wire::session::SessionError;
-use wire::{AgentState, DecodeStats, Event, MissionReply, MissionRequest, Prefix};
-use zenoh::sample::SampleKind;
-use zenoh::Session;
-
-use crate::telemetry::Input;
+use wire::{MissionReply, MissionRequest};
+#[cfg(feature = "session")]
+pub use zenoh_side::{pump, ZenohLink};
 
 /// Why a command did not get an answer.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -37,72 +31,91 @@ pub trait CommandLink: Send + Sync + 'static {
     fn request(&self, request: MissionRequest) -> ReplyFuture<'_>;
 }
 
-/// The command link over a zenoh session.
-pub struct ZenohLink {
-    session: Session,
-    prefix: Prefix,
-    /// How long to wait for the coordinator's reply.
-    timeout: Duration,
-}
+/// The Zenoh side (feature `session`): without it the crate builds without zenoh, for the fuzz
+/// targets of the REST body parsers.
+#[cfg(feature = "session")]
+mod zenoh_side {
+    use std::sync::Arc;
+    use std::time::{Duration, Instant};
 
-impl ZenohLink {
-    #[must_use]
-    pub fn new(session: Session, prefix: Prefix, timeout: Duration) -> Self {
-        Self { session, prefix, timeout }
+    use tokio::sync::mpsc;
+    use wire::keys::{Key, Pattern};
+    use wire::session::SessionError;
+    use wire::{AgentState, DecodeStats, Event, MissionRequest, Prefix};
+    use zenoh::sample::SampleKind;
+    use zenoh::Session;
+
+    use super::{CommandLink, LinkError, ReplyFuture};
+    use crate::telemetry::Input;
+
+    /// The command link over a zenoh session.
+    pub struct ZenohLink {
+        session: Session,
+        prefix: Prefix,
+        /// How long to wait for the coordinator's reply.
+        timeout: Duration,
     }
-}
 
-impl CommandLink for ZenohLink {
-    fn request(&self, request: MissionRequest) -> ReplyFuture<'_> {
-        Box::pin(async move {
-            wire::session::request(&self.session, &self.prefix, &request, self.timeout).await.map_err(|e| {
-                match e {
-                    SessionError::NoReply { .. } => LinkError::NoReply(self.timeout),
-                    SessionError::BadReply => LinkError::Decode(e.to_string()),
-                    other => LinkError::Zenoh(other.to_string()),
-                }
-            })
-        })
-    }
-}
-
-/// Subscribes to every agent's state, the coordinator's events and the agents' presence
-/// tokens under `prefix`, and forwards them, decoded, to the telemetry task until the
-/// channel closes. Undecodable payloads are counted in `stats` and dropped.
-pub async fn pump(
-    session: Session,
-    prefix: Prefix,
-    tx: mpsc::Sender<Input>,
-    stats: Arc<DecodeStats>,
-) -> Result<(), zenoh::Error> {
-    let states_ke = Pattern::States { prefix: prefix.clone() }.to_keyexpr()?;
-    let event_ke = Key::event(&prefix).to_keyexpr()?;
-    let presence_ke = Pattern::AgentPresence { prefix: prefix.clone() }.to_keyexpr()?;
-    let states = session.declare_subscriber(states_ke).await?;
-    let events = session.declare_subscriber(event_ke).await?;
-    let presence = session.liveliness().declare_subscriber(presence_ke).history(true).await?;
-    loop {
-        let input = tokio::select! {
-            s = states.recv_async() => {
-                let Ok(s) = s else { break };
-                let Some(state) = stats.decode::<AgentState>(s.key_expr().as_str(), &s.payload().to_bytes()) else { continue };
-                Input::State(Box::new(state), Instant::now())
-            }
-            s = events.recv_async() => {
-                let Ok(s) = s else { break };
-                let Some(event) = stats.decode::<Event>(s.key_expr().as_str(), &s.payload().to_bytes()) else { continue };
-                Input::Event(event)
-            }
-            s = presence.recv_async() => {
-                let Ok(s) = s else { break };
-                let Ok(key) = s.key_expr().as_str().parse::<Key>() else { continue };
-                let Some(agent) = key.agent() else { continue };
-                Input::Presence { agent, present: s.kind() == SampleKind::Put }
-            }
-        };
-        if tx.send(input).await.is_err() {
-            break;
+    impl ZenohLink {
+        #[must_use]
+        pub fn new(session: Session, prefix: Prefix, timeout: Duration) -> Self {
+            Self { session, prefix, timeout }
         }
     }
-    Ok(())
+
+    impl CommandLink for ZenohLink {
+        fn request(&self, request: MissionRequest) -> ReplyFuture<'_> {
+            Box::pin(async move {
+                wire::session::request(&self.session, &self.prefix, &request, self.timeout).await.map_err(
+                    |e| match e {
+                        SessionError::NoReply { .. } => LinkError::NoReply(self.timeout),
+                        SessionError::BadReply => LinkError::Decode(e.to_string()),
+                        other => LinkError::Zenoh(other.to_string()),
+                    },
+                )
+            })
+        }
+    }
+
+    /// Subscribes to every agent's state, the coordinator's events and the agents' presence
+    /// tokens under `prefix`, and forwards them, decoded, to the telemetry task until the
+    /// channel closes. Undecodable, out-of-bounds payloads and states sent under another
+    /// agent's key are counted in `stats` and dropped.
+    pub async fn pump(
+        session: Session,
+        prefix: Prefix,
+        tx: mpsc::Sender<Input>,
+        stats: Arc<DecodeStats>,
+    ) -> Result<(), zenoh::Error> {
+        let states_ke = Pattern::States { prefix: prefix.clone() }.to_keyexpr()?;
+        let event_ke = Key::event(&prefix).to_keyexpr()?;
+        let presence_ke = Pattern::AgentPresence { prefix: prefix.clone() }.to_keyexpr()?;
+        let states = session.declare_subscriber(states_ke).await?;
+        let events = session.declare_subscriber(event_ke).await?;
+        let presence = session.liveliness().declare_subscriber(presence_ke).history(true).await?;
+        loop {
+            let input = tokio::select! {
+                s = states.recv_async() => {
+                    let Ok(s) = s else { break };
+                    let Some(state) = stats.accept::<AgentState>(s.key_expr().as_str(), &s.payload().to_bytes()) else { continue };
+                    Input::State(Box::new(state), Instant::now())
+                }
+                s = events.recv_async() => {
+                    let Ok(s) = s else { break };
+                    let Some(event) = stats.accept::<Event>(s.key_expr().as_str(), &s.payload().to_bytes()) else { continue };
+                    Input::Event(event)
+                }
+                s = presence.recv_async() => {
+                    let Ok(s) = s else { break };
+                    let Ok(key) = s.key_expr().as_str().parse::<Key>() else { continue };
+                    let Some(agent) = key.agent() else { continue };
+                    Input::Presence { agent, present: s.kind() == SampleKind::Put }
+                }
+            };
+            if tx.send(input).await.is_err() {
+                break;
+            }
+        }
+        Ok(())
+    }
 }

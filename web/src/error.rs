@@ -43,7 +43,8 @@ pub enum AppError {
     MissionNotFound(u64),
     #[error("{0}")]
     NotFound(String),
-    /// The request conflicts with the mission's state (e.g. a report of a running mission).
+    /// The request conflicts with the state of a mission or the swarm (a report of a running
+    /// mission, an unknown leader).
     #[error("{0}")]
     Conflict(String),
     #[error("missing or wrong bearer token")]
@@ -54,6 +55,9 @@ pub enum AppError {
     /// A failure of this service; the cause is logged, the client sees a generic message.
     #[error("internal error")]
     Internal(String),
+    /// The body is larger than [`crate::api::MAX_BODY_BYTES`].
+    #[error("the body is larger than {0} bytes")]
+    TooLarge(usize),
 }
 
 impl AppError {
@@ -66,7 +70,9 @@ impl AppError {
         match self {
             Self::Malformed { .. } => (StatusCode::BAD_REQUEST, "malformed-body", "Malformed request body"),
             Self::Invalid { .. } => (StatusCode::UNPROCESSABLE_ENTITY, "invalid-field", "Invalid field"),
-            Self::Refused(_) => (StatusCode::UNPROCESSABLE_ENTITY, "refused", "Refused by the coordinator"),
+            // The web checked every value first, so what the coordinator still refuses depends
+            // on the swarm's state (agents live, a mission running): a conflict, not bad input.
+            Self::Refused(_) => (StatusCode::CONFLICT, "refused", "Refused by the coordinator"),
             Self::MissionNotFound(_) | Self::NotFound(_) => (StatusCode::NOT_FOUND, "not-found", "Not found"),
             Self::Conflict(_) => (StatusCode::CONFLICT, "conflict", "Conflict"),
             Self::Unauthorized => (StatusCode::UNAUTHORIZED, "unauthorized", "Unauthorized"),
@@ -74,6 +80,7 @@ impl AppError {
                 (StatusCode::SERVICE_UNAVAILABLE, "coordinator-unavailable", "Coordinator unavailable")
             }
             Self::Internal(_) => (StatusCode::INTERNAL_SERVER_ERROR, "internal", "Internal error"),
+            Self::TooLarge(_) => (StatusCode::PAYLOAD_TOO_LARGE, "too-large", "Body too large"),
         }
     }
 

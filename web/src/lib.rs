@@ -18,7 +18,8 @@
 //! - [`report`]: metrics and SVG figures of a finished mission.
 //! - [`dashboard`]: the embedded page (`static/`).
 //! - [`client`]: a minimal HTTP client for this API (bench, tests, process harness).
-//! - [`launch`]: wires it all to a real Zenoh session; `main.rs` adds flags and signals.
+//! - [`launch`] (feature `session`, default): wires it all to a real Zenoh session; `main.rs`
+//!   adds flags and signals. Without the feature the crate has no zenoh (the fuzz targets).
 
 pub mod api;
 pub mod bus;
@@ -31,13 +32,18 @@ pub mod telemetry;
 pub mod validate;
 pub mod ws;
 
+#[cfg(feature = "session")]
 use std::future::Future;
+#[cfg(feature = "session")]
 use std::sync::Arc;
 use std::time::Duration;
 
 use axum::http::HeaderValue;
+#[cfg(feature = "session")]
 use tokio::sync::mpsc;
-use wire::{DecodeStats, Prefix};
+#[cfg(feature = "session")]
+use wire::DecodeStats;
+use wire::Prefix;
 
 pub use api::{app, AppState};
 pub use error::AppError;
@@ -67,6 +73,7 @@ pub enum LaunchError {
     FrameRate(f64),
 }
 
+#[cfg(feature = "session")]
 /// Opens the Zenoh session, starts the pump and the telemetry task, and returns the state to
 /// build [`app`] from. Both tasks stop when `shutdown` resolves.
 pub async fn launch(

@@ -10,18 +10,22 @@ use control::GainError;
 use sim::config::{ConfigError, HinfConfig, HinfGainsConfig, IbsConfig, RunConfig};
 use sim::scenario::{Scenario, ScenarioError, WAYPOINTS};
 use wire::{
-    AgentId, ClockMode, FormationSpec, HinfGainSet, HinfWeights, IbsGainSet, MissionSpec,
+    bounds, AgentId, ClockMode, FormationSpec, HinfGainSet, HinfWeights, IbsGainSet, MissionSpec,
     WaypointReference as WireReference,
 };
 
 use crate::api::body::{
-    ClockBody, FormationBody, FormationChangeBody, GeometryBody, MissionBody, WaypointReference,
+    AxesBody, ClockBody, FormationBody, FormationChangeBody, GeometryBody, MissionBody, WaypointReference,
 };
 use crate::error::AppError;
 
 pub use control::formation::MIN_SEPARATION_M;
+/// The named formation shapes (`control::formation::shape`).
+pub const SHAPES: [&str; 4] = ["line", "v", "column", "ring"];
 /// Spacing of a named shape when the body gives none (m).
 pub const DEFAULT_SPACING_M: f64 = 2.0;
+/// Shortest mission: one control step of the core (s).
+pub const MIN_DURATION_S: f64 = 1e-3;
 /// Default exchange period: 50 Hz at the core's 1 ms step.
 pub const DEFAULT_PUBLISH_EVERY_STEPS: u32 = 20;
 
@@ -176,6 +180,8 @@ fn explicit(gs: &[Geometry]) -> FormationSpec {
     )
 }
 
+/// An unknown leader is a conflict with the swarm's current state (409), not a bad value: the
+/// same request succeeds once that agent is up.
 fn check_leader(leader: Option<u32>, roster: &[AgentId]) -> Result<Option<AgentId>, AppError> {
     let Some(id) = leader else { return Ok(None) };
     let id = AgentId(id);
@@ -184,7 +190,80 @@ fn check_leader(leader: Option<u32>, roster: &[AgentId]) -> Result<Option<AgentI
     }
     let known: Vec<String> = roster.iter().map(ToString::to_string).collect();
     let known = if known.is_empty() { "none".to_string() } else { known.join(", ") };
-    Err(AppError::invalid("leader", format!("unknown agent {id} (known agents: {known})")))
+    Err(AppError::Conflict(format!("leader: unknown agent {id} (known agents: {known})")))
+}
+
+fn bound(e: bounds::BoundError) -> AppError {
+    AppError::invalid(e.field, e.reason)
+}
+
+fn check_axes(field: &str, a: Option<AxesBody>) -> Result<(), AppError> {
+    let values = match a {
+        None => return Ok(()),
+        Some(AxesBody::All(x)) => vec![(field.to_string(), x)],
+        Some(AxesBody::Each(v)) => v.iter().enumerate().map(|(i, x)| (format!("{field}[{i}]"), *x)).collect(),
+    };
+    for (f, x) in values {
+        bounds::positive(&f, x, bounds::MAX_GAIN).map_err(bound)?;
+    }
+    Ok(())
+}
+
+/// The documented bounds (`wire::bounds`, stated in the OpenAPI document too) of every number
+/// of a formation, under the REST field names.
+fn formation_bounds(f: &FormationBody) -> Result<(), AppError> {
+    if let Some(s) = f.spacing_m {
+        bounds::positive("formation.spacing_m", s, bounds::MAX_SPACING_M).map_err(bound)?;
+    }
+    if let Some(list) = &f.geometry {
+        bounds::count("formation.geometry", list.len(), 1, bounds::MAX_FOLLOWERS as usize).map_err(bound)?;
+        for (i, g) in list.iter().enumerate() {
+            let g = wire::Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad };
+            bounds::geometry(&format!("formation.geometry[{i}]"), &g).map_err(bound)?;
+        }
+    }
+    Ok(())
+}
+
+/// The documented bounds of a mission body's numbers, under the REST field names. Runs after
+/// the core's rules, whose messages say more, and catches what they let through (huge values).
+fn mission_bounds(body: &MissionBody) -> Result<(), AppError> {
+    if let Some(g) = body.gamma {
+        bounds::within("gamma", g, bounds::MIN_GAMMA, bounds::MAX_GAMMA).map_err(bound)?;
+    }
+    if let Some(d) = body.duration_s {
+        bounds::within("duration_s", d, MIN_DURATION_S, bounds::MAX_DURATION_S).map_err(bound)?;
+    }
+    if let Some(n) = body.publish_every_steps {
+        let max = bounds::MAX_PUBLISH_EVERY_STEPS as usize;
+        bounds::count("publish_every_steps", n as usize, 1, max).map_err(bound)?;
+    }
+    if let Some(f) = &body.formation {
+        formation_bounds(f)?;
+    }
+    if let Some(r) = &body.reference {
+        let wire = WireReference { points_m: r.waypoints.clone(), cruise_mps: r.speed_mps };
+        bounds::waypoints("reference", &wire).map_err(|e| {
+            let field = e.field.replace("points_m", "waypoints").replace("cruise_mps", "speed_mps");
+            AppError::invalid(field, e.reason)
+        })?;
+    }
+    if let Some(w) = &body.weights {
+        for (n, a) in [("w1", w.w1), ("w2", w.w2), ("w3", w.w3), ("w4", w.w4)] {
+            check_axes(&format!("weights.{n}"), a)?;
+        }
+    }
+    if let Some(g) = &body.gains {
+        for (n, a) in [("k_p", g.k_p), ("k_v", g.k_v), ("k_zeta", g.k_zeta), ("k_eta", g.k_eta)] {
+            check_axes(&format!("gains.{n}"), Some(a))?;
+        }
+    }
+    if let Some(i) = &body.ibs {
+        for (n, a) in [("b", i.b), ("c", i.c), ("k", i.k)] {
+            check_axes(&format!("ibs.{n}"), a)?;
+        }
+    }
+    Ok(())
 }
 
 /// Validates a mission request against the core's rules and the current roster.
@@ -234,11 +313,16 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
     };
     let (run, _) = config.resolve().map_err(config_error)?;
     let formation = formation(body.formation.as_ref(), &flown, followers)?;
-    let leader = check_leader(body.leader, roster)?;
     let publish_every_steps = body.publish_every_steps.unwrap_or(DEFAULT_PUBLISH_EVERY_STEPS);
     if publish_every_steps == 0 {
         return Err(AppError::invalid("publish_every_steps", "must be at least 1"));
     }
+    mission_bounds(body)?;
+    // A waypoint path sets the duration itself when the body gives none.
+    bounds::duration_s("duration_s", body.duration_s.unwrap_or(flown.duration_s)).map_err(|e| {
+        AppError::invalid("reference", format!("the path takes too long to fly: {}", e.reason))
+    })?;
+    let leader = check_leader(body.leader, roster)?;
     // The resolved values (defaults filled in per axis) go over the wire, only where the body
     // asked for something: otherwise the coordinator's own defaults apply.
     let d = &run.hinf_design;
@@ -295,6 +379,9 @@ pub fn formation_change(
         return Err(AppError::invalid("formation", "give a formation, a leader, or both"));
     }
     let formation = body.formation.as_ref().map(|f| formation(Some(f), scenario, followers)).transpose()?;
+    if let Some(f) = &body.formation {
+        formation_bounds(f)?;
+    }
     Ok((formation, check_leader(body.leader, roster)?))
 }
 

@@ -9,6 +9,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
+use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, RawQuery, State};
 use axum::response::Response;
@@ -20,8 +21,13 @@ use crate::api::AppState;
 use crate::error::AppError;
 use crate::telemetry::{Batch, EventFrame, Outgoing};
 
-/// Highest rate a client may ask for (Hz); the telemetry task's own rate caps it anyway.
+/// Rate range a client may ask for (Hz); the telemetry task's own rate caps it anyway. The
+/// lower end keeps the interval between frames (and the events merged into one) bounded.
+pub const MIN_HZ: f64 = 0.1;
 pub const MAX_HZ: f64 = 1000.0;
+/// Events one client's next frame carries at most; older ones are dropped and counted in
+/// `dropped`.
+pub const MAX_PENDING_EVENTS: usize = 1000;
 
 /// The `hz` query parameter; `None` means every frame.
 pub fn rate(query: Option<&str>) -> Result<Option<Duration>, AppError> {
@@ -39,38 +45,49 @@ pub fn rate(query: Option<&str>) -> Result<Option<Duration>, AppError> {
             field: "hz".into(),
             reason: format!("{value:?} is not a number"),
         })?;
-        if !(hz.is_finite() && hz > 0.0 && hz <= MAX_HZ) {
-            return Err(AppError::invalid("hz", format!("must be a rate in (0, {MAX_HZ}] Hz, got {hz}")));
+        if !(hz.is_finite() && (MIN_HZ..=MAX_HZ).contains(&hz)) {
+            return Err(AppError::invalid(
+                "hz",
+                format!("must be a rate in [{MIN_HZ}, {MAX_HZ}] Hz, got {hz}"),
+            ));
         }
-        rate = Some(Duration::from_secs_f64(1.0 / hz));
+        rate = Duration::try_from_secs_f64(1.0 / hz).ok();
     }
     Ok(rate)
 }
 
+/// A request that is not a WebSocket upgrade gets a problem document (400) like any other bad
+/// request, not axum's plain-text rejection.
+fn upgrade(ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>) -> Result<WebSocketUpgrade, AppError> {
+    ws.map_err(|r| AppError::Malformed { field: "Upgrade".into(), reason: r.body_text() })
+}
+
 /// Telemetry of every mission.
 #[utoipa::path(get, path = "/api/telemetry", tag = "telemetry", params(("hz" = Option<f64>, Query, description = "Frames per second at most")),
-    responses((status = 101, description = "WebSocket of JSON frames: seq, mission, built_unix_ms, oldest_sample_unix_ms, dropped, agents[], events[]"), (status = 400, body = crate::error::Problem, content_type = "application/problem+json")))]
+    responses((status = 101, description = "WebSocket of JSON frames: seq, mission, built_unix_ms, oldest_sample_unix_ms, dropped, agents[], events[]"), (status = 400, description = "Not a WebSocket upgrade, or hz not a number", body = crate::error::Problem, content_type = "application/problem+json"), (status = 422, description = "hz out of range", body = crate::error::Problem, content_type = "application/problem+json")))]
 pub async fn all_missions(
     State(app): State<AppState>,
     RawQuery(query): RawQuery,
-    ws: WebSocketUpgrade,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, AppError> {
     let min_interval = rate(query.as_deref())?;
+    let ws = upgrade(ws)?;
     let rx = app.telemetry.subscribe();
     Ok(ws.on_upgrade(move |socket| client(socket, rx, None, min_interval)))
 }
 
 /// Telemetry of one mission.
 #[utoipa::path(get, path = "/api/missions/{id}/telemetry", tag = "telemetry", params(("id" = u64, Path, description = "Mission number"), ("hz" = Option<f64>, Query, description = "Frames per second at most")),
-    responses((status = 101, description = "WebSocket of JSON frames of this mission"), (status = 400, body = crate::error::Problem, content_type = "application/problem+json"), (status = 404, body = crate::error::Problem, content_type = "application/problem+json")))]
+    responses((status = 101, description = "WebSocket of JSON frames of this mission"), (status = 400, description = "Not a WebSocket upgrade, not a mission number, or hz not a number", body = crate::error::Problem, content_type = "application/problem+json"), (status = 404, body = crate::error::Problem, content_type = "application/problem+json"), (status = 422, description = "hz out of range", body = crate::error::Problem, content_type = "application/problem+json")))]
 pub async fn one_mission(
     State(app): State<AppState>,
     Path(id): Path<String>,
     RawQuery(query): RawQuery,
-    ws: WebSocketUpgrade,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, AppError> {
     let id = mission_id(&id)?;
     let min_interval = rate(query.as_deref())?;
+    let ws = upgrade(ws)?;
     if app.registry.get(id).is_none() && app.telemetry.mission(id).await?.is_none() {
         return Err(AppError::MissionNotFound(id));
     }
@@ -97,6 +114,11 @@ async fn client(
                 Ok(batch) => {
                     let Some(frame) = batch.for_stream(mission) else { continue };
                     events.extend(frame.events.iter().cloned());
+                    if events.len() > MAX_PENDING_EVENTS {
+                        let excess = events.len() - MAX_PENDING_EVENTS;
+                        events.drain(..excess);
+                        dropped += excess as u64;
+                    }
                     pending = Some(batch);
                 }
                 Err(RecvError::Lagged(n)) => {

@@ -104,7 +104,6 @@ async fn bad_input_is_a_problem_naming_the_field_and_nothing_is_sent() {
         ),
         (r#"{"formation":{"shape":"v","spacing_m":0}}"#, 422, "formation.spacing_m", "spacing"),
         (r#"{"formation":{"shape":"blob"}}"#, 422, "formation.shape", "unknown formation shape"),
-        (r#"{"leader":7}"#, 422, "leader", "unknown agent 7 (known agents: 0, 1)"),
         (r#"{"publish_every_steps":0}"#, 422, "publish_every_steps", "at least 1"),
         (
             r#"{"scenario":"path1","reference":{"waypoints":[[0,0,1],[1,0,1]],"speed_mps":1}}"#,
@@ -139,6 +138,10 @@ async fn bad_input_is_a_problem_naming_the_field_and_nothing_is_sent() {
             "K_p on x: 4 < 6.27 required by (15)",
         ),
     ];
+    // An unknown leader depends on the swarm's state, not on the body: a conflict.
+    let (s, _, p) = call(&t.app, post("/api/missions", r#"{"leader":7}"#)).await;
+    assert_eq!(s, StatusCode::CONFLICT, "{p}");
+    assert!(p["detail"].as_str().unwrap().contains("leader: unknown agent 7 (known agents: 0, 1)"), "{p}");
     for (body, status, field, detail) in cases {
         let (s, headers, p) = call(&t.app, post("/api/missions", body)).await;
         assert_eq!(s.as_u16(), *status, "{body}: {p}");
@@ -333,7 +336,7 @@ async fn roster_mission_detail_stop_formation_and_report_follow_the_telemetry() 
     .await;
     assert_eq!((s.as_u16(), p["field"].as_str()), (422, Some("formation.spacing_m")));
     let (s, _, p) = call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"leader":5}"#)).await;
-    assert_eq!((s.as_u16(), p["field"].as_str()), (422, Some("leader")));
+    assert_eq!((s.as_u16(), p["type"].as_str()), (409, Some("/problems/conflict")), "{p}");
     let (s, _, p) =
         call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"formation":{"geometry":[]}}"#))
             .await;
@@ -368,7 +371,7 @@ async fn roster_mission_detail_stop_formation_and_report_follow_the_telemetry() 
     );
     *t.link.refuse_reform.lock().unwrap() = Some("leader 1 is not live".into());
     let (s, h, p) = call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"leader":1}"#)).await;
-    assert_eq!((s.as_u16(), p["type"].as_str()), (422, Some("/problems/refused")), "{p}");
+    assert_eq!((s.as_u16(), p["type"].as_str()), (409, Some("/problems/refused")), "{p}");
     assert_eq!(h["content-type"], "application/problem+json");
     assert!(p["detail"].as_str().unwrap().contains("leader 1 is not live"), "{p}");
 

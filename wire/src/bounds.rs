@@ -52,7 +52,10 @@ pub const MAX_CRUISE_MPS: f64 = 5.0;
 pub const MAX_SPACING_M: f64 = 1_000.0;
 /// Largest magnitude of a formation angle, a start yaw (rad).
 pub const MAX_ANGLE_RAD: f64 = 2.0 * PI;
-/// Largest H-infinity attenuation level gamma (the flight core requires > 1).
+/// Range of the H-infinity attenuation level gamma (the flight core requires > 1). From 1.01
+/// up, the Theorem 2 design from weights within [`MAX_GAIN`] stays within [`MAX_GAIN`] too
+/// (`a = gamma^2 / (gamma^2 - 1) <= 50.8`); closer to 1 the designed gains explode.
+pub const MIN_GAMMA: f64 = 1.01;
 pub const MAX_GAMMA: f64 = 1_000.0;
 /// Largest weight W1..W4 or gain of any controller (each axis; the core requires > 0).
 pub const MAX_GAIN: f64 = 10_000.0;
@@ -211,7 +214,7 @@ pub fn mission_spec(s: &MissionSpec) -> Result<(), BoundError> {
     name("controller", &s.controller)?;
     name("circumstance", &s.circumstance)?;
     if let Some(gamma) = s.gamma {
-        magnitude("gamma", gamma, MAX_GAMMA)?;
+        within("gamma", gamma, MIN_GAMMA, MAX_GAMMA)?;
     }
     formation("formation", &s.formation)?;
     count("followers", s.followers as usize, 1, MAX_FOLLOWERS as usize)?;
@@ -234,7 +237,8 @@ pub fn mission_spec(s: &MissionSpec) -> Result<(), BoundError> {
     Ok(())
 }
 
-fn controller(c: &ControllerSpec) -> Result<(), BoundError> {
+/// A controller's final gains: finite, each within [`MAX_GAIN`].
+pub fn controller(c: &ControllerSpec) -> Result<(), BoundError> {
     match c {
         ControllerSpec::Hinf { k_p, k_v, k_zeta, k_eta } => {
             gains("controller.Hinf", &[("k_p", k_p), ("k_v", k_v), ("k_zeta", k_zeta), ("k_eta", k_eta)])

@@ -30,7 +30,7 @@ pub async fn scenarios() -> Json<Catalog> {
         scenarios,
         circumstances: CIRCUMSTANCES.iter().map(ToString::to_string).collect(),
         controllers: vec!["hinf".into(), "ibs".into()],
-        shapes: vec!["line".into(), "v".into(), "column".into(), "ring".into()],
+        shapes: crate::validate::SHAPES.iter().map(ToString::to_string).collect(),
     })
 }
 

@@ -1,6 +1,7 @@
 //! `/api/missions...`: start, list, inspect, stop, re-form, report.
 
 use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
 use axum::extract::{Path, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -33,6 +34,14 @@ pub fn mission_id(raw: &str) -> Result<u64, AppError> {
     })
 }
 
+/// The body, or a problem document: 413 beyond [`super::MAX_BODY_BYTES`], else 400.
+fn body_bytes(body: Result<Bytes, BytesRejection>) -> Result<Bytes, AppError> {
+    body.map_err(|r| match r.status() {
+        StatusCode::PAYLOAD_TOO_LARGE => AppError::TooLarge(super::MAX_BODY_BYTES),
+        _ => AppError::Malformed { field: "body".into(), reason: r.body_text() },
+    })
+}
+
 fn created(c: &MissionCreated) -> Response {
     let mut response = (StatusCode::CREATED, Json(c.clone())).into_response();
     if let Ok(location) = c.location.parse() {
@@ -58,7 +67,8 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, AppError> {
         (status = 201, description = "Started", body = MissionCreated, headers(("Location" = String, description = "/api/missions/{id}"))),
         (status = 400, description = "Malformed body or unknown field", body = Problem, content_type = "application/problem+json"),
         (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid value (e.g. gains violating a Theorem 2 condition), or refused by the coordinator", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Refused for the swarm's state: not enough live agents, a mission already running, an unknown leader", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "A value out of its documented range, or a schema-valid body that breaks a rule tying fields together: explicit gains violating Theorem 2, followers closer than the minimum separation, not one geometry per follower, both scenario and reference, a waypoint path longer than the maximum duration", body = Problem, content_type = "application/problem+json"),
         (status = 503, description = "The coordinator did not answer", body = Problem, content_type = "application/problem+json"),
     ),
     security((), ("bearer" = [])))]
@@ -66,9 +76,9 @@ pub async fn create(
     _auth: Authorized,
     State(app): State<AppState>,
     headers: HeaderMap,
-    body: Bytes,
+    body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, AppError> {
-    let request: MissionBody = validate::parse(&body)?;
+    let request: MissionBody = validate::parse(&body_bytes(body)?)?;
     let key = idempotency_key(&headers)?;
     let _one_at_a_time = app.create_lock.lock().await;
     if let Some(key) = &key {
@@ -160,7 +170,7 @@ async fn known(app: &AppState, id: u64, ask_coordinator: bool) -> Result<Known, 
 
 /// One mission: lifecycle, epoch, leader, per-agent mode, live and final metrics.
 #[utoipa::path(get, path = "/api/missions/{id}", tag = "missions", params(("id" = u64, Path, description = "Mission number")),
-    responses((status = 200, body = MissionDetail), (status = 400, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json")))]
+    responses((status = 200, body = MissionDetail), (status = 400, description = "Not a mission number", body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json")))]
 pub async fn get_one(
     State(app): State<AppState>,
     Path(id): Path<String>,
@@ -207,7 +217,7 @@ pub async fn get_one(
 
 /// Stop (abort) a mission.
 #[utoipa::path(post, path = "/api/missions/{id}/stop", tag = "missions", params(("id" = u64, Path, description = "Mission number")),
-    responses((status = 200, body = Stopped), (status = 401, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 409, description = "The coordinator refused (e.g. already over)", body = Problem, content_type = "application/problem+json"), (status = 503, body = Problem, content_type = "application/problem+json")),
+    responses((status = 200, body = Stopped), (status = 400, description = "Not a mission number", body = Problem, content_type = "application/problem+json"), (status = 401, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 409, description = "The coordinator refused (e.g. already over)", body = Problem, content_type = "application/problem+json"), (status = 503, body = Problem, content_type = "application/problem+json")),
     security((), ("bearer" = [])))]
 pub async fn stop(
     _auth: Authorized,
@@ -239,16 +249,16 @@ fn current_followers(k: &Known) -> u32 {
 /// coordinator as a `Reform` (a new epoch for every member). A new leader that was a follower
 /// swaps places with the old leader.
 #[utoipa::path(post, path = "/api/missions/{id}/formation", tag = "missions", params(("id" = u64, Path, description = "Mission number")), request_body = FormationChangeBody,
-    responses((status = 200, description = "Applied: the mission with its new epoch and leader", body = MissionSummary), (status = 400, body = Problem, content_type = "application/problem+json"), (status = 401, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 422, description = "Invalid value, or refused by the coordinator (e.g. the leader is not a live member, the mission is over)", body = Problem, content_type = "application/problem+json"), (status = 503, body = Problem, content_type = "application/problem+json")),
+    responses((status = 200, description = "Applied: the mission with its new epoch and leader", body = MissionSummary), (status = 400, body = Problem, content_type = "application/problem+json"), (status = 401, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 409, description = "Refused for the mission's or the swarm's state: the leader is unknown or not a live member, the mission is over", body = Problem, content_type = "application/problem+json"), (status = 422, description = "A value out of its documented range, or a schema-valid body that breaks a rule tying fields together: followers closer than the minimum separation, not one geometry per follower, neither formation nor leader", body = Problem, content_type = "application/problem+json"), (status = 503, body = Problem, content_type = "application/problem+json")),
     security((), ("bearer" = [])))]
 pub async fn change_formation(
     _auth: Authorized,
     State(app): State<AppState>,
     Path(id): Path<String>,
-    body: Bytes,
+    body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<MissionSummary>, AppError> {
     let id = mission_id(&id)?;
-    let request: FormationChangeBody = validate::parse(&body)?;
+    let request: FormationChangeBody = validate::parse(&body_bytes(body)?)?;
     let k = known(&app, id, true).await?;
     let scenario = match &k.record {
         Some(r) => validate::scenario_of(&r.body)?,
@@ -275,7 +285,7 @@ pub async fn change_formation(
 
 /// Metrics and SVG figures of a finished mission.
 #[utoipa::path(get, path = "/api/missions/{id}/report", tag = "missions", params(("id" = u64, Path, description = "Mission number")),
-    responses((status = 200, body = Report), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 409, description = "Still running", body = Problem, content_type = "application/problem+json")))]
+    responses((status = 200, body = Report), (status = 400, description = "Not a mission number", body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 409, description = "Still running", body = Problem, content_type = "application/problem+json")))]
 pub async fn report(State(app): State<AppState>, Path(id): Path<String>) -> Result<Json<Report>, AppError> {
     let id = mission_id(&id)?;
     let record = app.registry.get(id);

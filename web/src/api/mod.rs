@@ -4,14 +4,17 @@
 pub mod body;
 pub mod catalog;
 pub mod missions;
+pub mod schema;
 
+use std::any::Any;
 use std::sync::Arc;
 
-use axum::extract::FromRequestParts;
+use axum::extract::{DefaultBodyLimit, FromRequestParts};
 use axum::http::request::Parts;
 use axum::http::{header, HeaderValue, Method};
-use axum::response::IntoResponse;
+use axum::response::{IntoResponse, Response};
 use axum::{Json, Router};
+use tower_http::catch_panic::CatchPanicLayer;
 use tower_http::cors::{AllowOrigin, CorsLayer};
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa::{Modify, OpenApi};
@@ -23,6 +26,10 @@ use crate::error::AppError;
 use crate::registry::Registry;
 use crate::telemetry::TelemetryHandle;
 use crate::{dashboard, ws};
+
+/// Largest request body accepted (bytes): a mission with the most waypoints and geometries
+/// fits in a tenth of it.
+pub const MAX_BODY_BYTES: usize = 1 << 20;
 
 /// What every handler shares.
 pub struct Shared {
@@ -147,10 +154,33 @@ fn cors(origins: &[HeaderValue]) -> CorsLayer {
         .expose_headers([header::LOCATION])
 }
 
+/// The served OpenAPI document: utoipa's, with every bound and status written in
+/// ([`schema::annotate`]).
+#[must_use]
+pub fn openapi_json() -> serde_json::Value {
+    let (_, doc) = api_routes();
+    let mut doc = serde_json::to_value(doc).unwrap_or_default();
+    for place in schema::annotate(&mut doc) {
+        tracing::error!(place, "OpenAPI bound not written: the schema or route was renamed");
+    }
+    doc
+}
+
+/// Last resort: a panic inside a handler becomes a logged 500 problem document for that
+/// request only; the service keeps serving.
+fn panic_response(cause: Box<dyn Any + Send + 'static>) -> Response {
+    let cause = cause
+        .downcast_ref::<&str>()
+        .map(ToString::to_string)
+        .or_else(|| cause.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".into());
+    AppError::Internal(format!("handler panicked: {cause}")).into_response()
+}
+
 /// The whole service: API, OpenAPI document, WebSocket streams and the dashboard.
 pub fn app(state: AppState) -> Router {
-    let (api, doc) = api_routes();
-    let doc = Arc::new(doc);
+    let (api, _) = api_routes();
+    let doc = Arc::new(openapi_json());
     let openapi = move || {
         let doc = Arc::clone(&doc);
         async move { Json((*doc).clone()).into_response() }
@@ -160,7 +190,9 @@ pub fn app(state: AppState) -> Router {
         .route("/api/openapi.json", axum::routing::get(openapi))
         .merge(dashboard::routes())
         .fallback(not_found)
-        .with_state(state);
+        .with_state(state)
+        .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .layer(CatchPanicLayer::custom(panic_response));
     if origins.is_empty() {
         router
     } else {

@@ -16,6 +16,18 @@ use crate::api::body::{HealthView, LiveMetrics, MissionAgent, RosterAgent};
 pub const HISTORY_PERIOD_S: f64 = 0.05;
 /// History samples kept per agent; beyond it the history is thinned to every second sample.
 pub const HISTORY_CAP: usize = 20_000;
+/// History samples of one mission, all agents together (about 6 MB): with many agents each
+/// keeps `MISSION_HISTORY_SAMPLES / agents` (at least [`MIN_AGENT_HISTORY`]) before thinning.
+pub const MISSION_HISTORY_SAMPLES: usize = 125_000;
+pub const MIN_AGENT_HISTORY: usize = 256;
+/// Agents recorded in one mission's history: a leader and `MAX_FOLLOWERS` followers.
+pub const MAX_HISTORY_AGENTS: usize = wire::bounds::MAX_FOLLOWERS as usize + 1;
+/// Missions tracked at once. Beyond it one is forgotten: first those the coordinator never
+/// announced (states alone, e.g. forged ids) or that are over, oldest id first; else the oldest.
+pub const MAX_MISSIONS: usize = 16;
+/// Agents kept at once (`wire::bounds::MAX_AGENTS`): beyond it the absent agent heard from
+/// longest ago is forgotten; if every agent is present, the newcomer is dropped (counted).
+pub const MAX_AGENTS: usize = wire::bounds::MAX_AGENTS;
 
 /// One history sample of one agent.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -91,6 +103,8 @@ pub struct TelemetryState {
     seq: u64,
     /// A monotonic instant and the wall clock at that instant, to stamp frames.
     origin: (Instant, f64),
+    /// Inputs dropped because the agent table was full of present agents.
+    dropped_agents: u64,
 }
 
 impl Default for TelemetryState {
@@ -126,6 +140,7 @@ impl TelemetryState {
             dirty: false,
             seq: 0,
             origin: (Instant::now(), unix_ms_now()),
+            dropped_agents: 0,
         }
     }
 
@@ -149,11 +164,58 @@ impl TelemetryState {
             .map(|(_, s)| xyz(&s.state, 0))
     }
 
+    /// The track of `mission`, made room for under [`MAX_MISSIONS`].
+    fn track(&mut self, mission: u64) -> &mut MissionTrack {
+        if !self.missions.contains_key(&mission) && self.missions.len() >= MAX_MISSIONS {
+            let expendable = |m: &MissionTrack| m.lifecycle.is_none() || m.finished();
+            let victim = self
+                .missions
+                .iter()
+                .find(|(_, m)| expendable(m))
+                .or_else(|| self.missions.iter().next())
+                .map(|(id, _)| *id);
+            if let Some(id) = victim {
+                self.missions.remove(&id);
+            }
+        }
+        self.missions.entry(mission).or_default()
+    }
+
+    /// Whether `agent` has (or now got) a slot under [`MAX_AGENTS`].
+    fn admit(&mut self, agent: AgentId) -> bool {
+        if self.agents.contains_key(&agent) || self.agents.len() < MAX_AGENTS {
+            return true;
+        }
+        let victim =
+            self.agents.iter().filter(|(_, e)| !e.present).min_by_key(|(_, e)| e.received).map(|(id, _)| *id);
+        match victim {
+            Some(id) => {
+                self.agents.remove(&id);
+                true
+            }
+            None => {
+                self.dropped_agents += 1;
+                false
+            }
+        }
+    }
+
+    /// Entries held: agents, missions, history samples of every mission (memory bounds), and
+    /// inputs dropped because the agent table was full.
+    #[must_use]
+    pub fn sizes(&self) -> (usize, usize, usize, u64) {
+        let samples = self.missions.values().flat_map(|m| m.history.values()).map(|h| h.samples.len()).sum();
+        (self.agents.len(), self.missions.len(), samples, self.dropped_agents)
+    }
+
     /// A new state sample, received at `at`.
     pub fn on_state(&mut self, state: AgentState, at: Instant) {
+        if !self.admit(state.agent) {
+            return;
+        }
         let mission = state.mission;
         let p = xyz(&state.state, 0);
-        let track = self.missions.entry(mission).or_default();
+        let track = self.track(mission);
         if state.role == Role::Leader && track.leader.is_none() {
             track.leader = Some(state.agent);
         }
@@ -161,7 +223,7 @@ impl TelemetryState {
         let is_leader = track.leader == Some(state.agent);
         let leader_distance_m =
             if is_leader { None } else { self.leader_position(mission).map(|l| dist(l, p)) };
-        let track = self.missions.entry(mission).or_default();
+        let track = self.track(mission);
         track.samples += 1;
         track.time_s = track.time_s.max(state.time_s);
         if let Some(e) = state.formation_error_m.filter(|e| e.is_finite()) {
@@ -169,6 +231,13 @@ impl TelemetryState {
             track.err_count += 1;
             track.err_max = Some(track.err_max.map_or(e, |m| m.max(e)));
         }
+        let agents = track.history.len();
+        if agents >= MAX_HISTORY_AGENTS && !track.history.contains_key(&state.agent) {
+            track.dirty = true;
+            self.store_latest(state, at, leader_distance_m);
+            return;
+        }
+        let cap = (MISSION_HISTORY_SAMPLES / agents.max(1)).clamp(MIN_AGENT_HISTORY, HISTORY_CAP);
         let h = track.history.entry(state.agent).or_insert_with(|| AgentHistory {
             role: state.role,
             samples: Vec::new(),
@@ -186,13 +255,17 @@ impl TelemetryState {
                 formation_error_m: state.formation_error_m,
                 leader_distance_m,
             });
-            if h.samples.len() >= HISTORY_CAP {
+            while h.samples.len() >= cap {
                 let thinned = h.samples.iter().step_by(2).copied().collect();
                 h.samples = thinned;
                 h.period_s *= 2.0;
             }
         }
         track.dirty = true;
+        self.store_latest(state, at, leader_distance_m);
+    }
+
+    fn store_latest(&mut self, state: AgentState, at: Instant, leader_distance_m: Option<f64>) {
         let entry = self.agents.entry(state.agent).or_default();
         entry.latest = Some(state);
         entry.received = Some(at);
@@ -209,7 +282,7 @@ impl TelemetryState {
             self.dirty = true;
             return;
         }
-        let track = self.missions.entry(event.mission).or_default();
+        let track = self.track(event.mission);
         track.epoch = track.epoch.max(event.epoch);
         match &event.kind {
             EventKind::MissionState(l) => track.lifecycle = Some(*l),
@@ -234,6 +307,9 @@ impl TelemetryState {
     }
 
     pub fn on_presence(&mut self, agent: AgentId, present: bool) {
+        if !self.admit(agent) {
+            return;
+        }
         self.agents.entry(agent).or_default().present = present;
         self.dirty = true;
     }

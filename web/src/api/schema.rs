@@ -1,0 +1,175 @@
+//! The bounds and statuses of the OpenAPI document, from the same constants the handlers
+//! check (`wire::bounds`, [`crate::validate`], [`crate::ws`]), so that the document tells the
+//! truth: a schema-valid request is never refused as malformed or out of range, and what is
+//! refused as such is schema-invalid. utoipa's attributes take literals only, hence this pass
+//! over the generated document.
+//!
+//! What a schema cannot state stays a documented 409 or 422: 409 when the swarm's state decides
+//! (agents live, a mission running, a known leader), 422 when a rule ties several fields
+//! together (Theorem 2 for explicit gains, the minimum separation of the laid-out formation,
+//! one geometry per follower, either `scenario` or `reference`, a waypoint path that takes longer
+//! than the maximum duration).
+
+use serde_json::{json, Map, Value};
+use sim::scenario::{CIRCUMSTANCES, SCENARIOS};
+use wire::bounds::{
+    MAX_ANGLE_RAD, MAX_COORDINATE_M, MAX_CRUISE_MPS, MAX_DURATION_S, MAX_FOLLOWERS, MAX_GAIN, MAX_GAMMA,
+    MAX_PUBLISH_EVERY_STEPS, MAX_SPACING_M, MAX_WAYPOINTS, MIN_CRUISE_MPS, MIN_GAMMA,
+};
+
+use super::MAX_BODY_BYTES;
+use crate::validate::{MIN_DURATION_S, SHAPES};
+use crate::ws::{MAX_HZ, MIN_HZ};
+
+/// `null` allowed too: every optional body field may be given as `null`.
+fn names_or_null(names: &[&str]) -> Value {
+    let mut list: Vec<Value> = names.iter().map(|n| json!(n)).collect();
+    list.push(Value::Null);
+    json!({ "enum": list })
+}
+
+fn positive(max: f64) -> Value {
+    json!({ "type": "number", "exclusiveMinimum": 0.0, "maximum": max })
+}
+
+/// `(schema, property, keywords merged into the property's schema)`.
+fn property_bounds() -> Vec<(&'static str, &'static str, Value)> {
+    let angle = json!({ "minimum": -MAX_ANGLE_RAD, "maximum": MAX_ANGLE_RAD });
+    vec![
+        ("MissionBody", "scenario", names_or_null(&SCENARIOS)),
+        ("MissionBody", "controller", names_or_null(&["hinf", "ibs"])),
+        ("MissionBody", "circumstance", names_or_null(&CIRCUMSTANCES)),
+        ("MissionBody", "gamma", json!({ "minimum": MIN_GAMMA, "maximum": MAX_GAMMA })),
+        ("MissionBody", "followers", json!({ "minimum": 1, "maximum": MAX_FOLLOWERS })),
+        ("MissionBody", "leader", json!({ "minimum": 0, "maximum": u32::MAX })),
+        ("MissionBody", "duration_s", json!({ "minimum": MIN_DURATION_S, "maximum": MAX_DURATION_S })),
+        ("MissionBody", "publish_every_steps", json!({ "minimum": 1, "maximum": MAX_PUBLISH_EVERY_STEPS })),
+        ("FormationChangeBody", "leader", json!({ "minimum": 0, "maximum": u32::MAX })),
+        ("FormationBody", "shape", names_or_null(&SHAPES)),
+        ("FormationBody", "spacing_m", json!({ "exclusiveMinimum": 0.0, "maximum": MAX_SPACING_M })),
+        ("FormationBody", "geometry", json!({ "minItems": 1, "maxItems": MAX_FOLLOWERS })),
+        ("GeometryBody", "d_m", json!({ "exclusiveMinimum": 0.0, "maximum": MAX_SPACING_M })),
+        ("GeometryBody", "rho_rad", angle.clone()),
+        ("GeometryBody", "sigma_rad", angle),
+        (
+            "WaypointReference",
+            "waypoints",
+            json!({
+                "minItems": 2,
+                "maxItems": MAX_WAYPOINTS,
+                "items": {
+                    "type": "array", "minItems": 3, "maxItems": 3,
+                    "items": { "type": "number", "minimum": -MAX_COORDINATE_M, "maximum": MAX_COORDINATE_M },
+                },
+            }),
+        ),
+        ("WaypointReference", "speed_mps", json!({ "minimum": MIN_CRUISE_MPS, "maximum": MAX_CRUISE_MPS })),
+    ]
+}
+
+/// Statuses every operation documents on top of its own: the last-resort 500 of a caught panic.
+fn common_responses(op: &mut Map<String, Value>) {
+    let problem =
+        json!({ "application/problem+json": { "schema": { "$ref": "#/components/schemas/Problem" } } });
+    let responses = op.entry("responses").or_insert_with(|| json!({}));
+    if let Some(r) = responses.as_object_mut() {
+        r.entry("500").or_insert_with(
+            || json!({ "description": "A bug in this service (a caught panic, logged)", "content": problem }),
+        );
+    }
+}
+
+fn parameter<'a>(op: &'a mut Map<String, Value>, name: &str) -> Option<&'a mut Map<String, Value>> {
+    op.get_mut("parameters")?
+        .as_array_mut()?
+        .iter_mut()
+        .find(|p| p["name"].as_str().is_some_and(|n| n.eq_ignore_ascii_case(name)))?
+        .get_mut("schema")?
+        .as_object_mut()
+}
+
+fn merge(target: &mut Map<String, Value>, extra: &Value) {
+    if let Some(extra) = extra.as_object() {
+        for (k, v) in extra {
+            target.insert(k.clone(), v.clone());
+        }
+    }
+}
+
+/// The headers of a WebSocket upgrade, required on the telemetry routes.
+fn upgrade_headers(op: &mut Map<String, Value>) {
+    let header = |name: &str, schema: Value, description: &str| json!({ "name": name, "in": "header", "required": true, "schema": schema, "description": description });
+    let params = op.entry("parameters").or_insert_with(|| json!([]));
+    if let Some(list) = params.as_array_mut() {
+        list.push(header(
+            "Connection",
+            json!({ "type": "string", "enum": ["Upgrade"] }),
+            "WebSocket upgrade",
+        ));
+        list.push(header("Upgrade", json!({ "type": "string", "enum": ["websocket"] }), "WebSocket upgrade"));
+        list.push(header("Sec-WebSocket-Version", json!({ "type": "string", "enum": ["13"] }), "RFC 6455"));
+        list.push(header(
+            "Sec-WebSocket-Key",
+            json!({ "type": "string", "pattern": "^[A-Za-z0-9+/]{22}==$" }),
+            "RFC 6455: 16 random bytes, base64",
+        ));
+    }
+}
+
+/// Writes the bounds into `doc` (the served OpenAPI document as JSON). Returns the places it
+/// expected and did not find (empty unless a type or route was renamed; a test checks).
+pub fn annotate(doc: &mut Value) -> Vec<String> {
+    let mut missing = Vec::new();
+    for (schema, prop, extra) in property_bounds() {
+        match doc
+            .pointer_mut(&format!("/components/schemas/{schema}/properties/{prop}"))
+            .and_then(Value::as_object_mut)
+        {
+            Some(target) => merge(target, &extra),
+            None => missing.push(format!("{schema}.{prop}")),
+        }
+    }
+    match doc.pointer_mut("/components/schemas/AxesBody") {
+        Some(axes) => {
+            *axes = json!({
+                "description": "One number for every axis, or [x, y, z] (attitude: [phi, theta, psi]); each > 0",
+                "oneOf": [positive(MAX_GAIN), { "type": "array", "items": positive(MAX_GAIN), "minItems": 3, "maxItems": 3 }],
+            });
+        }
+        None => missing.push("AxesBody".into()),
+    }
+    let Some(paths) = doc.get_mut("paths").and_then(Value::as_object_mut) else {
+        missing.push("paths".into());
+        return missing;
+    };
+    for (path, item) in paths.iter_mut() {
+        let Some(item) = item.as_object_mut() else { continue };
+        for (_, op) in item.iter_mut() {
+            let Some(op) = op.as_object_mut() else { continue };
+            common_responses(op);
+            if let Some(id) = parameter(op, "id") {
+                merge(id, &json!({ "minimum": 0, "maximum": u64::MAX }));
+            }
+            if let Some(hz) = parameter(op, "hz") {
+                merge(hz, &json!({ "minimum": MIN_HZ, "maximum": MAX_HZ }));
+            }
+            if let Some(key) = parameter(op, "Idempotency-Key") {
+                merge(key, &json!({ "minLength": 1, "maxLength": 255, "pattern": "^[!-~]([ -~]*[!-~])?$" }));
+            }
+            if path.ends_with("/telemetry") {
+                upgrade_headers(op);
+            }
+            if op.contains_key("requestBody") {
+                if let Some(r) = op.get_mut("responses").and_then(Value::as_object_mut) {
+                    r.entry("413").or_insert_with(|| {
+                        json!({
+                            "description": format!("The body is larger than {MAX_BODY_BYTES} bytes"),
+                            "content": { "application/problem+json": { "schema": { "$ref": "#/components/schemas/Problem" } } },
+                        })
+                    });
+                }
+            }
+        }
+    }
+    missing
+}
