@@ -12,6 +12,7 @@ use std::time::Duration;
 use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, RawQuery, State};
+use axum::http::HeaderMap;
 use axum::response::Response;
 use tokio::sync::broadcast::{self, error::RecvError};
 use tokio::time::Instant;
@@ -58,8 +59,22 @@ pub fn rate(query: Option<&str>) -> Result<Option<Duration>, AppError> {
 
 /// A request that is not a WebSocket upgrade gets a problem document (400) like any other bad
 /// request, not axum's plain-text rejection.
-fn upgrade(ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>) -> Result<WebSocketUpgrade, AppError> {
-    ws.map_err(|r| AppError::Malformed { field: "Upgrade".into(), reason: r.body_text() })
+/// The key must be what RFC 6455 says (base64 of 16 bytes), as the OpenAPI document states;
+/// axum only checks that it is there.
+fn upgrade(
+    headers: &HeaderMap,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
+) -> Result<WebSocketUpgrade, AppError> {
+    let ws = ws.map_err(|r| AppError::Malformed { field: "Upgrade".into(), reason: r.body_text() })?;
+    let key = headers.get("sec-websocket-key").map(|v| v.as_bytes()).unwrap_or_default();
+    let base64 = |b: &u8| b.is_ascii_alphanumeric() || *b == b'+' || *b == b'/';
+    if !(key.len() == 24 && key[..22].iter().all(base64) && &key[22..] == b"==") {
+        return Err(AppError::Malformed {
+            field: "Sec-WebSocket-Key".into(),
+            reason: "must be 16 bytes in base64 (RFC 6455)".into(),
+        });
+    }
+    Ok(ws)
 }
 
 /// Telemetry of every mission.
@@ -68,10 +83,11 @@ fn upgrade(ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>) -> Result<We
 pub async fn all_missions(
     State(app): State<AppState>,
     RawQuery(query): RawQuery,
+    headers: HeaderMap,
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, AppError> {
     let min_interval = rate(query.as_deref())?;
-    let ws = upgrade(ws)?;
+    let ws = upgrade(&headers, ws)?;
     let rx = app.telemetry.subscribe();
     Ok(ws.on_upgrade(move |socket| client(socket, rx, None, min_interval)))
 }
@@ -83,11 +99,12 @@ pub async fn one_mission(
     State(app): State<AppState>,
     Path(id): Path<String>,
     RawQuery(query): RawQuery,
+    headers: HeaderMap,
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, AppError> {
     let id = mission_id(&id)?;
     let min_interval = rate(query.as_deref())?;
-    let ws = upgrade(ws)?;
+    let ws = upgrade(&headers, ws)?;
     if app.registry.get(id).is_none() && app.telemetry.mission(id).await?.is_none() {
         return Err(AppError::MissionNotFound(id));
     }

@@ -53,8 +53,8 @@ async fn an_idempotency_key_never_starts_two_missions() {
     assert_eq!(a.2, b.2);
     assert_eq!(t.link.starts(), 2);
     let (s3, _, p3) = call(&t.app, req("k-1", r#"{"followers":2}"#)).await;
-    assert_eq!(s3, StatusCode::UNPROCESSABLE_ENTITY);
-    assert_eq!(p3["field"], "Idempotency-Key");
+    assert_eq!(s3, StatusCode::CONFLICT);
+    assert!(p3["detail"].as_str().unwrap().starts_with("Idempotency-Key"), "{p3}");
     assert_eq!(t.link.starts(), 2);
     let (s4, _, b4) = call(&t.app, post("/api/missions", "{}")).await;
     assert_eq!(s4, StatusCode::CREATED);

@@ -4,6 +4,20 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+/// An optional count or id: JSON Schema's `integer` includes `30.0`, so an integral number
+/// written with a fraction is accepted too (anything else is the usual 400).
+fn integer<'de, D: serde::Deserializer<'de>>(de: D) -> Result<Option<u32>, D::Error> {
+    use serde::de::Error;
+    let Some(x) = Option::<serde_json::Number>::deserialize(de)? else { return Ok(None) };
+    if let Some(n) = x.as_u64() {
+        return u32::try_from(n).map(Some).map_err(|_| D::Error::custom(format!("{n} is not a u32")));
+    }
+    match x.as_f64() {
+        Some(f) if f.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&f) => Ok(Some(f as u32)),
+        _ => Err(D::Error::custom(format!("{x} is not an integer in [0, {}]", u32::MAX))),
+    }
+}
+
 /// One number for every axis, or `[x, y, z]` (attitude gains: `[phi, theta, psi]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(untagged)]
@@ -109,10 +123,12 @@ pub struct MissionBody {
     pub gains: Option<HinfGainsBody>,
     pub ibs: Option<IbsGainsBody>,
     /// Agents beyond the leader (default 1).
+    #[serde(default, deserialize_with = "integer")]
     pub followers: Option<u32>,
     /// Default: the scenario's geometry, spread evenly around the leader.
     pub formation: Option<FormationBody>,
     /// Preferred leader; must be a known agent.
+    #[serde(default, deserialize_with = "integer")]
     pub leader: Option<u32>,
     /// `nominal`, `disturbed`, `plus30`, `minus30`, `leader-only`, `mass20` (default `nominal`).
     pub circumstance: Option<String>,
@@ -121,6 +137,7 @@ pub struct MissionBody {
     /// Default: the scenario's own duration (s).
     pub duration_s: Option<f64>,
     /// Publish the state every N control steps, N >= 1 (default 20: 50 Hz at dt = 1 ms).
+    #[serde(default, deserialize_with = "integer")]
     pub publish_every_steps: Option<u32>,
 }
 
@@ -130,6 +147,7 @@ pub struct MissionBody {
 pub struct FormationChangeBody {
     pub formation: Option<FormationBody>,
     /// New leader; must be a known agent.
+    #[serde(default, deserialize_with = "integer")]
     pub leader: Option<u32>,
 }
 
@@ -190,7 +208,8 @@ pub struct MissionSummary {
     pub scenario: Option<String>,
     /// Started through this service (so its request is known).
     pub created_here: bool,
-    pub agents: usize,
+    /// Agents whose latest state belongs to the mission (the detail lists them as `agents`).
+    pub agent_count: usize,
     pub live: LiveMetrics,
 }
 

@@ -86,9 +86,9 @@ pub async fn create(
             if first.body == request {
                 return Ok(created(&first.created));
             }
-            return Err(AppError::invalid(
-                "Idempotency-Key",
-                "was already used for a different request body",
+            // A conflict with what the key did before, not a bad value (schema-valid either way).
+            return Err(AppError::Conflict(
+                "Idempotency-Key: was already used for a different request body".into(),
             ));
         }
     }
@@ -120,7 +120,7 @@ fn summary(id: u64, record: Option<&MissionRecord>, snap: Option<&MissionSnapsho
         leader: snap.and_then(|s| s.leader).map(|a| a.0).or(record.map(|r| r.created.leader)),
         scenario: record.map(|r| r.scenario.clone()),
         created_here: record.is_some(),
-        agents: snap.map_or(0, |s| s.agents.len()),
+        agent_count: snap.map_or(0, |s| s.agents.len()),
         live: snap.map(|s| s.live).unwrap_or_default(),
     }
 }

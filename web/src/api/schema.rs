@@ -101,12 +101,19 @@ fn upgrade_headers(op: &mut Map<String, Value>) {
     let header = |name: &str, schema: Value, description: &str| json!({ "name": name, "in": "header", "required": true, "schema": schema, "description": description });
     let params = op.entry("parameters").or_insert_with(|| json!([]));
     if let Some(list) = params.as_array_mut() {
+        // What axum checks: a token `upgrade` in Connection, `websocket` in Upgrade, any case.
+        let token = "[!#$%&'*+.^_`|~0-9A-Za-z-]+";
+        let connection = format!("^({token} *, *)*[Uu][Pp][Gg][Rr][Aa][Dd][Ee]( *, *{token})*$");
         list.push(header(
             "Connection",
-            json!({ "type": "string", "enum": ["Upgrade"] }),
+            json!({ "type": "string", "pattern": connection }),
             "WebSocket upgrade",
         ));
-        list.push(header("Upgrade", json!({ "type": "string", "enum": ["websocket"] }), "WebSocket upgrade"));
+        list.push(header(
+            "Upgrade",
+            json!({ "type": "string", "pattern": "^[Ww][Ee][Bb][Ss][Oo][Cc][Kk][Ee][Tt]$" }),
+            "WebSocket upgrade",
+        ));
         list.push(header("Sec-WebSocket-Version", json!({ "type": "string", "enum": ["13"] }), "RFC 6455"));
         list.push(header(
             "Sec-WebSocket-Key",
@@ -128,6 +135,14 @@ pub fn annotate(doc: &mut Value) -> Vec<String> {
             Some(target) => merge(target, &extra),
             None => missing.push(format!("{schema}.{prop}")),
         }
+    }
+    // A formation change asks for something: a formation or a leader (not null).
+    match doc.pointer_mut("/components/schemas/FormationChangeBody").and_then(Value::as_object_mut) {
+        Some(change) => {
+            let given = |field: &str, ty: &str| json!({ "required": [field], "properties": { field: { "type": ty } } });
+            change.insert("anyOf".into(), json!([given("formation", "object"), given("leader", "number")]));
+        }
+        None => missing.push("FormationChangeBody".into()),
     }
     match doc.pointer_mut("/components/schemas/AxesBody") {
         Some(axes) => {
@@ -172,4 +187,28 @@ pub fn annotate(doc: &mut Value) -> Vec<String> {
         }
     }
     missing
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_bound_lands_in_the_served_document() {
+        let mut doc = serde_json::to_value(super::super::api_routes().1).expect("document");
+        assert_eq!(annotate(&mut doc), Vec::<String>::new(), "renamed schema or route");
+        let at = |p: &str| doc.pointer(p).cloned().unwrap_or(Value::Null);
+        assert_eq!(at("/components/schemas/MissionBody/properties/followers/maximum"), json!(MAX_FOLLOWERS));
+        assert_eq!(at("/components/schemas/MissionBody/properties/duration_s/maximum"), json!(MAX_DURATION_S));
+        assert_eq!(at("/components/schemas/WaypointReference/properties/waypoints/maxItems"), json!(MAX_WAYPOINTS));
+        let create = at("/paths/~1api~1missions/post/responses");
+        for status in ["201", "400", "401", "409", "413", "422", "500", "503"] {
+            assert!(create.get(status).is_some(), "POST /api/missions documents {status}");
+        }
+        let telemetry = at("/paths/~1api~1telemetry/get");
+        assert!(telemetry["responses"].get("101").is_some());
+        let headers: Vec<&str> =
+            telemetry["parameters"].as_array().into_iter().flatten().filter_map(|p| p["name"].as_str()).collect();
+        assert!(headers.contains(&"Sec-WebSocket-Key") && headers.contains(&"Upgrade"), "{headers:?}");
+    }
 }
