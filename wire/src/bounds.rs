@@ -50,8 +50,9 @@ pub const MIN_CRUISE_MPS: f64 = 0.01;
 pub const MAX_CRUISE_MPS: f64 = 5.0;
 /// Largest formation distance or shape spacing (m).
 pub const MAX_SPACING_M: f64 = 1_000.0;
-/// Largest magnitude of a formation angle, a start yaw (rad).
-pub const MAX_ANGLE_RAD: f64 = 2.0 * PI;
+/// Largest magnitude of a formation angle, a start yaw (rad): two turns, because a formation
+/// spread around the leader adds up to a full turn to its base angle (found by fuzzing).
+pub const MAX_ANGLE_RAD: f64 = 4.0 * PI;
 /// Range of the H-infinity attenuation level gamma (the flight core requires > 1). From 1.01
 /// up, the Theorem 2 design from weights within [`MAX_GAIN`] stays within [`MAX_GAIN`] too
 /// (`a = gamma^2 / (gamma^2 - 1) <= 50.8`); closer to 1 the designed gains explode.
