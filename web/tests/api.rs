@@ -55,8 +55,8 @@ async fn an_idempotency_key_never_starts_two_missions() {
     assert_eq!(a.2, b.2);
     assert_eq!(t.link.starts(), 2);
     let (s3, _, p3) = call(&t.app, req("k-1", r#"{"followers":2}"#)).await;
-    assert_eq!(s3, StatusCode::UNPROCESSABLE_ENTITY);
-    assert_eq!(p3["field"], "Idempotency-Key");
+    assert_eq!(s3, StatusCode::CONFLICT);
+    assert!(p3["detail"].as_str().unwrap().starts_with("Idempotency-Key"), "{p3}");
     assert_eq!(t.link.starts(), 2);
     let (s4, _, b4) = call(&t.app, post("/api/missions", "{}")).await;
     assert_eq!(s4, StatusCode::CREATED);
@@ -106,7 +106,6 @@ async fn bad_input_is_a_problem_naming_the_field_and_nothing_is_sent() {
         ),
         (r#"{"formation":{"shape":"v","spacing_m":0}}"#, 422, "formation.spacing_m", "spacing"),
         (r#"{"formation":{"shape":"blob"}}"#, 422, "formation.shape", "unknown formation shape"),
-        (r#"{"leader":7}"#, 422, "leader", "unknown agent 7 (known agents: 0, 1)"),
         (r#"{"publish_every_steps":0}"#, 422, "publish_every_steps", "at least 1"),
         (
             r#"{"scenario":"path1","reference":{"waypoints":[[0,0,1],[1,0,1]],"speed_mps":1}}"#,
@@ -141,6 +140,10 @@ async fn bad_input_is_a_problem_naming_the_field_and_nothing_is_sent() {
             "K_p on x: 4 < 6.27 required by (15)",
         ),
     ];
+    // An unknown leader depends on the swarm's state, not on the body: a conflict.
+    let (s, _, p) = call(&t.app, post("/api/missions", r#"{"leader":7}"#)).await;
+    assert_eq!(s, StatusCode::CONFLICT, "{p}");
+    assert!(p["detail"].as_str().unwrap().contains("leader: unknown agent 7 (known agents: 0, 1)"), "{p}");
     for (body, status, field, detail) in cases {
         let (s, headers, p) = call(&t.app, post("/api/missions", body)).await;
         assert_eq!(s.as_u16(), *status, "{body}: {p}");
@@ -335,7 +338,7 @@ async fn roster_mission_detail_stop_formation_and_report_follow_the_telemetry() 
     .await;
     assert_eq!((s.as_u16(), p["field"].as_str()), (422, Some("formation.spacing_m")));
     let (s, _, p) = call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"leader":5}"#)).await;
-    assert_eq!((s.as_u16(), p["field"].as_str()), (422, Some("leader")));
+    assert_eq!((s.as_u16(), p["type"].as_str()), (409, Some("/problems/conflict")), "{p}");
     let (s, _, p) =
         call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"formation":{"geometry":[]}}"#))
             .await;
@@ -370,7 +373,7 @@ async fn roster_mission_detail_stop_formation_and_report_follow_the_telemetry() 
     );
     *t.link.refuse_reform.lock().unwrap() = Some("leader 1 is not live".into());
     let (s, h, p) = call(&t.app, post(&format!("/api/missions/{id}/formation"), r#"{"leader":1}"#)).await;
-    assert_eq!((s.as_u16(), p["type"].as_str()), (422, Some("/problems/refused")), "{p}");
+    assert_eq!((s.as_u16(), p["type"].as_str()), (409, Some("/problems/refused")), "{p}");
     assert_eq!(h["content-type"], "application/problem+json");
     assert!(p["detail"].as_str().unwrap().contains("leader 1 is not live"), "{p}");
 
