@@ -7,7 +7,8 @@
 //!   on drop.
 //! - [`Probe`]: one more zenoh client that records every state and event of the prefix and
 //!   sends mission requests.
-//! - [`within`]: every wait has a timeout.
+//! - [`within`]: every wait has a timeout; [`skip`]: a test that cannot run here, which fails
+//!   under CI.
 //! - [`deploy`]: helpers of the deployment tests (`tests/tests/deploy_*.rs`): built binaries,
 //!   `deploy/` paths, network namespaces.
 
@@ -36,8 +37,8 @@ fn target_dir() -> PathBuf {
 
 /// The path of a binary of the workspace, built (once per test binary) with the cargo that
 /// runs the tests. Always `--workspace --bins --tests`, the very command `.ci/run` builds with
-/// first, which resolves the same features as `cargo test --workspace`: a narrower package set,
-/// or `--bins` alone (no dev-dependency features), would build zenoh a second time.
+/// first; `wire/Cargo.toml` makes narrower builds resolve zenoh's features alike
+/// (`tests/tests/feature_sets.rs`), so none of them builds zenoh a second time.
 pub fn bin(name: &str) -> PathBuf {
     static BUILT: OnceLock<()> = OnceLock::new();
     BUILT.get_or_init(|| {
@@ -77,6 +78,14 @@ pub fn bin(name: &str) -> PathBuf {
 pub fn serial() -> MutexGuard<'static, ()> {
     static LOCK: Mutex<()> = Mutex::new(());
     LOCK.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// A test that cannot run here (no root, no Chromium, no Python package, no git checkout) says
+/// why and lets the caller return; under CI (`CI` set, as `.ci/run` exports it) it fails
+/// instead, so a missing prerequisite never passes as a skip.
+pub fn skip(why: &str) {
+    assert!(std::env::var_os("CI").is_none(), "cannot run under CI: {why}");
+    eprintln!("skipping: {why}");
 }
 
 /// A port that was free a moment ago (bound to port 0 and released).
@@ -337,7 +346,25 @@ impl Probe {
         .await
     }
 
-    /// A copy of the states received so far.
+    /// Waits until each of `agents` has published its state of `step` in `mission`. After a
+    /// lockstep mission's last exchange step ([`last_published_step`]) nothing more of it is
+    /// expected: this is how a test knows every sample has arrived, without a sleep.
+    pub async fn until_published(&self, mission: u64, agents: &[u32], step: u64) {
+        within(Duration::from_secs(10), &format!("agents {agents:?} publish step {step}"), async {
+            loop {
+                let states = self.states();
+                let has = |id: &u32| {
+                    states.iter().any(|(_, s)| s.mission == mission && s.agent.get() == *id && s.step == step)
+                };
+                if agents.iter().all(has) {
+                    return;
+                }
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+        })
+        .await;
+    }
+
     /// Waits until `mission` enters lifecycle `state`; when the event arrived.
     pub async fn wait_lifecycle(&self, mission: u64, state: Lifecycle, timeout: Duration) -> Instant {
         let what = format!("mission {mission} {state:?}");
@@ -346,6 +373,7 @@ impl Probe {
             .0
     }
 
+    /// A copy of the states received so far.
     pub fn states(&self) -> Vec<(Instant, AgentState)> {
         lock(&self.states).clone()
     }
@@ -369,6 +397,22 @@ pub fn spec(followers: u32, clock: ClockMode, duration_s: f64, publish_every_ste
         hinf_gains: None,
         ibs_gains: None,
     }
+}
+
+/// The last step a [`spec`] mission of `duration_s` publishes when it publishes every `every`
+/// steps: the newest multiple of `every` before the end, with the steps counted as the runner
+/// counts them.
+pub fn last_published_step(duration_s: f64, every: u32) -> u64 {
+    let mut run = sim::RunSpec::new(
+        sim::Scenario::named("path1").expect("path1"),
+        sim::Circumstance::Nominal,
+        sim::ControllerKind::Hinf,
+        1,
+    )
+    .expect("path1 spec");
+    run.duration_s = duration_s;
+    let last = run.steps().checked_sub(1).expect("at least one step");
+    last - last % u64::from(every)
 }
 
 /// Runs an async test body on a multi-threaded runtime.

@@ -640,7 +640,7 @@ fn no_key_or_certificate_is_committed() {
         |args: &[&str]| Command::new("git").args(args).current_dir(workspace()).output().expect("git runs");
     let tracked = run(&["ls-files", "--", "*.pem", "*.key", "deploy/certs"]);
     if !tracked.status.success() {
-        eprintln!("skipping: not a git checkout");
+        integration_tests::skip("not a git checkout");
         return;
     }
     assert_eq!(String::from_utf8_lossy(&tracked.stdout).trim(), "", "keys or certificates are tracked");

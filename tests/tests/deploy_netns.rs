@@ -1,5 +1,5 @@
 //! The deployment across hosts, with network namespaces as hosts (`iproute2`; needs root, as
-//! CI has; skipped with a message otherwise).
+//! CI has; skipped with a message otherwise, a failure under CI).
 //!
 //! Hosts: `hub` (the coordinator in router mode, listening on `tcp/10.77.0.1:7447`, and the
 //! bridge every link ends on), `web`, `ops` (the operator's machine: `swarm mission`,
@@ -150,7 +150,7 @@ fn roster(lab: &Lab, router: &str, prefix: &str, last: &mut String) -> Option<Ve
 #[test]
 fn a_mission_flies_across_namespaces_and_survives_a_cut_link() {
     if let Some(why) = netns::unavailable() {
-        eprintln!("skipping the multi-host deployment test: {why}");
+        integration_tests::skip(&format!("the multi-host deployment test: {why}"));
         return;
     }
     let agents = ["a1", "a2", "a3", "a4"];

@@ -68,16 +68,43 @@ fn refused_config(certs: &Path, port: u16, change: impl FnOnce(&mut Config)) -> 
     config
 }
 
-async fn open(config: Config) -> Result<zenoh::Session, String> {
+/// How an attempt to open a session ended.
+enum Opened {
+    Session(zenoh::Session),
+    /// The router (or the TLS handshake) said no: zenoh returned an error.
+    Refused(String),
+    /// Nothing came back in 15 s: not a refusal, a hang.
+    TimedOut,
+}
+
+async fn open(config: Config) -> Opened {
     let started = std::time::Instant::now();
-    let result = match tokio::time::timeout(Duration::from_secs(15), zenoh::open(config)).await {
-        Ok(result) => result.map_err(|e| e.to_string()),
-        Err(_) => Err("no answer within 15 s".into()),
-    };
-    if let Err(e) = &result {
-        eprintln!("refused after {:?}: {e}", started.elapsed());
+    match tokio::time::timeout(Duration::from_secs(15), zenoh::open(config)).await {
+        Ok(Ok(session)) => Opened::Session(session),
+        Ok(Err(e)) => {
+            eprintln!("refused after {:?}: {e}", started.elapsed());
+            Opened::Refused(e.to_string())
+        }
+        Err(_) => Opened::TimedOut,
     }
-    result
+}
+
+/// The session, or the test fails saying how opening it failed.
+async fn admitted(config: Config, what: &str) -> zenoh::Session {
+    match open(config).await {
+        Opened::Session(session) => session,
+        Opened::Refused(e) => panic!("{what}: refused: {e}"),
+        Opened::TimedOut => panic!("{what}: no answer within 15 s"),
+    }
+}
+
+/// Fails unless opening is refused with an error (a session or a timeout both fail).
+async fn assert_refused(config: Config, what: &str) {
+    match open(config).await {
+        Opened::Refused(_) => {}
+        Opened::Session(_) => panic!("{what} must be refused, but it connected"),
+        Opened::TimedOut => panic!("{what} must be refused, but nothing answered within 15 s"),
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -85,12 +112,11 @@ async fn tls_with_user_and_password_admits_the_right_client_and_refuses_the_othe
     let certs = TempDir::new("tls");
     gen_certs(&certs.0);
     let port = free_port();
-    let router = open(router_config(&certs.0, port)).await.expect("the TLS router starts");
+    let router = admitted(router_config(&certs.0, port), "the TLS router").await;
 
     // The right credentials: connects, and samples flow through the router.
-    let subscriber =
-        open(client_config(&certs.0, port)).await.expect("a client with the generated credentials connects");
-    let publisher = open(client_config(&certs.0, port)).await.expect("a second client connects");
+    let subscriber = admitted(client_config(&certs.0, port), "a client with the generated credentials").await;
+    let publisher = admitted(client_config(&certs.0, port), "a second client").await;
     let samples = subscriber.declare_subscriber("deploy/tls/test").await.expect("subscribe");
     let received = tokio::time::timeout(Duration::from_secs(10), async {
         loop {
@@ -109,12 +135,12 @@ async fn tls_with_user_and_password_admits_the_right_client_and_refuses_the_othe
     // No credentials.
     let anonymous =
         refused_config(&certs.0, port, |c| set(c, "transport/auth/usrpwd", "{ user: null, password: null }"));
-    assert!(open(anonymous).await.is_err(), "a client without user and password must be refused");
+    assert_refused(anonymous, "a client without user and password").await;
 
     // A wrong password.
     let wrong =
         refused_config(&certs.0, port, |c| set(c, "transport/auth/usrpwd/password", r#""not-the-password""#));
-    assert!(open(wrong).await.is_err(), "a client with a wrong password must be refused");
+    assert_refused(wrong, "a client with a wrong password").await;
 
     // Right credentials, but the CA is not trusted: the TLS handshake fails.
     let other = TempDir::new("tls-other-ca");
@@ -122,19 +148,16 @@ async fn tls_with_user_and_password_admits_the_right_client_and_refuses_the_othe
     let other_ca = serde_json::to_string(&other.0.join("ca.pem")).expect("json");
     let untrusting =
         refused_config(&certs.0, port, |c| set(c, "transport/link/tls/root_ca_certificate", &other_ca));
-    assert!(
-        open(untrusting).await.is_err(),
-        "a client that does not trust the deployment's CA must not connect"
-    );
+    assert_refused(untrusting, "a client that does not trust the deployment's CA").await;
 
     // Plain TCP to the TLS port.
     let plain = refused_config(&certs.0, port, |c| {
         set(c, "connect/endpoints", &format!(r#"["tcp/127.0.0.1:{port}"]"#))
     });
-    assert!(open(plain).await.is_err(), "plain TCP must not reach the TLS router");
+    assert_refused(plain, "plain TCP to the TLS port").await;
 
     // The refusals were the router's decision: it still admits the right client.
-    let late = open(client_config(&certs.0, port)).await.expect("the right client still connects");
+    let late = admitted(client_config(&certs.0, port), "the right client, after the refusals").await;
 
     for session in [late, subscriber, publisher, router] {
         let _ = session.close().await;

@@ -20,11 +20,12 @@ fn the_python_example_decodes_live_states() {
         .output()
         .expect("python3 runs");
     assert!(selftest.status.success(), "decoder self-test: {}", String::from_utf8_lossy(&selftest.stderr));
-    // CI installs eclipse-zenoh (.ci/run); a developer machine without it is told, and in CI
-    // its absence fails the test rather than skipping it.
+    // CI installs eclipse-zenoh into its virtual environment (.ci/run); a developer machine
+    // without it is told, and under CI its absence fails the test.
     if !python_has_zenoh() {
-        assert!(std::env::var_os("CI").is_none(), "CI must install the PyPI package eclipse-zenoh");
-        eprintln!("skipping the live part: `pip install eclipse-zenoh` to run it");
+        integration_tests::skip(
+            "the live part needs the PyPI package eclipse-zenoh (pip install eclipse-zenoh)",
+        );
         return;
     }
     let _serial = serial();

@@ -1,30 +1,38 @@
 //! (b) A lockstep run equals the offline runner with a one-step communication delay and the
-//! same exchange period, within 1e-9 m on every published position sample, whatever the
-//! coordinator's tick window (the default 1000 steps, and 7, which ends windows between
-//! exchanges).
+//! same exchange period, bit for bit: every published sample's step and all 12 state
+//! components are `==` the offline run's, whatever the coordinator's tick window (the default
+//! 1000 steps, and 7, which ends windows between exchanges).
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use integration_tests::{block_on, serial, spec, Probe, Swarm};
+use integration_tests::{block_on, last_published_step, serial, spec, Probe, Swarm};
 use sim::runner::{run, Frame, Observer};
 use sim::{Circumstance, ControllerKind, RunSpec, Scenario};
 use wire::{
     AgentId, ClockMode, EventKind, FormationSpec, Lifecycle, MissionReply, MissionRequest, Mode, Role,
 };
 
-/// Positions of every vehicle at every step, offline.
-struct Positions(Vec<Vec<[f64; 3]>>);
+/// Every state of one vehicle, by step.
+type Track = BTreeMap<u64, [f64; 12]>;
 
-impl Observer for Positions {
+/// The states of every vehicle at every exchange step, offline (index 0 is the leader).
+struct States {
+    every: u64,
+    tracks: Vec<Track>,
+}
+
+impl Observer for States {
     fn observe(&mut self, frame: &Frame<'_>) {
-        for (i, o) in frame.outcomes.iter().enumerate() {
-            self.0[i].push(o.state.p.into());
+        if frame.k.is_multiple_of(self.every) {
+            for (track, o) in self.tracks.iter_mut().zip(frame.outcomes) {
+                track.insert(frame.k, o.state.to_array());
+            }
         }
     }
 }
 
-fn offline(followers: usize, duration_s: f64, exchange_every: u64) -> Vec<Vec<[f64; 3]>> {
+fn offline(followers: usize, duration_s: f64, exchange_every: u64) -> Vec<Track> {
     let mut spec = RunSpec::new(
         Scenario::named("path1").expect("path1"),
         Circumstance::Nominal,
@@ -35,29 +43,27 @@ fn offline(followers: usize, duration_s: f64, exchange_every: u64) -> Vec<Vec<[f
     spec.duration_s = duration_s;
     spec.delay_steps = 1;
     spec.exchange_every_steps = exchange_every;
-    let mut positions = Positions(vec![Vec::new(); followers + 1]);
-    run(&spec, &mut [&mut positions]);
-    positions.0
+    let mut states = States { every: exchange_every, tracks: vec![Track::new(); followers + 1] };
+    run(&spec, &mut [&mut states]);
+    states.tracks
 }
 
-fn check(probe: &Probe, mission: u64, expected: &[Vec<[f64; 3]>], every: u64) {
-    let steps = expected[0].len() as u64;
-    let mut seen: BTreeMap<u32, u64> = BTreeMap::new();
-    let mut worst = 0.0_f64;
+/// Every agent published exactly the offline run's exchange steps, each with the offline state.
+fn check(probe: &Probe, mission: u64, expected: &[Track]) {
+    let mut published = vec![Track::new(); expected.len()];
     for (_, s) in probe.states().iter().filter(|(_, s)| s.mission == mission && s.mode == Mode::Flying) {
         // Agents 1..=4 join in order: agent 1 leads, followers 2, 3, 4 take geometries 0, 1, 2.
         let index = (s.agent.get() - 1) as usize;
-        let want = expected[index][s.step as usize];
-        for axis in 0..3 {
-            worst = worst.max((s.state[axis] - want[axis]).abs());
-        }
-        assert_eq!(s.step % every, 0, "published only on exchange steps");
-        *seen.entry(s.agent.get()).or_default() += 1;
+        let again = published[index].insert(s.step, s.state);
+        assert!(again.is_none(), "agent {} published step {} twice", s.agent, s.step);
     }
-    assert!(worst <= 1e-9, "lockstep deviates from offline by {worst:e} m");
-    let per_agent = steps.div_ceil(every);
-    for id in 1..=4 {
-        assert_eq!(seen.get(&id).copied(), Some(per_agent), "agent {id} published every exchange step");
+    for (index, (got, want)) in published.iter().zip(expected).enumerate() {
+        let agent = index + 1;
+        let steps = |t: &Track| t.keys().copied().collect::<Vec<u64>>();
+        assert_eq!(steps(got), steps(want), "agent {agent}: the published steps are the exchange steps");
+        if let Some((k, s)) = got.iter().find(|(k, s)| want.get(k) != Some(s)) {
+            panic!("agent {agent} at step {k}: lockstep {s:?}, offline {:?}", want[k]);
+        }
     }
 }
 
@@ -73,9 +79,8 @@ fn fly_and_compare(window: Option<&str>, runs: &[(f64, u32)]) {
         for &(duration_s, every) in runs {
             let mission = probe.start(spec(3, ClockMode::Lockstep, duration_s, every)).await;
             probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(60)).await;
-            // Completed follows the last ack, which follows the last state on the same links.
-            tokio::time::sleep(Duration::from_millis(200)).await;
-            check(&probe, mission, &offline(3, duration_s, u64::from(every)), u64::from(every));
+            probe.until_published(mission, &[1, 2, 3, 4], last_published_step(duration_s, every)).await;
+            check(&probe, mission, &offline(3, duration_s, u64::from(every)));
         }
     });
 }
@@ -105,7 +110,7 @@ fn killing_the_leader_mid_lockstep_hands_over_without_stalling() {
         let duration_s = 300.0;
         let mission = probe.start(spec(3, ClockMode::Lockstep, duration_s, 10)).await;
         probe.wait_lifecycle(mission, Lifecycle::Running, Duration::from_secs(20)).await;
-        tokio::time::sleep(Duration::from_millis(300)).await;
+        probe.until_mission_time(mission, 5.0).await;
         if let Some(leader) = swarm.agents.get_mut(&1) {
             leader.kill();
         }
@@ -118,7 +123,7 @@ fn killing_the_leader_mid_lockstep_hands_over_without_stalling() {
         assert_eq!(change.kind, EventKind::LeaderChanged { old: Some(AgentId(1)), new: AgentId(2) });
         probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(120)).await;
         let completed_after = killed.elapsed();
-        tokio::time::sleep(Duration::from_millis(200)).await;
+        probe.until_published(mission, &[2, 3, 4], last_published_step(duration_s, 10)).await;
         let states = probe.states();
         let mine = |id: u32| {
             states.iter().map(|(_, s)| s).filter(move |s| s.mission == mission && s.agent == AgentId(id))
@@ -159,14 +164,15 @@ fn run_with_leader_leaving(leave_after: u64) -> (BTreeMap<(u32, u64), [f64; 12]>
         }
         let probe = Probe::connect(&swarm).await;
         probe.wait_roster(4, Duration::from_secs(20)).await;
-        let mission = probe.start(spec(3, ClockMode::Lockstep, 40.0, 10)).await;
+        let duration_s = 40.0;
+        let mission = probe.start(spec(3, ClockMode::Lockstep, duration_s, 10)).await;
         let (_, change) = probe
             .wait_event(Duration::from_secs(30), "a new leader", |e| {
                 e.mission == mission && matches!(e.kind, EventKind::LeaderChanged { old: Some(_), .. })
             })
             .await;
         probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(60)).await;
-        tokio::time::sleep(Duration::from_millis(200)).await;
+        probe.until_published(mission, &[2, 3, 4], last_published_step(duration_s, 10)).await;
         let states = probe
             .states()
             .into_iter()
@@ -211,9 +217,10 @@ fn a_lockstep_reform_takes_effect_between_windows() {
         let swarm = Swarm::start("lockstep-reform", 4);
         let probe = Probe::connect(&swarm).await;
         probe.wait_roster(4, Duration::from_secs(20)).await;
-        let mission = probe.start(spec(3, ClockMode::Lockstep, 300.0, 10)).await;
+        let duration_s = 300.0;
+        let mission = probe.start(spec(3, ClockMode::Lockstep, duration_s, 10)).await;
         probe.wait_lifecycle(mission, Lifecycle::Running, Duration::from_secs(20)).await;
-        tokio::time::sleep(Duration::from_millis(200)).await;
+        probe.until_mission_time(mission, 5.0).await;
         let v = FormationSpec::Shape { name: "v".into(), spacing_m: 2.0 };
         let MissionReply::Reformed { epoch, leader, .. } = probe
             .request(&MissionRequest::Reform { mission, formation: Some(v), leader: Some(AgentId(3)) })
@@ -223,7 +230,7 @@ fn a_lockstep_reform_takes_effect_between_windows() {
         };
         assert_eq!(leader, AgentId(3));
         probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(120)).await;
-        tokio::time::sleep(Duration::from_millis(200)).await;
+        probe.until_published(mission, &[1, 2, 3, 4], last_published_step(duration_s, 10)).await;
         let states = probe.states();
         let firsts: Vec<u64> = (1..=4u32)
             .map(|id| {

@@ -1,20 +1,20 @@
 //! A lockstep waypoint mission with explicit H-infinity gains equals the offline runner with a
-//! one-step delay (within 1e-9 m on every published position): the waypoint reference and the
+//! one-step delay (every published sample's 12 states `==` the offline run's at its step): the waypoint reference and the
 //! gains travel to the agents as planned. Kept apart from `runtime_lockstep.rs` (path1, the
 //! default design) so each file stays small.
 
 use std::time::Duration;
 
-use integration_tests::{block_on, serial, spec, Probe, Swarm};
+use integration_tests::{block_on, last_published_step, serial, spec, Probe, Swarm};
 use sim::runner::{run, Frame, Observer};
 use sim::{Circumstance, ControllerKind, RunSpec, Scenario};
 use wire::{ClockMode, EventKind, HinfGainSet, Lifecycle, Mode, WaypointReference};
 
-/// The largest deviation of any published position from the offline run, and the number of
-/// samples compared.
+/// The published samples that differ from the offline run at their step, as `(agent, step)`,
+/// and the number of samples compared.
 struct Deviation<'a> {
     published: &'a [wire::AgentState],
-    worst_m: f64,
+    differing: Vec<(u32, u64)>,
     compared: usize,
 }
 
@@ -22,8 +22,9 @@ impl Observer for Deviation<'_> {
     fn observe(&mut self, frame: &Frame<'_>) {
         // Agents 1..=4 join in order: agent 1 leads, followers 2, 3, 4 take geometries 0, 1, 2.
         for s in self.published.iter().filter(|s| s.step == frame.k) {
-            let p = frame.outcomes[(s.agent.get() - 1) as usize].state.p;
-            self.worst_m = (0..3).map(|axis| (s.state[axis] - p[axis]).abs()).fold(self.worst_m, f64::max);
+            if frame.outcomes[(s.agent.get() - 1) as usize].state.to_array() != s.state {
+                self.differing.push((s.agent.get(), s.step));
+            }
             self.compared += 1;
         }
     }
@@ -50,8 +51,7 @@ fn a_waypoint_mission_with_explicit_gains_equals_offline() {
                 e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Completed)
             })
             .await;
-        // Completed follows the last ack, which follows the last state on the same links.
-        tokio::time::sleep(Duration::from_millis(200)).await;
+        probe.until_published(mission, &[1, 2, 3, 4], last_published_step(duration_s, every)).await;
 
         let mut offline = RunSpec::new(
             Scenario::waypoints(&points_m, 1.0).expect("waypoints"),
@@ -75,11 +75,16 @@ fn a_waypoint_mission_with_explicit_gains_equals_offline() {
             .map(|(_, s)| s)
             .filter(|s| s.mission == mission && s.mode == Mode::Flying)
             .collect();
-        let mut deviation = Deviation { published: &published, worst_m: 0.0, compared: 0 };
+        let mut deviation = Deviation { published: &published, differing: Vec::new(), compared: 0 };
         run(&offline, &mut [&mut deviation]);
         let per_agent = offline.steps().div_ceil(u64::from(every)) as usize;
         assert_eq!(deviation.compared, 4 * per_agent, "every agent published every exchange step");
-        assert!(deviation.worst_m <= 1e-9, "lockstep deviates from offline by {:e} m", deviation.worst_m);
+        assert!(
+            deviation.differing.is_empty(),
+            "{} samples differ from offline, the first (agent, step) {:?}",
+            deviation.differing.len(),
+            deviation.differing.first()
+        );
         // The leader really flew the waypoint path: it left the first point towards the second.
         let leader_last =
             published.iter().filter(|s| s.agent.get() == 1).max_by_key(|s| s.step).expect("leader states");

@@ -14,8 +14,7 @@ use web_harness::{chromium, root, Browser, WebProcess};
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
     let Some(exe) = chromium() else {
-        assert!(std::env::var_os("CI").is_none(), "chromium is missing on CI: source .ci/deps-web.sh");
-        eprintln!("skipped: chromium is not installed (apt-get install -y chromium chromium-driver)");
+        integration_tests::skip("chromium is not installed (.ci/deps-web.sh, or apt-get install chromium)");
         return;
     };
     let swarm = Swarm::start("web-browser", 4);

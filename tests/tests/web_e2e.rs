@@ -139,7 +139,13 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
         );
     }
     let stop_again = web.call("POST", &format!("/api/missions/{id}/stop"), "").await;
-    assert!(matches!(stop_again.status, 200 | 409), "{}", stop_again.body);
+    // The mission completed: the coordinator refuses to stop it again, a conflict.
+    assert_eq!(stop_again.status, 409, "a completed mission cannot be stopped: {}", stop_again.body);
+    assert!(
+        stop_again.json()["detail"].as_str().unwrap_or_default().contains("already"),
+        "{}",
+        stop_again.body
+    );
     let late =
         web.call("POST", &format!("/api/missions/{id}/formation"), r#"{"formation":{"shape":"v"}}"#).await;
     assert_eq!(late.status, 422, "a finished mission cannot be re-formed: {}", late.body);

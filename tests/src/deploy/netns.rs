@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 /// The hub's address on the lab network; hosts get `10.77.0.2` onwards.
 pub const HUB_ADDR: Ipv4Addr = Ipv4Addr::new(10, 77, 0, 1);
 
-/// Why the lab cannot be built here: the test skips, it does not fail.
+/// Why the lab cannot be built here: the test skips (fails under CI, see `skip`).
 pub fn unavailable() -> Option<String> {
     let uid = Command::new("id")
         .arg("-u")
