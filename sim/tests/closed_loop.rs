@@ -105,7 +105,8 @@ fn golden_metrics_do_not_drift() {
     assert!(diffs.is_empty(), "metrics drifted from {}:\n{}", path.display(), diffs.join("\n"));
 }
 
-/// Numbers agree to a relative 1e-9 (or 1e-12 absolute); everything else exactly.
+/// Numbers agree to a relative 1e-9 (or 1e-12 absolute); everything else exactly, keys
+/// included: a metric added or removed is a drift too.
 fn compare(at: &str, got: &serde_json::Value, want: &serde_json::Value, diffs: &mut Vec<String>) {
     use serde_json::Value::*;
     match (got, want) {
@@ -121,6 +122,9 @@ fn compare(at: &str, got: &serde_json::Value, want: &serde_json::Value, diffs: &
                     Some(g) => compare(&format!("{at}.{k}"), g, v, diffs),
                     None => diffs.push(format!("{at}.{k}: missing")),
                 }
+            }
+            for k in a.keys().filter(|k| !b.contains_key(*k)) {
+                diffs.push(format!("{at}.{k}: not in the golden file"));
             }
         }
         (Array(a), Array(b)) if a.len() == b.len() => {
