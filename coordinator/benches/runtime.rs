@@ -54,10 +54,6 @@ fn bin_dir() -> Res<PathBuf> {
     Ok(dir)
 }
 
-fn free_port() -> Res<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
-}
-
 struct Procs(Vec<Child>);
 impl Drop for Procs {
     fn drop(&mut self) {
@@ -262,7 +258,7 @@ struct Deployment {
 }
 
 async fn deploy(dir: &Path, tag: &str, agents: u32) -> Res<Deployment> {
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let endpoint = format!("tcp/127.0.0.1:{}", wire::session::free_port()?);
     let prefix: Prefix = format!("bench-{tag}-{}", std::process::id()).parse()?;
     let mut args = vec!["--prefix".into(), prefix.to_string(), "--listen".into(), endpoint.clone()];
     if let Ok(w) = std::env::var("LOCKSTEP_WINDOW_STEPS") {
@@ -413,7 +409,7 @@ async fn main() -> Res<()> {
     let parts = std::env::var("RUNTIME_BENCH").unwrap_or_else(|_| "rtt,lockstep,realtime".into());
     let mut table = Vec::new();
     if parts.contains("rtt") {
-        let port = free_port()?;
+        let port = wire::session::free_port()?;
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let router =
             wire::session::open(wire::session::router_config(std::slice::from_ref(&endpoint), &[])?).await?;

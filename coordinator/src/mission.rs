@@ -163,7 +163,7 @@ impl Mission {
         let worst = |role: Role| {
             agents
                 .iter()
-                .filter(|a| a.role == role_name(role) && a.samples > 0)
+                .filter(|a| a.role == role.name() && a.samples > 0)
                 .map(|a| a.rmse_after_m)
                 .reduce(f64::max)
         };
@@ -179,14 +179,6 @@ impl Mission {
             agents,
         };
         serde_json::to_string(&report).unwrap_or_else(|e| format!("{{\"error\":{:?}}}", e.to_string()))
-    }
-}
-
-fn role_name(role: Role) -> &'static str {
-    match role {
-        Role::Leader => "leader",
-        Role::Follower => "follower",
-        Role::Unassigned => "unassigned",
     }
 }
 
@@ -222,7 +214,7 @@ impl Track {
         let rmse = if self.samples == 0 { 0.0 } else { (self.sum_sq / self.samples as f64).sqrt() };
         AgentMetrics {
             agent: id.get(),
-            role: role_name(self.role),
+            role: self.role.name(),
             rmse_after_m: rmse,
             peak_after_m: self.peak,
             samples: self.samples,

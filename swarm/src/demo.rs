@@ -9,7 +9,6 @@
 //! service, add an entry to [`Deployment::services`].
 
 use std::collections::BTreeMap;
-use std::net::TcpListener;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -89,7 +88,7 @@ impl Deployment {
     }
 
     pub fn start(port: u16, agents: u32) -> anyhow::Result<Self> {
-        let port = if port == 0 { free_port()? } else { port };
+        let port = if port == 0 { wire::session::free_port().context("binding a free port")? } else { port };
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let prefix: Prefix = format!("demo-{}", std::process::id()).parse().context("prefix")?;
         let dir = std::env::current_exe()
@@ -135,11 +134,6 @@ impl Drop for Deployment {
             }
         }
     }
-}
-
-/// A port that was free a moment ago (bound to port 0, then released).
-fn free_port() -> anyhow::Result<u16> {
-    Ok(TcpListener::bind("127.0.0.1:0").context("binding a free port")?.local_addr()?.port())
 }
 
 async fn demo_async(args: DemoArgs) -> anyhow::Result<()> {

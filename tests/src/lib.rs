@@ -7,8 +7,8 @@
 //!   on drop.
 //! - [`Probe`]: one more zenoh client that records every state and event of the prefix and
 //!   sends mission requests.
-//! - [`within`]: every wait has a timeout; [`skip`]: a test that cannot run here, which fails
-//!   under CI.
+//! - [`within`]: every wait has a timeout; [`TempDir`]: a directory removed on drop; [`skip`]: a
+//!   test that cannot run here, which fails under CI.
 //! - [`deploy`]: helpers of the deployment tests (`tests/tests/deploy_*.rs`): built binaries,
 //!   `deploy/` paths, network namespaces.
 
@@ -16,7 +16,6 @@ pub mod deploy;
 
 use std::collections::BTreeMap;
 use std::future::Future;
-use std::net::TcpListener;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -88,9 +87,33 @@ pub fn skip(why: &str) {
     eprintln!("skipping: {why}");
 }
 
-/// A port that was free a moment ago (bound to port 0 and released).
+/// A port that was free a moment ago (`wire::session::free_port`).
 pub fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).expect("free port").port()
+    wire::session::free_port().expect("free port")
+}
+
+/// A fresh directory under the system's temp dir, removed on drop.
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    pub fn new(tag: &str) -> Self {
+        use std::sync::atomic::{AtomicU32, Ordering};
+        static N: AtomicU32 = AtomicU32::new(0);
+        let dir = std::env::temp_dir().join(format!(
+            "swarm-{tag}-{}-{}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        Self(dir)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 /// A prefix no other test uses.

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use base64::Engine as _;
 use futures_util::{SinkExt, StreamExt};
-use integration_tests::free_port;
+use integration_tests::TempDir;
 use serde_json::{json, Value};
 use tokio::io::{AsyncBufReadExt, BufReader};
 use tokio::process::{Child, Command};
@@ -92,15 +92,6 @@ pub struct Browser {
     _profile: TempDir,
 }
 
-/// A directory removed when dropped.
-pub struct TempDir(pub PathBuf);
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 /// The Chromium binary, if installed (`.ci/deps-web.sh` installs it).
 pub fn chromium() -> Option<PathBuf> {
     ["chromium", "chromium-browser", "google-chrome"].iter().find_map(|name| {
@@ -111,11 +102,7 @@ pub fn chromium() -> Option<PathBuf> {
 
 impl Browser {
     pub async fn launch(exe: &Path, width: u32, height: u32) -> Self {
-        let profile = TempDir(std::env::temp_dir().join(format!(
-            "web-test-chromium-{}-{}",
-            std::process::id(),
-            free_port()
-        )));
+        let profile = TempDir::new("web-test-chromium");
         let mut child = Command::new(exe)
             .args([
                 "--headless",

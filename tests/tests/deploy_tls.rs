@@ -12,12 +12,8 @@ use std::path::Path;
 use std::time::Duration;
 
 use integration_tests::deploy::{deploy_dir, gen_certs, TempDir};
+use integration_tests::free_port;
 use zenoh::Config;
-
-/// A free loopback port (bound and released).
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).expect("free port").port()
-}
 
 fn set(config: &mut Config, key: &str, json5: &str) {
     config.insert_json5(key, json5).unwrap_or_else(|e| panic!("{key} = {json5}: {e}"));

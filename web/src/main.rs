@@ -40,27 +40,6 @@ struct Args {
     command_timeout_ms: u64,
 }
 
-async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
-    #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
-            }
-            Err(_) => std::future::pending::<()>().await,
-        }
-    };
-    #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! {
-        () = ctrl_c => {}
-        () = term => {}
-    }
-}
-
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
     tracing_subscriber::fmt()
@@ -94,7 +73,7 @@ async fn main() -> anyhow::Result<()> {
     let addr = listener.local_addr().context("reading the bound address")?;
     println!("web: listening on http://{addr}");
     let serve = axum::serve(listener, web::app(state)).with_graceful_shutdown(async move {
-        shutdown_signal().await;
+        wire::session::terminated().await;
         let _ = stop_tx.send(true);
     });
     // Upgraded WebSocket connections are not waited for by the graceful shutdown: give

@@ -19,7 +19,7 @@ use zenoh::Session;
 const T: Duration = Duration::from_secs(10);
 
 fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    wire::session::free_port().unwrap()
 }
 
 struct World {

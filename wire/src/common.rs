@@ -16,6 +16,18 @@ pub enum Role {
     Unassigned,
 }
 
+impl Role {
+    /// The lower-case name the JSON documents of the system use (metrics, the web API).
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Leader => "leader",
+            Role::Follower => "follower",
+            Role::Unassigned => "unassigned",
+        }
+    }
+}
+
 /// How simulated time advances.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum ClockMode {

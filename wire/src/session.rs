@@ -144,6 +144,13 @@ pub async fn request(
     }
 }
 
+/// A loopback TCP port that was free a moment ago (bound to port 0, then released): for a
+/// router or a service a test, a bench or `swarm demo` starts on `127.0.0.1`. Another process
+/// may take it before it is bound again; callers that must not race bind port 0 themselves.
+pub fn free_port() -> std::io::Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
 /// Resolves on ctrl-c or SIGTERM (what docker and process supervisors send): the shutdown
 /// future every binary of the system passes to its `run`.
 pub async fn terminated() {

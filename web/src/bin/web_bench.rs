@@ -62,10 +62,6 @@ fn spawn(name: &str, args: &[String]) -> anyhow::Result<Child> {
         .with_context(|| format!("starting {name}"))
 }
 
-fn free_port() -> anyhow::Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
-}
-
 fn unix_ms() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64() * 1e3)
 }
@@ -129,7 +125,7 @@ async fn main() -> anyhow::Result<()> {
     if args.hz == 0 || 1000 % args.hz != 0 {
         bail!("--hz must divide 1000 (the control rate), got {}", args.hz);
     }
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let endpoint = format!("tcp/127.0.0.1:{}", wire::session::free_port()?);
     let prefix = format!("bench-{}", std::process::id());
     let _coordinator =
         spawn("coordinator", &["--prefix".into(), prefix.clone(), "--listen".into(), endpoint.clone()])?;

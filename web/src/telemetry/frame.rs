@@ -155,13 +155,10 @@ impl Batch {
     }
 }
 
+/// `wire::Role::name`, beside the other names of this module.
 #[must_use]
 pub fn role_name(r: Role) -> &'static str {
-    match r {
-        Role::Leader => "leader",
-        Role::Follower => "follower",
-        Role::Unassigned => "unassigned",
-    }
+    r.name()
 }
 
 #[must_use]
