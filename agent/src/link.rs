@@ -79,7 +79,7 @@ pub struct LeaderSlot {
     changed: Condvar,
 }
 
-/// The sample a wire `AgentState` carries for followers (SPEC section 3).
+/// The sample a wire `AgentState` carries for followers (MODEL.md section 3).
 pub fn sample_of(state: &AgentState) -> LeaderSample {
     let s = &state.state;
     LeaderSample {

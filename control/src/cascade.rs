@@ -1,4 +1,4 @@
-//! The cascade shared by both controllers (SPEC section 4): a desired specific-thrust vector
+//! The cascade shared by both controllers (MODEL.md section 4): a desired specific-thrust vector
 //! `a` (desired acceleration + g e) becomes a thrust and a desired tilt; the attitude law turns
 //! the tilt and heading into torques.
 

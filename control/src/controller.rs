@@ -1,7 +1,7 @@
 //! The two translational laws and the controller that runs one of them.
 //!
-//! - H-infinity (SPEC section 5): `a = a_d + g e + K_p p~ + K_v v~`.
-//! - Integral backstepping (SPEC section 6), per axis with `e1 = p~`, `xi = int e1`,
+//! - H-infinity (MODEL.md section 5): `a = a_d + g e + K_p p~ + K_v v~`.
+//! - Integral backstepping (MODEL.md section 6), per axis with `e1 = p~`, `xi = int e1`,
 //!   `e2 = v~ + b e1 + k xi`: `a = a_d + (1 - b^2 + k) e1 + (b + c) e2 - b k xi + g e`.
 //!
 //! Both continue through the cascade and attitude law of [`crate::cascade`].

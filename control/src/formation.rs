@@ -1,4 +1,4 @@
-//! Formation geometry (SPEC section 3).
+//! Formation geometry (MODEL.md section 3).
 //!
 //! ```text
 //! delta = d [c rho c sigma, c rho s sigma, s rho]       points from the follower to the leader
@@ -67,7 +67,7 @@ impl Geometry {
     }
 }
 
-/// What a follower needs of its leader at one instant (SPEC section 3): the leader's true
+/// What a follower needs of its leader at one instant (MODEL.md section 3): the leader's true
 /// acceleration and yaw derivatives, as its IMU measures them.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct LeaderSample {

@@ -1,4 +1,4 @@
-//! Gains. H-infinity gains come from Theorem 2 (SPEC section 5), per axis:
+//! Gains. H-infinity gains come from Theorem 2 (MODEL.md section 5), per axis:
 //!
 //! ```text
 //! a = g^2 / (g^2 - 1)
@@ -26,7 +26,7 @@ pub struct HinfDesign {
 }
 
 impl Default for HinfDesign {
-    /// SPEC section 5: gamma = 2, W1 = 12, W2 = 3, W3 = 4, W4 = 0.01 on every axis.
+    /// MODEL.md section 5: gamma = 2, W1 = 12, W2 = 3, W3 = 4, W4 = 0.01 on every axis.
     fn default() -> Self {
         Self {
             gamma: 2.0,
@@ -61,7 +61,7 @@ pub struct AttitudeGains {
     pub k_eta: Vector3<f64>,
 }
 
-/// Integral-backstepping translational gains (SPEC section 6).
+/// Integral-backstepping translational gains (MODEL.md section 6).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct IbsGains {
     pub b: Vector3<f64>,

@@ -5,9 +5,9 @@
 //! - [`gains`]: H-infinity gains designed from gamma and W1..W4 by Theorem 2, or checked when
 //!   given; IBS gains; every violated condition is an error that names it and the axis.
 //! - [`formation`]: the follower target `p_Fd, v_Fd, a_Fd, psi_Fd` from the leader's sample
-//!   and `(d, rho, sigma)` (SPEC section 3), and named shapes for N followers.
+//!   and `(d, rho, sigma)` (MODEL.md section 3), and named shapes for N followers.
 //! - [`cascade`]: desired specific thrust -> thrust and desired tilt; the attitude law
-//!   (SPEC section 4), shared by both controllers.
+//!   (MODEL.md section 4), shared by both controllers.
 //! - [`controller`]: the H-infinity and IBS translational laws and the [`Controller`] that
 //!   runs one of them at the control rate.
 

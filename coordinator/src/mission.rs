@@ -9,7 +9,7 @@ use wire::{AgentId, AgentState, Assignment, ClockMode, Geometry, Lifecycle, Role
 
 use crate::plan::{MissionPlan, DT_S};
 
-/// Leader state older than this makes a follower hold (SPEC default, WIRE.md).
+/// Leader state older than this makes a follower hold (WIRE.md).
 pub const LEADER_TIMEOUT_MS: u32 = 500;
 /// Control steps one lockstep tick covers by default (1 s of flight). The ack barrier is paid
 /// once per window and costs about as much as 100 control steps of 64 agents on two cores, so
@@ -17,7 +17,7 @@ pub const LEADER_TIMEOUT_MS: u32 = 500;
 /// with 100-step windows and 27x with 1000 (BENCHMARKS.md). A window only bounds how far the
 /// leader runs ahead; the flight is the same for any window.
 pub const LOCKSTEP_WINDOW_STEPS: u64 = 1000;
-/// Metrics skip the first seconds of the mission (SPEC section 8).
+/// Metrics skip the first seconds of the mission (MODEL.md section 8).
 pub const TRANSIENT_S: f64 = sim::metrics::TRANSIENT_S;
 
 #[derive(Debug, Clone)]

@@ -28,7 +28,7 @@ use sim::{Circumstance, ControllerKind, Scenario};
 use wire::{AgentId, ControllerSpec, FormationSpec, Geometry, MissionSpec};
 
 pub use control::formation::MIN_SEPARATION_M;
-/// Control and integration step of every mission (SPEC section 2).
+/// Control and integration step of every mission (MODEL.md section 2).
 pub const DT_S: f64 = 1e-3;
 /// Shape name that selects the scenario's own geometry.
 pub const SCENARIO_SHAPE: &str = "scenario";
@@ -63,7 +63,7 @@ fn to_control(g: &Geometry) -> control::Geometry {
 }
 
 /// The controller and its final gains. H-infinity: the design of Theorem 2 for `gamma` and the
-/// weights (SPEC defaults for what is not given), or the explicit gains checked against every
+/// weights (the defaults of MODEL.md section 5 for what is not given), or the explicit gains checked against every
 /// condition of it; a refusal names the violated condition. IBS: the explicit or default
 /// gains, validated, with the H-infinity attitude gains (the offline runner's choice).
 pub fn controller(spec: &MissionSpec) -> Result<ControllerSpec, String> {

@@ -1,6 +1,6 @@
 //! Disturbance models: what the environment adds to the equations of motion.
 //!
-//! All are sampled at `t_k = k dt` and held over the step (SPEC section 2). A pulse of length
+//! All are sampled at `t_k = k dt` and held over the step (MODEL.md section 2). A pulse of length
 //! `T` starting at `t_on` covers steps `round(t_on/dt) <= k < round((t_on+T)/dt)`, so its
 //! extent does not depend on floating-point accumulation of time.
 

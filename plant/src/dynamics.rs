@@ -1,4 +1,4 @@
-//! Equations of motion (SPEC section 1) and the classical RK4 step (section 2).
+//! Equations of motion (MODEL.md section 1) and the classical RK4 step (section 2).
 //!
 //! ```text
 //! p'    = v

@@ -1,7 +1,7 @@
 //! The quadrotor plant: pure, synchronous, deterministic.
 //!
 //! # Layout
-//! - [`params`]: Table I parameters and the rotor coefficients of SPEC section 1.
+//! - [`params`]: Table I parameters and the rotor coefficients of MODEL.md section 1.
 //! - [`state`]: the 12-float vehicle state and its derivative.
 //! - [`rotation`]: `R(zeta)` (ZYX, body to world) and the heading frame `Rz(psi)` with derivatives.
 //! - [`mixer`]: plus-configuration rotor mixer; turns a thrust/torque command into what the

@@ -1,4 +1,4 @@
-//! Plus-configuration rotor mixer (SPEC section 1).
+//! Plus-configuration rotor mixer (MODEL.md section 1).
 //!
 //! `f = kf (W1+W2+W3+W4)`, `tau_x = l kf (W4-W2)`, `tau_y = l kf (W3-W1)`,
 //! `tau_z = kd (-W1+W2-W3+W4)` with `Wi = wi^2`. A command that would need a negative `Wi` is

@@ -1,4 +1,4 @@
-//! Vehicle parameters (Table I of the paper plus the rotor coefficients fixed by SPEC section 1).
+//! Vehicle parameters (Table I of the paper plus the rotor coefficients fixed by MODEL.md section 1).
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -20,7 +20,7 @@ pub struct VehicleParams {
 }
 
 impl VehicleParams {
-    /// Table I, with `kf`, `kd` from SPEC section 1.
+    /// Table I, with `kf`, `kd` from MODEL.md section 1.
     pub const TABLE_I: Self = Self {
         mass_kg: 0.5,
         inertia_kg_m2: Vector3::new(4.4e-3, 4.4e-3, 8.8e-3),

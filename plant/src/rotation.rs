@@ -1,4 +1,4 @@
-//! Rotations. `R(zeta) = Rz(psi) Ry(theta) Rx(phi)` maps body to world (SPEC section 1).
+//! Rotations. `R(zeta) = Rz(psi) Ry(theta) Rx(phi)` maps body to world (MODEL.md section 1).
 
 use nalgebra::{Matrix3, Vector3};
 

@@ -1,4 +1,4 @@
-//! The 12-float state of SPEC section 1.
+//! The 12-float state of MODEL.md section 1.
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};

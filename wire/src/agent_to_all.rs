@@ -35,7 +35,7 @@ pub struct Health {
 
 /// One sample of an agent's state, published every `publish_every_steps` control steps on
 /// `swarm/{prefix}/agent/{id}/state`. A follower's controller needs exactly this from its
-/// leader (SPEC section 3: state, true acceleration, yaw rate and yaw acceleration).
+/// leader (MODEL.md section 3: state, true acceleration, yaw rate and yaw acceleration).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AgentState {
     pub agent: AgentId,

@@ -53,7 +53,7 @@ pub enum Lifecycle {
     Aborted,
 }
 
-/// Where a follower flies relative to its leader (SPEC section 3):
+/// Where a follower flies relative to its leader (MODEL.md section 3):
 /// `delta = d [cos rho cos sigma, cos rho sin sigma, sin rho]`, `p_Fd = p_L - Rz(psi_L) delta`.
 /// `delta` points from the follower to the leader, so `rho < 0` puts the follower above.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

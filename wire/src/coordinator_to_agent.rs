@@ -10,9 +10,9 @@ use crate::ids::AgentId;
 /// for attitude gains. Gains are final (already designed or checked by the coordinator).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum ControllerSpec {
-    /// 0: H-infinity law (SPEC section 5).
+    /// 0: H-infinity law (MODEL.md section 5).
     Hinf { k_p: [f64; 3], k_v: [f64; 3], k_zeta: [f64; 3], k_eta: [f64; 3] },
-    /// 1: integral backstepping (SPEC section 6).
+    /// 1: integral backstepping (MODEL.md section 6).
     Ibs { b: [f64; 3], c: [f64; 3], k: [f64; 3], k_zeta: [f64; 3], k_eta: [f64; 3] },
 }
 

@@ -32,7 +32,7 @@ pub enum EventKind {
     Hold(AgentId),
     /// 5: an agent left `Mode::Hold`.
     Resumed(AgentId),
-    /// 6: the mission completed; its metrics (SPEC section 8) as a JSON object.
+    /// 6: the mission completed; its metrics (MODEL.md section 8) as a JSON object.
     Completed { metrics_json: String },
     /// 7: the formation was changed on request (`Reform`): the leader and the followers in
     /// formation order (follower `i` flies geometry `i`) of the new epoch.

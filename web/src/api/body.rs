@@ -202,7 +202,7 @@ pub struct MissionDetail {
     /// The request it was started with, when started here.
     pub request: Option<MissionBody>,
     pub agents: Vec<MissionAgent>,
-    /// The final metrics (SPEC section 8) once completed.
+    /// The final metrics (MODEL.md section 8) once completed.
     #[schema(value_type = Option<Object>)]
     pub final_metrics: Option<serde_json::Value>,
     pub coordinator: Option<CoordinatorView>,
