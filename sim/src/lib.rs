@@ -3,12 +3,12 @@
 //! # Layout
 //! - [`reference`]: leader references (the paper's climbing circles; smooth segment chains
 //!   for the flight tests).
-//! - [`scenario`]: named scenarios and circumstances (SPEC section 7).
+//! - [`scenario`]: named scenarios and circumstances (MODEL.md section 7).
 //! - [`mission`]: [`RunSpec`], a fully resolved run, and the agents it builds.
 //! - [`fleet`]: one agent (vehicle + controller + disturbance) and the delayed,
 //!   sample-and-hold leader link; shared with the distributed runtime.
 //! - [`runner`]: the step loop and the [`runner::Observer`] hook.
-//! - [`metrics`]: streaming metrics of SPEC section 8.
+//! - [`metrics`]: streaming metrics of MODEL.md section 8.
 //! - [`log`]: the CSV log, decimated to a chosen rate.
 //! - [`figures`]: SVG figures (3-D path, yaw, distance).
 //! - [`output`]: one run written to a directory (log, metrics, figures), atomically.

@@ -1,4 +1,4 @@
-//! Streaming metrics of SPEC section 8, updated on every step whatever the log rate.
+//! Streaming metrics of MODEL.md section 8, updated on every step whatever the log rate.
 //!
 //! Per vehicle, the tracked error is `|p_Ld - p_L|` for the leader and `|p_Fd - p_F|` for a
 //! follower, where `p_Fd` comes from the leader's *true* state at the same step (so delay and
@@ -172,32 +172,39 @@ struct Track {
 
 pub struct MetricsObserver {
     tracks: Vec<Track>,
-    sqrt_w: [Vector3<f64>; 4],
-    mass_kg: f64,
-    gravity_mps2: f64,
+    model: Model,
     steps: u64,
     finite: bool,
 }
 
+/// What the performance output needs of the controllers' nominal model and the weights.
+#[derive(Debug, Clone, Copy)]
+struct Model {
+    sqrt_w: [Vector3<f64>; 4],
+    mass_kg: f64,
+    gravity_mps2: f64,
+    rotor_inertia_kg_m2: f64,
+}
+
 impl MetricsObserver {
-    /// `roles[0]` is the leader; `pulse_starts_s` are the force pulses of the run (0.25 s each).
+    /// `roles[0]` is the leader; `params` the controllers' nominal model (mass, gravity and
+    /// rotor inertia of the performance output); `pulses` the force pulses of the run.
     pub fn new(
         roles: &[Role],
         design: &HinfDesign,
-        mass_kg: f64,
-        gravity_mps2: f64,
-        pulse_starts_s: &[f64],
+        params: &plant::VehicleParams,
+        pulses: &[plant::ForcePulse],
         end_s: f64,
     ) -> Self {
-        let mut starts = pulse_starts_s.to_vec();
-        starts.sort_by(f64::total_cmp);
-        let pulses: Vec<PulseTracker> = starts
+        let mut windows: Vec<(f64, f64)> = pulses.iter().map(|p| (p.start_s, p.duration_s)).collect();
+        windows.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let pulses: Vec<PulseTracker> = windows
             .iter()
             .enumerate()
-            .map(|(i, &s)| PulseTracker {
+            .map(|(i, &(s, length_s))| PulseTracker {
                 start_s: s,
-                end_s: s + 0.25,
-                window_end_s: starts.get(i + 1).copied().unwrap_or(end_s),
+                end_s: s + length_s,
+                window_end_s: windows.get(i + 1).map_or(end_s, |w| w.0),
                 peak: 0.0,
                 response_peak: 0.0,
                 below_since: None,
@@ -225,27 +232,25 @@ impl MetricsObserver {
             design.w3.map(f64::sqrt),
             design.w4.map(f64::sqrt),
         ];
-        Self { tracks, sqrt_w, mass_kg, gravity_mps2, steps: 0, finite: true }
+        let model = Model {
+            sqrt_w,
+            mass_kg: params.mass_kg,
+            gravity_mps2: params.gravity_mps2,
+            rotor_inertia_kg_m2: params.rotor_inertia_kg_m2,
+        };
+        Self { tracks, model, steps: 0, finite: true }
     }
 }
 
 /// The performance output `z` of one vehicle at one step.
-fn performance_output(
-    sqrt_w: &[Vector3<f64>; 4],
-    mass_kg: f64,
-    gravity_mps2: f64,
-    o: &StepOutcome,
-) -> SVector<f64, 18> {
+fn performance_output(m: &Model, o: &StepOutcome) -> SVector<f64, 18> {
+    let (sqrt_w, mass_kg, gravity_mps2) = (&m.sqrt_w, m.mass_kg, m.gravity_mps2);
     {
         let [w1, w2, w3, w4] = sqrt_w;
         let x = &o.state;
         let dir = plant::rotation::rotation(&x.zeta).column(2).into_owned();
         let u_t = o.target.a + E3 * gravity_mps2 - dir * (o.record.applied.thrust_n / mass_kg);
-        let g = plant::gyroscopic_torque(
-            &x.eta,
-            o.record.applied.omega_r_rad_s,
-            plant::VehicleParams::TABLE_I.rotor_inertia_kg_m2,
-        );
+        let g = plant::gyroscopic_torque(&x.eta, o.record.applied.omega_r_rad_s, m.rotor_inertia_kg_m2);
         let u_r = g - o.record.applied.torque_nm;
         let parts = [
             w1.component_mul(&o.output.p_err),
@@ -314,7 +319,7 @@ impl Observer for MetricsObserver {
         let t = frame.t_s;
         let lead = &frame.outcomes[0];
         let leader_now: LeaderSample = lead.leader_sample();
-        let hover = self.mass_kg * self.gravity_mps2;
+        let hover = self.model.mass_kg * self.model.gravity_mps2;
         for (i, (track, o)) in self.tracks.iter_mut().zip(frame.outcomes).enumerate() {
             let x = &o.state;
             self.finite &= x.is_finite();
@@ -341,11 +346,11 @@ impl Observer for MetricsObserver {
                 }
             }
             if let Some(twin) = frame.twin {
-                let z = performance_output(&self.sqrt_w, self.mass_kg, self.gravity_mps2, o);
-                let zn = performance_output(&self.sqrt_w, self.mass_kg, self.gravity_mps2, &twin[i]);
+                let z = performance_output(&self.model, o);
+                let zn = performance_output(&self.model, &twin[i]);
                 track.l2_num += (z - zn).norm_squared();
                 let d = &o.disturbance;
-                track.l2_den += (d.force_n / self.mass_kg).norm_squared() + d.torque_nm.norm_squared();
+                track.l2_den += (d.force_n / self.model.mass_kg).norm_squared() + d.torque_nm.norm_squared();
             }
         }
     }

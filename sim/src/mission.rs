@@ -57,7 +57,7 @@ pub struct RunSpec {
 }
 
 impl RunSpec {
-    /// The default study setup for a scenario: SPEC gains, 1 kHz, no delay, one follower.
+    /// The default study setup for a scenario: the default gains (MODEL.md sections 5 and 6), 1 kHz, no delay, one follower.
     pub fn new(
         scenario: Scenario,
         circumstance: Circumstance,
@@ -82,13 +82,10 @@ impl RunSpec {
         })
     }
 
-    /// Onsets of the force pulses of this run's circumstance (empty when there are none).
-    pub fn pulse_starts_s(&self) -> Vec<f64> {
-        if self.circumstance.has_disturbance_signal() {
-            self.scenario.pulse_times_s.to_vec()
-        } else {
-            Vec::new()
-        }
+    /// The force pulses of this run (the leader's: every pulsed circumstance pulses the
+    /// leader), empty when there are none.
+    pub fn pulses(&self) -> Vec<plant::ForcePulse> {
+        self.circumstance.for_vehicle(&self.scenario, true).disturbance.pulses
     }
 
     pub fn followers(&self) -> usize {

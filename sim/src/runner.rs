@@ -66,14 +66,8 @@ impl Fleet {
 /// Runs `spec` with metrics and any `extra` observers; returns the metrics.
 pub fn evaluate(spec: &RunSpec, extra: &mut [&mut dyn Observer]) -> RunMetrics {
     let roles: Vec<Role> = spec.agents(false).iter().map(|a| a.role).collect();
-    let mut metrics = MetricsObserver::new(
-        &roles,
-        &spec.hinf_design,
-        spec.params.mass_kg,
-        spec.params.gravity_mps2,
-        &spec.pulse_starts_s(),
-        spec.duration_s,
-    );
+    let mut metrics =
+        MetricsObserver::new(&roles, &spec.hinf_design, &spec.params, &spec.pulses(), spec.duration_s);
     let mut observers: Vec<&mut dyn Observer> = Vec::with_capacity(extra.len() + 1);
     observers.push(&mut metrics);
     for o in extra.iter_mut() {
@@ -87,7 +81,7 @@ pub fn evaluate(spec: &RunSpec, extra: &mut [&mut dyn Observer]) -> RunMetrics {
 pub fn run(spec: &RunSpec, observers: &mut [&mut dyn Observer]) {
     let mut main = Fleet::new(spec.agents(true), spec);
     let mut twin = spec.circumstance.has_disturbance_signal().then(|| Fleet::new(spec.agents(false), spec));
-    let mut pulse_free = (!spec.pulse_starts_s().is_empty()).then(|| {
+    let mut pulse_free = (!spec.pulses().is_empty()).then(|| {
         let mut agents = spec.agents(true);
         for a in &mut agents {
             a.disturbance.pulses.clear();

@@ -1,4 +1,4 @@
-//! Named scenarios (SPEC section 7) and the circumstances they are flown in.
+//! Named scenarios (MODEL.md section 7) and the circumstances they are flown in.
 //!
 //! | name | leader reference | duration | follower geometry `(d, rho, sigma)` |
 //! |---|---|---|---|
@@ -214,7 +214,13 @@ impl Scenario {
     }
 }
 
-/// The conditions a scenario is flown in (SPEC section 7).
+/// Onsets of the x, z and y pulses of the leader-only case, on every path: MODEL.md section 7
+/// (the paper's figures 16-17 use path 2's times for both paths).
+pub const LEADER_ONLY_PULSE_TIMES_S: [f64; 3] = [20.0, 60.0, 100.0];
+/// Length of every force pulse of the scenarios.
+pub const PULSE_DURATION_S: f64 = 0.25;
+
+/// The conditions a scenario is flown in (MODEL.md section 7).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Circumstance {
     Nominal,
@@ -268,14 +274,21 @@ pub struct VehicleConditions {
 }
 
 impl Circumstance {
+    /// Onsets of the x, z and y force pulses in `scenario`, if this circumstance has pulses.
+    pub fn pulse_times_s(&self, scenario: &Scenario) -> Option<[f64; 3]> {
+        match self {
+            Self::Disturbed => Some(scenario.pulse_times_s),
+            Self::LeaderOnly => Some(LEADER_ONLY_PULSE_TIMES_S),
+            _ => None,
+        }
+    }
+
     pub fn for_vehicle(&self, scenario: &Scenario, is_leader: bool) -> VehicleConditions {
         let pulses = |magnitude: f64| {
-            let [tx, tz, ty] = scenario.pulse_times_s;
-            vec![
-                ForcePulse { axis: Axis::X, start_s: tx, duration_s: 0.25, force_n: -magnitude },
-                ForcePulse { axis: Axis::Z, start_s: tz, duration_s: 0.25, force_n: magnitude },
-                ForcePulse { axis: Axis::Y, start_s: ty, duration_s: 0.25, force_n: magnitude },
-            ]
+            let [tx, tz, ty] = self.pulse_times_s(scenario).unwrap_or_default();
+            let pulse =
+                |axis, start_s, force_n| ForcePulse { axis, start_s, duration_s: PULSE_DURATION_S, force_n };
+            vec![pulse(Axis::X, tx, -magnitude), pulse(Axis::Z, tz, magnitude), pulse(Axis::Y, ty, magnitude)]
         };
         let shaken = |magnitude| DisturbanceModel {
             pulses: pulses(magnitude),
@@ -318,6 +331,21 @@ mod tests {
         }
         assert!(Scenario::named("path3").is_err());
         assert!("windy".parse::<Circumstance>().is_err());
+    }
+
+    #[test]
+    fn leader_only_pulses_at_20_60_100_s_on_both_paths_disturbed_at_each_paths_own() {
+        let starts = |c: Circumstance, path: &str, leader: bool| -> Vec<f64> {
+            let scenario = Scenario::named(path).expect("known");
+            c.for_vehicle(&scenario, leader).disturbance.pulses.iter().map(|p| p.start_s).collect()
+        };
+        for path in ["path1", "path2"] {
+            assert_eq!(starts(Circumstance::LeaderOnly, path, true), [20.0, 60.0, 100.0], "{path}");
+            assert!(starts(Circumstance::LeaderOnly, path, false).is_empty(), "{path}: followers unpulsed");
+        }
+        assert_eq!(starts(Circumstance::Disturbed, "path1", false), [10.0, 20.0, 30.0]);
+        assert_eq!(starts(Circumstance::Disturbed, "path2", true), [20.0, 60.0, 100.0]);
+        assert!(starts(Circumstance::Plus30, "path1", true).is_empty());
     }
 
     #[test]
