@@ -5,10 +5,13 @@
 //! each with its own zenoh client session. The binaries are the siblings of this executable.
 //! This process connects as one more client, starts the mission and prints progress.
 //!
-//! The `web` service (mission API and dashboard) listens on [`WEB_LISTEN`]; to add another
-//! service, add an entry to [`Deployment::services`].
+//! The `web` service (mission API and dashboard) listens on `--web-listen` ([`WEB_LISTEN`] by
+//! default). After the mission everything stays up, so more missions can be started from the
+//! dashboard, until Ctrl-C; `--exit-when-done` exits after the mission instead (scripts). To add
+//! another service, add an entry to [`Deployment::services`].
 
 use std::collections::BTreeMap;
+use std::net::{SocketAddr, TcpListener};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -31,6 +34,12 @@ pub struct DemoArgs {
     /// Router port on 127.0.0.1 (0: pick a free one).
     #[arg(long, default_value_t = 0)]
     port: u16,
+    /// Where the web service (mission API and dashboard) listens.
+    #[arg(long, default_value = WEB_LISTEN)]
+    web_listen: SocketAddr,
+    /// Exit once the mission is over instead of keeping the dashboard up until Ctrl-C.
+    #[arg(long)]
+    exit_when_done: bool,
     #[command(flatten)]
     spec: SpecArgs,
 }
@@ -54,7 +63,7 @@ pub struct Deployment {
 
 impl Deployment {
     /// What the demo starts, in order: the coordinator (router) first, then the agents.
-    pub fn services(endpoint: &str, prefix: &Prefix, agents: u32) -> Vec<Service> {
+    pub fn services(endpoint: &str, prefix: &Prefix, agents: u32, web_listen: SocketAddr) -> Vec<Service> {
         let mut services = vec![Service {
             name: "coordinator".into(),
             binary: "coordinator",
@@ -81,13 +90,20 @@ impl Deployment {
                 "--prefix".into(),
                 prefix.to_string(),
                 "--listen".into(),
-                WEB_LISTEN.into(),
+                web_listen.to_string(),
             ],
         });
         services
     }
 
-    pub fn start(port: u16, agents: u32) -> anyhow::Result<Self> {
+    pub fn start(port: u16, agents: u32, web_listen: SocketAddr) -> anyhow::Result<Self> {
+        // Said here, before anything starts: the web process would only log it and exit.
+        if let Err(error) = TcpListener::bind(web_listen) {
+            bail!(
+                "the dashboard's address {web_listen} is not free ({error}): is another `swarm demo` \
+                 running? Pass --web-listen with another address, e.g. --web-listen 127.0.0.1:8081"
+            );
+        }
         let port = if port == 0 { wire::session::free_port().context("binding a free port")? } else { port };
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let prefix: Prefix = format!("demo-{}", std::process::id()).parse().context("prefix")?;
@@ -98,7 +114,7 @@ impl Deployment {
             .context("executable directory")?;
         let mut deployment =
             Self { endpoint: endpoint.clone(), prefix: prefix.clone(), children: Vec::new() };
-        for service in Self::services(&endpoint, &prefix, agents) {
+        for service in Self::services(&endpoint, &prefix, agents, web_listen) {
             let path = dir.join(service.binary);
             if !path.exists() && service.binary == "web" {
                 println!(
@@ -118,7 +134,7 @@ impl Deployment {
                 .with_context(|| format!("starting {}", service.name))?;
             println!("started {} (pid {})", service.name, child.id());
             if service.binary == "web" {
-                println!("dashboard: http://{WEB_LISTEN}/");
+                println!("dashboard: http://{web_listen}/");
             }
             deployment.children.push((service.name, child));
         }
@@ -138,7 +154,7 @@ impl Drop for Deployment {
 
 async fn demo_async(args: DemoArgs) -> anyhow::Result<()> {
     let spec = args.spec.to_spec();
-    let deployment = Deployment::start(args.port, spec.followers + 1)?;
+    let deployment = Deployment::start(args.port, spec.followers + 1, args.web_listen)?;
     let remote = Remote {
         connect: vec![deployment.endpoint.clone()],
         prefix: deployment.prefix.clone(),
@@ -222,6 +238,13 @@ async fn demo_async(args: DemoArgs) -> anyhow::Result<()> {
             () = &mut limit => bail!("the mission did not complete in time"),
             () = &mut interrupted => bail!("interrupted"),
         }
+    }
+    if !args.exit_when_done {
+        println!(
+            "mission over; the dashboard stays up at http://{}/ to start more missions. Ctrl-C stops everything.",
+            args.web_listen
+        );
+        interrupted.await;
     }
     let _ = session.close().await;
     drop(deployment);

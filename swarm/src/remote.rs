@@ -124,9 +124,9 @@ pub struct SpecArgs {
     /// realtime or lockstep.
     #[arg(long, default_value = "realtime", value_parser = parse_clock)]
     pub clock: ClockMode,
-    /// Mission length (s); default: the scenario's own.
+    /// Mission length (s); default: the scenario's own. Spelled as in `swarm sim`.
     #[arg(long)]
-    pub duration: Option<f64>,
+    pub duration_s: Option<f64>,
     /// Named circumstance: nominal, disturbed, plus30, minus30, leader-only, mass20.
     #[arg(long, default_value = "nominal")]
     pub circumstance: String,
@@ -169,7 +169,7 @@ impl SpecArgs {
             followers: self.followers,
             leader: self.leader,
             clock: self.clock,
-            duration_s: self.duration,
+            duration_s: self.duration_s,
             circumstance: self.circumstance.clone(),
             publish_every_steps: self.publish_every,
             reference: None,

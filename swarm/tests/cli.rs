@@ -125,3 +125,14 @@ fn mission_reform_without_a_change_is_a_usage_error() {
         .expect("runs");
     assert_eq!(both.status.code(), Some(2), "--shape and --geometry conflict");
 }
+
+#[test]
+fn demo_says_when_the_dashboard_address_is_taken_before_starting_anything() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let addr = taken.local_addr().expect("address");
+    let out = swarm().args(["demo", "--web-listen", &addr.to_string()]).output().expect("runs");
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains(&format!("{addr} is not free")) && stderr.contains("--web-listen"), "{stderr}");
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("started"), "nothing may start");
+}

@@ -234,7 +234,7 @@ fn a_mission_flies_across_namespaces_and_survives_a_cut_link() {
             &prefix,
             "--followers",
             "3",
-            "--duration",
+            "--duration-s",
             &MISSION_S.to_string(),
         ]),
         Duration::from_secs(15),

@@ -411,3 +411,14 @@ async fn the_dashboard_is_served_without_external_resources() {
         );
     }
 }
+
+#[tokio::test]
+async fn idle_heartbeats_are_not_a_mission() {
+    let t = test_app(None, &[]);
+    feed(&t, sample(4, 0, Role::Unassigned, [0.0, 0.0, 0.0], 0.0, None)).await;
+    feed(&t, sample(5, 3, Role::Leader, [1.0, 0.0, 1.0], 2.0, None)).await;
+    let (status, _, list) = call(&t.app, get("/api/missions")).await;
+    assert_eq!(status, StatusCode::OK);
+    let ids: Vec<u64> = list.as_array().unwrap().iter().filter_map(|m| m["id"].as_u64()).collect();
+    assert_eq!(ids, [3], "{list}");
+}

@@ -115,12 +115,18 @@ fn summary(id: u64, record: Option<&MissionRecord>, snap: Option<&MissionSnapsho
     }
 }
 
-/// List the missions started here or seen on the telemetry.
+/// List the missions started here or seen on the telemetry. Mission 0 is not one: idle agents
+/// publish their heartbeat states with mission 0 (WIRE.md), so it is left out.
 #[utoipa::path(get, path = "/api/missions", tag = "missions", responses((status = 200, body = Vec<MissionSummary>)))]
 pub async fn list(State(app): State<AppState>) -> Result<Json<Vec<MissionSummary>>, AppError> {
     let snaps = app.telemetry.missions().await?;
     let records = app.registry.all();
-    let mut ids: Vec<u64> = records.iter().map(|r| r.created.id).chain(snaps.iter().map(|s| s.id)).collect();
+    let mut ids: Vec<u64> = records
+        .iter()
+        .map(|r| r.created.id)
+        .chain(snaps.iter().map(|s| s.id))
+        .filter(|id| *id != 0)
+        .collect();
     ids.sort_unstable();
     ids.dedup();
     Ok(Json(
