@@ -41,12 +41,10 @@ impl Rms {
         self.sum_sq += x * x;
         self.n += 1;
     }
-    fn value(&self) -> f64 {
-        if self.n == 0 {
-            0.0
-        } else {
-            (self.sum_sq / self.n as f64).sqrt()
-        }
+    /// None when nothing was sampled (e.g. after the transient of a run shorter than it): an
+    /// empty RMS is `null` in the JSON, as in the coordinator's metrics, never 0.
+    fn value(&self) -> Option<f64> {
+        (self.n > 0).then(|| (self.sum_sq / self.n as f64).sqrt())
     }
 }
 
@@ -127,17 +125,17 @@ impl PulseTracker {
 #[derive(Debug, Clone, Serialize)]
 pub struct VehicleMetrics {
     pub role: &'static str,
-    pub rmse_m: f64,
-    pub rmse_after_m: f64,
-    pub peak_after_m: f64,
+    pub rmse_m: Option<f64>,
+    pub rmse_after_m: Option<f64>,
+    pub peak_after_m: Option<f64>,
     pub overshoot_m: Option<f64>,
     pub distance_rmse_m: Option<f64>,
     pub distance_rmse_after_m: Option<f64>,
     pub distance_peak_after_m: Option<f64>,
-    pub yaw_rmse_rad: f64,
-    pub yaw_rmse_after_rad: f64,
-    pub thrust_rms_n: f64,
-    pub torque_rms_nm: f64,
+    pub yaw_rmse_rad: Option<f64>,
+    pub yaw_rmse_after_rad: Option<f64>,
+    pub thrust_rms_n: Option<f64>,
+    pub torque_rms_nm: Option<f64>,
     pub l2_gain: Option<f64>,
     pub pulses: Vec<PulseMetrics>,
 }
@@ -146,12 +144,12 @@ pub struct VehicleMetrics {
 /// headline numbers of the per-vehicle entries.
 #[derive(Debug, Clone, Serialize)]
 pub struct RunMetrics {
-    pub leader_rmse_m: f64,
-    pub leader_rmse_after_m: f64,
-    pub formation_rmse_m: f64,
-    pub formation_rmse_after_m: f64,
-    pub distance_rmse_m: f64,
-    pub distance_rmse_after_m: f64,
+    pub leader_rmse_m: Option<f64>,
+    pub leader_rmse_after_m: Option<f64>,
+    pub formation_rmse_m: Option<f64>,
+    pub formation_rmse_after_m: Option<f64>,
+    pub distance_rmse_m: Option<f64>,
+    pub distance_rmse_after_m: Option<f64>,
     pub vehicles: Vec<VehicleMetrics>,
     pub steps: u64,
     pub finite: bool,
@@ -275,11 +273,11 @@ impl MetricsObserver {
                     role: if follower { "follower" } else { "leader" },
                     rmse_m: t.err.all.value(),
                     rmse_after_m: t.err.after.value(),
-                    peak_after_m: t.err.peak_after,
+                    peak_after_m: (t.err.after.n > 0).then_some(t.err.peak_after),
                     overshoot_m: t.err.overshoot,
-                    distance_rmse_m: follower.then(|| t.dist.all.value()),
-                    distance_rmse_after_m: follower.then(|| t.dist.after.value()),
-                    distance_peak_after_m: follower.then_some(t.dist.peak_after),
+                    distance_rmse_m: follower.then(|| t.dist.all.value()).flatten(),
+                    distance_rmse_after_m: follower.then(|| t.dist.after.value()).flatten(),
+                    distance_peak_after_m: (follower && t.dist.after.n > 0).then_some(t.dist.peak_after),
                     yaw_rmse_rad: t.yaw_all.value(),
                     yaw_rmse_after_rad: t.yaw_after.value(),
                     thrust_rms_n: t.thrust.value(),
@@ -298,12 +296,13 @@ impl MetricsObserver {
                 }
             })
             .collect();
-        let worst = |f: fn(&VehicleMetrics) -> Option<f64>| vehicles.iter().filter_map(f).fold(0.0, f64::max);
+        // The worst vehicle's value; None when no vehicle has one.
+        let worst = |f: fn(&VehicleMetrics) -> Option<f64>| vehicles.iter().filter_map(f).reduce(f64::max);
         RunMetrics {
-            leader_rmse_m: vehicles.first().map_or(0.0, |v| v.rmse_m),
-            leader_rmse_after_m: vehicles.first().map_or(0.0, |v| v.rmse_after_m),
-            formation_rmse_m: worst(|v| (v.role == "follower").then_some(v.rmse_m)),
-            formation_rmse_after_m: worst(|v| (v.role == "follower").then_some(v.rmse_after_m)),
+            leader_rmse_m: vehicles.first().and_then(|v| v.rmse_m),
+            leader_rmse_after_m: vehicles.first().and_then(|v| v.rmse_after_m),
+            formation_rmse_m: worst(|v| if v.role == "follower" { v.rmse_m } else { None }),
+            formation_rmse_after_m: worst(|v| if v.role == "follower" { v.rmse_after_m } else { None }),
             distance_rmse_m: worst(|v| v.distance_rmse_m),
             distance_rmse_after_m: worst(|v| v.distance_rmse_after_m),
             vehicles,

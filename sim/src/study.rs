@@ -109,6 +109,11 @@ fn run_case(case: &Case, out: &Path, log_hz: f64) -> Result<RunMetrics, OutputEr
     run_to_dir(&spec, &OutputOptions { log_hz }, &out.join(case.dir_name()), &title)
 }
 
+/// `-` for a metric that has no value (nothing sampled).
+fn fmt_opt_m(x: Option<f64>) -> String {
+    x.map_or("-".into(), fmt_m)
+}
+
 fn fmt_m(x: f64) -> String {
     if x >= 0.1 {
         format!("{x:.3}")
@@ -186,10 +191,10 @@ pub fn report(results: &[CaseResult], spec: &RunSpec, wall_s: f64) -> String {
             res.case.scenario,
             res.case.circumstance,
             res.case.controller,
-            fmt_m(m.leader_rmse_after_m),
-            fmt_m(m.formation_rmse_after_m),
-            fmt_m(m.distance_rmse_after_m),
-            f.map_or("-".into(), |f| fmt_m(f.peak_after_m)),
+            fmt_opt_m(m.leader_rmse_after_m),
+            fmt_opt_m(m.formation_rmse_after_m),
+            fmt_opt_m(m.distance_rmse_after_m),
+            fmt_opt_m(f.and_then(|f| f.peak_after_m)),
             f.and_then(|f| f.overshoot_m).map_or("-".into(), fmt_m),
             recovery_text(worst_recovery(m)),
             l2_text(m)
@@ -227,10 +232,11 @@ fn verdict(results: &[CaseResult], gamma: f64) -> String {
             continue;
         };
         let name = format!("{} {}", h.case.scenario, h.case.circumstance);
-        let (eh, eb) = (
-            h.metrics.formation_rmse_after_m.max(h.metrics.leader_rmse_after_m),
-            b.metrics.formation_rmse_after_m.max(b.metrics.leader_rmse_after_m),
-        );
+        // The larger of the leader's and the worst follower's error; no sample counts as none.
+        let error = |m: &RunMetrics| {
+            [m.formation_rmse_after_m, m.leader_rmse_after_m].into_iter().flatten().fold(0.0, f64::max)
+        };
+        let (eh, eb) = (error(&h.metrics), error(&b.metrics));
         smaller.1 += 1;
         if eh < eb {
             smaller.0 += 1;

@@ -19,16 +19,9 @@ fn path1_nominal_both_controllers_hold_formation_under_5_cm() {
     for c in [ControllerKind::Hinf, ControllerKind::Ibs] {
         let m = fly("path1", Circumstance::Nominal, c);
         assert!(m.finite);
-        assert!(
-            m.vehicles[1].peak_after_m < 0.05,
-            "{c}: peak formation error after transient {}",
-            m.vehicles[1].peak_after_m
-        );
-        assert!(
-            m.vehicles[0].peak_after_m < 0.05,
-            "{c}: peak leader error after transient {}",
-            m.vehicles[0].peak_after_m
-        );
+        let peak = |i: usize| m.vehicles[i].peak_after_m.expect("flown after the transient");
+        assert!(peak(1) < 0.05, "{c}: peak formation error after transient {}", peak(1));
+        assert!(peak(0) < 0.05, "{c}: peak leader error after transient {}", peak(0));
     }
 }
 
@@ -54,8 +47,9 @@ fn model_error_shows_the_missing_integral_of_h_infinity() {
     // +30 % mass under a PD law settles 0.3 g / K_p = 0.736 m low; IBS integrates it away.
     let h = fly("path1", Circumstance::Plus30, ControllerKind::Hinf);
     let b = fly("path1", Circumstance::Plus30, ControllerKind::Ibs);
-    assert!((h.leader_rmse_after_m - 0.3 * 9.81 / 4.0).abs() < 1e-3, "{}", h.leader_rmse_after_m);
-    assert!(b.leader_rmse_after_m < 0.01, "{}", b.leader_rmse_after_m);
+    let (h, b) = (h.leader_rmse_after_m.expect("sampled"), b.leader_rmse_after_m.expect("sampled"));
+    assert!((h - 0.3 * 9.81 / 4.0).abs() < 1e-3, "{h}");
+    assert!(b < 0.01, "{b}");
 }
 
 #[test]
@@ -66,7 +60,8 @@ fn more_followers_fly_collision_free_and_in_formation() {
     let m = evaluate(&s, &mut []);
     assert_eq!(m.vehicles.len(), 5);
     for v in &m.vehicles[1..] {
-        assert!(v.peak_after_m < 0.05, "{}", v.peak_after_m);
+        let peak = v.peak_after_m.expect("flown after the transient");
+        assert!(peak < 0.05, "{peak}");
     }
 }
 
@@ -84,6 +79,23 @@ fn two_runs_give_bit_identical_logs() {
     assert_eq!(a.iter().filter(|&&c| c == b'\n').count(), 25_001, "one header and a row per step");
     assert!(a == b, "logs differ");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_run_shorter_than_the_transient_has_null_after_transient_metrics() {
+    let mut s = spec("path1", Circumstance::Nominal, ControllerKind::Hinf);
+    s.duration_s = 2.0;
+    let m = evaluate(&s, &mut []);
+    assert!(m.leader_rmse_m.is_some_and(f64::is_finite));
+    assert_eq!(
+        (m.leader_rmse_after_m, m.formation_rmse_after_m, m.distance_rmse_after_m),
+        (None, None, None)
+    );
+    let json = serde_json::to_value(&m).expect("json");
+    assert!(
+        json["vehicles"][1]["rmse_after_m"].is_null() && json["vehicles"][1]["peak_after_m"].is_null(),
+        "{json}"
+    );
 }
 
 #[test]

@@ -99,10 +99,17 @@ pub fn sim(args: SimArgs) -> Result<(), Failure> {
     let m = sim::output::run_to_dir(&spec, &opts, &args.out, &title)
         .with_context(|| format!("writing {}", args.out.display()))?;
     println!("{title}: {} steps in {:.3} s", m.steps, started.elapsed().as_secs_f64());
-    println!("leader RMSE {:.4} m (after transient {:.2e} m)", m.leader_rmse_m, m.leader_rmse_after_m);
+    // A metric with nothing sampled (e.g. after the transient of a short run) prints as `-`.
+    let (f, e) = (
+        |x: Option<f64>| x.map_or("-".into(), |x| format!("{x:.4}")),
+        |x: Option<f64>| x.map_or("-".into(), |x| format!("{x:.2e}")),
+    );
+    println!("leader RMSE {} m (after transient {} m)", f(m.leader_rmse_m), e(m.leader_rmse_after_m));
     println!(
-        "formation RMSE {:.4} m (after transient {:.2e} m), distance RMSE {:.4} m",
-        m.formation_rmse_m, m.formation_rmse_after_m, m.distance_rmse_m
+        "formation RMSE {} m (after transient {} m), distance RMSE {} m",
+        f(m.formation_rmse_m),
+        e(m.formation_rmse_after_m),
+        f(m.distance_rmse_m)
     );
     println!("wrote {}/{{log.csv, metrics.json, path3d.svg, yaw.svg, distance.svg}}", args.out.display());
     Ok(())
