@@ -162,6 +162,14 @@ function follow(id) {
   $("report-link").hidden = true;
   $("events").innerHTML = "";
   ui.dirty = true;
+  // Joined during the mission: the header comes from the API now, not from the next event.
+  api("GET", `/api/missions/${id}`).then((r) => {
+    if (!r.ok || ui.mission !== id) return;
+    const d = r.data, c = d.coordinator;
+    showEpoch(c ? c.epoch : d.epoch, c ? c.leader : d.leader);
+    if (d.lifecycle) ui.lifecycle = d.lifecycle;
+    ui.dirty = true;
+  });
 }
 
 async function stopMission() {
@@ -343,14 +351,20 @@ function drawView(id, ix, iy, xl, yl) {
   }
 }
 
-function drawSeries(id, map, yl) {
+// A time series in metres; under 10 cm it is drawn in millimetres, so the ticks do not all
+// read 0.0.
+function drawSeries(id, map, name) {
   const c = $(id), ctx = c.getContext("2d"), w = c.width, h = c.height;
+  let top = 0;
+  for (const s of map.values()) for (const p of s) top = Math.max(top, Math.abs(p[1]));
+  const mm = top > 0 && top < 0.1, k = mm ? 1000 : 1;
+  const scaled = new Map([...map].map(([aid, pts]) => [aid, pts.map((p) => [p[0], p[1] * k])]));
   const all = [];
-  for (const s of map.values()) for (const p of s) all.push(p);
+  for (const s of scaled.values()) for (const p of s) all.push(p);
   const b = bounds(all, false, w, h);
   b.y0 = Math.min(b.y0, 0);
-  const s = axes(ctx, b, w, h, "t [s]", yl);
-  for (const [aid, pts] of map) line(ctx, pts, s, color(aid), 2);
+  const s = axes(ctx, b, w, h, "t [s]", `${name} [${mm ? "mm" : "m"}]`);
+  for (const [aid, pts] of scaled) line(ctx, pts, s, color(aid), 2);
 }
 
 function drawRoster() {
@@ -378,8 +392,8 @@ function render() {
     ui.dirty = false;
     drawView("top", 0, 1, "x [m]", "y [m]");
     drawView("side", 0, 2, "x [m]", "z [m]");
-    drawSeries("dist", ui.dist, "d [m]");
-    drawSeries("err", ui.err, "e [m]");
+    drawSeries("dist", ui.dist, "d");
+    drawSeries("err", ui.err, "e");
     drawRoster();
     updateLeaderOptions();
     const mine = [...ui.agents.values()].filter((a) => a.mission === ui.mission);
