@@ -20,16 +20,23 @@
 //!   in the `handlers` module docs.
 
 use control::formation::{check_separation, shape, spread};
-use control::{HinfDesign, HinfGains, IbsGains};
+use control::{HinfDesign, HinfGains, HinfIDesign, IbsGains};
 use nalgebra::Vector3;
 use plant::VehicleParams;
 use sim::scenario::WAYPOINTS;
 use sim::{Circumstance, ControllerKind, Scenario};
-use wire::{AgentId, ControllerSpec, FormationSpec, Geometry, MissionSpec};
+use wire::{
+    bounds, AgentId, BreachAction, ControllerSpec, Failsafe, FormationSpec, Geofence, Geometry, MissionSpec,
+};
 
 pub use control::formation::MIN_SEPARATION_M;
 /// Control and integration step of every mission (MODEL.md section 2).
 pub const DT_S: f64 = 1e-3;
+// The wire bounds restate limits of the flight core (wire depends on no workspace crate).
+const _: () = assert!(bounds::MAX_FOLLOWERS as usize == sim::config::MAX_FOLLOWERS);
+const _: () = assert!(bounds::MAX_CRUISE_MPS == sim::reference::MAX_CRUISE_MPS);
+const _: () = assert!(bounds::MAX_DT_S >= DT_S && bounds::MIN_DT_S <= DT_S);
+
 /// Shape name that selects the scenario's own geometry.
 pub const SCENARIO_SHAPE: &str = "scenario";
 
@@ -46,6 +53,8 @@ pub struct MissionPlan {
     pub geometries: Vec<Geometry>,
     /// Start positions, leader first then followers in order.
     pub starts: Vec<[f64; 3]>,
+    /// The spec's failsafe parameters with the geofence resolved (always `Some`).
+    pub failsafe: Failsafe,
 }
 
 impl MissionPlan {
@@ -65,7 +74,8 @@ fn to_control(g: &Geometry) -> control::Geometry {
 /// The controller and its final gains. H-infinity: the design of Theorem 2 for `gamma` and the
 /// weights (the defaults of MODEL.md section 5 for what is not given), or the explicit gains checked against every
 /// condition of it; a refusal names the violated condition. IBS: the explicit or default
-/// gains, validated, with the H-infinity attitude gains (the offline runner's choice).
+/// gains, validated, with the H-infinity attitude gains (the offline runner's choice). hinf-i:
+/// designed from `gamma` and the weights (explicit gains refused); a refusal names (D1).
 pub fn controller(spec: &MissionSpec) -> Result<ControllerSpec, String> {
     let kind: ControllerKind = spec.controller.parse()?;
     let j = VehicleParams::TABLE_I.inertia_kg_m2;
@@ -74,21 +84,31 @@ pub fn controller(spec: &MissionSpec) -> Result<ControllerSpec, String> {
     if let Some(w) = &spec.weights {
         (design.w1, design.w2, design.w3, design.w4) = (w.w1.into(), w.w2.into(), w.w3.into(), w.w4.into());
     }
-    let g = match &spec.hinf_gains {
-        Some(k) => {
-            HinfGains { k_p: k.k_p.into(), k_v: k.k_v.into(), k_zeta: k.k_zeta.into(), k_eta: k.k_eta.into() }
-        }
-        None => design.design(&j).map_err(|e| format!("gains fail Theorem 2: {e}"))?,
+    let hinf_gains = || {
+        let g = match &spec.hinf_gains {
+            Some(k) => HinfGains {
+                k_p: k.k_p.into(),
+                k_v: k.k_v.into(),
+                k_zeta: k.k_zeta.into(),
+                k_eta: k.k_eta.into(),
+            },
+            None => design.design(&j).map_err(|e| format!("gains fail Theorem 2: {e}"))?,
+        };
+        design.check(&g, &j).map_err(|e| format!("gains fail Theorem 2: {e}"))?;
+        Ok::<_, String>(g)
     };
-    design.check(&g, &j).map_err(|e| format!("gains fail Theorem 2: {e}"))?;
     Ok(match kind {
-        ControllerKind::Hinf => ControllerSpec::Hinf {
-            k_p: g.k_p.into(),
-            k_v: g.k_v.into(),
-            k_zeta: g.k_zeta.into(),
-            k_eta: g.k_eta.into(),
-        },
+        ControllerKind::Hinf => {
+            let g = hinf_gains()?;
+            ControllerSpec::Hinf {
+                k_p: g.k_p.into(),
+                k_v: g.k_v.into(),
+                k_zeta: g.k_zeta.into(),
+                k_eta: g.k_eta.into(),
+            }
+        }
         ControllerKind::Ibs => {
+            let g = hinf_gains()?;
             let ibs = spec.ibs_gains.map_or_else(IbsGains::default, |i| IbsGains {
                 b: i.b.into(),
                 c: i.c.into(),
@@ -103,6 +123,24 @@ pub fn controller(spec: &MissionSpec) -> Result<ControllerSpec, String> {
                 k_eta: g.k_eta.into(),
             }
         }
+        ControllerKind::HinfI => {
+            if spec.hinf_gains.is_some() {
+                return Err(
+                    "hinf-i designs its gains from gamma and the weights; explicit gains are for hinf".into(),
+                );
+            }
+            let i = HinfIDesign { hinf: design, ..HinfIDesign::default() }
+                .design(&j)
+                .map_err(|e| format!("gains fail the hinf-i design: {e}"))?;
+            ControllerSpec::HinfI {
+                k_p: i.hinf.k_p.into(),
+                k_v: i.hinf.k_v.into(),
+                k_zeta: i.hinf.k_zeta.into(),
+                k_eta: i.hinf.k_eta.into(),
+                observer_rad_s: i.observer_rad_s.into(),
+            }
+        }
+        ControllerKind::IbsUnprotected => return Err(format!("{kind} is for offline comparison only")),
     })
 }
 
@@ -159,19 +197,12 @@ fn formation(
 
 /// Validates `spec` against the live agents (ascending) and plans it; the error is the reason
 /// given to the client.
+///
+/// Every number is first checked against its documented bound ([`wire::bounds::mission_spec`]),
+/// and the follower count against the live roster, before anything is sized by it.
 pub fn plan(spec: &MissionSpec, live: &[AgentId]) -> Result<MissionPlan, String> {
-    let scenario = scenario(spec)?;
-    spec.circumstance.parse::<Circumstance>().map_err(|e| e.to_string())?;
-    let controller = controller(spec)?;
-    if spec.publish_every_steps == 0 {
-        return Err("publish_every_steps must be >= 1".into());
-    }
-    let duration_s = spec.duration_s.unwrap_or(scenario.duration_s);
-    if !(duration_s.is_finite() && duration_s > 0.0) {
-        return Err(format!("duration must be a finite number of seconds > 0, got {duration_s}"));
-    }
+    bounds::mission_spec(spec).map_err(|e| e.to_string())?;
     let n = spec.followers as usize;
-    let (geometries, follower_starts) = formation(spec, &scenario, n)?;
     if live.len() < n + 1 {
         return Err(format!(
             "not enough agents: the mission needs {} (1 leader + {n} followers), {} live",
@@ -179,6 +210,13 @@ pub fn plan(spec: &MissionSpec, live: &[AgentId]) -> Result<MissionPlan, String>
             live.len()
         ));
     }
+    let scenario = scenario(spec)?;
+    spec.circumstance.parse::<Circumstance>().map_err(|e| e.to_string())?;
+    let controller = controller(spec)?;
+    // A waypoint path's own length is bounded too (far points at a low cruise speed).
+    let duration_s = bounds::duration_s("duration_s", spec.duration_s.unwrap_or(scenario.duration_s))
+        .map_err(|e| e.to_string())?;
+    let (geometries, follower_starts) = formation(spec, &scenario, n)?;
     let leader = match spec.leader {
         Some(id) if live.contains(&id) => id,
         Some(id) => return Err(format!("requested leader {id} is not live")),
@@ -187,6 +225,7 @@ pub fn plan(spec: &MissionSpec, live: &[AgentId]) -> Result<MissionPlan, String>
     let followers: Vec<AgentId> = live.iter().copied().filter(|id| *id != leader).take(n).collect();
     let mut starts = vec![scenario.leader_start.into()];
     starts.extend(follower_starts);
+    let failsafe = failsafe(spec, &scenario, duration_s, &starts, &geometries)?;
     Ok(MissionPlan {
         spec: spec.clone(),
         scenario,
@@ -196,7 +235,77 @@ pub fn plan(spec: &MissionSpec, live: &[AgentId]) -> Result<MissionPlan, String>
         followers,
         geometries,
         starts,
+        failsafe,
     })
+}
+
+/// Margin of the default geofence around everything the mission plans to fly (m): room for
+/// the transients of the disturbed circumstances without ever fencing a nominal flight.
+pub const GEOFENCE_MARGIN_M: f64 = 10.0;
+/// Lowest z of the default geofence (m): below the ground, so landing never breaches it.
+pub const GEOFENCE_FLOOR_M: f64 = -1.0;
+
+/// The spec's failsafe parameters (defaults for what is not given), checked, with the geofence
+/// resolved: the client's box, which must contain every start, or the default box: the
+/// reference sampled every 0.1 s and the starts, grown by the largest formation distance plus
+/// [`GEOFENCE_MARGIN_M`], from [`GEOFENCE_FLOOR_M`] up.
+pub fn failsafe(
+    spec: &MissionSpec,
+    scenario: &Scenario,
+    duration_s: f64,
+    starts: &[[f64; 3]],
+    geometries: &[Geometry],
+) -> Result<Failsafe, String> {
+    let f = spec.failsafe.unwrap_or_default();
+    if f.land_after_ms == 0 {
+        return Err("failsafe.land_after_ms must be >= 1".into());
+    }
+    if !(f.min_separation_m.is_finite() && f.min_separation_m > 0.0 && f.min_separation_m <= 100.0) {
+        return Err(format!("failsafe.min_separation_m must be in (0, 100] m, got {}", f.min_separation_m));
+    }
+    if !(f.land_speed_mps.is_finite() && f.land_speed_mps > 0.0 && f.land_speed_mps <= 5.0) {
+        return Err(format!("failsafe.land_speed_mps must be in (0, 5] m/s, got {}", f.land_speed_mps));
+    }
+    let fence = match f.geofence {
+        Some(g) => {
+            let finite = g.min_m.iter().chain(&g.max_m).all(|v| v.is_finite());
+            if !finite || (0..3).any(|i| g.min_m[i] >= g.max_m[i]) {
+                return Err("failsafe.geofence needs finite bounds with min_m < max_m on every axis".into());
+            }
+            if let Some(p) = starts.iter().find(|p| (0..3).any(|i| p[i] < g.min_m[i] || p[i] > g.max_m[i])) {
+                return Err(format!("failsafe.geofence does not contain the start position {p:?}"));
+            }
+            g
+        }
+        None => default_geofence(scenario, duration_s, starts, geometries),
+    };
+    Ok(Failsafe { geofence: Some(fence), ..f })
+}
+
+fn default_geofence(
+    scenario: &Scenario,
+    duration_s: f64,
+    starts: &[[f64; 3]],
+    geometries: &[Geometry],
+) -> Geofence {
+    let samples = (duration_s / 0.1).ceil().clamp(1.0, 1e6) as usize;
+    let path = (0..=samples).map(|i| {
+        let p = scenario.reference.sample(duration_s * i as f64 / samples as f64).p;
+        [p.x, p.y, p.z]
+    });
+    let (mut min_m, mut max_m) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for p in path.chain(starts.iter().copied()) {
+        for i in 0..3 {
+            min_m[i] = min_m[i].min(p[i]);
+            max_m[i] = max_m[i].max(p[i]);
+        }
+    }
+    let reach = geometries.iter().map(|g| g.d_m.abs()).fold(0.0, f64::max) + GEOFENCE_MARGIN_M;
+    Geofence {
+        min_m: [min_m[0] - reach, min_m[1] - reach, GEOFENCE_FLOOR_M.min(min_m[2] - reach)],
+        max_m: [max_m[0] + reach, max_m[1] + reach, max_m[2] + reach],
+        on_breach: BreachAction::Hold,
+    }
 }
 
 /// The scenario flown: the named one, or the waypoint path (which needs the name `waypoints`,
@@ -267,6 +376,9 @@ pub fn reform(
 }
 
 #[cfg(test)]
+mod bounds_tests;
+
+#[cfg(test)]
 mod tests {
     use super::*;
     use wire::ClockMode;
@@ -287,6 +399,7 @@ mod tests {
             weights: None,
             hinf_gains: None,
             ibs_gains: None,
+            failsafe: None,
         }
     }
 
@@ -356,7 +469,7 @@ mod tests {
         refuse(&|t| t.scenario = "path1".into(), "needs scenario \"waypoints\"");
         refuse(
             &|t| t.reference = Some(wire::WaypointReference { points_m: vec![[0.0; 3]], cruise_mps: 1.0 }),
-            "at least 2 points",
+            "reference.points_m: must be between 2 and 1000, got 1",
         );
         refuse(
             &|t| {
@@ -365,14 +478,14 @@ mod tests {
                     cruise_mps: 1.0,
                 })
             },
-            "waypoint 1 is not finite",
+            "reference.points_m[1][0]: must be a finite number",
         );
         refuse(
             &|t| {
                 t.reference =
                     Some(wire::WaypointReference { points_m: vec![[0.0; 3], [1.0; 3]], cruise_mps: 0.0 })
             },
-            "cruise speed",
+            "reference.cruise_mps",
         );
         s.reference = None;
         assert!(plan(&s, &ids(4)).expect_err("no such scenario").contains("waypoints"));
@@ -417,6 +530,27 @@ mod tests {
         assert_eq!((b, k_zeta), ([3.0; 3], [2.0; 3]));
         s.ibs_gains = Some(wire::IbsGainSet { b: [3.0; 3], c: [2.0, -1.0, 2.0], k: [1.0; 3] });
         assert!(controller(&s).expect_err("c").contains("IBS gains: c on y must be > 0"));
+    }
+
+    #[test]
+    fn hinf_i_is_designed_from_gamma_and_refused_by_its_named_conditions() {
+        let mut s = spec();
+        s.controller = "hinf-i".into();
+        let ControllerSpec::HinfI { k_p, observer_rad_s, .. } = controller(&s).expect("design") else {
+            panic!("hinf-i")
+        };
+        // Theorem 2 at gamma_T = sqrt 3: K_p = sqrt(3/2 * 12).
+        assert!((k_p[0] - 18f64.sqrt()).abs() < 1e-12, "{}", k_p[0]);
+        assert_eq!(observer_rad_s, [20.0; 3]);
+        s.gamma = Some(1.3);
+        assert!(controller(&s).expect_err("gamma").contains("(D1)"));
+        s.gamma = None;
+        s.hinf_gains =
+            Some(wire::HinfGainSet { k_p: [5.0; 3], k_v: [5.0; 3], k_zeta: [3.0; 3], k_eta: [1.0; 3] });
+        assert!(controller(&s).expect_err("explicit").contains("explicit gains are for hinf"));
+        s.hinf_gains = None;
+        s.controller = "ibs-unprotected".into();
+        assert!(controller(&s).expect_err("offline").contains("offline comparison only"));
     }
 
     #[test]

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::common::{ClockMode, Geometry, Role, WaypointReference};
+use crate::common::{ClockMode, Failsafe, Geometry, Role, WaypointReference};
 use crate::ids::AgentId;
 
 /// Controller and its gains, per axis: `[x, y, z]` for translation gains, `[phi, theta, psi]`
@@ -12,8 +12,11 @@ use crate::ids::AgentId;
 pub enum ControllerSpec {
     /// 0: H-infinity law (MODEL.md section 5).
     Hinf { k_p: [f64; 3], k_v: [f64; 3], k_zeta: [f64; 3], k_eta: [f64; 3] },
-    /// 1: integral backstepping (MODEL.md section 6).
+    /// 1: integral backstepping (MODEL.md section 6), protected against integral windup.
     Ibs { b: [f64; 3], c: [f64; 3], k: [f64; 3], k_zeta: [f64; 3], k_eta: [f64; 3] },
+    /// 2: hinf-i, H-infinity with a disturbance observer of bandwidth `observer_rad_s`
+    /// (`docs/MODEL-hinf-i.md`).
+    HinfI { k_p: [f64; 3], k_v: [f64; 3], k_zeta: [f64; 3], k_eta: [f64; 3], observer_rad_s: [f64; 3] },
 }
 
 /// Everything an agent needs to fly its part of a mission; published on
@@ -52,6 +55,9 @@ pub struct Assignment {
     /// The leader's reference through waypoints; `Some` exactly when `scenario` is
     /// `"waypoints"`. Every member gets it (a follower may become the leader).
     pub reference: Option<WaypointReference>,
+    /// Land delay, separation, descent speed and the geofence (resolved: the coordinator has
+    /// filled in the default box).
+    pub failsafe: Failsafe,
 }
 
 /// Lockstep clock on `swarm/{prefix}/clock`: "compute control step `step`". The next tick comes

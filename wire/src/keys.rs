@@ -9,6 +9,7 @@
 //! | `swarm/{prefix}/clock` | `ClockTick` | coordinator publishes |
 //! | `swarm/{prefix}/event` | `Event` | coordinator publishes |
 //! | `swarm/{prefix}/command` | `MissionRequest` -> `MissionReply` | coordinator queryable |
+//! | `swarm/{prefix}/estop` | `EStop` | any client publishes, every agent subscribes |
 //! | `swarm/{prefix}/presence/agent/{id}` | none (liveliness token) | agent |
 //! | `swarm/{prefix}/presence/coordinator` | none (liveliness token) | coordinator |
 //!
@@ -25,6 +26,7 @@
 use std::fmt;
 use std::str::FromStr;
 
+#[cfg(feature = "session")]
 use zenoh::key_expr::KeyExpr;
 
 use crate::ids::{AgentId, IdError, Prefix};
@@ -65,6 +67,8 @@ pub enum Key {
     Command { prefix: Prefix },
     /// `swarm/{prefix}/presence/agent/{id}`: the agent's liveliness token.
     AgentPresence { prefix: Prefix, agent: AgentId },
+    /// `swarm/{prefix}/estop`: `EStop`, published by any client, subscribed by every agent.
+    EStop { prefix: Prefix },
     /// `swarm/{prefix}/presence/coordinator`: the coordinator's liveliness token.
     CoordinatorPresence { prefix: Prefix },
 }
@@ -99,6 +103,10 @@ impl Key {
         Self::Command { prefix: prefix.clone() }
     }
     #[must_use]
+    pub fn estop(prefix: &Prefix) -> Self {
+        Self::EStop { prefix: prefix.clone() }
+    }
+    #[must_use]
     pub fn agent_presence(prefix: &Prefix, agent: AgentId) -> Self {
         Self::AgentPresence { prefix: prefix.clone(), agent }
     }
@@ -119,6 +127,7 @@ impl Key {
             | Self::Event { prefix }
             | Self::Command { prefix }
             | Self::AgentPresence { prefix, .. }
+            | Self::EStop { prefix }
             | Self::CoordinatorPresence { prefix } => prefix,
         }
     }
@@ -135,10 +144,12 @@ impl Key {
             Self::Clock { .. }
             | Self::Event { .. }
             | Self::Command { .. }
+            | Self::EStop { .. }
             | Self::CoordinatorPresence { .. } => None,
         }
     }
 
+    #[cfg(feature = "session")]
     /// The key as a zenoh key expression. Never fails for keys built from validated ids; the
     /// error exists so that a bug here is reported instead of panicking.
     pub fn to_keyexpr(&self) -> Result<KeyExpr<'static>, KeyError> {
@@ -158,6 +169,7 @@ impl fmt::Display for Key {
             Self::Event { .. } => write!(f, "{ROOT}/{p}/event"),
             Self::Command { .. } => write!(f, "{ROOT}/{p}/command"),
             Self::AgentPresence { agent, .. } => write!(f, "{ROOT}/{p}/presence/agent/{agent}"),
+            Self::EStop { .. } => write!(f, "{ROOT}/{p}/estop"),
             Self::CoordinatorPresence { .. } => write!(f, "{ROOT}/{p}/presence/coordinator"),
         }
     }
@@ -188,12 +200,14 @@ impl FromStr for Key {
             ["event"] => Self::Event { prefix },
             ["command"] => Self::Command { prefix },
             ["presence", "agent", id] => Self::AgentPresence { prefix, agent: agent(id)? },
+            ["estop"] => Self::EStop { prefix },
             ["presence", "coordinator"] => Self::CoordinatorPresence { prefix },
             _ => return Err(KeyError::Unknown { key: key.to_owned() }),
         })
     }
 }
 
+#[cfg(feature = "session")]
 impl TryFrom<&Key> for KeyExpr<'static> {
     type Error = KeyError;
     fn try_from(key: &Key) -> Result<Self, Self::Error> {
@@ -232,6 +246,7 @@ impl Pattern {
         }
     }
 
+    #[cfg(feature = "session")]
     /// The pattern as a zenoh key expression; see [`Key::to_keyexpr`] about the error.
     pub fn to_keyexpr(&self) -> Result<KeyExpr<'static>, KeyError> {
         to_keyexpr(self.to_string())
@@ -250,6 +265,7 @@ impl fmt::Display for Pattern {
     }
 }
 
+#[cfg(feature = "session")]
 impl TryFrom<&Pattern> for KeyExpr<'static> {
     type Error = KeyError;
     fn try_from(pattern: &Pattern) -> Result<Self, Self::Error> {
@@ -257,9 +273,10 @@ impl TryFrom<&Pattern> for KeyExpr<'static> {
     }
 }
 
+#[cfg(feature = "session")]
 fn to_keyexpr(key: String) -> Result<KeyExpr<'static>, KeyError> {
     KeyExpr::try_from(key.clone()).map_err(|e| KeyError::Zenoh { key, reason: e.to_string() })
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "session"))]
 mod tests;
