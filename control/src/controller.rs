@@ -1,7 +1,7 @@
 //! The translational laws and the controller that runs one of them.
 //!
-//! - H-infinity (SPEC section 5): `a = a_d + g e + K_p p~ + K_v v~`.
-//! - Integral backstepping (SPEC section 6), per axis with `e1 = p~`, `xi = int e1`,
+//! - H-infinity (MODEL.md section 5): `a = a_d + g e + K_p p~ + K_v v~`.
+//! - Integral backstepping (MODEL.md section 6), per axis with `e1 = p~`, `xi = int e1`,
 //!   `e2 = v~ + b e1 + k xi`: `a = a_d + (1 - b^2 + k) e1 + (b + c) e2 - b k xi + g e`.
 //!   The protected law integrates an axis only while no limit of the cascade cuts the demand
 //!   the integral would raise (conditional integration); the unprotected law is the paper's.

@@ -14,7 +14,7 @@ use crate::plan::{MissionPlan, DT_S};
 use crate::separation::Separation;
 use crate::transition::Transition;
 
-/// Leader state older than this makes a follower hold (SPEC default, WIRE.md).
+/// Leader state older than this makes a follower hold (WIRE.md).
 pub const LEADER_TIMEOUT_MS: u32 = 500;
 /// Control steps one lockstep tick covers by default (1 s of flight). The ack barrier is paid
 /// once per window and costs about as much as 100 control steps of 64 agents on two cores, so
@@ -22,7 +22,7 @@ pub const LEADER_TIMEOUT_MS: u32 = 500;
 /// with 100-step windows and 27x with 1000 (BENCHMARKS.md). A window only bounds how far the
 /// leader runs ahead; the flight is the same for any window.
 pub const LOCKSTEP_WINDOW_STEPS: u64 = 1000;
-/// Metrics skip the first seconds of the mission (SPEC section 8).
+/// Metrics skip the first seconds of the mission (MODEL.md section 8).
 pub const TRANSIENT_S: f64 = sim::metrics::TRANSIENT_S;
 
 #[derive(Debug, Clone)]
@@ -212,7 +212,7 @@ impl Mission {
         let worst = |role: Role| {
             agents
                 .iter()
-                .filter(|a| a.role == role_name(role) && a.samples > 0)
+                .filter(|a| a.role == role.name() && a.samples > 0)
                 .map(|a| a.rmse_after_m)
                 .reduce(f64::max)
         };
@@ -231,14 +231,6 @@ impl Mission {
             agents,
         };
         serde_json::to_string(&report).unwrap_or_else(|e| format!("{{\"error\":{:?}}}", e.to_string()))
-    }
-}
-
-fn role_name(role: Role) -> &'static str {
-    match role {
-        Role::Leader => "leader",
-        Role::Follower => "follower",
-        Role::Unassigned => "unassigned",
     }
 }
 
@@ -274,7 +266,7 @@ impl Track {
         let rmse = if self.samples == 0 { 0.0 } else { (self.sum_sq / self.samples as f64).sqrt() };
         AgentMetrics {
             agent: id.get(),
-            role: role_name(self.role),
+            role: self.role.name(),
             rmse_after_m: rmse,
             peak_after_m: self.peak,
             samples: self.samples,

@@ -30,7 +30,7 @@ use wire::{
 };
 
 pub use control::formation::MIN_SEPARATION_M;
-/// Control and integration step of every mission (SPEC section 2).
+/// Control and integration step of every mission (MODEL.md section 2).
 pub const DT_S: f64 = 1e-3;
 // The wire bounds restate limits of the flight core (wire depends on no workspace crate).
 const _: () = assert!(bounds::MAX_FOLLOWERS as usize == sim::config::MAX_FOLLOWERS);
@@ -72,7 +72,7 @@ fn to_control(g: &Geometry) -> control::Geometry {
 }
 
 /// The controller and its final gains. H-infinity: the design of Theorem 2 for `gamma` and the
-/// weights (SPEC defaults for what is not given), or the explicit gains checked against every
+/// weights (the defaults of MODEL.md section 5 for what is not given), or the explicit gains checked against every
 /// condition of it; a refusal names the violated condition. IBS: the explicit or default
 /// gains, validated, with the H-infinity attitude gains (the offline runner's choice). hinf-i:
 /// designed from `gamma` and the weights (explicit gains refused); a refusal names (D1).

@@ -1,4 +1,4 @@
-//! Streaming metrics of SPEC section 8, updated on every step whatever the log rate.
+//! Streaming metrics of MODEL.md section 8, updated on every step whatever the log rate.
 //!
 //! Per vehicle, the tracked error is `|p_Ld - p_L|` for the leader and `|p_Fd - p_F|` for a
 //! follower, where `p_Fd` comes from the leader's *true* state at the same step (so delay and
@@ -41,12 +41,10 @@ impl Rms {
         self.sum_sq += x * x;
         self.n += 1;
     }
-    fn value(&self) -> f64 {
-        if self.n == 0 {
-            0.0
-        } else {
-            (self.sum_sq / self.n as f64).sqrt()
-        }
+    /// None when nothing was sampled (e.g. after the transient of a run shorter than it): an
+    /// empty RMS is `null` in the JSON, as in the coordinator's metrics, never 0.
+    fn value(&self) -> Option<f64> {
+        (self.n > 0).then(|| (self.sum_sq / self.n as f64).sqrt())
     }
 }
 
@@ -127,17 +125,17 @@ impl PulseTracker {
 #[derive(Debug, Clone, Serialize)]
 pub struct VehicleMetrics {
     pub role: &'static str,
-    pub rmse_m: f64,
-    pub rmse_after_m: f64,
-    pub peak_after_m: f64,
+    pub rmse_m: Option<f64>,
+    pub rmse_after_m: Option<f64>,
+    pub peak_after_m: Option<f64>,
     pub overshoot_m: Option<f64>,
     pub distance_rmse_m: Option<f64>,
     pub distance_rmse_after_m: Option<f64>,
     pub distance_peak_after_m: Option<f64>,
-    pub yaw_rmse_rad: f64,
-    pub yaw_rmse_after_rad: f64,
-    pub thrust_rms_n: f64,
-    pub torque_rms_nm: f64,
+    pub yaw_rmse_rad: Option<f64>,
+    pub yaw_rmse_after_rad: Option<f64>,
+    pub thrust_rms_n: Option<f64>,
+    pub torque_rms_nm: Option<f64>,
     pub l2_gain: Option<f64>,
     pub pulses: Vec<PulseMetrics>,
 }
@@ -146,12 +144,12 @@ pub struct VehicleMetrics {
 /// headline numbers of the per-vehicle entries.
 #[derive(Debug, Clone, Serialize)]
 pub struct RunMetrics {
-    pub leader_rmse_m: f64,
-    pub leader_rmse_after_m: f64,
-    pub formation_rmse_m: f64,
-    pub formation_rmse_after_m: f64,
-    pub distance_rmse_m: f64,
-    pub distance_rmse_after_m: f64,
+    pub leader_rmse_m: Option<f64>,
+    pub leader_rmse_after_m: Option<f64>,
+    pub formation_rmse_m: Option<f64>,
+    pub formation_rmse_after_m: Option<f64>,
+    pub distance_rmse_m: Option<f64>,
+    pub distance_rmse_after_m: Option<f64>,
     pub vehicles: Vec<VehicleMetrics>,
     pub steps: u64,
     pub finite: bool,
@@ -172,32 +170,39 @@ struct Track {
 
 pub struct MetricsObserver {
     tracks: Vec<Track>,
-    sqrt_w: [Vector3<f64>; 4],
-    mass_kg: f64,
-    gravity_mps2: f64,
+    model: Model,
     steps: u64,
     finite: bool,
 }
 
+/// What the performance output needs of the controllers' nominal model and the weights.
+#[derive(Debug, Clone, Copy)]
+struct Model {
+    sqrt_w: [Vector3<f64>; 4],
+    mass_kg: f64,
+    gravity_mps2: f64,
+    rotor_inertia_kg_m2: f64,
+}
+
 impl MetricsObserver {
-    /// `roles[0]` is the leader; `pulse_starts_s` are the force pulses of the run (0.25 s each).
+    /// `roles[0]` is the leader; `params` the controllers' nominal model (mass, gravity and
+    /// rotor inertia of the performance output); `pulses` the force pulses of the run.
     pub fn new(
         roles: &[Role],
         design: &HinfDesign,
-        mass_kg: f64,
-        gravity_mps2: f64,
-        pulse_starts_s: &[f64],
+        params: &plant::VehicleParams,
+        pulses: &[plant::ForcePulse],
         end_s: f64,
     ) -> Self {
-        let mut starts = pulse_starts_s.to_vec();
-        starts.sort_by(f64::total_cmp);
-        let pulses: Vec<PulseTracker> = starts
+        let mut windows: Vec<(f64, f64)> = pulses.iter().map(|p| (p.start_s, p.duration_s)).collect();
+        windows.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let pulses: Vec<PulseTracker> = windows
             .iter()
             .enumerate()
-            .map(|(i, &s)| PulseTracker {
+            .map(|(i, &(s, length_s))| PulseTracker {
                 start_s: s,
-                end_s: s + 0.25,
-                window_end_s: starts.get(i + 1).copied().unwrap_or(end_s),
+                end_s: s + length_s,
+                window_end_s: windows.get(i + 1).map_or(end_s, |w| w.0),
                 peak: 0.0,
                 response_peak: 0.0,
                 below_since: None,
@@ -225,27 +230,25 @@ impl MetricsObserver {
             design.w3.map(f64::sqrt),
             design.w4.map(f64::sqrt),
         ];
-        Self { tracks, sqrt_w, mass_kg, gravity_mps2, steps: 0, finite: true }
+        let model = Model {
+            sqrt_w,
+            mass_kg: params.mass_kg,
+            gravity_mps2: params.gravity_mps2,
+            rotor_inertia_kg_m2: params.rotor_inertia_kg_m2,
+        };
+        Self { tracks, model, steps: 0, finite: true }
     }
 }
 
 /// The performance output `z` of one vehicle at one step.
-fn performance_output(
-    sqrt_w: &[Vector3<f64>; 4],
-    mass_kg: f64,
-    gravity_mps2: f64,
-    o: &StepOutcome,
-) -> SVector<f64, 18> {
+fn performance_output(m: &Model, o: &StepOutcome) -> SVector<f64, 18> {
+    let (sqrt_w, mass_kg, gravity_mps2) = (&m.sqrt_w, m.mass_kg, m.gravity_mps2);
     {
         let [w1, w2, w3, w4] = sqrt_w;
         let x = &o.state;
         let dir = plant::rotation::rotation(&x.zeta).column(2).into_owned();
         let u_t = o.target.a + E3 * gravity_mps2 - dir * (o.record.applied.thrust_n / mass_kg);
-        let g = plant::gyroscopic_torque(
-            &x.eta,
-            o.record.applied.omega_r_rad_s,
-            plant::VehicleParams::TABLE_I.rotor_inertia_kg_m2,
-        );
+        let g = plant::gyroscopic_torque(&x.eta, o.record.applied.omega_r_rad_s, m.rotor_inertia_kg_m2);
         let u_r = g - o.record.applied.torque_nm;
         let parts = [
             w1.component_mul(&o.output.p_err),
@@ -270,11 +273,11 @@ impl MetricsObserver {
                     role: if follower { "follower" } else { "leader" },
                     rmse_m: t.err.all.value(),
                     rmse_after_m: t.err.after.value(),
-                    peak_after_m: t.err.peak_after,
+                    peak_after_m: (t.err.after.n > 0).then_some(t.err.peak_after),
                     overshoot_m: t.err.overshoot,
-                    distance_rmse_m: follower.then(|| t.dist.all.value()),
-                    distance_rmse_after_m: follower.then(|| t.dist.after.value()),
-                    distance_peak_after_m: follower.then_some(t.dist.peak_after),
+                    distance_rmse_m: follower.then(|| t.dist.all.value()).flatten(),
+                    distance_rmse_after_m: follower.then(|| t.dist.after.value()).flatten(),
+                    distance_peak_after_m: (follower && t.dist.after.n > 0).then_some(t.dist.peak_after),
                     yaw_rmse_rad: t.yaw_all.value(),
                     yaw_rmse_after_rad: t.yaw_after.value(),
                     thrust_rms_n: t.thrust.value(),
@@ -293,12 +296,13 @@ impl MetricsObserver {
                 }
             })
             .collect();
-        let worst = |f: fn(&VehicleMetrics) -> Option<f64>| vehicles.iter().filter_map(f).fold(0.0, f64::max);
+        // The worst vehicle's value; None when no vehicle has one.
+        let worst = |f: fn(&VehicleMetrics) -> Option<f64>| vehicles.iter().filter_map(f).reduce(f64::max);
         RunMetrics {
-            leader_rmse_m: vehicles.first().map_or(0.0, |v| v.rmse_m),
-            leader_rmse_after_m: vehicles.first().map_or(0.0, |v| v.rmse_after_m),
-            formation_rmse_m: worst(|v| (v.role == "follower").then_some(v.rmse_m)),
-            formation_rmse_after_m: worst(|v| (v.role == "follower").then_some(v.rmse_after_m)),
+            leader_rmse_m: vehicles.first().and_then(|v| v.rmse_m),
+            leader_rmse_after_m: vehicles.first().and_then(|v| v.rmse_after_m),
+            formation_rmse_m: worst(|v| if v.role == "follower" { v.rmse_m } else { None }),
+            formation_rmse_after_m: worst(|v| if v.role == "follower" { v.rmse_after_m } else { None }),
             distance_rmse_m: worst(|v| v.distance_rmse_m),
             distance_rmse_after_m: worst(|v| v.distance_rmse_after_m),
             vehicles,
@@ -314,7 +318,7 @@ impl Observer for MetricsObserver {
         let t = frame.t_s;
         let lead = &frame.outcomes[0];
         let leader_now: LeaderSample = lead.leader_sample();
-        let hover = self.mass_kg * self.gravity_mps2;
+        let hover = self.model.mass_kg * self.model.gravity_mps2;
         for (i, (track, o)) in self.tracks.iter_mut().zip(frame.outcomes).enumerate() {
             let x = &o.state;
             self.finite &= x.is_finite();
@@ -341,11 +345,11 @@ impl Observer for MetricsObserver {
                 }
             }
             if let Some(twin) = frame.twin {
-                let z = performance_output(&self.sqrt_w, self.mass_kg, self.gravity_mps2, o);
-                let zn = performance_output(&self.sqrt_w, self.mass_kg, self.gravity_mps2, &twin[i]);
+                let z = performance_output(&self.model, o);
+                let zn = performance_output(&self.model, &twin[i]);
                 track.l2_num += (z - zn).norm_squared();
                 let d = &o.disturbance;
-                track.l2_den += (d.force_n / self.mass_kg).norm_squared() + d.torque_nm.norm_squared();
+                track.l2_den += (d.force_n / self.model.mass_kg).norm_squared() + d.torque_nm.norm_squared();
             }
         }
     }

@@ -31,8 +31,9 @@ fn find<'a>(results: &'a [CaseResult], like: &CaseResult, kind: ControllerKind) 
         .map(|x| &x.metrics)
 }
 
+/// The larger of the leader's and the worst follower's error; no sample counts as none.
 fn error(m: &RunMetrics) -> f64 {
-    m.formation_rmse_after_m.max(m.leader_rmse_after_m)
+    [m.formation_rmse_after_m, m.leader_rmse_after_m].into_iter().flatten().fold(0.0, f64::max)
 }
 
 /// The largest overshoot of `m` and of `h` over the vehicles where both have one: a vehicle
@@ -147,7 +148,7 @@ pub fn hinf_i_section(results: &[CaseResult], gamma: f64) -> String {
 /// the followers over the disturbed cases, against gamma.
 pub fn certificate(results: &[CaseResult], gamma: f64) -> String {
     let mut s = String::from("\n## Certificate: measured incremental L2 gain against gamma\n\n");
-    let _ = writeln!(s, "Largest `sqrt(sum |z - z_twin|^2 / sum |d|^2)` over the disturbed cases (SPEC section 8). Theorem 2 bounds the H-infinity loop by gamma = {gamma} and hinf-i by sqrt(gamma_T^2 + 1) = gamma (both only up to the cascade, which is outside the theorems); IBS has no such bound. A follower's numerator also holds its response to the leader's disturbance, which its own `d` in the denominator does not count.\n");
+    let _ = writeln!(s, "Largest `sqrt(sum |z - z_twin|^2 / sum |d|^2)` over the disturbed cases (MODEL.md section 8). Theorem 2 bounds the H-infinity loop by gamma = {gamma} and hinf-i by sqrt(gamma_T^2 + 1) = gamma (both only up to the cascade, which is outside the theorems); IBS has no such bound. A follower's numerator also holds its response to the leader's disturbance, which its own `d` in the denominator does not count.\n");
     for kind in STUDIED {
         let worst = |leader: bool| {
             results

@@ -33,7 +33,8 @@ fn model_error_leaves_no_steady_offset_on_either_path() {
             let m = fly(scenario, c, ControllerKind::HinfI);
             assert!(m.finite);
             for v in &m.vehicles {
-                assert!(v.rmse_after_m < 5e-3, "{scenario} {c} {}: {}", v.role, v.rmse_after_m);
+                let e = v.rmse_after_m.expect("flown after the transient");
+                assert!(e < 5e-3, "{scenario} {c} {}: {e}", v.role);
             }
         }
     }
@@ -64,8 +65,9 @@ fn nominal_paths_fly_as_well_as_with_h_infinity() {
         let h = fly(scenario, Circumstance::Nominal, ControllerKind::Hinf);
         let i = fly(scenario, Circumstance::Nominal, ControllerKind::HinfI);
         for (vh, vi) in h.vehicles.iter().zip(&i.vehicles) {
-            assert!(vi.rmse_after_m <= vh.rmse_after_m + 1e-4, "{scenario} {}", vi.role);
-            assert!(vi.peak_after_m <= vh.peak_after_m + 1e-4, "{scenario} {}", vi.role);
+            let after = |x: Option<f64>| x.expect("flown after the transient");
+            assert!(after(vi.rmse_after_m) <= after(vh.rmse_after_m) + 1e-4, "{scenario} {}", vi.role);
+            assert!(after(vi.peak_after_m) <= after(vh.peak_after_m) + 1e-4, "{scenario} {}", vi.role);
         }
     }
 }

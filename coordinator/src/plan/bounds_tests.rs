@@ -65,7 +65,7 @@ fn a_waypoint_path_longer_than_the_maximum_duration_is_refused() {
     s.scenario = "waypoints".into();
     s.duration_s = None;
     // 1000 legs of 17 km at 1 cm/s: years of flight.
-    let far = |i: usize| if i % 2 == 0 { [-1e4; 3] } else { [1e4; 3] };
+    let far = |i: usize| if i.is_multiple_of(2) { [-1e4; 3] } else { [1e4; 3] };
     s.reference = Some(WaypointReference { points_m: (0..1000).map(far).collect(), cruise_mps: 0.01 });
     let reason = plan(&s, &ids(4)).expect_err("refused");
     assert!(
@@ -101,7 +101,7 @@ proptest! {
                 let scenario = Scenario::named("path1").expect("path1");
                 let current = FormationSpec::Shape { name: "line".into(), spacing_m: 2.0 };
                 let followers = [AgentId(2), AgentId(3), AgentId(4)];
-                if formation.as_ref().map_or(true, |f| bounds::formation("formation", f).is_ok()) {
+                if formation.as_ref().is_none_or(|f| bounds::formation("formation", f).is_ok()) {
                     let _ = reform((&current, AgentId(1), &followers), &scenario, |_| true, formation.as_ref(), leader);
                 }
             }

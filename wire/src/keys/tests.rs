@@ -3,7 +3,7 @@
 use super::*;
 
 fn prefix(s: &str) -> Prefix {
-    Prefix::new(s).unwrap()
+    Prefix::new(s).expect("valid prefix")
 }
 
 fn all_keys(p: &Prefix, agent: AgentId) -> Vec<Key> {
