@@ -641,7 +641,9 @@ impl<S: Sink> Stepper<S> {
         let moving = latest.and_then(|r| {
             transition::follower_target(f.transition.as_ref(), &g, &r.sample, f.next_k, f.dt())
         });
-        Some(moving.unwrap_or_else(|| Agent::follower_target(&g, latest.as_ref().map(|r| &r.sample), &f.hold)))
+        Some(
+            moving.unwrap_or_else(|| Agent::follower_target(&g, latest.as_ref().map(|r| &r.sample), &f.hold)),
+        )
     }
 
     /// Heartbeat state while not stepping, so the coordinator sees the agent and its epoch.

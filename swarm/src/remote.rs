@@ -6,8 +6,8 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use wire::{
-    AgentId, ClockMode, EStop, EStopAction, FormationSpec, Geometry, MissionReply, MissionRequest, MissionSpec,
-    Prefix,
+    AgentId, ClockMode, EStop, EStopAction, FormationSpec, Geometry, MissionReply, MissionRequest,
+    MissionSpec, Prefix,
 };
 
 use crate::offline::Failure;

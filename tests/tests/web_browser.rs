@@ -117,7 +117,8 @@ async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
     assert!(
         b.wait_for(landing, Duration::from_secs(10)).await,
         "not every agent shows landing: {}",
-        b.eval("[...document.querySelectorAll('#roster tbody tr .badge')].map(e => e.textContent).join(',')").await
+        b.eval("[...document.querySelectorAll('#roster tbody tr .badge')].map(e => e.textContent).join(',')")
+            .await
     );
 
     // The Stop button reaches the coordinator.

@@ -264,6 +264,7 @@ async fn the_openapi_document_matches_the_routes() {
     documented.sort();
     let mut expected: Vec<(String, String)> = [
         ("GET", "/api/agents"),
+        ("POST", "/api/estop"),
         ("GET", "/api/missions"),
         ("POST", "/api/missions"),
         ("GET", "/api/missions/{id}"),

@@ -66,3 +66,18 @@ pub async fn estop(
     let action = if request.cut { "cut" } else { "land" };
     Ok((StatusCode::ACCEPTED, Json(EStopSent { action, agents: request.agents })))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_body_becomes_the_bounded_wire_message() {
+        let all = to_wire(&EStopBody::default()).expect("every agent");
+        assert_eq!(all, EStop { agents: None, action: EStopAction::Land });
+        let some = to_wire(&EStopBody { agents: Some(vec![2, 3]), cut: true }).expect("two");
+        assert_eq!(some, EStop { agents: Some(vec![AgentId(2), AgentId(3)]), action: EStopAction::Cut });
+        let too_many = EStopBody { agents: Some(vec![1; EStop::MAX_AGENTS + 1]), cut: false };
+        assert!(to_wire(&too_many).is_err());
+    }
+}
