@@ -455,7 +455,7 @@ impl Core {
     /// The mission's report; with no mission yet, mission 0 in `Created` listing the roster.
     fn status(&self, now: Instant, mission: Option<u64>) -> MissionReply {
         let m = self.mission.as_ref();
-        if let Some(asked) = mission.filter(|id| !m.is_some_and(|m| m.id == *id)) {
+        if let Some(asked) = mission.filter(|id| m.is_none_or(|m| m.id != *id)) {
             return MissionReply::Refused { reason: format!("unknown mission {asked}") };
         }
         let agents = self
