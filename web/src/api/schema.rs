@@ -199,16 +199,26 @@ mod tests {
         assert_eq!(annotate(&mut doc), Vec::<String>::new(), "renamed schema or route");
         let at = |p: &str| doc.pointer(p).cloned().unwrap_or(Value::Null);
         assert_eq!(at("/components/schemas/MissionBody/properties/followers/maximum"), json!(MAX_FOLLOWERS));
-        assert_eq!(at("/components/schemas/MissionBody/properties/duration_s/maximum"), json!(MAX_DURATION_S));
-        assert_eq!(at("/components/schemas/WaypointReference/properties/waypoints/maxItems"), json!(MAX_WAYPOINTS));
+        assert_eq!(
+            at("/components/schemas/MissionBody/properties/duration_s/maximum"),
+            json!(MAX_DURATION_S)
+        );
+        assert_eq!(
+            at("/components/schemas/WaypointReference/properties/waypoints/maxItems"),
+            json!(MAX_WAYPOINTS)
+        );
         let create = at("/paths/~1api~1missions/post/responses");
         for status in ["201", "400", "401", "409", "413", "422", "500", "503"] {
             assert!(create.get(status).is_some(), "POST /api/missions documents {status}");
         }
         let telemetry = at("/paths/~1api~1telemetry/get");
         assert!(telemetry["responses"].get("101").is_some());
-        let headers: Vec<&str> =
-            telemetry["parameters"].as_array().into_iter().flatten().filter_map(|p| p["name"].as_str()).collect();
+        let headers: Vec<&str> = telemetry["parameters"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|p| p["name"].as_str())
+            .collect();
         assert!(headers.contains(&"Sec-WebSocket-Key") && headers.contains(&"Upgrade"), "{headers:?}");
     }
 }
