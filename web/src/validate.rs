@@ -238,6 +238,9 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
     if let Some(kind) = run.controllers.iter().find(|k| !k.flies_missions()) {
         return Err(AppError::invalid("controller", format!("{kind} is for offline comparison only")));
     }
+    if run.controllers.contains(&sim::ControllerKind::HinfI) && body.gains.is_some() {
+        return Err(AppError::invalid("gains", "hinf-i designs its gains from gamma and the weights"));
+    }
     let formation = formation(body.formation.as_ref(), &flown, followers)?;
     let leader = check_leader(body.leader, roster)?;
     let publish_every_steps = body.publish_every_steps.unwrap_or(DEFAULT_PUBLISH_EVERY_STEPS);

@@ -82,6 +82,8 @@ async fn bad_input_is_a_problem_naming_the_field_and_nothing_is_sent() {
         (r#"{"scenario":"path9"}"#, 422, "scenario", "unknown scenario"),
         (r#"{"circumstance":"windy"}"#, 422, "circumstance", "unknown circumstance"),
         (r#"{"controller":"pid"}"#, 422, "controller", "unknown controller"),
+        (r#"{"controller":"ibs-unprotected"}"#, 422, "controller", "offline comparison only"),
+        (r#"{"controller":"hinf-i","gamma":1.3}"#, 422, "gamma", "(D1)"),
         (r#"{"followers":0}"#, 422, "followers", "between 1"),
         (r#"{"duration_s":-3}"#, 422, "duration_s", "> 0"),
         (
