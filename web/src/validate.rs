@@ -317,6 +317,9 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
     if let Some(kind) = run.controllers.iter().find(|k| !k.flies_missions()) {
         return Err(AppError::invalid("controller", format!("{kind} is for offline comparison only")));
     }
+    if run.controllers.contains(&sim::ControllerKind::HinfI) && body.gains.is_some() {
+        return Err(AppError::invalid("gains", "hinf-i designs its gains from gamma and the weights"));
+    }
     let formation = formation(body.formation.as_ref(), &flown, followers)?;
     let publish_every_steps = body.publish_every_steps.unwrap_or(DEFAULT_PUBLISH_EVERY_STEPS);
     if publish_every_steps == 0 {
