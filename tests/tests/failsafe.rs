@@ -205,8 +205,8 @@ fn a_waypoint_outside_the_geofence_stops_the_leader_at_the_boundary() {
         let mut farthest = 0.0_f64;
         for (_, s) in probe.states().iter().filter(|(_, s)| s.mission == mission) {
             let p = position(s);
-            for i in 0..3 {
-                farthest = farthest.max(fence.min_m[i] - p[i]).max(p[i] - fence.max_m[i]);
+            for ((lo, hi), x) in fence.min_m.iter().zip(&fence.max_m).zip(p.iter()) {
+                farthest = farthest.max(lo - x).max(x - hi);
             }
         }
         println!("farthest beyond the fence: {farthest:.4} m");

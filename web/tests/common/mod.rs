@@ -1,6 +1,8 @@
 //! Test fixtures: a recording fake coordinator link, an app fed by a test-held input channel,
 //! and sample wire messages.
 #![allow(dead_code)]
+// Test fixtures panic on a broken fixture by design (clippy's test exemption does not reach them).
+#![allow(clippy::unwrap_used)]
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
