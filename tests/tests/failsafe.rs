@@ -223,16 +223,18 @@ fn a_leader_pushed_toward_its_follower_stops_them_before_the_separation_is_viola
         let swarm = Swarm::start("separation", 2);
         let probe = Probe::connect(&swarm).await;
         probe.wait_roster(2, Duration::from_secs(20)).await;
-        // The leader hovers at x = 1 by t = 10 s, when the leader-only circumstance pushes it
-        // with 4 N along -x for 0.25 s, toward its follower 0.6 m behind.
+        // The leader hovers at x = 1 by t = 20 s, when the leader-only circumstance pushes it
+        // with 4 N along -x for 0.25 s (its first pulse, sim::scenario::LEADER_ONLY_PULSE_TIMES_S),
+        // toward its follower 0.6 m behind.
         let mission = probe
             .start(MissionSpec {
                 circumstance: "leader-only".into(),
+                duration_s: Some(24.0),
                 ..waypoint_spec(vec![[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]], 0.5, vec![behind(0.6)])
             })
             .await;
         let (_, first) = probe
-            .wait_event(Duration::from_secs(25), "a separation event", |e| {
+            .wait_event(Duration::from_secs(45), "a separation event", |e| {
                 e.mission == mission && matches!(e.kind, EventKind::SeparationViolation { .. })
             })
             .await;

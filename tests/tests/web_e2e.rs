@@ -121,6 +121,7 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
         paths,
         [
             "/api/agents",
+            "/api/estop",
             "/api/missions",
             "/api/missions/{id}",
             "/api/missions/{id}/formation",
