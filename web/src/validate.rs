@@ -31,6 +31,11 @@ pub const DEFAULT_PUBLISH_EVERY_STEPS: u32 = 20;
 
 /// Parses a JSON body, naming the offending field on failure (400).
 pub fn parse<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError> {
+    // Every REST body is a JSON object, as the schema says; serde would also take a struct
+    // written as an array (`[]`), which the schema forbids.
+    if bytes.iter().find(|b| !b.is_ascii_whitespace()) != Some(&b'{') {
+        return Err(AppError::Malformed { field: "body".into(), reason: "must be a JSON object".into() });
+    }
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let path = e.path().to_string();

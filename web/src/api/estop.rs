@@ -60,7 +60,14 @@ pub async fn estop(
     State(app): State<AppState>,
     body: Bytes,
 ) -> Result<(StatusCode, Json<EStopSent>), AppError> {
-    let request: EStopBody = if body.is_empty() { EStopBody::default() } else { validate::parse(&body)? };
+    // The body is required, as the schema says; `{}` is the shortest e-stop (every agent lands).
+    if body.is_empty() {
+        return Err(AppError::Malformed {
+            field: "body".into(),
+            reason: "a JSON body is required ({} lands every agent)".into(),
+        });
+    }
+    let request: EStopBody = validate::parse(&body)?;
     let message = to_wire(&request)?;
     app.link.estop(message).await.map_err(|e| AppError::Unavailable(e.to_string()))?;
     let action = if request.cut { "cut" } else { "land" };

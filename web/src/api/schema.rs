@@ -37,7 +37,7 @@ fn property_bounds() -> Vec<(&'static str, &'static str, Value)> {
     let angle = json!({ "minimum": -MAX_ANGLE_RAD, "maximum": MAX_ANGLE_RAD });
     vec![
         ("MissionBody", "scenario", names_or_null(&SCENARIOS)),
-        ("MissionBody", "controller", names_or_null(&["hinf", "ibs"])),
+        ("MissionBody", "controller", names_or_null(&["hinf", "ibs", "hinf-i"])),
         ("MissionBody", "circumstance", names_or_null(&CIRCUMSTANCES)),
         ("MissionBody", "gamma", json!({ "minimum": MIN_GAMMA, "maximum": MAX_GAMMA })),
         ("MissionBody", "followers", json!({ "minimum": 1, "maximum": MAX_FOLLOWERS })),
@@ -45,6 +45,14 @@ fn property_bounds() -> Vec<(&'static str, &'static str, Value)> {
         ("MissionBody", "duration_s", json!({ "minimum": MIN_DURATION_S, "maximum": MAX_DURATION_S })),
         ("MissionBody", "publish_every_steps", json!({ "minimum": 1, "maximum": MAX_PUBLISH_EVERY_STEPS })),
         ("FormationChangeBody", "leader", json!({ "minimum": 0, "maximum": u32::MAX })),
+        (
+            "EStopBody",
+            "agents",
+            json!({
+                "maxItems": wire::EStop::MAX_AGENTS,
+                "items": { "type": "integer", "minimum": 0, "maximum": u32::MAX },
+            }),
+        ),
         ("FormationBody", "shape", names_or_null(&SHAPES)),
         ("FormationBody", "spacing_m", json!({ "exclusiveMinimum": 0.0, "maximum": MAX_SPACING_M })),
         ("FormationBody", "geometry", json!({ "minItems": 1, "maxItems": MAX_FOLLOWERS })),

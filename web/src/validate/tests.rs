@@ -49,3 +49,12 @@ fn parse_names_nested_unknown_fields() {
     let AppError::Malformed { field, .. } = e else { panic!() };
     assert_eq!(field, "formation.spacng_m");
 }
+
+#[test]
+fn a_body_must_be_a_json_object() {
+    for body in [&b"[]"[..], b"  [1, 2]", b"null", b"3", b""] {
+        let e = parse::<MissionBody>(body).unwrap_err();
+        assert!(matches!(e, AppError::Malformed { ref field, .. } if field == "body"), "{body:?}: {e:?}");
+    }
+    assert!(parse::<MissionBody>(b" {}").is_ok());
+}
