@@ -7,14 +7,23 @@ use utoipa::ToSchema;
 /// An optional count or id: JSON Schema's `integer` includes `30.0`, so an integral number
 /// written with a fraction is accepted too (anything else is the usual 400).
 fn integer<'de, D: serde::Deserializer<'de>>(de: D) -> Result<Option<u32>, D::Error> {
-    use serde::de::Error;
     let Some(x) = Option::<serde_json::Number>::deserialize(de)? else { return Ok(None) };
+    number_to_u32::<D::Error>(&x).map(Some)
+}
+
+/// An optional list of ids, each as [`integer`] takes it.
+pub(crate) fn integers<'de, D: serde::Deserializer<'de>>(de: D) -> Result<Option<Vec<u32>>, D::Error> {
+    let Some(xs) = Option::<Vec<serde_json::Number>>::deserialize(de)? else { return Ok(None) };
+    xs.iter().map(number_to_u32::<D::Error>).collect::<Result<Vec<_>, _>>().map(Some)
+}
+
+fn number_to_u32<E: serde::de::Error>(x: &serde_json::Number) -> Result<u32, E> {
     if let Some(n) = x.as_u64() {
-        return u32::try_from(n).map(Some).map_err(|_| D::Error::custom(format!("{n} is not a u32")));
+        return u32::try_from(n).map_err(|_| E::custom(format!("{n} is not a u32")));
     }
     match x.as_f64() {
-        Some(f) if f.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&f) => Ok(Some(f as u32)),
-        _ => Err(D::Error::custom(format!("{x} is not an integer in [0, {}]", u32::MAX))),
+        Some(f) if f.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&f) => Ok(f as u32),
+        _ => Err(E::custom(format!("{x} is not an integer in [0, {}]", u32::MAX))),
     }
 }
 

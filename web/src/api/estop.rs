@@ -18,7 +18,7 @@ use crate::validate;
 #[serde(deny_unknown_fields)]
 pub struct EStopBody {
     /// Only these agents (at most 4096 ids); absent for every agent of the prefix.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "super::body::integers")]
     pub agents: Option<Vec<u32>>,
     /// Cut the rotors instead of landing: the vehicles fall.
     #[serde(default)]
@@ -77,6 +77,14 @@ pub async fn estop(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ids_are_integers_also_when_written_with_a_fraction() {
+        let body: EStopBody = validate::parse(br#"{"agents": [2.0, 3]}"#).expect("integral");
+        assert_eq!(body.agents, Some(vec![2, 3]));
+        assert!(validate::parse::<EStopBody>(br#"{"agents": [2.5]}"#).is_err());
+        assert!(validate::parse::<EStopBody>(br#"{"agents": [4294967296]}"#).is_err());
+    }
 
     #[test]
     fn a_body_becomes_the_bounded_wire_message() {

@@ -57,6 +57,16 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, AppError> {
     if key.is_empty() || key.len() > 255 {
         return Err(bad("must be 1 to 255 characters"));
     }
+    // The documented pattern `^[!-~]([ -~]*[!-~])?$`: printable ASCII, no tab, not starting or
+    // ending with a space.
+    let printable = |b: &u8| (b' '..=b'~').contains(b);
+    let visible = |b: Option<&u8>| b.is_some_and(|b| (b'!'..=b'~').contains(b));
+    if !key.as_bytes().iter().all(printable)
+        || !visible(key.as_bytes().first())
+        || !visible(key.as_bytes().last())
+    {
+        return Err(bad("must be printable ASCII, starting and ending with a visible character"));
+    }
     Ok(Some(key.to_string()))
 }
 
@@ -310,4 +320,23 @@ pub async fn report(State(app): State<AppState>, Path(id): Path<String>) -> Resu
     // The record's body gives the reference (named or waypoints) of a mission started here.
     let scenario = record.as_ref().and_then(|r| validate::scenario_of(&r.body).ok());
     Ok(Json(figures::build(&history, scenario.as_ref())))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(value: &[u8]) -> Result<Option<String>, AppError> {
+        let mut headers = HeaderMap::new();
+        headers.insert(IDEMPOTENCY_KEY, axum::http::HeaderValue::from_bytes(value).expect("header value"));
+        idempotency_key(&headers)
+    }
+
+    #[test]
+    fn idempotency_keys_follow_the_documented_pattern() {
+        assert_eq!(key(b"retry 1").expect("printable").as_deref(), Some("retry 1"));
+        for bad in [&b"a\tb"[..], b"a ", b" a"] {
+            assert!(key(bad).is_err(), "{bad:?}");
+        }
+    }
 }
