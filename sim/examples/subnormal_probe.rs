@@ -3,10 +3,9 @@ use control::Target;
 use sim::{Circumstance, ControllerKind, RunSpec, Scenario};
 use std::time::Instant;
 
-fn main() {
+fn main() -> Result<(), Box<dyn std::error::Error>> {
     for kind in [ControllerKind::Hinf, ControllerKind::Ibs] {
-        let spec = RunSpec::new(Scenario::named("path1").expect("known"), Circumstance::Nominal, kind, 1)
-            .expect("gains");
+        let spec = RunSpec::new(Scenario::named("path1")?, Circumstance::Nominal, kind, 1)?;
         let mut agent = spec.agents(true).remove(0);
         let target = Target::hold(agent.vehicle.state.p + nalgebra::Vector3::new(0.1, -0.1, 0.2), 0.1);
         let mut k = 0u64;
@@ -34,4 +33,5 @@ fn main() {
             );
         }
     }
+    Ok(())
 }
