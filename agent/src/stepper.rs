@@ -42,6 +42,8 @@ use crate::mode::{Guidance, ModeMachine};
 use crate::telemetry::{self, Header};
 use crate::transition;
 
+mod clocks;
+
 /// Commands the stepping thread's queue holds at most; beyond it the newest is dropped and
 /// counted (`Health::dropped_commands`). Far more than ever queue in practice: assignments come
 /// every 0.5 s at most, ticks one per window, lifecycle events a few per mission.
@@ -462,100 +464,6 @@ impl<S: Sink> Stepper<S> {
         }
     }
 
-    fn tick(&mut self, t: ClockTick) {
-        let Some(f) = self.flight.as_mut() else { return };
-        let a = &f.plan.assignment;
-        if t.mission != a.mission || a.clock != ClockMode::Lockstep || f.mode() == Mode::Done {
-            return;
-        }
-        if f.own_clock {
-            // Landing on its own clock: never hold up the others' window.
-            self.sink.send(Outgoing::Ack(TickAck { mission: t.mission, agent: self.id, step: t.step }));
-            return;
-        }
-        f.machine.handle_start();
-        // A re-sent tick of a window already done is acknowledged again.
-        f.horizon = Some(f.horizon.map_or(t.step, |h| h.max(t.step)));
-    }
-
-    /// Fault injection: the configured last step is done.
-    fn fault_exit(&self, f: &Flight) -> bool {
-        self.timing.exit_after_step.is_some_and(|n| f.next_k > n)
-    }
-
-    /// Whether a lockstep window has steps (or its acknowledgement) outstanding.
-    fn lockstep_due(&self) -> bool {
-        self.flight.as_ref().is_some_and(|f| f.horizon.is_some() && !f.own_clock)
-    }
-
-    /// Lockstep: computes the steps of the current window, then acknowledges it. Returns early
-    /// (window still due) when a command interrupts a wait for the leader.
-    fn lockstep(&mut self) {
-        let Some(mut f) = self.flight.take() else { return };
-        if let (Some(horizon), false) = (f.horizon, f.own_clock) {
-            let last = horizon.min(f.plan.steps.saturating_sub(1));
-            let mut interrupted = false;
-            while f.next_k <= last && f.next_k < f.plan.steps {
-                if self.fault_exit(&f) || f.own_clock {
-                    self.flight = Some(f);
-                    return;
-                }
-                let k = f.next_k;
-                let Some(target) = self.lockstep_target(&mut f, k) else {
-                    interrupted = true;
-                    break;
-                };
-                self.step(&mut f, k, &target);
-            }
-            if !interrupted && !f.own_clock {
-                f.horizon = None;
-                let mission = f.plan.assignment.mission;
-                self.sink.send(Outgoing::Ack(TickAck { mission, agent: self.id, step: horizon }));
-            }
-        }
-        self.flight = Some(f);
-    }
-
-    /// The follower's target at lockstep step `k`: the sample of the newest publishing step
-    /// `j <= k - 1`, waited for when it has not arrived yet; `None` when a command interrupted
-    /// the wait.
-    fn lockstep_target(&mut self, f: &mut Flight, k: u64) -> Option<Target> {
-        let SimRole::Follower(g) = f.agent.role else {
-            let reference = f.plan.scenario.reference.sample(k as f64 * f.dt());
-            return Some(transition::leader_target(f.transition.as_ref(), reference, k, f.dt()));
-        };
-        if k == 0 {
-            return Some(Agent::follower_target(&g, None, &f.hold));
-        }
-        let need = (k - 1) / f.plan.publish_every * f.plan.publish_every;
-        let awaited = if f.new_leader { 0 } else { need };
-        let now = Instant::now();
-        let since = f.waiting.filter(|(step, _)| *step == k).map_or(now, |(_, t)| t);
-        f.waiting = Some((k, since));
-        let left = (since + self.timing.lockstep_wait).saturating_duration_since(now);
-        let waited = self.slot.wait_for(awaited, k - 1, left);
-        if waited != Waited::Interrupted {
-            f.waiting = None;
-        }
-        let got: Option<Received> = match waited {
-            Waited::Ready(got) => {
-                f.new_leader = false;
-                got
-            }
-            Waited::Interrupted => return None,
-            Waited::TimedOut => {
-                self.missed += 1;
-                tracing::warn!(k, need, "leader sample did not arrive in time");
-                self.slot.newest_up_to(k - 1)
-            }
-        };
-        self.slot.release_before(need);
-        self.leader_age_ms = got.map(|r| ((k - r.step) as f64 * f.dt() * 1e3) as u32);
-        let moving =
-            got.and_then(|r| transition::follower_target(f.transition.as_ref(), &g, &r.sample, k, f.dt()));
-        Some(moving.unwrap_or_else(|| Agent::follower_target(&g, got.as_ref().map(|r| &r.sample), &f.hold)))
-    }
-
     /// Control step `k` towards `track` (the target of normal flight), as the mode machine
     /// guides it. Neighbours are looked at on exchange steps, when fresh states arrive.
     fn step(&mut self, f: &mut Flight, k: u64, track: &Target) {
@@ -595,56 +503,6 @@ impl<S: Sink> Stepper<S> {
         if !f.machine.is_stepping() {
             self.last_heartbeat = None;
         }
-    }
-
-    /// Realtime: catch up every control step due by `now`.
-    fn realtime(&mut self, now: Instant) {
-        let Some(mut f) = self.flight.take() else { return };
-        let (Some(t0), true) = (f.started, f.machine.is_stepping() && f.wall_clock()) else {
-            self.flight = Some(f);
-            return;
-        };
-        let dt = f.dt();
-        let elapsed = now.saturating_duration_since(t0).as_secs_f64();
-        let due = ((elapsed / dt).floor() as u64 + 1).min(f.end_k());
-        if due > f.next_k {
-            let period = f.plan.publish_every as f64 * dt;
-            if elapsed - f.next_k as f64 * dt > 2.0 * period {
-                self.missed += 1;
-            }
-            let target = if f.is_follower() { self.realtime_target(&mut f, now) } else { None };
-            for k in f.next_k..due {
-                if self.fault_exit(&f) || !f.machine.is_stepping() {
-                    break;
-                }
-                let target = target.unwrap_or_else(|| {
-                    let reference = f.plan.scenario.reference.sample(k as f64 * dt);
-                    transition::leader_target(f.transition.as_ref(), reference, k, dt)
-                });
-                self.step(&mut f, k, &target);
-            }
-        }
-        self.flight = Some(f);
-    }
-
-    /// Realtime follower target for one wake; tells the mode machine whether the leader's
-    /// newest state is stale.
-    fn realtime_target(&mut self, f: &mut Flight, now: Instant) -> Option<Target> {
-        let SimRole::Follower(g) = f.agent.role else { return None };
-        let latest = self.slot.latest();
-        let age =
-            latest.map_or(now.saturating_duration_since(f.since), |r| now.saturating_duration_since(r.at));
-        self.leader_age_ms = latest.map(|_| age.as_millis().min(u128::from(u32::MAX)) as u32);
-        let timeout = Duration::from_millis(u64::from(f.plan.assignment.leader_timeout_ms));
-        let state = f.agent.vehicle.state;
-        f.machine.handle_leader(f.now_s(), &state, age > timeout);
-        self.events(f);
-        let moving = latest.and_then(|r| {
-            transition::follower_target(f.transition.as_ref(), &g, &r.sample, f.next_k, f.dt())
-        });
-        Some(
-            moving.unwrap_or_else(|| Agent::follower_target(&g, latest.as_ref().map(|r| &r.sample), &f.hold)),
-        )
     }
 
     /// Heartbeat state while not stepping, so the coordinator sees the agent and its epoch.

@@ -34,13 +34,16 @@ use std::collections::{BTreeMap, VecDeque};
 use std::time::{Duration, Instant};
 
 use wire::{
-    AgentId, AgentState, AgentStatus, Assignment, ClockMode, ClockTick, EventKind, FormationSpec, Geometry,
-    Lifecycle, MissionReply, MissionRequest, MissionSpec, Mode, Role, StatusReport, TickAck,
+    AgentId, AgentState, AgentStatus, Assignment, ClockMode, ClockTick, EventKind, FormationSpec, Lifecycle,
+    MissionReply, MissionRequest, MissionSpec, Mode, Role, StatusReport, TickAck,
 };
 
+mod adopt;
+mod epochs;
+
 use crate::mission::Mission;
-use crate::plan::{geometries_for, plan, reform, DT_S};
-use crate::transition;
+use crate::plan::{plan, DT_S};
+use adopt::Adopting;
 
 /// Re-send assignments that were not acknowledged (by a state of the epoch) after this long.
 pub const RESEND: Duration = Duration::from_millis(500);
@@ -100,16 +103,6 @@ struct PendingReform {
     mission: u64,
     formation: Option<FormationSpec>,
     leader: Option<AgentId>,
-}
-
-/// A running mission this coordinator does not know, being learnt from its members' states.
-#[derive(Debug)]
-struct Adopting {
-    mission: u64,
-    epoch: u64,
-    since: Instant,
-    roles: BTreeMap<AgentId, Role>,
-    time_s: f64,
 }
 
 pub struct Core {
@@ -343,65 +336,6 @@ impl Core {
         m.members().into_iter().filter(|id| !confirmed(id)).collect()
     }
 
-    /// Start requests wait while a running mission may still be unseen or is being adopted.
-    fn learning(&self, now: Instant) -> bool {
-        now.saturating_duration_since(self.started_at) < STARTUP || self.adopting.is_some()
-    }
-
-    /// A state of a mission this coordinator does not run: a running mission of a previous
-    /// coordinator is collected for adoption.
-    fn learn(&mut self, now: Instant, s: &AgentState) {
-        let unknown = s.mission > self.last_mission && !self.mission.as_ref().is_some_and(Mission::is_active);
-        if !unknown
-            || !matches!(s.mode, Mode::Flying | Mode::Hold)
-            || s.role == Role::Unassigned
-            || !self.roster.contains_key(&s.agent)
-        {
-            return;
-        }
-        let fresh = || Adopting {
-            mission: s.mission,
-            epoch: s.epoch,
-            since: now,
-            roles: BTreeMap::new(),
-            time_s: s.time_s,
-        };
-        let a = self.adopting.get_or_insert_with(fresh);
-        if (s.mission, s.epoch) > (a.mission, a.epoch) {
-            *a = fresh();
-        } else if (s.mission, s.epoch) < (a.mission, a.epoch) {
-            return;
-        }
-        a.roles.insert(s.agent, s.role);
-        a.time_s = a.time_s.max(s.time_s);
-        self.maybe_adopt(now);
-    }
-
-    fn maybe_adopt(&mut self, now: Instant) {
-        let Some(a) = &self.adopting else { return };
-        let (mission, waited) = (a.mission, now.saturating_duration_since(a.since));
-        let leader = a.roles.iter().find(|(_, r)| **r == Role::Leader).map(|(id, _)| *id);
-        let Some(leader) = leader.filter(|_| waited >= ADOPT_SETTLE) else {
-            if waited >= ADOPT_GIVE_UP {
-                tracing::warn!(mission, "not adopting a running mission whose leader is silent");
-                self.last_mission = self.last_mission.max(mission);
-                self.adopting = None;
-            }
-            return;
-        };
-        let Some(a) = self.adopting.take() else { return };
-        let followers: Vec<AgentId> =
-            a.roles.iter().filter(|(_, r)| **r == Role::Follower).map(|(id, _)| *id).collect();
-        let mut m = Mission::adopted(a.mission, a.epoch, ClockMode::Realtime, leader, followers, now);
-        m.lifecycle = Lifecycle::Running;
-        m.running_since = now.checked_sub(Duration::from_secs_f64(a.time_s.max(0.0)));
-        tracing::info!(mission = m.id, epoch = m.epoch, %leader, followers = ?m.followers, "adopted a running mission");
-        self.last_mission = self.last_mission.max(m.id);
-        self.last_epoch = self.last_epoch.max(m.epoch);
-        self.mission = Some(m);
-        self.publish(now, EventKind::MissionState(Lifecycle::Running));
-    }
-
     fn start(&mut self, now: Instant, spec: MissionSpec) -> MissionReply {
         if let Some(m) = self.mission.as_ref().filter(|m| m.is_active()) {
             return MissionReply::Refused {
@@ -477,116 +411,6 @@ impl Core {
             leader: m.map(|m| m.leader),
             agents,
         })
-    }
-
-    fn reelect(&mut self, now: Instant, old: AgentId) {
-        let Some(m) = self.mission.as_ref() else { return };
-        let remaining: Vec<AgentId> =
-            m.followers.iter().copied().filter(|id| self.roster.contains_key(id)).collect();
-        let Some(new) = remaining.iter().copied().min() else {
-            return self.finish(now, Lifecycle::Aborted, "leader lost and no follower left");
-        };
-        let Some(plan) = &m.plan else {
-            let why = "leader lost: an adopted mission's formation is unknown, it cannot be re-planned";
-            return self.finish(now, Lifecycle::Aborted, why);
-        };
-        let others: Vec<AgentId> = remaining.into_iter().filter(|id| *id != new).collect();
-        let geometries = match geometries_for(&plan.spec.formation, &plan.scenario, others.len()) {
-            Ok(g) => g,
-            Err(reason) => {
-                let why = format!("cannot re-plan the formation: {reason}");
-                return self.finish(now, Lifecycle::Aborted, &why);
-            }
-        };
-        self.reshape(now, new, others, geometries);
-        if let Some(m) = self.mission.as_mut() {
-            m.leader_changes += 1;
-        }
-        self.assign_all();
-        self.publish(now, EventKind::LeaderChanged { old: Some(old), new });
-        self.advance(now);
-    }
-
-    fn reform(
-        &mut self,
-        now: Instant,
-        mission: u64,
-        formation: Option<&FormationSpec>,
-        leader: Option<AgentId>,
-    ) -> MissionReply {
-        let Some(m) = self.mission.as_ref().filter(|m| m.id == mission) else {
-            return MissionReply::Refused { reason: format!("unknown mission {mission}") };
-        };
-        if !m.is_active() {
-            return MissionReply::Refused {
-                reason: format!("mission {mission} is already {:?}", m.lifecycle),
-            };
-        }
-        let Some(plan) = &m.plan else {
-            let reason = format!(
-                "mission {mission} was adopted after a coordinator restart: its formation is unknown, \
-                 it cannot be reformed (stop it and start a new one)"
-            );
-            return MissionReply::Refused { reason };
-        };
-        let roster = &self.roster;
-        let current = (&plan.spec.formation, m.leader, m.followers.as_slice());
-        let r = match reform(current, &plan.scenario, |id| roster.contains_key(&id), formation, leader) {
-            Ok(r) => r,
-            Err(reason) => {
-                tracing::info!(%reason, "reform refused");
-                return MissionReply::Refused { reason };
-            }
-        };
-        let old = m.leader;
-        self.reshape(now, r.leader, r.followers, r.geometries);
-        let Some(m) = self.mission.as_mut() else { return MissionReply::Refused { reason: "gone".into() } };
-        if let Some(plan) = m.plan.as_mut() {
-            plan.spec.formation = r.formation;
-        }
-        if old != r.leader {
-            m.leader_changes += 1;
-        }
-        let (epoch, followers) = (m.epoch, m.followers.clone());
-        self.assign_all();
-        if old != r.leader {
-            self.publish(now, EventKind::LeaderChanged { old: Some(old), new: r.leader });
-        }
-        self.publish(now, EventKind::FormationChanged { leader: r.leader, followers });
-        MissionReply::Reformed { mission, epoch, leader: r.leader }
-    }
-
-    /// A new epoch with `leader` and the formation `geometries` for `others` (in the order of
-    /// the rule, used as it is when transitions are off): with transitions, the members take
-    /// the slots of least total squared travel and move there on one common profile.
-    fn reshape(&mut self, now: Instant, leader: AgentId, others: Vec<AgentId>, geometries: Vec<Geometry>) {
-        let speed = self.config.transition_speed_mps;
-        let Some(m) = self.mission.as_mut() else { return };
-        let mut current = transition::slots(m.leader, &m.followers, &m.geometries);
-        current.retain(|id, _| *id == leader || others.contains(id));
-        let t = (speed > 0.0 && current.len() == others.len() + 1 && current.contains_key(&leader))
-            .then(|| transition::plan(&current, leader, &geometries, speed));
-        self.last_epoch += 1;
-        m.epoch = self.last_epoch;
-        m.leader = leader;
-        m.followers = t.as_ref().map_or(others, |t| t.followers.clone());
-        m.geometries = geometries;
-        m.assigned_at = now;
-        if let Some(t) = t.as_ref().filter(|t| t.duration_s > 0.0) {
-            // Lockstep: agents take it at the first step after the acknowledged window.
-            let start_s = match (m.clock(), m.tick) {
-                (ClockMode::Lockstep, Some(k)) => (k + 1) as f64 * DT_S,
-                _ => mission_time_s(m, now),
-            };
-            tracing::info!(
-                epoch = m.epoch,
-                duration_s = t.duration_s,
-                planned_min_separation_m = t.min_separation_m,
-                "formation transition"
-            );
-            m.separation.begin_transition(m.epoch, start_s, t.duration_s, t.min_separation_m);
-        }
-        m.transition = t;
     }
 
     /// Assigning -> Running once every member reported `Waiting` under the current epoch.

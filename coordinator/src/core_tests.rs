@@ -1,6 +1,7 @@
 //! The coordinator core, transition by transition: events and `now` in, actions out.
 
 use super::*;
+use crate::transition;
 use wire::{Health, WaypointReference};
 
 const T0_MS: u64 = 1_700_000_000_000;

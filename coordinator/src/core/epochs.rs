@@ -1,0 +1,128 @@
+//! New epochs of a running mission: re-election after a leader loss, reform on request, and
+//! the reshape both share (the rules are in the module docs of [`super`]).
+
+use std::time::Instant;
+
+use wire::{AgentId, ClockMode, EventKind, FormationSpec, Geometry, Lifecycle, MissionReply};
+
+use super::{mission_time_s, Core};
+use crate::plan::{geometries_for, reform, DT_S};
+use crate::transition;
+
+impl Core {
+    pub(super) fn reelect(&mut self, now: Instant, old: AgentId) {
+        let Some(m) = self.mission.as_ref() else { return };
+        let remaining: Vec<AgentId> =
+            m.followers.iter().copied().filter(|id| self.roster.contains_key(id)).collect();
+        let Some(new) = remaining.iter().copied().min() else {
+            return self.finish(now, Lifecycle::Aborted, "leader lost and no follower left");
+        };
+        let Some(plan) = &m.plan else {
+            let why = "leader lost: an adopted mission's formation is unknown, it cannot be re-planned";
+            return self.finish(now, Lifecycle::Aborted, why);
+        };
+        let others: Vec<AgentId> = remaining.into_iter().filter(|id| *id != new).collect();
+        let geometries = match geometries_for(&plan.spec.formation, &plan.scenario, others.len()) {
+            Ok(g) => g,
+            Err(reason) => {
+                let why = format!("cannot re-plan the formation: {reason}");
+                return self.finish(now, Lifecycle::Aborted, &why);
+            }
+        };
+        self.reshape(now, new, others, geometries);
+        if let Some(m) = self.mission.as_mut() {
+            m.leader_changes += 1;
+        }
+        self.assign_all();
+        self.publish(now, EventKind::LeaderChanged { old: Some(old), new });
+        self.advance(now);
+    }
+
+    pub(super) fn reform(
+        &mut self,
+        now: Instant,
+        mission: u64,
+        formation: Option<&FormationSpec>,
+        leader: Option<AgentId>,
+    ) -> MissionReply {
+        let Some(m) = self.mission.as_ref().filter(|m| m.id == mission) else {
+            return MissionReply::Refused { reason: format!("unknown mission {mission}") };
+        };
+        if !m.is_active() {
+            return MissionReply::Refused {
+                reason: format!("mission {mission} is already {:?}", m.lifecycle),
+            };
+        }
+        let Some(plan) = &m.plan else {
+            let reason = format!(
+                "mission {mission} was adopted after a coordinator restart: its formation is unknown, \
+                 it cannot be reformed (stop it and start a new one)"
+            );
+            return MissionReply::Refused { reason };
+        };
+        let roster = &self.roster;
+        let current = (&plan.spec.formation, m.leader, m.followers.as_slice());
+        let r = match reform(current, &plan.scenario, |id| roster.contains_key(&id), formation, leader) {
+            Ok(r) => r,
+            Err(reason) => {
+                tracing::info!(%reason, "reform refused");
+                return MissionReply::Refused { reason };
+            }
+        };
+        let old = m.leader;
+        self.reshape(now, r.leader, r.followers, r.geometries);
+        let Some(m) = self.mission.as_mut() else { return MissionReply::Refused { reason: "gone".into() } };
+        if let Some(plan) = m.plan.as_mut() {
+            plan.spec.formation = r.formation;
+        }
+        if old != r.leader {
+            m.leader_changes += 1;
+        }
+        let (epoch, followers) = (m.epoch, m.followers.clone());
+        self.assign_all();
+        if old != r.leader {
+            self.publish(now, EventKind::LeaderChanged { old: Some(old), new: r.leader });
+        }
+        self.publish(now, EventKind::FormationChanged { leader: r.leader, followers });
+        MissionReply::Reformed { mission, epoch, leader: r.leader }
+    }
+
+    /// A new epoch with `leader` and the formation `geometries` for `others` (in the order of
+    /// the rule, used as it is when transitions are off): with transitions, the members take
+    /// the slots of least total squared travel and move there on one common profile.
+    pub(super) fn reshape(
+        &mut self,
+        now: Instant,
+        leader: AgentId,
+        others: Vec<AgentId>,
+        geometries: Vec<Geometry>,
+    ) {
+        let speed = self.config.transition_speed_mps;
+        let Some(m) = self.mission.as_mut() else { return };
+        let mut current = transition::slots(m.leader, &m.followers, &m.geometries);
+        current.retain(|id, _| *id == leader || others.contains(id));
+        let t = (speed > 0.0 && current.len() == others.len() + 1 && current.contains_key(&leader))
+            .then(|| transition::plan(&current, leader, &geometries, speed));
+        self.last_epoch += 1;
+        m.epoch = self.last_epoch;
+        m.leader = leader;
+        m.followers = t.as_ref().map_or(others, |t| t.followers.clone());
+        m.geometries = geometries;
+        m.assigned_at = now;
+        if let Some(t) = t.as_ref().filter(|t| t.duration_s > 0.0) {
+            // Lockstep: agents take it at the first step after the acknowledged window.
+            let start_s = match (m.clock(), m.tick) {
+                (ClockMode::Lockstep, Some(k)) => (k + 1) as f64 * DT_S,
+                _ => mission_time_s(m, now),
+            };
+            tracing::info!(
+                epoch = m.epoch,
+                duration_s = t.duration_s,
+                planned_min_separation_m = t.min_separation_m,
+                "formation transition"
+            );
+            m.separation.begin_transition(m.epoch, start_s, t.duration_s, t.min_separation_m);
+        }
+        m.transition = t;
+    }
+}
