@@ -295,16 +295,26 @@ mod tests {
 
     proptest! {
         #[test]
-        fn designed_gains_satisfy_every_condition(gamma in 1.0001f64..=20.0, w1 in weights(), w2 in weights(), w3 in weights(), w4 in weights()) {
+        fn designed_gains_satisfy_every_condition(
+            gamma in 1.0001f64..=20.0, w1 in weights(), w2 in weights(), w3 in weights(), w4 in weights(),
+        ) {
             let d = HinfDesign { gamma, w1, w2, w3, w4 };
             let g = d.design(&J).expect("valid design");
             // The designed gains sit exactly on the bounds; allow for the last-bit rounding of sqrt.
-            let nudged = HinfGains { k_p: g.k_p * (1.0 + 1e-12), k_v: g.k_v * (1.0 + 4e-12), k_zeta: g.k_zeta * (1.0 + 1e-12), k_eta: g.k_eta * (1.0 + 4e-12) };
+            let nudged = HinfGains {
+                k_p: g.k_p * (1.0 + 1e-12),
+                k_v: g.k_v * (1.0 + 4e-12),
+                k_zeta: g.k_zeta * (1.0 + 1e-12),
+                k_eta: g.k_eta * (1.0 + 4e-12),
+            };
             prop_assert!(d.check(&nudged, &J).is_ok(), "{:?}", d.check(&nudged, &J));
         }
 
         #[test]
-        fn each_violated_condition_is_reported(gamma in 1.0001f64..=20.0, w1 in weights(), w2 in weights(), w3 in weights(), w4 in weights(), axis in 0usize..3) {
+        fn each_violated_condition_is_reported(
+            gamma in 1.0001f64..=20.0, w1 in weights(), w2 in weights(), w3 in weights(), w4 in weights(),
+            axis in 0usize..3,
+        ) {
             let d = HinfDesign { gamma, w1, w2, w3, w4 };
             let g = d.design(&J).expect("valid design");
             let cases: [Spoil; 4] = [

@@ -188,10 +188,19 @@ mod tests {
 
     proptest! {
         #[test]
-        fn designed_gains_satisfy_every_condition(gamma in 1.4143f64..=20.0, w1 in weights(), w2 in weights(), w3 in weights(), w4 in weights(), l in weights()) {
+        fn designed_gains_satisfy_every_condition(
+            gamma in 1.4143f64..=20.0, w1 in weights(), w2 in weights(), w3 in weights(), w4 in weights(),
+            l in weights(),
+        ) {
             let d = HinfIDesign { hinf: HinfDesign { gamma, w1, w2, w3, w4 }, observer_rad_s: l };
             let g = d.design(&J).expect("valid design");
-            let nudged = HinfIGains { hinf: HinfGains { k_p: g.hinf.k_p * (1.0 + 1e-12), k_v: g.hinf.k_v * (1.0 + 4e-12), k_zeta: g.hinf.k_zeta * (1.0 + 1e-12), k_eta: g.hinf.k_eta * (1.0 + 4e-12) }, ..g };
+            let hinf = HinfGains {
+                k_p: g.hinf.k_p * (1.0 + 1e-12),
+                k_v: g.hinf.k_v * (1.0 + 4e-12),
+                k_zeta: g.hinf.k_zeta * (1.0 + 1e-12),
+                k_eta: g.hinf.k_eta * (1.0 + 4e-12),
+            };
+            let nudged = HinfIGains { hinf, ..g };
             prop_assert!(d.check(&nudged, &J).is_ok(), "{:?}", d.check(&nudged, &J));
         }
 

@@ -422,9 +422,19 @@ async fn main() -> Res<()> {
             wire::encode(&state(1, 0)).len()
         ));
         let (p50, p99) = (percentile(&mut path, 0.5), percentile(&mut path, 0.99));
-        table.push(format!("| round trip, leader -> follower path (realtime: into the slot) | p50 {p50:.0} us, p99 {p99:.0} us | {:.2}x / {:.2}x of raw (target 1.3x / 1.5x) |", p50 / r50, p99 / r99));
+        table.push(format!(
+            "| round trip, leader -> follower path (realtime: into the slot) | p50 {p50:.0} us, p99 {p99:.0} us \
+             | {:.2}x / {:.2}x of raw (target 1.3x / 1.5x) |",
+            p50 / r50,
+            p99 / r99
+        ));
         let (w50, w99) = (percentile(&mut woken, 0.5), percentile(&mut woken, 0.99));
-        table.push(format!("| round trip, with a stepping-thread wake-up on both sides (lockstep wait) | p50 {w50:.0} us, p99 {w99:.0} us | {:.2}x / {:.2}x of raw |", w50 / r50, w99 / r99));
+        table.push(format!(
+            "| round trip, with a stepping-thread wake-up on both sides (lockstep wait) \
+             | p50 {w50:.0} us, p99 {w99:.0} us | {:.2}x / {:.2}x of raw |",
+            w50 / r50,
+            w99 / r99
+        ));
         let _ = router.close().await;
     }
     let sizes = std::env::var("LOCKSTEP_AGENTS").unwrap_or_else(|_| "1,4,16,64".into());
@@ -439,7 +449,8 @@ async fn main() -> Res<()> {
             let steps_per_s = duration_s * 1000.0 / wall.as_secs_f64();
             let rt = duration_s / wall.as_secs_f64();
             table.push(format!(
-                "| lockstep, {n} agents, exchange every {every} step(s) | {steps_per_s:.0} steps/s, {:.0} agent-steps/s | {rt:.1}x real time, formation RMSE {:.1} um |",
+                "| lockstep, {n} agents, exchange every {every} step(s) \
+                 | {steps_per_s:.0} steps/s, {:.0} agent-steps/s | {rt:.1}x real time, formation RMSE {:.1} um |",
                 steps_per_s * f64::from(n),
                 formation * 1e6
             ));
@@ -456,11 +467,20 @@ async fn main() -> Res<()> {
     }
     for every in [10u32, 1] {
         let (mean, _, rss, _, formation) = realtime_cpu(&dir, 4, every, 15.0).await?;
-        table.push(format!("| realtime CPU per agent, 1 + 3 agents, {} Hz exchange | {mean:.1} % of a core | agent RSS {rss:.1} MB, worst formation RMSE {:.1} um |", 1000 / every, formation * 1e6));
+        table.push(format!(
+            "| realtime CPU per agent, 1 + 3 agents, {} Hz exchange | {mean:.1} % of a core \
+             | agent RSS {rss:.1} MB, worst formation RMSE {:.1} um |",
+            1000 / every,
+            formation * 1e6
+        ));
         eprintln!("{}", table.last().map_or("", |s| s.as_str()));
     }
     let (mean, total, rss, coord_rss, formation) = realtime_cpu(&dir, 100, 10, 20.0).await?;
-    table.push(format!("| realtime, 100 agents, 100 Hz exchange | {mean:.1} % per agent, {total:.0} % total (2 cores = 200 %) | worst formation RMSE after transient {:.1} um |", formation * 1e6));
+    table.push(format!(
+        "| realtime, 100 agents, 100 Hz exchange | {mean:.1} % per agent, {total:.0} % total (2 cores = 200 %) \
+         | worst formation RMSE after transient {:.1} um |",
+        formation * 1e6
+    ));
     table.push(format!("| RSS with 100 agents | agent {rss:.1} MB (max), coordinator {coord_rss:.1} MB | target 20 / 50 MB |"));
     print_table(table)
 }

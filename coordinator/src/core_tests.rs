@@ -397,7 +397,10 @@ fn a_restarted_coordinator_adopts_the_running_mission_and_a_retried_start_finds_
     core.handle_timeout(now + STARTUP);
     let actions: Vec<Action> = std::iter::from_fn(|| core.poll_action()).collect();
     assert!(
-        matches!(Harness::reply(&actions, 1), Some(MissionReply::Refused { reason }) if reason.contains(&format!("mission {mission} is Running"))),
+        matches!(
+            Harness::reply(&actions, 1),
+            Some(MissionReply::Refused { reason }) if reason.contains(&format!("mission {mission} is Running"))
+        ),
         "no second mission: {actions:?}"
     );
     let later = now + STARTUP;
@@ -418,7 +421,10 @@ fn a_restarted_coordinator_adopts_the_running_mission_and_a_retried_start_finds_
         matches!(Harness::reply(&actions, 3), Some(MissionReply::Refused { reason }) if reason.contains("adopted"))
     );
     assert_eq!(Harness::reply(&actions, 4), Some(MissionReply::Stopped { mission }));
-    assert!(actions.iter().any(|a| matches!(a, Action::Event(e) if e.mission == mission && e.kind == EventKind::MissionState(Lifecycle::Aborted))));
+    let aborted = EventKind::MissionState(Lifecycle::Aborted);
+    assert!(actions
+        .iter()
+        .any(|a| matches!(a, Action::Event(e) if e.mission == mission && e.kind == aborted)));
     // States of the stopped mission do not bring it back.
     flying(&mut core, later + STARTUP, 9000);
     core.handle_timeout(later + STARTUP * 2);

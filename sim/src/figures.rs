@@ -178,19 +178,26 @@ pub fn chart(title: &str, x_label: &str, y_label: &str, series: &[Series], ticks
     let sx = |x: f64| l + (x - x0) / (x1 - x0) * pw;
     let sy = |y: f64| t + ph - (y - y0) / (y1 - y0) * ph;
     let mut svg = String::new();
+    let _ = write!(svg, r##"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" "##);
+    let _ = write!(svg, r##"viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="12">"##);
+    let _ = write!(svg, r##"<rect width="100%" height="100%" fill="white"/>"##);
     let _ = write!(
         svg,
-        r##"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/><text x="{}" y="20" text-anchor="middle" font-size="14">{}</text><rect x="{l}" y="{t}" width="{pw}" height="{ph}" fill="none" stroke="#888"/>"##,
+        r##"<text x="{}" y="20" text-anchor="middle" font-size="14">{}</text>"##,
         W / 2.0,
         escape(title)
     );
+    let _ = write!(svg, r##"<rect x="{l}" y="{t}" width="{pw}" height="{ph}" fill="none" stroke="#888"/>"##);
     if ticks {
         let step = nice_step(x1 - x0);
         let mut x = (x0 / step).ceil() * step;
         while x <= x1 {
             let _ = write!(
                 svg,
-                r##"<line x1="{0:.1}" y1="{1}" x2="{0:.1}" y2="{2}" stroke="#eee"/><text x="{0:.1}" y="{3}" text-anchor="middle">{4}</text>"##,
+                concat!(
+                    r##"<line x1="{0:.1}" y1="{1}" x2="{0:.1}" y2="{2}" stroke="#eee"/>"##,
+                    r##"<text x="{0:.1}" y="{3}" text-anchor="middle">{4}</text>"##,
+                ),
                 sx(x),
                 t,
                 t + ph,

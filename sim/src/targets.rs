@@ -134,7 +134,12 @@ pub fn hinf_i_section(results: &[CaseResult], gamma: f64) -> String {
         }
     }
     let mut s = String::from("\n## hinf-i against its targets\n\n");
-    s.push_str("hinf-i is H-infinity with integral action through a disturbance observer (`docs/MODEL-hinf-i.md`): the tracking gains are Theorem 2's for gamma_T = sqrt(gamma^2 - 1), the observer low-passes the specific force the vehicle's own applied thrust does not explain. Ties are within 1 mm.\n\n");
+    s.push_str(
+        "hinf-i is H-infinity with integral action through a disturbance observer \
+        (`docs/MODEL-hinf-i.md`): the tracking gains are Theorem 2's for gamma_T = sqrt(gamma^2 \
+        - 1), the observer low-passes the specific force the vehicle's own applied thrust does \
+        not explain. Ties are within 1 mm.\n\n",
+    );
     s.push_str(&steady.line(&format!("Steady error under model error below {} mm", STEADY_LIMIT_M * 1e3)));
     s.push_str(&recovery.line("Pulse recovery within 10 % of H-infinity's"));
     s.push_str(&over.line("Overshoot no worse than H-infinity's"));
@@ -148,7 +153,14 @@ pub fn hinf_i_section(results: &[CaseResult], gamma: f64) -> String {
 /// the followers over the disturbed cases, against gamma.
 pub fn certificate(results: &[CaseResult], gamma: f64) -> String {
     let mut s = String::from("\n## Certificate: measured incremental L2 gain against gamma\n\n");
-    let _ = writeln!(s, "Largest `sqrt(sum |z - z_twin|^2 / sum |d|^2)` over the disturbed cases (MODEL.md section 8). Theorem 2 bounds the H-infinity loop by gamma = {gamma} and hinf-i by sqrt(gamma_T^2 + 1) = gamma (both only up to the cascade, which is outside the theorems); IBS has no such bound. A follower's numerator also holds its response to the leader's disturbance, which its own `d` in the denominator does not count.\n");
+    let _ = writeln!(
+        s,
+        "Largest `sqrt(sum |z - z_twin|^2 / sum |d|^2)` over the disturbed cases (MODEL.md \
+        section 8). Theorem 2 bounds the H-infinity loop by gamma = {gamma} and hinf-i by \
+        sqrt(gamma_T^2 + 1) = gamma (both only up to the cascade, which is outside the \
+        theorems); IBS has no such bound. A follower's numerator also holds its response to the \
+        leader's disturbance, which its own `d` in the denominator does not count.\n"
+    );
     for kind in STUDIED {
         let worst = |leader: bool| {
             results

@@ -136,7 +136,12 @@ fn resolve(service: &Service<'_>, container_path: &str, image: Option<&Dockerfil
             Some(generated) => certs.join(generated),
             None => deploy_dir().join(source),
         };
-        assert!(path.exists(), "{}: {container_path} is mounted from {source}, which does not exist (gen-certs.sh writes certs/)", service.name);
+        assert!(
+            path.exists(),
+            "{}: {container_path} is mounted from {source}, which does not exist (gen-certs.sh \
+            writes certs/)",
+            service.name
+        );
         return path;
     }
     if let Some(path) = image.and_then(|d| d.copies.get(container_path)) {

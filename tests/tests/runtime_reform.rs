@@ -88,7 +88,10 @@ fn reforming_mid_flight_changes_shape_and_leader_and_the_formation_recovers() {
             .filter(|(t, s)| s.epoch == epoch && *t + Duration::from_secs(1) > Instant::now())
             .filter_map(|(_, s)| s.formation_error_m)
             .fold(0.0, f64::max);
-        println!("reform: epoch {epoch}, worst formation error in the first second {worst_right_after:.3} m, every follower under 10 cm for 1 s after {recovered_after:?} (now {now_worst:.3} m)");
+        println!(
+            "reform: epoch {epoch}, worst formation error in the first second {worst_right_after:.3} \
+            m, every follower under 10 cm for 1 s after {recovered_after:?} (now {now_worst:.3} m)"
+        );
         // The coordinator moves the slots over a bounded-speed transition (issue 11), so the
         // followers track a moving target instead of jumping to the new spots (3.5 m off with
         // `--transition-speed-mps 0`, runtime_reform_transition).

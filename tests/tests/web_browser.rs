@@ -34,7 +34,13 @@ async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
     );
 
     // Fill the form as a person would and press Start.
-    b.eval("(() => { const f = (id, v) => { const e = document.getElementById(id); e.value = v; e.dispatchEvent(new Event('change')); }; f('scenario', 'path2'); f('followers', '3'); f('shape', 'v'); f('spacing', '2'); f('circumstance', 'disturbed'); f('duration', '40'); document.getElementById('start').click(); return true; })()").await;
+    b.eval(
+        "(() => { const f = (id, v) => { const e = document.getElementById(id); e.value = v; \
+        e.dispatchEvent(new Event('change')); }; f('scenario', 'path2'); f('followers', '3'); \
+        f('shape', 'v'); f('spacing', '2'); f('circumstance', 'disturbed'); f('duration', \
+        '40'); document.getElementById('start').click(); return true; })()",
+    )
+    .await;
     let started = b
         .wait_for(
             "/^[0-9]+$/.test(document.getElementById('mission-id').textContent)",
@@ -62,7 +68,14 @@ async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
         "roster incomplete"
     );
     // Telemetry moves: the distances in the roster change over 1.5 s.
-    let moved = b.eval("new Promise(r => { const p = () => JSON.stringify([...document.querySelectorAll('#roster tbody tr td:nth-child(6)')].map(td => td.textContent)); const a = p(); setTimeout(() => r(a !== p()), 1500); })").await;
+    let moved = b
+        .eval(
+            "new Promise(r => { const p = () => \
+        JSON.stringify([...document.querySelectorAll('#roster tbody tr \
+        td:nth-child(6)')].map(td => td.textContent)); const a = p(); setTimeout(() => r(a !== \
+        p()), 1500); })",
+        )
+        .await;
     assert_eq!(moved, serde_json::json!(true), "the leader distances on the page do not change");
     let frames: f64 =
         b.eval("Number(document.getElementById('frame-count').textContent)").await.as_f64().unwrap_or(0.0);
@@ -76,8 +89,20 @@ async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
         .await,
         "the leader choice does not list the members"
     );
-    b.eval("(() => { const f = (id, v) => { const e = document.getElementById(id); e.value = v; e.dispatchEvent(new Event('change')); }; f('reform-shape', 'line'); f('reform-spacing', '1.5'); f('reform-leader', '2'); document.getElementById('reform').click(); return true; })()").await;
-    let applied = b.wait_for("document.getElementById('control-msg').textContent.includes('formation applied') && document.getElementById('leader').textContent === '2'", Duration::from_secs(10)).await;
+    b.eval(
+        "(() => { const f = (id, v) => { const e = document.getElementById(id); e.value = v; \
+        e.dispatchEvent(new Event('change')); }; f('reform-shape', 'line'); f('reform-spacing', \
+        '1.5'); f('reform-leader', '2'); document.getElementById('reform').click(); return \
+        true; })()",
+    )
+    .await;
+    let applied = b
+        .wait_for(
+            "document.getElementById('control-msg').textContent.includes('formation applied') && \
+        document.getElementById('leader').textContent === '2'",
+            Duration::from_secs(10),
+        )
+        .await;
     assert!(
         applied,
         "reform did not confirm: {}",
@@ -112,7 +137,8 @@ async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
         "e-stop did not confirm: {}",
         b.eval("document.getElementById('control-msg').textContent").await
     );
-    let landing = "[...document.querySelectorAll('#roster tbody tr .badge')].filter(e => /mode-(landing|landed)/.test(e.className)).length === 4";
+    let landing = "[...document.querySelectorAll('#roster tbody tr .badge')].filter(e => \
+        /mode-(landing|landed)/.test(e.className)).length === 4";
     assert!(
         b.wait_for(landing, Duration::from_secs(10)).await,
         "not every agent shows landing: {}",

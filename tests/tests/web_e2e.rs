@@ -25,7 +25,16 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
         tokio_tungstenite::connect_async(format!("ws://{}/api/telemetry?hz=25", web.addr)).await.expect("ws");
 
     // Validation happens before anything reaches the swarm.
-    let bad = web.call("POST", "/api/missions", r#"{"followers":2,"formation":{"geometry":[{"d_m":-1,"rho_rad":0,"sigma_rad":0},{"d_m":2,"rho_rad":0,"sigma_rad":1}]}}"#).await;
+    let bad = web
+        .call(
+            "POST",
+            "/api/missions",
+            concat!(
+                r#"{"followers":2,"formation":{"geometry":[{"d_m":-1,"rho_rad":0,"sigma_rad":0},"#,
+                r#"{"d_m":2,"rho_rad":0,"sigma_rad":1}]}}"#,
+            ),
+        )
+        .await;
     assert_eq!(
         (bad.status, bad.json()["field"].as_str()),
         (422, Some("formation.geometry[0].d_m")),
@@ -41,7 +50,10 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
         refused.body
     );
 
-    let created = web.call("POST", "/api/missions", r#"{"scenario":"path1","followers":2,"duration_s":4,"clock":"realtime","formation":{"shape":"v","spacing_m":2}}"#).await;
+    let created = web.call("POST", "/api/missions", concat!(
+        r#"{"scenario":"path1","followers":2,"duration_s":4,"clock":"realtime","formation":{"shape":"v","#,
+        r#""spacing_m":2}}"#,
+    )).await;
     assert_eq!(created.status, 201, "{}", created.body);
     let id = created.json()["id"].as_u64().expect("id");
     assert_eq!(created.header("location"), Some(format!("/api/missions/{id}").as_str()));
@@ -161,7 +173,11 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
         "{}",
         bad.body
     );
-    let body = r#"{"reference":{"waypoints":[[0,0,0.5],[1.5,0,1],[1.5,1.5,1]],"speed_mps":1},"followers":2,"duration_s":3,"clock":"lockstep","gains":{"k_p":5,"k_v":5,"k_zeta":3,"k_eta":1}}"#;
+    let body = concat!(
+        r#"{"reference":{"waypoints":[[0,0,0.5],[1.5,0,1],[1.5,1.5,1]],"speed_mps":1},"#,
+        r#""followers":2,"duration_s":3,"clock":"lockstep","gains":{"k_p":5,"k_v":5,"#,
+        r#""k_zeta":3,"k_eta":1}}"#,
+    );
     let created = web.call("POST", "/api/missions", body).await;
     assert_eq!(created.status, 201, "{}", created.body);
     let id = created.json()["id"].as_u64().expect("id");

@@ -81,8 +81,15 @@ fn upgrade(
 }
 
 /// Telemetry of every mission.
-#[utoipa::path(get, path = "/api/telemetry", tag = "telemetry", params(("hz" = Option<f64>, Query, description = "Frames per second at most")),
-    responses((status = 101, description = "WebSocket of JSON frames: seq, mission, built_unix_ms, oldest_sample_unix_ms, dropped, agents[], events[]"), (status = 400, description = "Not a WebSocket upgrade, or hz not a number", body = crate::error::Problem, content_type = "application/problem+json"), (status = 422, description = "hz out of range", body = crate::error::Problem, content_type = "application/problem+json")))]
+#[utoipa::path(get, path = "/api/telemetry", tag = "telemetry",
+    params(("hz" = Option<f64>, Query, description = "Frames per second at most")),
+    responses(
+        (status = 101, description = "WebSocket of JSON frames: seq, mission, built_unix_ms, oldest_sample_unix_ms, dropped, \
+        agents[], events[]"),
+        (status = 400, description = "Not a WebSocket upgrade, or hz not a number",
+            body = crate::error::Problem, content_type = "application/problem+json"),
+        (status = 422, description = "hz out of range", body = crate::error::Problem, content_type = "application/problem+json"),
+    ))]
 pub async fn all_missions(
     _auth: TelemetryAuthorized,
     State(app): State<AppState>,
@@ -97,8 +104,15 @@ pub async fn all_missions(
 }
 
 /// Telemetry of one mission.
-#[utoipa::path(get, path = "/api/missions/{id}/telemetry", tag = "telemetry", params(("id" = u64, Path, description = "Mission number"), ("hz" = Option<f64>, Query, description = "Frames per second at most")),
-    responses((status = 101, description = "WebSocket of JSON frames of this mission"), (status = 400, description = "Not a WebSocket upgrade, not a mission number, or hz not a number", body = crate::error::Problem, content_type = "application/problem+json"), (status = 404, body = crate::error::Problem, content_type = "application/problem+json"), (status = 422, description = "hz out of range", body = crate::error::Problem, content_type = "application/problem+json")))]
+#[utoipa::path(get, path = "/api/missions/{id}/telemetry", tag = "telemetry",
+    params(("id" = u64, Path, description = "Mission number"), ("hz" = Option<f64>, Query, description = "Frames per second at most")),
+    responses(
+        (status = 101, description = "WebSocket of JSON frames of this mission"),
+        (status = 400, description = "Not a WebSocket upgrade, not a mission number, or hz not a number",
+            body = crate::error::Problem, content_type = "application/problem+json"),
+        (status = 404, body = crate::error::Problem, content_type = "application/problem+json"),
+        (status = 422, description = "hz out of range", body = crate::error::Problem, content_type = "application/problem+json"),
+    ))]
 pub async fn one_mission(
     _auth: TelemetryAuthorized,
     State(app): State<AppState>,

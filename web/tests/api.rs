@@ -160,7 +160,10 @@ async fn bad_input_is_a_problem_naming_the_field_and_nothing_is_sent() {
 #[tokio::test]
 async fn waypoints_gains_weights_and_ibs_gains_reach_the_coordinator() {
     let t = test_app(None, &[]);
-    let body = r#"{"reference":{"waypoints":[[0,0,1],[2,0,1.5],[2,2,1.5]],"speed_mps":0.8},"followers":2,"gains":{"k_p":5,"k_v":5,"k_zeta":3,"k_eta":1}}"#;
+    let body = concat!(
+        r#"{"reference":{"waypoints":[[0,0,1],[2,0,1.5],[2,2,1.5]],"speed_mps":0.8},"#,
+        r#""followers":2,"gains":{"k_p":5,"k_v":5,"k_zeta":3,"k_eta":1}}"#,
+    );
     let (s, _, created) = call(&t.app, post("/api/missions", body)).await;
     assert_eq!(s, StatusCode::CREATED, "{created}");
     let (s, _, created) = call(

@@ -318,7 +318,14 @@ mod tests {
     #[test]
     fn a_config_file_is_the_base_and_scouting_stays_off() {
         let path = std::env::temp_dir().join(format!("wire-session-{}.json5", std::process::id()));
-        std::fs::write(&path, r#"{ scouting: { multicast: { enabled: true } }, transport: { auth: { usrpwd: { user: "u", password: "p" } } } }"#).expect("write");
+        std::fs::write(
+            &path,
+            concat!(
+                r#"{ scouting: { multicast: { enabled: true } }, "#,
+                r#"transport: { auth: { usrpwd: { user: "u", password: "p" } } } }"#
+            ),
+        )
+        .expect("write");
         let file = file_config_from(Some(path.as_os_str()));
         let _ = std::fs::remove_file(&path);
         let config = base_from(file.expect("parses"), "client").expect("base");

@@ -72,13 +72,18 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, AppError> {
 
 /// Start a mission.
 #[utoipa::path(post, path = "/api/missions", tag = "missions", request_body = MissionBody,
-    params(("Idempotency-Key" = Option<String>, Header, description = "A retried request with the same key and body gets the first answer; never two missions")),
+    params(("Idempotency-Key" = Option<String>, Header,
+        description = "A retried request with the same key and body gets the first answer; never two missions")),
     responses(
         (status = 201, description = "Started", body = MissionCreated, headers(("Location" = String, description = "/api/missions/{id}"))),
         (status = 400, description = "Malformed body or unknown field", body = Problem, content_type = "application/problem+json"),
         (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "Refused for the swarm's state: not enough live agents, a mission already running, an unknown leader", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "A value out of its documented range, or a schema-valid body that breaks a rule tying fields together: explicit gains violating Theorem 2, followers closer than the minimum separation, not one geometry per follower, both scenario and reference, a waypoint path longer than the maximum duration", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Refused for the swarm's state: not enough live agents, a mission already running, an \
+            unknown leader", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "A value out of its documented range, or a schema-valid body that breaks a rule tying \
+            fields together: explicit gains violating Theorem 2, followers closer than the minimum \
+            separation, not one geometry per follower, both scenario and reference, a waypoint path \
+            longer than the maximum duration", body = Problem, content_type = "application/problem+json"),
         (status = 503, description = "The coordinator did not answer", body = Problem, content_type = "application/problem+json"),
     ),
     security((), ("bearer" = [])))]
@@ -137,7 +142,9 @@ fn summary(id: u64, record: Option<&MissionRecord>, snap: Option<&MissionSnapsho
 
 /// List the missions started here or seen on the telemetry. Mission 0 is not one: idle agents
 /// publish their heartbeat states with mission 0 (WIRE.md), so it is left out.
-#[utoipa::path(get, path = "/api/missions", tag = "missions", responses((status = 200, body = Vec<MissionSummary>)))]
+#[utoipa::path(get, path = "/api/missions", tag = "missions", responses(
+        (status = 200, body = Vec<MissionSummary>),
+    ))]
 pub async fn list(State(app): State<AppState>) -> Result<Json<Vec<MissionSummary>>, AppError> {
     let snaps = app.telemetry.missions().await?;
     let records = app.registry.all();
@@ -185,8 +192,13 @@ async fn known(app: &AppState, id: u64, ask_coordinator: bool) -> Result<Known, 
 }
 
 /// One mission: lifecycle, epoch, leader, per-agent mode, live and final metrics.
-#[utoipa::path(get, path = "/api/missions/{id}", tag = "missions", params(("id" = u64, Path, description = "Mission number")),
-    responses((status = 200, body = MissionDetail), (status = 400, description = "Not a mission number", body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json")))]
+#[utoipa::path(get, path = "/api/missions/{id}", tag = "missions",
+    params(("id" = u64, Path, description = "Mission number")),
+    responses(
+        (status = 200, body = MissionDetail),
+        (status = 400, description = "Not a mission number", body = Problem, content_type = "application/problem+json"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+    ))]
 pub async fn get_one(
     State(app): State<AppState>,
     Path(id): Path<String>,
@@ -232,8 +244,17 @@ pub async fn get_one(
 }
 
 /// Stop (abort) a mission.
-#[utoipa::path(post, path = "/api/missions/{id}/stop", tag = "missions", params(("id" = u64, Path, description = "Mission number")),
-    responses((status = 200, body = Stopped), (status = 400, description = "Not a mission number", body = Problem, content_type = "application/problem+json"), (status = 401, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 409, description = "The coordinator refused (e.g. already over)", body = Problem, content_type = "application/problem+json"), (status = 503, body = Problem, content_type = "application/problem+json")),
+#[utoipa::path(post, path = "/api/missions/{id}/stop", tag = "missions",
+    params(("id" = u64, Path, description = "Mission number")),
+    responses(
+        (status = 200, body = Stopped),
+        (status = 400, description = "Not a mission number", body = Problem, content_type = "application/problem+json"),
+        (status = 401, body = Problem, content_type = "application/problem+json"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The coordinator refused (e.g. already over)",
+            body = Problem, content_type = "application/problem+json"),
+        (status = 503, body = Problem, content_type = "application/problem+json"),
+    ),
     security((), ("bearer" = [])))]
 pub async fn stop(
     _auth: Authorized,
@@ -264,8 +285,23 @@ fn current_followers(k: &Known) -> u32 {
 /// Change the geometry and/or the leader mid-flight: validated here, then sent to the
 /// coordinator as a `Reform` (a new epoch for every member). A new leader that was a follower
 /// swaps places with the old leader.
-#[utoipa::path(post, path = "/api/missions/{id}/formation", tag = "missions", params(("id" = u64, Path, description = "Mission number")), request_body = FormationChangeBody,
-    responses((status = 200, description = "Applied: the mission with its new epoch and leader", body = MissionSummary), (status = 400, body = Problem, content_type = "application/problem+json"), (status = 401, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 409, description = "Refused for the mission's or the swarm's state: the leader is unknown or not a live member, the mission is over", body = Problem, content_type = "application/problem+json"), (status = 422, description = "A value out of its documented range, or a schema-valid body that breaks a rule tying fields together: followers closer than the minimum separation, not one geometry per follower, neither formation nor leader", body = Problem, content_type = "application/problem+json"), (status = 503, body = Problem, content_type = "application/problem+json")),
+#[utoipa::path(post, path = "/api/missions/{id}/formation", tag = "missions",
+    params(("id" = u64, Path, description = "Mission number")),
+    request_body = FormationChangeBody,
+    responses(
+        (status = 200, description = "Applied: the mission with its new epoch and leader", body = MissionSummary),
+        (status = 400, body = Problem, content_type = "application/problem+json"),
+        (status = 401, body = Problem, content_type = "application/problem+json"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Refused for the mission's or the swarm's state: the leader is unknown or not a live \
+            member, the mission is over",
+            body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "A value out of its documented range, or a schema-valid body that breaks a rule tying \
+            fields together: followers closer than the minimum separation, not one geometry per \
+            follower, neither formation nor leader",
+            body = Problem, content_type = "application/problem+json"),
+        (status = 503, body = Problem, content_type = "application/problem+json"),
+    ),
     security((), ("bearer" = [])))]
 pub async fn change_formation(
     _auth: Authorized,
@@ -300,8 +336,14 @@ pub async fn change_formation(
 }
 
 /// Metrics and SVG figures of a finished mission.
-#[utoipa::path(get, path = "/api/missions/{id}/report", tag = "missions", params(("id" = u64, Path, description = "Mission number")),
-    responses((status = 200, body = Report), (status = 400, description = "Not a mission number", body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json"), (status = 409, description = "Still running", body = Problem, content_type = "application/problem+json")))]
+#[utoipa::path(get, path = "/api/missions/{id}/report", tag = "missions",
+    params(("id" = u64, Path, description = "Mission number")),
+    responses(
+        (status = 200, body = Report),
+        (status = 400, description = "Not a mission number", body = Problem, content_type = "application/problem+json"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Still running", body = Problem, content_type = "application/problem+json"),
+    ))]
 pub async fn report(State(app): State<AppState>, Path(id): Path<String>) -> Result<Json<Report>, AppError> {
     let id = mission_id(&id)?;
     let record = app.registry.get(id);

@@ -103,7 +103,8 @@ impl Modify for SecurityAddon {
 
 #[derive(OpenApi)]
 #[openapi(
-    info(title = "swarm web API", description = "Start and control formation-flight missions, read the roster and reports, stream telemetry. Errors are application/problem+json documents naming the field."),
+    info(title = "swarm web API", description = "Start and control formation-flight missions, read the roster and reports, stream \
+        telemetry. Errors are application/problem+json documents naming the field."),
     modifiers(&SecurityAddon),
     tags((name = "missions"), (name = "agents"), (name = "telemetry"))
 )]

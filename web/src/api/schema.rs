@@ -106,7 +106,12 @@ fn merge(target: &mut Map<String, Value>, extra: &Value) {
 
 /// The headers of a WebSocket upgrade, required on the telemetry routes.
 fn upgrade_headers(op: &mut Map<String, Value>) {
-    let header = |name: &str, schema: Value, description: &str| json!({ "name": name, "in": "header", "required": true, "schema": schema, "description": description });
+    let header = |name: &str, schema: Value, description: &str| {
+        let mut h = json!({ "name": name, "in": "header", "required": true });
+        h["schema"] = schema;
+        h["description"] = json!(description);
+        h
+    };
     let params = op.entry("parameters").or_insert_with(|| json!([]));
     if let Some(list) = params.as_array_mut() {
         // What axum checks: a token `upgrade` in Connection, `websocket` in Upgrade, any case.

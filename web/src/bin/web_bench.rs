@@ -230,7 +230,10 @@ async fn main() -> anyhow::Result<()> {
         ages.extend_from_slice(&s.ages_ms);
     }
     ages.sort_by(f64::total_cmp);
-    println!("| clients | agents | agent rate | frames/s (all clients) | frames/s per client (min) | frame age p50 / p99 / max | dropped | web RSS idle / end / peak |");
+    println!(
+        "| clients | agents | agent rate | frames/s (all clients) | frames/s per client (min) | \
+        frame age p50 / p99 / max | dropped | web RSS idle / end / peak |"
+    );
     println!("|---|---|---|---|---|---|---|---|");
     println!(
         "| {} | 1 + {} | {} Hz | {:.0} | {:.1} ({:.1}) | {:.1} / {:.1} / {:.1} ms | {} | {:.1} / {:.1} / {:.1} MiB |",
