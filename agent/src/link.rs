@@ -351,27 +351,9 @@ impl InputCounters {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use wire::{Health, Role};
 
     fn state(agent: u32, step: u64) -> AgentState {
-        AgentState {
-            agent: AgentId(agent),
-            mission: 1,
-            seq: step,
-            step,
-            time_s: 0.0,
-            state: [step as f64; 12],
-            accel_mps2: [0.0; 3],
-            yaw_rate_rad_s: 0.0,
-            yaw_accel_rad_s2: 0.0,
-            thrust_n: 0.0,
-            torque_nm: [0.0; 3],
-            mode: Mode::Flying,
-            health: Health::default(),
-            role: Role::Leader,
-            epoch: 1,
-            formation_error_m: None,
-        }
+        AgentState { time_s: 0.0, state: [step as f64; 12], ..AgentState::at_rest(AgentId(agent), 1, step) }
     }
 
     fn following(keep: usize) -> Option<Following> {

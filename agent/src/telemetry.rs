@@ -36,21 +36,14 @@ pub fn from_outcome(h: &Header, k: u64, dt_s: f64, outcome: &StepOutcome) -> Age
 /// zero, so the coordinator sees the agent and its epoch.
 pub fn heartbeat(h: &Header, k: u64, dt_s: f64, state: &State) -> AgentState {
     AgentState {
-        agent: h.agent,
-        mission: h.mission,
         seq: h.seq,
-        step: k,
         time_s: k as f64 * dt_s,
         state: state.to_array(),
-        accel_mps2: [0.0; 3],
         yaw_rate_rad_s: state.eta[2],
-        yaw_accel_rad_s2: 0.0,
-        thrust_n: 0.0,
-        torque_nm: [0.0; 3],
         mode: h.mode,
         health: h.health,
         role: h.role,
         epoch: h.epoch,
-        formation_error_m: None,
+        ..AgentState::at_rest(h.agent, h.mission, k)
     }
 }

@@ -26,7 +26,7 @@ use agent::stepper::Inputs;
 use wire::keys::Key;
 use wire::{
     AgentId, AgentState, ClockMode, Event, EventKind, FormationSpec, Health, Lifecycle, MissionReply,
-    MissionRequest, MissionSpec, Mode, Prefix, Role,
+    MissionRequest, MissionSpec, Prefix,
 };
 use zenoh::{Session, Wait};
 
@@ -81,22 +81,13 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
 
 fn state(agent: u32, seq: u64) -> AgentState {
     AgentState {
-        agent: AgentId(agent),
-        mission: 1,
-        seq,
-        step: seq,
-        time_s: seq as f64 * 1e-3,
         state: [0.5; 12],
         accel_mps2: [0.1; 3],
         yaw_rate_rad_s: 0.1,
-        yaw_accel_rad_s2: 0.0,
         thrust_n: 4.9,
-        torque_nm: [0.0; 3],
-        mode: Mode::Flying,
         health: Health { leader_age_ms: Some(3), ..Health::default() },
-        role: Role::Leader,
-        epoch: 1,
         formation_error_m: Some(0.01),
+        ..AgentState::at_rest(AgentId(agent), 1, seq)
     }
 }
 

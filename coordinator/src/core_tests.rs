@@ -2,7 +2,7 @@
 
 use super::*;
 use crate::transition;
-use wire::{Health, WaypointReference};
+use wire::WaypointReference;
 
 const T0_MS: u64 = 1_700_000_000_000;
 
@@ -31,30 +31,11 @@ fn spec(followers: u32, clock: ClockMode) -> MissionSpec {
 }
 
 fn state(agent: u32, mission: u64, epoch: u64, mode: Mode, role: Role, step: u64) -> AgentState {
-    AgentState {
-        agent: AgentId(agent),
-        mission,
-        seq: step,
-        step,
-        time_s: step as f64 * DT_S,
-        state: [agent as f64 * 2.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        accel_mps2: [0.0; 3],
-        yaw_rate_rad_s: 0.0,
-        yaw_accel_rad_s2: 0.0,
-        thrust_n: 0.0,
-        torque_nm: [0.0; 3],
-        mode,
-        health: Health {
-            decode_errors: 0,
-            missed_deadlines: 0,
-            leader_age_ms: None,
-            rejected_payloads: 0,
-            dropped_commands: 0,
-        },
-        role,
-        epoch,
-        formation_error_m: None,
-    }
+    let mut s = AgentState { mode, role, epoch, ..AgentState::at_rest(AgentId(agent), mission, step) };
+    s.time_s = step as f64 * DT_S;
+    s.state[0] = agent as f64 * 2.0;
+    s.state[2] = 1.0;
+    s
 }
 
 /// A core with agents `1..=n` joined, past its startup window.

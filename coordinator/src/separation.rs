@@ -88,30 +88,7 @@ mod tests {
     use super::*;
 
     fn at(agent: u32, step: u64, x: f64) -> AgentState {
-        let mut s = wire::AgentState {
-            agent: AgentId(agent),
-            mission: 1,
-            seq: step,
-            step,
-            time_s: step as f64 * 1e-3,
-            state: [0.0; 12],
-            accel_mps2: [0.0; 3],
-            yaw_rate_rad_s: 0.0,
-            yaw_accel_rad_s2: 0.0,
-            thrust_n: 0.0,
-            torque_nm: [0.0; 3],
-            mode: wire::Mode::Flying,
-            health: wire::Health {
-                decode_errors: 0,
-                missed_deadlines: 0,
-                leader_age_ms: None,
-                rejected_payloads: 0,
-                dropped_commands: 0,
-            },
-            role: wire::Role::Follower,
-            epoch: 1,
-            formation_error_m: None,
-        };
+        let mut s = AgentState { role: wire::Role::Follower, ..AgentState::at_rest(AgentId(agent), 1, step) };
         s.state[0] = x;
         s
     }

@@ -79,6 +79,33 @@ pub struct AgentState {
     pub formation_error_m: Option<f64>,
 }
 
+impl AgentState {
+    /// A state at rest: every number zero, no formation error, no counters; flying as the leader
+    /// of epoch 1, `seq = step`, `time_s` at the system's 1 ms control step. Fixtures, benches and
+    /// synthetic publishers start from it and set what they need
+    /// (`AgentState { role, state, ..AgentState::at_rest(id, mission, step) }`).
+    pub fn at_rest(agent: AgentId, mission: u64, step: u64) -> Self {
+        AgentState {
+            agent,
+            mission,
+            seq: step,
+            step,
+            time_s: step as f64 * 1e-3,
+            state: [0.0; 12],
+            accel_mps2: [0.0; 3],
+            yaw_rate_rad_s: 0.0,
+            yaw_accel_rad_s2: 0.0,
+            thrust_n: 0.0,
+            torque_nm: [0.0; 3],
+            mode: Mode::Flying,
+            health: Health::default(),
+            role: Role::Leader,
+            epoch: 1,
+            formation_error_m: None,
+        }
+    }
+}
+
 /// Sent by an agent on `swarm/{prefix}/agent/{id}/ack` once it has computed `step` in lockstep
 /// mode (and published its state for it, if that step publishes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -105,27 +105,14 @@ pub fn sample(
     let mut state = [0.0; 12];
     state[..3].copy_from_slice(&p);
     AgentState {
-        agent: AgentId(agent),
-        mission,
         seq: 0,
-        step: (time_s * 1000.0) as u64,
         time_s,
         state,
-        accel_mps2: [0.0; 3],
-        yaw_rate_rad_s: 0.0,
-        yaw_accel_rad_s2: 0.0,
         thrust_n: 4.9,
-        torque_nm: [0.0; 3],
-        mode: Mode::Flying,
-        health: Health {
-            decode_errors: 0,
-            missed_deadlines: 0,
-            leader_age_ms: if role == Role::Leader { None } else { Some(3) },
-            ..Health::default()
-        },
+        health: Health { leader_age_ms: (role != Role::Leader).then_some(3), ..Health::default() },
         role,
-        epoch: 1,
         formation_error_m: err,
+        ..AgentState::at_rest(AgentId(agent), mission, (time_s * 1000.0) as u64)
     }
 }
 

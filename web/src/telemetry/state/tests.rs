@@ -1,26 +1,14 @@
 use super::*;
-use wire::{Health, Mode};
 
 fn state(agent: u32, mission: u64, role: Role, x: f64, t: f64) -> AgentState {
     let mut s = [0.0; 12];
     s[0] = x;
     AgentState {
-        agent: AgentId(agent),
-        mission,
-        seq: 0,
-        step: 0,
         time_s: t,
         state: s,
-        accel_mps2: [0.0; 3],
-        yaw_rate_rad_s: 0.0,
-        yaw_accel_rad_s2: 0.0,
-        thrust_n: 0.0,
-        torque_nm: [0.0; 3],
-        mode: Mode::Flying,
-        health: Health::default(),
         role,
-        epoch: 1,
         formation_error_m: (role == Role::Follower).then_some(0.25),
+        ..AgentState::at_rest(AgentId(agent), mission, 0)
     }
 }
 
