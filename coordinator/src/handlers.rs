@@ -28,6 +28,29 @@ pub struct Coordinator {
     queries: BTreeMap<RequestId, Query>,
     next_request: RequestId,
     decode: DecodeStats,
+    /// Events whose handling panicked (bugs), see [`guarded`].
+    panics: u64,
+}
+
+/// Runs one `handle_*` of the core. A panic there is a bug; it is logged and counted rather
+/// than allowed to end the coordinator task, which would leave every agent of a lockstep
+/// mission without its clock. The core keeps what the panicking call had already changed:
+/// every `handle_*` finishes its bookkeeping before it queues actions, and the agents' own
+/// failsafes (README "Failsafes") cover a mission the core can no longer drive.
+fn guarded<T>(what: &str, panics: &mut u64, f: impl FnOnce() -> T) -> Option<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(v) => Some(v),
+        Err(payload) => {
+            *panics += 1;
+            let message = payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_owned())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            tracing::error!(what, %message, panics = *panics, "the coordinator core panicked (a bug); event dropped");
+            None
+        }
+    }
 }
 
 fn z(e: zenoh::Error) -> CoordinatorError {
@@ -57,30 +80,48 @@ impl Coordinator {
             queries: BTreeMap::new(),
             next_request: 0,
             decode: DecodeStats::new(),
+            panics: 0,
         })
     }
 
     pub async fn handle(&mut self, event: Event) {
         let now = Instant::now();
+        let (core, panics) = (&mut self.core, &mut self.panics);
         match event {
             Event::Presence { agent, alive: true }
-                if !self.core.roster().any(|id| id == agent) && self.core.roster().count() >= MAX_AGENTS =>
+                if !core.roster().any(|id| id == agent) && core.roster().count() >= MAX_AGENTS =>
             {
                 let reason = format!("the roster is full ({MAX_AGENTS} agents): agent ignored");
                 let key = Key::agent_presence(&self.prefix, agent).to_string();
                 self.decode.reject(&key, "presence", &BoundError { field: "agent".into(), reason });
             }
-            Event::Presence { agent, alive } => self.core.handle_presence(now, agent, alive),
+            Event::Presence { agent, alive } => {
+                guarded("presence", panics, || core.handle_presence(now, agent, alive));
+            }
             Event::Request(query) => {
                 let decoded = self.read(&query);
                 let id = self.next_request;
                 self.next_request += 1;
-                self.queries.insert(id, query);
-                self.core.handle_request(now, id, decoded);
+                let (core, panics) = (&mut self.core, &mut self.panics);
+                if guarded("request", panics, || core.handle_request(now, id, decoded)).is_some() {
+                    self.queries.insert(id, query);
+                } else {
+                    let reason = "internal error in the coordinator (logged)".to_owned();
+                    let reply = wire::MissionReply::Refused { reason };
+                    if let Err(e) = query.reply(query.key_expr().clone(), wire::encode(&reply)).await {
+                        tracing::warn!(error = %e, "reply failed");
+                    }
+                }
             }
-            Event::State(state) => self.core.handle_state(now, &state),
-            Event::Ack(ack) => self.core.handle_ack(now, ack),
-            Event::Timer => self.core.handle_timeout(now),
+            Event::State(state) => {
+                guarded("state", panics, || core.handle_state(now, &state));
+            }
+            Event::Ack(ack) => {
+                guarded("ack", panics, || core.handle_ack(now, ack));
+            }
+            Event::Timer => {
+                guarded("timer", panics, || core.handle_timeout(now));
+            }
         }
         self.flush().await;
     }
@@ -130,5 +171,21 @@ impl Coordinator {
                 None => Ok(()),
             },
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::guarded;
+
+    #[test]
+    fn a_panic_is_counted_and_the_next_call_runs() {
+        let mut panics = 0;
+        let boom = guarded("state", &mut panics, || -> u32 { panic!("bug: {}", 42) });
+        assert_eq!((boom, panics), (None, 1));
+        let boom = guarded("timer", &mut panics, || -> u32 { panic!("static message") });
+        assert_eq!((boom, panics), (None, 2));
+        assert_eq!(guarded("ack", &mut panics, || 7), Some(7));
+        assert_eq!(panics, 2);
     }
 }
