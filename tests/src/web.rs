@@ -76,6 +76,22 @@ impl WebProcess {
         .await;
     }
 
+    /// Starts a mission with `body` over REST and waits until it is completed; its number.
+    pub async fn fly(&self, body: &str, timeout: Duration) -> u64 {
+        let created = self.call("POST", "/api/missions", body).await;
+        assert_eq!(created.status, 201, "{}", created.body);
+        let id = created.json()["id"].as_u64().expect("id");
+        integration_tests::within(timeout, "the mission completes", async {
+            while self.call("GET", &format!("/api/missions/{id}"), "").await.json()["lifecycle"]
+                != "completed"
+            {
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+        })
+        .await;
+        id
+    }
+
     pub async fn call(&self, method: &str, path: &str, body: &str) -> web::client::Answer {
         web::client::request(self.addr, method, path, body, &[], Duration::from_secs(10))
             .await

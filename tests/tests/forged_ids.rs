@@ -100,23 +100,6 @@ async fn forged_ids_leave_roster_tables_and_memory_bounded_and_the_swarm_serving
         }
     })
     .await;
-    let created = web
-        .call(
-            "POST",
-            "/api/missions",
-            r#"{"scenario":"path1","followers":1,"duration_s":2,"clock":"lockstep"}"#,
-        )
-        .await;
-    assert_eq!(created.status, 201, "{}", created.body);
-    let id = created.json()["id"].as_u64().expect("id");
-    within(Duration::from_secs(60), "the mission completes", async {
-        loop {
-            let m = web.call("GET", &format!("/api/missions/{id}"), "").await.json();
-            if m["lifecycle"] == "completed" {
-                return;
-            }
-            tokio::time::sleep(Duration::from_millis(200)).await;
-        }
-    })
-    .await;
+    let short = r#"{"scenario":"path1","followers":1,"duration_s":2,"clock":"lockstep"}"#;
+    web.fly(short, Duration::from_secs(60)).await;
 }

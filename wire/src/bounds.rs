@@ -102,12 +102,21 @@ fn fail(field: impl Into<String>, reason: String) -> BoundError {
     BoundError { field: field.into(), reason }
 }
 
+/// A refused number as a person reads it: `1e300` rather than its 301 digits.
+fn shown(x: f64) -> String {
+    if x.is_finite() && x != 0.0 && !(1e-6..1e15).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        x.to_string()
+    }
+}
+
 /// `x` finite and in `[min, max]`.
 pub fn within(field: &str, x: f64, min: f64, max: f64) -> Result<f64, BoundError> {
     if x.is_finite() && (min..=max).contains(&x) {
         Ok(x)
     } else {
-        Err(fail(field, format!("must be a finite number in [{min}, {max}], got {x}")))
+        Err(fail(field, format!("must be a finite number in [{min}, {max}], got {}", shown(x))))
     }
 }
 
@@ -116,7 +125,7 @@ pub fn positive(field: &str, x: f64, max: f64) -> Result<f64, BoundError> {
     if x.is_finite() && x > 0.0 && x <= max {
         Ok(x)
     } else {
-        Err(fail(field, format!("must be a finite number in (0, {max}], got {x}")))
+        Err(fail(field, format!("must be a finite number in (0, {max}], got {}", shown(x))))
     }
 }
 

@@ -180,3 +180,13 @@ mod properties {
         }
     }
 }
+
+#[test]
+fn refused_numbers_read_as_written() {
+    let reason = |x: f64| positive("duration_s", x, MAX_DURATION_S).expect_err("refused").reason;
+    assert_eq!(reason(1e300), "must be a finite number in (0, 86400], got 1e300");
+    assert_eq!(reason(-1e-20), "must be a finite number in (0, 86400], got -1e-20");
+    assert_eq!(reason(-0.0), "must be a finite number in (0, 86400], got -0");
+    assert_eq!(reason(f64::NAN), "must be a finite number in (0, 86400], got NaN");
+    assert_eq!(reason(100_000.5), "must be a finite number in (0, 86400], got 100000.5");
+}
