@@ -22,7 +22,7 @@
 use std::collections::VecDeque;
 use std::sync::mpsc::{SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use wire::keys::{Key, Pattern};
 use wire::{AgentId, AgentState, Assignment, ClockTick, DecodeStats, EStop, Event, EventKind, Prefix};
@@ -63,6 +63,25 @@ fn checked_state(key: &str, payload: &[u8], decode: &DecodeStats) -> Option<Agen
     decode.accept::<AgentState>(key, payload)
 }
 
+/// Milliseconds since the Unix epoch on this host's wall clock (0 before 1970).
+fn unix_now_ms() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_millis()).unwrap_or(u64::MAX))
+}
+
+/// Whether a command's mission number is plausible (`wire::bounds::mission_number`): one from
+/// the future would make the agent ignore every real mission after it. Counted when not.
+fn plausible_mission(stats: &DecodeStats, key: &str, message: &str, mission: u64) -> bool {
+    match wire::bounds::mission_number("mission", mission, unix_now_ms()) {
+        Ok(()) => true,
+        Err(e) => {
+            stats.reject(key, message, &e);
+            false
+        }
+    }
+}
+
 /// Declares the subscribers that feed `commands`, the e-stop latch and the neighbours. They
 /// live as long as the returned handles.
 pub async fn command_subscribers(
@@ -81,8 +100,11 @@ pub async fn command_subscribers(
         session
             .declare_subscriber(Key::assignment(prefix, id).to_keyexpr()?)
             .callback(move |s| {
-                if let Some(a) = stats.accept::<Assignment>(s.key_expr().as_str(), &s.payload().to_bytes()) {
-                    mb.post(Command::Assign(Box::new(a)));
+                let key = s.key_expr().as_str();
+                if let Some(a) = stats.accept::<Assignment>(key, &s.payload().to_bytes()) {
+                    if plausible_mission(&stats, key, "Assignment", a.mission) {
+                        mb.post(Command::Assign(Box::new(a)));
+                    }
                 }
             })
             .await
@@ -125,8 +147,11 @@ pub async fn command_subscribers(
         session
             .declare_subscriber(Key::clock(prefix).to_keyexpr()?)
             .callback(move |s| {
-                if let Some(t) = stats.decode::<ClockTick>(s.key_expr().as_str(), &s.payload().to_bytes()) {
-                    mb.post(Command::Tick(t));
+                let key = s.key_expr().as_str();
+                if let Some(t) = stats.decode::<ClockTick>(key, &s.payload().to_bytes()) {
+                    if plausible_mission(&stats, key, "ClockTick", t.mission) {
+                        mb.post(Command::Tick(t));
+                    }
                 }
             })
             .await
@@ -137,10 +162,13 @@ pub async fn command_subscribers(
         session
             .declare_subscriber(Key::event(prefix).to_keyexpr()?)
             .callback(move |s| {
+                let key = s.key_expr().as_str();
                 if let Some(Event { mission, kind: EventKind::MissionState(state), .. }) =
-                    stats.decode::<Event>(s.key_expr().as_str(), &s.payload().to_bytes())
+                    stats.decode::<Event>(key, &s.payload().to_bytes())
                 {
-                    mb.post(Command::Lifecycle { mission, state });
+                    if plausible_mission(&stats, key, "Event", mission) {
+                        mb.post(Command::Lifecycle { mission, state });
+                    }
                 }
             })
             .await

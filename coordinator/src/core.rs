@@ -302,6 +302,12 @@ impl Core {
         }
     }
 
+    /// The wall clock at `now` (ms since the Unix epoch), from the one read at the start.
+    fn unix_ms(&self, now: Instant) -> u64 {
+        let since_start_ms = u64::try_from(now.saturating_duration_since(self.started_at).as_millis());
+        self.unix_ms_at_start.saturating_add(since_start_ms.unwrap_or(u64::MAX))
+    }
+
     fn publish(&mut self, now: Instant, kind: EventKind) {
         let (mission, epoch, time_s) = self
             .mission
@@ -354,9 +360,7 @@ impl Core {
                 return MissionReply::Refused { reason };
             }
         };
-        let since_start_ms = u64::try_from(now.saturating_duration_since(self.started_at).as_millis());
-        let unix_ms = self.unix_ms_at_start.saturating_add(since_start_ms.unwrap_or(u64::MAX));
-        self.last_mission = unix_ms.max(self.last_mission + 1);
+        self.last_mission = self.unix_ms(now).max(self.last_mission + 1);
         self.last_epoch += 1;
         let mut mission = Mission::new(self.last_mission, self.last_epoch, plan, now);
         mission.window_steps = self.config.window_steps;

@@ -435,3 +435,26 @@ fn an_adopted_mission_completes_when_its_members_are_done() {
     core.handle_state(now + ADOPT_GIVE_UP, &state(2, 43, 3, Mode::Hold, Role::Follower, 200));
     assert!(core.mission().is_none(), "and not tried again");
 }
+
+#[test]
+fn a_mission_number_from_the_future_is_never_adopted() {
+    let now = Instant::now();
+    let mut core = Core::new(config(), now, T0_MS);
+    for id in 1..=2 {
+        core.handle_presence(now, AgentId(id), true);
+    }
+    let forged = u64::MAX;
+    for at in [now, now + ADOPT_SETTLE, now + ADOPT_GIVE_UP] {
+        core.handle_state(at, &state(1, forged, 5, Mode::Flying, Role::Leader, 8000));
+        core.handle_state(at, &state(2, forged, 5, Mode::Flying, Role::Follower, 8000));
+    }
+    assert!(core.mission().is_none(), "adopted a forged mission");
+    // A real start goes through once the startup window is over.
+    core.handle_timeout(now + STARTUP);
+    core.handle_request(now + STARTUP, 1, Ok(MissionRequest::Start(spec(1, ClockMode::Realtime))));
+    let actions: Vec<Action> = std::iter::from_fn(|| core.poll_action()).collect();
+    assert!(
+        matches!(Harness::reply(&actions, 1), Some(MissionReply::Accepted { mission, .. }) if mission < forged),
+        "{actions:?}"
+    );
+}

@@ -3,13 +3,14 @@
 //! geofence stops the leader at the boundary within one control step; a leader pushed toward
 //! its follower makes them stop before their separation is violated.
 
+use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
 use integration_tests::{block_on, serial, spec, within, Probe, Proc, Swarm};
 use wire::keys::Key;
 use wire::{
-    AgentId, AgentState, BreachAction, ClockMode, EStop, EStopAction, EventKind, Failsafe, FormationSpec,
-    Geofence, Geometry, LandReason, MissionSpec, Mode, WaypointReference,
+    AgentId, AgentState, BreachAction, ClockMode, EStop, EStopAction, Event, EventKind, Failsafe,
+    FormationSpec, Geofence, Geometry, LandReason, MissionSpec, Mode, WaypointReference,
 };
 
 const DT_S: f64 = 1e-3;
@@ -117,12 +118,22 @@ fn estop_with_the_coordinator_dead_lands_every_agent() {
             let last = last.expect("a state");
             assert_eq!((last.mode, last.state[2]), (Mode::Landed, 0.0), "agent {id} rests on the ground");
         }
-        let reasons = probe.events.lock().map(|e| {
-            e.iter()
-                .filter(|(_, e)| matches!(e.kind, EventKind::Landing { reason: LandReason::EStop, .. }))
-                .count()
-        });
-        assert_eq!(reasons.unwrap_or(0), 3, "every agent says why it lands");
+        // Events travel apart from states: under load the last one may arrive after the states.
+        let reasons = || {
+            let events = probe.events.lock().map(|e| e.clone()).unwrap_or_default();
+            let estopped = |e: &Event| match e.kind {
+                EventKind::Landing { agent, reason: LandReason::EStop } => Some(agent),
+                _ => None,
+            };
+            events.iter().filter_map(|(_, e)| estopped(e)).collect::<BTreeSet<_>>()
+        };
+        within(Duration::from_secs(10), "every agent says why it lands", async {
+            while reasons().len() < 3 {
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        })
+        .await;
+        assert_eq!(reasons().len(), 3, "every agent says why it lands");
         drop(router);
     });
 }

@@ -4,7 +4,8 @@
 //! `{id}`, and 1,500 forged liveliness tokens (more than the 1024-agent roster). Afterwards the
 //! coordinator's roster and the web's agent table hold at most `MAX_AGENTS`, the web keeps at
 //! most its documented 256 mission records, both processes stay within a modest resident size
-//! (printed for the issue note), and a mission still flies to completion over REST.
+//! (printed for the issue note), and a mission still flies to completion over REST. Then a
+//! forged assignment and tick of mission `u64::MAX` do not lock the agents out of the next one.
 
 #[path = "../src/web.rs"]
 mod web_harness;
@@ -15,7 +16,7 @@ use integration_tests::{within, Probe, Swarm};
 use web_harness::WebProcess;
 use wire::bounds::MAX_AGENTS;
 use wire::keys::Key;
-use wire::{AgentId, AgentState, MissionReply, MissionRequest, Role};
+use wire::{AgentId, AgentState, Assignment, MissionReply, MissionRequest, Role};
 
 const FORGED_STATES: u32 = 10_000;
 const FORGED_TOKENS: u32 = 1_500;
@@ -101,5 +102,28 @@ async fn forged_ids_leave_roster_tables_and_memory_bounded_and_the_swarm_serving
     })
     .await;
     let short = r#"{"scenario":"path1","followers":1,"duration_s":2,"clock":"lockstep"}"#;
+    let assignments = probe
+        .session
+        .declare_subscriber(Key::assignment(&swarm.prefix, AgentId(1)).to_keyexpr().expect("key"))
+        .await
+        .expect("subscribe");
+    web.fly(short, Duration::from_secs(60)).await;
+
+    // A forged assignment (and tick) of mission u64::MAX: the agents refuse it by the
+    // mission-number rule (WIRE.md section 9), so the next real mission still flies.
+    let real = assignments.try_recv().ok().flatten().expect("agent 1 got an assignment");
+    let mut forged: Assignment = wire::decode(&real.payload().to_bytes()).expect("an assignment");
+    forged.mission = u64::MAX;
+    for id in [1, 2] {
+        forged.agent = AgentId(id);
+        let key = Key::assignment(&swarm.prefix, AgentId(id)).to_keyexpr().expect("key");
+        probe.session.put(key, wire::encode(&forged)).await.expect("put");
+    }
+    let tick = wire::ClockTick { mission: u64::MAX, epoch: u64::MAX, step: 1 };
+    probe
+        .session
+        .put(Key::clock(&swarm.prefix).to_keyexpr().expect("key"), wire::encode(&tick))
+        .await
+        .expect("put");
     web.fly(short, Duration::from_secs(60)).await;
 }

@@ -111,6 +111,25 @@ fn shown(x: f64) -> String {
     }
 }
 
+/// How far ahead of a receiver's wall clock a mission number may lie (ms). Mission numbers are
+/// the coordinator's wall clock in ms when the mission was created (WIRE.md section 7), so a
+/// later one is forged or comes from a clock a day wrong; an agent that took one would ignore
+/// every real mission after it (they all have smaller numbers).
+pub const MAX_MISSION_AHEAD_MS: u64 = 86_400_000;
+
+/// A mission number plausible for a receiver whose wall clock reads `now_unix_ms`.
+pub fn mission_number(field: &str, mission: u64, now_unix_ms: u64) -> Result<(), BoundError> {
+    let latest = now_unix_ms.saturating_add(MAX_MISSION_AHEAD_MS);
+    if mission <= latest {
+        Ok(())
+    } else {
+        Err(fail(
+            field,
+            format!("mission number {mission} lies more than 24 h ahead of this clock ({now_unix_ms} ms)"),
+        ))
+    }
+}
+
 /// `x` finite and in `[min, max]`.
 pub fn within(field: &str, x: f64, min: f64, max: f64) -> Result<f64, BoundError> {
     if x.is_finite() && (min..=max).contains(&x) {

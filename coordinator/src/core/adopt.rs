@@ -30,7 +30,11 @@ impl Core {
     /// coordinator is collected for adoption.
     pub(super) fn learn(&mut self, now: Instant, s: &AgentState) {
         let unknown = s.mission > self.last_mission && !self.mission.as_ref().is_some_and(Mission::is_active);
+        // A mission number from the future is forged (or a day-wrong clock): adopting it would
+        // refuse every real start after it (`wire::bounds::mission_number`).
+        let plausible = wire::bounds::mission_number("mission", s.mission, self.unix_ms(now)).is_ok();
         if !unknown
+            || !plausible
             || !matches!(s.mode, Mode::Flying | Mode::Hold)
             || s.role == Role::Unassigned
             || !self.roster.contains_key(&s.agent)

@@ -190,3 +190,15 @@ fn refused_numbers_read_as_written() {
     assert_eq!(reason(f64::NAN), "must be a finite number in (0, 86400], got NaN");
     assert_eq!(reason(100_000.5), "must be a finite number in (0, 86400], got 100000.5");
 }
+
+#[test]
+fn a_mission_number_a_day_ahead_of_the_clock_is_refused() {
+    let now = 1_765_000_000_000;
+    assert!(mission_number("mission", 1, now).is_ok());
+    assert!(mission_number("mission", now + MAX_MISSION_AHEAD_MS, now).is_ok());
+    let e = mission_number("mission", u64::MAX, now).expect_err("u64::MAX is refused");
+    assert_eq!(e.field, "mission");
+    assert!(mission_number("mission", now + MAX_MISSION_AHEAD_MS + 1, now).is_err());
+    // A clock near the end of time saturates instead of wrapping.
+    assert!(mission_number("mission", u64::MAX, u64::MAX - 5).is_ok());
+}
