@@ -34,8 +34,9 @@ use std::collections::{BTreeMap, VecDeque};
 use std::time::{Duration, Instant};
 
 use wire::{
-    AgentId, AgentState, AgentStatus, Assignment, ClockMode, ClockTick, EventKind, FormationSpec, Lifecycle,
-    MissionReply, MissionRequest, MissionSpec, Mode, Role, StatusReport, TickAck,
+    AgentId, AgentState, AgentStatus, Assignment, BreachAction, ClockMode, ClockTick, EStop, EStopAction,
+    EventKind, FormationSpec, Lifecycle, MissionReply, MissionRequest, MissionSpec, Mode, Role, StatusReport,
+    TickAck,
 };
 
 mod adopt;
@@ -77,6 +78,8 @@ pub enum Action {
     Event(wire::Event),
     /// Answer the request.
     Reply { request: RequestId, reply: MissionReply },
+    /// Put on the e-stop key: the members of an aborted mission land.
+    EStop(EStop),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -234,6 +237,21 @@ impl Core {
             (Lifecycle::Running, ClockMode::Realtime) if s.mode == Mode::Done => self.maybe_complete(now),
             _ => {}
         }
+    }
+
+    /// A member reported leaving its geofence (`GeofenceBreach`, published by that agent). With
+    /// `on_breach = abort` every member lands (an e-stop naming them, before the `Aborted` event,
+    /// so that they land rather than stop where they are) and the mission is aborted; `hold` and
+    /// `land` concern only that agent, which handles them itself.
+    pub fn handle_breach(&mut self, now: Instant, mission: u64, agent: AgentId, action: BreachAction) {
+        let Some(m) = self.mission.as_ref().filter(|m| m.is_active() && m.id == mission) else { return };
+        if action != BreachAction::Abort || !m.members().contains(&agent) {
+            return;
+        }
+        let estop = EStop { agents: Some(m.members()), action: EStopAction::Land };
+        self.actions.push_back(Action::EStop(estop));
+        let why = format!("agent {agent} left the geofence (on_breach = abort)");
+        self.finish(now, Lifecycle::Aborted, &why);
     }
 
     pub fn handle_ack(&mut self, now: Instant, ack: TickAck) {

@@ -458,3 +458,28 @@ fn a_mission_number_from_the_future_is_never_adopted() {
         "{actions:?}"
     );
 }
+
+#[test]
+fn a_breach_with_on_breach_abort_lands_every_member_then_aborts_and_hold_or_land_do_not() {
+    let mut h = Harness::new(3, config());
+    let mission = h.running(2, ClockMode::Realtime);
+    h.actions();
+    for action in [BreachAction::Hold, BreachAction::Land] {
+        h.core.handle_breach(h.now, mission, AgentId(2), action);
+        assert!(h.actions().is_empty(), "{action:?} is the agent's own business");
+    }
+    // Not a member, or another mission: ignored.
+    h.core.handle_breach(h.now, mission + 1, AgentId(2), BreachAction::Abort);
+    h.core.handle_breach(h.now, mission, AgentId(9), BreachAction::Abort);
+    assert!(h.actions().is_empty());
+
+    h.core.handle_breach(h.now, mission, AgentId(2), BreachAction::Abort);
+    let actions = h.actions();
+    let land = EStop { agents: Some(vec![AgentId(1), AgentId(2), AgentId(3)]), action: EStopAction::Land };
+    assert_eq!(actions.first(), Some(&Action::EStop(land)), "{actions:?}");
+    assert_eq!(events(&actions), vec![EventKind::MissionState(Lifecycle::Aborted)]);
+    assert_eq!(h.core.mission().map(|m| m.lifecycle), Some(Lifecycle::Aborted));
+    // A second report of the same breach finds the mission over.
+    h.core.handle_breach(h.now, mission, AgentId(2), BreachAction::Abort);
+    assert!(h.actions().is_empty());
+}

@@ -9,7 +9,7 @@ use std::sync::Arc;
 
 use tokio::sync::mpsc;
 use wire::keys::{Key, Pattern};
-use wire::{AgentId, AgentState, DecodeStats, Prefix, TickAck};
+use wire::{AgentId, AgentState, BreachAction, DecodeStats, EventKind, Prefix, TickAck};
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::Subscriber;
 use zenoh::query::{Query, Queryable};
@@ -30,6 +30,12 @@ pub enum Event {
     Request(Query),
     State(Box<AgentState>),
     Ack(TickAck),
+    /// An agent's `GeofenceBreach` event on the event key (the only agent event it acts on).
+    Breach {
+        mission: u64,
+        agent: AgentId,
+        action: BreachAction,
+    },
     /// Periodic housekeeping: timeouts, re-sends, realtime completion.
     Timer,
 }
@@ -108,6 +114,25 @@ pub async fn declare(
                     d.accept::<TickAck>(sample.key_expr().as_str(), &sample.payload().to_bytes())
                 {
                     s.push(Event::Ack(ack));
+                }
+            })
+            .await
+            .map_err(z)?,
+    );
+    // The event key carries the coordinator's own events too: only an agent's breach is news.
+    let (s, d) = (sink.clone(), decode.clone());
+    subscribers.push(
+        session
+            .declare_subscriber(Key::event(prefix).to_keyexpr()?)
+            .callback(move |sample| {
+                let event = d.accept::<wire::Event>(sample.key_expr().as_str(), &sample.payload().to_bytes());
+                if let Some(wire::Event {
+                    mission,
+                    kind: EventKind::GeofenceBreach { agent, action, .. },
+                    ..
+                }) = event
+                {
+                    s.push(Event::Breach { mission, agent, action });
                 }
             })
             .await

@@ -119,6 +119,9 @@ impl Coordinator {
             Event::Ack(ack) => {
                 guarded("ack", panics, || core.handle_ack(now, ack));
             }
+            Event::Breach { mission, agent, action } => {
+                guarded("breach", panics, || core.handle_breach(now, mission, agent, action));
+            }
             Event::Timer => {
                 guarded("timer", panics, || core.handle_timeout(now));
             }
@@ -166,6 +169,14 @@ impl Coordinator {
             }
             Action::Tick(tick) => self.clock.put(wire::encode(&tick)).await.map_err(z),
             Action::Event(event) => self.events.put(wire::encode(&event)).await.map_err(z),
+            Action::EStop(estop) => {
+                let key = Key::estop(&self.prefix).to_keyexpr()?;
+                self.session
+                    .put(key, wire::encode(&estop))
+                    .congestion_control(CongestionControl::Block)
+                    .await
+                    .map_err(z)
+            }
             Action::Reply { request, reply } => match self.queries.remove(&request) {
                 Some(query) => query.reply(query.key_expr().clone(), wire::encode(&reply)).await.map_err(z),
                 None => Ok(()),

@@ -10,7 +10,7 @@ use integration_tests::{block_on, serial, spec, within, Probe, Proc, Swarm};
 use wire::keys::Key;
 use wire::{
     AgentId, AgentState, BreachAction, ClockMode, EStop, EStopAction, Event, EventKind, Failsafe,
-    FormationSpec, Geofence, Geometry, LandReason, MissionSpec, Mode, WaypointReference,
+    FormationSpec, Geofence, Geometry, LandReason, Lifecycle, MissionSpec, Mode, WaypointReference,
 };
 
 const DT_S: f64 = 1e-3;
@@ -224,6 +224,39 @@ fn a_waypoint_outside_the_geofence_stops_the_leader_at_the_boundary() {
         assert!(farthest <= 0.1, "an agent was {farthest} m beyond the fence");
         let leader_hold = probe.states().iter().any(|(_, s)| s.agent == AgentId(1) && s.mode == Mode::Hold);
         assert!(leader_hold, "the leader holds at the boundary");
+    });
+}
+
+#[test]
+fn a_breach_with_on_breach_abort_lands_every_member_and_aborts_the_mission() {
+    let _serial = serial();
+    block_on(async {
+        let swarm = Swarm::start("fence-abort", 3);
+        let probe = Probe::connect(&swarm).await;
+        probe.wait_roster(3, Duration::from_secs(20)).await;
+        let fence =
+            Geofence { min_m: [-3.0, -3.0, -1.0], max_m: [3.0, 3.0, 4.0], on_breach: BreachAction::Abort };
+        let mission = probe
+            .start(MissionSpec {
+                failsafe: Some(Failsafe { geofence: Some(fence), ..Failsafe::DEFAULT }),
+                ..waypoint_spec(vec![[0.0, 0.0, 1.0], [5.0, 0.0, 1.0]], 1.0, vec![behind(1.0), behind(2.0)])
+            })
+            .await;
+        probe.wait_lifecycle(mission, Lifecycle::Aborted, Duration::from_secs(30)).await;
+        until_all_in(&probe, mission, &[1, 2, 3], Mode::Landed, Duration::from_secs(30)).await;
+        let events = probe.events.lock().map(|e| e.clone()).unwrap_or_default();
+        let reason = |id: u32| {
+            events.iter().find_map(|(_, e)| match e.kind {
+                EventKind::Landing { agent, reason } if agent == AgentId(id) && e.mission == mission => {
+                    Some(reason)
+                }
+                _ => None,
+            })
+        };
+        let reasons = [reason(1), reason(2), reason(3)];
+        println!("landing reasons: {reasons:?}");
+        assert_eq!(reasons[0], Some(LandReason::Geofence), "the leader lands for its breach");
+        assert_eq!(reasons[1..], [Some(LandReason::EStop); 2], "the coordinator lands the others");
     });
 }
 
