@@ -29,7 +29,7 @@ struct Args {
     /// HTTP address to listen on.
     #[arg(long, default_value = "127.0.0.1:8080")]
     listen: SocketAddr,
-    /// File holding the bearer token that mutating endpoints and telemetry require (or set
+    /// File holding the bearer token that every `/api` route but the OpenAPI document requires (or set
     /// SWARM_WEB_TOKEN; default: none, open).
     #[arg(long)]
     token_file: Option<std::path::PathBuf>,

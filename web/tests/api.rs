@@ -221,7 +221,7 @@ async fn unknown_missions_are_404_and_bad_ids_400() {
 }
 
 #[tokio::test]
-async fn mutating_endpoints_need_the_token_when_configured() {
+async fn every_api_route_but_the_schema_needs_the_token_when_configured() {
     let t = test_app(Some("s3cret"), &[]);
     let with = |auth: Option<&str>| {
         let mut r = Request::post("/api/missions");
@@ -235,7 +235,27 @@ async fn mutating_endpoints_need_the_token_when_configured() {
     assert_eq!(call(&t.app, post("/api/missions/1/stop", "")).await.0, StatusCode::UNAUTHORIZED);
     assert_eq!(t.link.starts(), 0);
     assert_eq!(call(&t.app, with(Some("Bearer s3cret"))).await.0, StatusCode::CREATED);
-    assert_eq!(call(&t.app, get("/api/missions")).await.0, StatusCode::OK);
+    // Reads need it too: the roster and the missions say what the swarm is doing.
+    let read = |path: &str, auth: Option<&str>| {
+        let mut r = Request::get(path);
+        if let Some(a) = auth {
+            r = r.header("authorization", a);
+        }
+        r.body(Body::empty()).unwrap()
+    };
+    for path in
+        ["/api/missions", "/api/agents", "/api/scenarios", "/api/missions/1", "/api/missions/1/report"]
+    {
+        assert_eq!(call(&t.app, read(path, None)).await.0, StatusCode::UNAUTHORIZED, "{path}");
+        assert_ne!(
+            call(&t.app, read(path, Some("Bearer s3cret"))).await.0,
+            StatusCode::UNAUTHORIZED,
+            "{path}"
+        );
+    }
+    // The schema and the dashboard are public: they say how to talk, not what the swarm does.
+    assert_eq!(call(&t.app, read("/api/openapi.json", None)).await.0, StatusCode::OK);
+    assert_eq!(call(&t.app, read("/", None)).await.0, StatusCode::OK);
 }
 
 #[tokio::test]

@@ -5,18 +5,29 @@ use axum::Json;
 use sim::scenario::{Scenario, CIRCUMSTANCES, SCENARIOS};
 
 use super::body::{Catalog, RosterAgent, ScenarioInfo};
-use super::AppState;
-use crate::error::AppError;
+use super::{AppState, Authorized};
+use crate::error::{AppError, Problem};
 
 /// Every agent seen by presence or state, with health and last-seen age.
-#[utoipa::path(get, path = "/api/agents", tag = "agents", responses((status = 200, body = Vec<RosterAgent>)))]
-pub async fn agents(State(app): State<AppState>) -> Result<Json<Vec<RosterAgent>>, AppError> {
+#[utoipa::path(get, path = "/api/agents", tag = "agents", responses(
+        (status = 200, body = Vec<RosterAgent>),
+        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = [])))]
+pub async fn agents(
+    _auth: Authorized,
+    State(app): State<AppState>,
+) -> Result<Json<Vec<RosterAgent>>, AppError> {
     Ok(Json(app.telemetry.roster().await?))
 }
 
 /// Scenarios (with their reference paths), circumstances, controllers and shapes.
-#[utoipa::path(get, path = "/api/scenarios", tag = "missions", responses((status = 200, body = Catalog)))]
-pub async fn scenarios() -> Json<Catalog> {
+#[utoipa::path(get, path = "/api/scenarios", tag = "missions", responses(
+        (status = 200, body = Catalog),
+        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = [])))]
+pub async fn scenarios(_auth: Authorized) -> Json<Catalog> {
     let scenarios = SCENARIOS
         .iter()
         .filter_map(|name| Scenario::named(name).ok())

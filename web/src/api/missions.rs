@@ -144,8 +144,13 @@ fn summary(id: u64, record: Option<&MissionRecord>, snap: Option<&MissionSnapsho
 /// publish their heartbeat states with mission 0 (WIRE.md), so it is left out.
 #[utoipa::path(get, path = "/api/missions", tag = "missions", responses(
         (status = 200, body = Vec<MissionSummary>),
-    ))]
-pub async fn list(State(app): State<AppState>) -> Result<Json<Vec<MissionSummary>>, AppError> {
+        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = [])))]
+pub async fn list(
+    _auth: Authorized,
+    State(app): State<AppState>,
+) -> Result<Json<Vec<MissionSummary>>, AppError> {
     let snaps = app.telemetry.missions().await?;
     let records = app.registry.all();
     let mut ids: Vec<u64> = records
@@ -197,9 +202,12 @@ async fn known(app: &AppState, id: u64, ask_coordinator: bool) -> Result<Known, 
     responses(
         (status = 200, body = MissionDetail),
         (status = 400, description = "Not a mission number", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json"),
-    ))]
+    ),
+    security((), ("bearer" = [])))]
 pub async fn get_one(
+    _auth: Authorized,
     State(app): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<MissionDetail>, AppError> {
@@ -341,10 +349,16 @@ pub async fn change_formation(
     responses(
         (status = 200, body = Report),
         (status = 400, description = "Not a mission number", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "Still running", body = Problem, content_type = "application/problem+json"),
-    ))]
-pub async fn report(State(app): State<AppState>, Path(id): Path<String>) -> Result<Json<Report>, AppError> {
+    ),
+    security((), ("bearer" = [])))]
+pub async fn report(
+    _auth: Authorized,
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Report>, AppError> {
     let id = mission_id(&id)?;
     let record = app.registry.get(id);
     let Some(history) = app.telemetry.history(id).await? else {
