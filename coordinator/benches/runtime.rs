@@ -357,6 +357,7 @@ fn spec(followers: u32, clock: ClockMode, duration_s: f64, every: u32) -> Missio
         hinf_gains: None,
         ibs_gains: None,
         failsafe: None,
+        observer_rad_s: None,
     }
 }
 

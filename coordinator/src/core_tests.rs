@@ -27,6 +27,7 @@ fn spec(followers: u32, clock: ClockMode) -> MissionSpec {
         hinf_gains: None,
         ibs_gains: None,
         failsafe: None,
+        observer_rad_s: None,
     }
 }
 

@@ -36,6 +36,7 @@ pub const DT_S: f64 = 1e-3;
 const _: () = assert!(bounds::MAX_FOLLOWERS as usize == sim::config::MAX_FOLLOWERS);
 const _: () = assert!(bounds::MAX_CRUISE_MPS == sim::reference::MAX_CRUISE_MPS);
 const _: () = assert!(bounds::MAX_DT_S >= DT_S && bounds::MIN_DT_S <= DT_S);
+const _: () = assert!(bounds::MAX_OBSERVER_RAD_S == sim::config::MAX_OBSERVER_RAD_S);
 
 /// Shape name that selects the scenario's own geometry.
 pub const SCENARIO_SHAPE: &str = "scenario";
@@ -78,6 +79,9 @@ fn to_control(g: &Geometry) -> control::Geometry {
 /// designed from `gamma` and the weights (explicit gains refused); a refusal names (D1).
 pub fn controller(spec: &MissionSpec) -> Result<ControllerSpec, String> {
     let kind: ControllerKind = spec.controller.parse()?;
+    if spec.observer_rad_s.is_some() && kind != ControllerKind::HinfI {
+        return Err(format!("observer_rad_s is hinf-i's observer bandwidth; {kind} has no observer"));
+    }
     let j = VehicleParams::TABLE_I.inertia_kg_m2;
     let mut design = HinfDesign::default();
     design.gamma = spec.gamma.unwrap_or(design.gamma);
@@ -129,7 +133,9 @@ pub fn controller(spec: &MissionSpec) -> Result<ControllerSpec, String> {
                     "hinf-i designs its gains from gamma and the weights; explicit gains are for hinf".into(),
                 );
             }
-            let i = HinfIDesign { hinf: design, ..HinfIDesign::default() }
+            let observer_rad_s =
+                spec.observer_rad_s.map_or(HinfIDesign::default().observer_rad_s, |l| l.into());
+            let i = HinfIDesign { hinf: design, observer_rad_s }
                 .design(&j)
                 .map_err(|e| format!("gains fail the hinf-i design: {e}"))?;
             ControllerSpec::HinfI {

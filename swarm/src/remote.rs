@@ -136,6 +136,9 @@ pub struct SpecArgs {
     /// State exchange period in 1 ms control steps (10 = 100 Hz).
     #[arg(long, default_value_t = 10)]
     pub publish_every: u32,
+    /// hinf-i's disturbance-observer bandwidth L (rad/s), every axis; default 20.
+    #[arg(long)]
+    pub observer_rad_s: Option<f64>,
 }
 
 fn parse_geometry(s: &str) -> Result<Geometry, String> {
@@ -180,6 +183,7 @@ impl SpecArgs {
             hinf_gains: None,
             ibs_gains: None,
             failsafe: None,
+            observer_rad_s: self.observer_rad_s.map(|l| [l; 3]),
         }
     }
 }

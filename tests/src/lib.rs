@@ -430,6 +430,7 @@ pub fn spec(followers: u32, clock: ClockMode, duration_s: f64, publish_every_ste
         hinf_gains: None,
         ibs_gains: None,
         failsafe: None,
+        observer_rad_s: None,
     }
 }
 

@@ -7,7 +7,7 @@
 
 use control::formation::{check_separation, shape, Geometry, GeometryError};
 use control::GainError;
-use sim::config::{ConfigError, HinfConfig, HinfGainsConfig, IbsConfig, RunConfig};
+use sim::config::{ConfigError, HinfConfig, HinfGainsConfig, HinfIConfig, IbsConfig, RunConfig};
 use sim::scenario::{Scenario, ScenarioError, WAYPOINTS};
 use wire::{
     bounds, AgentId, ClockMode, FormationSpec, HinfGainSet, HinfWeights, IbsGainSet, MissionSpec,
@@ -64,6 +64,9 @@ fn config_error(e: ConfigError) -> AppError {
         ConfigError::Gains(g) => gain_error(g, "gains"),
         ConfigError::IbsGains(g) => gain_error(g, "ibs"),
         ConfigError::HinfIGains(g) => gain_error(g, "gains"),
+        ConfigError::Invalid { field: "observer_rad_s", reason } => {
+            AppError::invalid("hinf_i.observer_rad_s", reason)
+        }
         ConfigError::Invalid { field, reason } => AppError::invalid(field, reason),
         ConfigError::Parse(reason) => AppError::Malformed { field: "body".into(), reason },
     }
@@ -72,7 +75,7 @@ fn config_error(e: ConfigError) -> AppError {
 fn gain_error(e: GainError, group: &str) -> AppError {
     let field = match &e {
         GainError::Gamma(_) | GainError::IntegralGamma(_) => "gamma".to_string(),
-        GainError::ObserverBandwidth { .. } => "observer_rad_s".to_string(),
+        GainError::ObserverBandwidth { .. } => "hinf_i.observer_rad_s".to_string(),
         GainError::NotFinite { name, .. } | GainError::NotPositive { name, .. } => match *name {
             "W1" | "W2" | "W3" | "W4" => format!("weights.{}", name.to_lowercase()),
             "J" => "inertia".to_string(),
@@ -301,6 +304,8 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
             k_eta: g.k_eta.into(),
         }),
     });
+    let hinf_i =
+        body.hinf_i.as_ref().map(|h| HinfIConfig { observer_rad_s: h.observer_rad_s.map(Into::into) });
     let ibs = body.ibs.as_ref().map(|i| IbsConfig {
         b: i.b.map(Into::into),
         c: i.c.map(Into::into),
@@ -316,6 +321,7 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
         duration_s: body.duration_s,
         hinf,
         ibs,
+        hinf_i,
         ..RunConfig::default()
     };
     let (run, _) = config.resolve().map_err(config_error)?;
@@ -324,6 +330,9 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
     }
     if run.controllers.contains(&sim::ControllerKind::HinfI) && body.gains.is_some() {
         return Err(AppError::invalid("gains", "hinf-i designs its gains from gamma and the weights"));
+    }
+    if body.hinf_i.is_some() && !run.controllers.contains(&sim::ControllerKind::HinfI) {
+        return Err(AppError::invalid("hinf_i", "only hinf-i has an observer: set controller = \"hinf-i\""));
     }
     let formation = formation(body.formation.as_ref(), &flown, followers)?;
     let publish_every_steps = body.publish_every_steps.unwrap_or(DEFAULT_PUBLISH_EVERY_STEPS);
@@ -378,6 +387,7 @@ pub fn mission(body: &MissionBody, roster: &[AgentId]) -> Result<MissionSpec, Ap
         hinf_gains,
         ibs_gains,
         failsafe: None,
+        observer_rad_s: body.hinf_i.is_some().then(|| run.hinf_i_design.observer_rad_s.into()),
     })
 }
 

@@ -204,6 +204,32 @@ async fn waypoints_gains_weights_and_ibs_gains_reach_the_coordinator() {
 }
 
 #[tokio::test]
+async fn hinf_i_takes_its_observer_bandwidth_over_rest_and_d2_names_a_bad_one() {
+    let t = test_app(None, &[]);
+    present(&t, 0).await;
+    present(&t, 1).await;
+    let body = r#"{"controller":"hinf-i","gamma":3,"hinf_i":{"observer_rad_s":[10,20,40]}}"#;
+    let (s, _, created) = call(&t.app, post("/api/missions", body)).await;
+    assert_eq!(s, StatusCode::CREATED, "{created}");
+    let sent = t.link.sent();
+    let [MissionRequest::Start(spec)] = sent.as_slice() else { panic!("{sent:?}") };
+    assert_eq!((spec.controller.as_str(), spec.observer_rad_s), ("hinf-i", Some([10.0, 20.0, 40.0])));
+    let cases: &[(&str, &str)] = &[
+        (r#"{"controller":"hinf-i","hinf_i":{"observer_rad_s":[10,0,10]}}"#, "(D2)"),
+        (r#"{"controller":"hinf-i","hinf_i":{"observer_rad_s":-5}}"#, "(D2)"),
+        (r#"{"controller":"hinf-i","hinf_i":{"observer_rad_s":5000}}"#, "at most 1000"),
+        (r#"{"controller":"hinf","hinf_i":{"observer_rad_s":20}}"#, "only hinf-i"),
+    ];
+    for (body, detail) in cases {
+        let (s, _, p) = call(&t.app, post("/api/missions", body)).await;
+        assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{body}: {p}");
+        assert!(p["field"].as_str().unwrap_or_default().starts_with("hinf_i"), "{body}: {p}");
+        assert!(p["detail"].as_str().unwrap().contains(detail), "{body}: {p}");
+    }
+    assert_eq!(t.link.sent().len(), 1, "refused bodies send nothing");
+}
+
+#[tokio::test]
 async fn unknown_missions_are_404_and_bad_ids_400() {
     let t = test_app(None, &[]);
     for (req, status) in [

@@ -13,7 +13,7 @@ import json
 import struct
 import sys
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 
 MODES = ["Idle", "Waiting", "Flying", "Hold", "Done", "Landing", "Landed"]
 ROLES = ["Leader", "Follower", "Unassigned"]
@@ -129,7 +129,7 @@ def position_m(state: dict) -> list:
 # The encoding of the worked example of WIRE.md section 6 (the same bytes as there).
 GOLDEN_HEX = (
     # BEGIN golden hex (checked by wire/src/golden_tests.rs)
-    "030701ac02e807000000000000f03f0000000000000040000000000000000000"
+    "040701ac02e807000000000000f03f0000000000000040000000000000000000"
     "0000000000f83f000000000000e03f0000000000000000000000000000d03f00"
     "000000000000000000000000000000000000000000e0bf000000000000000000"
     "00000000000000000000000000c03f0000000000000000000000000000000000"

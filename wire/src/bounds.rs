@@ -60,6 +60,9 @@ pub const MIN_GAMMA: f64 = 1.01;
 pub const MAX_GAMMA: f64 = 1_000.0;
 /// Largest weight W1..W4 or gain of any controller (each axis; the core requires > 0).
 pub const MAX_GAIN: f64 = 10_000.0;
+/// hinf-i's observer bandwidth L (rad/s): beyond it the observer only follows the attitude
+/// loop's transients.
+pub const MAX_OBSERVER_RAD_S: f64 = 1_000.0;
 /// Longest name (scenario, controller, circumstance, shape), in bytes.
 pub const MAX_NAME_LEN: usize = 64;
 /// Longest leader timeout an assignment may carry (ms).
@@ -271,6 +274,11 @@ pub fn mission_spec(s: &MissionSpec) -> Result<(), BoundError> {
     }
     if let Some(f) = &s.failsafe {
         failsafe("failsafe", f)?;
+    }
+    if let Some(l) = &s.observer_rad_s {
+        for (axis, x) in ["x", "y", "z"].iter().zip(l) {
+            positive(&format!("observer_rad_s.{axis}"), *x, MAX_OBSERVER_RAD_S)?;
+        }
     }
     Ok(())
 }

@@ -59,6 +59,9 @@ pub struct MissionSpec {
     /// Failsafe parameters; `None` for [`Failsafe::DEFAULT`]. A `None` geofence is a generous
     /// box around the reference.
     pub failsafe: Option<Failsafe>,
+    /// hinf-i's disturbance-observer bandwidth L per axis `[x, y, z]` (rad/s, each in
+    /// `(0, MAX_OBSERVER_RAD_S]`); `None` for 20 rad/s. Only for `controller = "hinf-i"`.
+    pub observer_rad_s: Option<[f64; 3]>,
 }
 
 /// Theorem 2 weights, per axis `[x, y, z]` (W2, W4: `[phi, theta, psi]`); each > 0.

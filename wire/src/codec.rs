@@ -6,7 +6,7 @@ use serde::Serialize;
 
 /// Version of every message layout in this crate. Any change to a message (field added,
 /// removed, reordered, retyped; enum variant added anywhere but the end) bumps it.
-pub const SCHEMA_VERSION: u8 = 3;
+pub const SCHEMA_VERSION: u8 = 4;
 
 /// A message of the system. Sealed: only the types of this crate are messages, which is what
 /// makes [`encode`] infallible (they are plain derives of fixed-shape data).

@@ -83,13 +83,13 @@ fn reform_request_and_reply_have_the_documented_encoding() {
             .flat_map(str::split_whitespace)
             .collect()
     };
-    assert_eq!(hex(&encode(&request)), "0303070100046c696e65000000000000f83f0103");
+    assert_eq!(hex(&encode(&request)), "0403070100046c696e65000000000000f83f0103");
     assert_eq!(
         documented("<!-- golden-reform -->"),
         hex(&encode(&request)),
         "WIRE.md Reform example is stale"
     );
-    assert_eq!(hex(&encode(&reply)), "0304070303");
+    assert_eq!(hex(&encode(&reply)), "0404070303");
     assert_eq!(
         documented("<!-- golden-reformed -->"),
         hex(&encode(&reply)),

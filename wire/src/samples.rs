@@ -209,6 +209,7 @@ pub fn mission_spec() -> MissionSpec {
         hinf_gains: None,
         ibs_gains: None,
         failsafe: None,
+        observer_rad_s: None,
     }
 }
 
@@ -241,6 +242,7 @@ pub fn mission_requests() -> Vec<MissionRequest> {
         }),
         ibs_gains: Some(IbsGainSet { b: [2.0; 3], c: [3.0; 3], k: [1.0; 3] }),
         failsafe: Some(Failsafe { land_after_ms: 2000, ..Failsafe::DEFAULT }),
+        observer_rad_s: Some([20.0, 20.0, 40.0]),
         ..mission_spec()
     };
     vec![

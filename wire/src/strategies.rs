@@ -95,12 +95,13 @@ pub fn mission_spec() -> impl Strategy<Value = MissionSpec> {
         proptest::option::of((axes(4.0), axes(4.0), axes(2.0))),
     );
     // Boxed parts: the value tree of one flat tuple this wide overflows a test thread's stack.
-    (names.boxed(), numbers.boxed(), shape.boxed(), proptest::option::of(failsafe()).boxed()).prop_map(
+    let safety = (proptest::option::of(failsafe()), proptest::option::of(axes(100.0)));
+    (names.boxed(), numbers.boxed(), shape.boxed(), safety.boxed()).prop_map(
         |(
             (scenario, controller, circumstance),
             (gamma, followers, duration_s, publish_every_steps, leader, clock),
             (formation, reference, weights, gains, ibs),
-            failsafe,
+            (failsafe, observer_rad_s),
         )| MissionSpec {
             scenario,
             controller,
@@ -117,6 +118,7 @@ pub fn mission_spec() -> impl Strategy<Value = MissionSpec> {
             hinf_gains: gains.map(|(k_p, k_v, k_zeta, k_eta)| HinfGainSet { k_p, k_v, k_zeta, k_eta }),
             ibs_gains: ibs.map(|(b, c, k)| IbsGainSet { b, c, k }),
             failsafe,
+            observer_rad_s,
         },
     )
 }

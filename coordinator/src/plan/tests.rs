@@ -18,6 +18,7 @@ pub(crate) fn spec() -> MissionSpec {
         hinf_gains: None,
         ibs_gains: None,
         failsafe: None,
+        observer_rad_s: None,
     }
 }
 
@@ -227,4 +228,22 @@ fn replanning_keeps_the_shape_for_fewer_followers() {
     assert_eq!(geometries_for(&line, &scenario, 2).expect("line").len(), 2);
     let two = geometries_for(&spec().formation, &scenario, 2).expect("spread");
     assert_eq!(two, spread(&scenario.geometry, 2).iter().map(to_wire).collect::<Vec<_>>());
+}
+
+#[test]
+fn hinf_i_takes_its_observer_bandwidth_and_only_hinf_i_has_one() {
+    let live: Vec<AgentId> = (0..4).map(AgentId).collect();
+    let with = |controller: &str, l: [f64; 3]| MissionSpec {
+        controller: controller.into(),
+        observer_rad_s: Some(l),
+        ..spec()
+    };
+    let planned = plan(&with("hinf-i", [10.0, 20.0, 40.0]), &live).expect("a valid observer");
+    let ControllerSpec::HinfI { observer_rad_s, .. } = planned.controller else { panic!("{planned:?}") };
+    assert_eq!(observer_rad_s, [10.0, 20.0, 40.0]);
+    // Over Zenoh the entry bound refuses it first (the REST layer names (D2), web tests).
+    let refused = plan(&with("hinf-i", [10.0, 0.0, 10.0]), &live).expect_err("L = 0 on y");
+    assert!(refused.contains("observer_rad_s.y"), "{refused}");
+    let refused = plan(&with("hinf", [10.0; 3]), &live).expect_err("hinf has no observer");
+    assert!(refused.contains("no observer"), "{refused}");
 }

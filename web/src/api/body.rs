@@ -74,6 +74,14 @@ pub struct HinfGainsBody {
     pub k_eta: AxesBody,
 }
 
+/// hinf-i's disturbance observer (MODEL-hinf-i.md): its bandwidth L, checked by (D2).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct HinfIBody {
+    /// Bandwidth L (rad/s), > 0 and at most 1000 (default 20); only with `controller = "hinf-i"`.
+    pub observer_rad_s: Option<AxesBody>,
+}
+
 /// Explicit integral-backstepping gains (each > 0).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -131,6 +139,7 @@ pub struct MissionBody {
     pub weights: Option<WeightsBody>,
     pub gains: Option<HinfGainsBody>,
     pub ibs: Option<IbsGainsBody>,
+    pub hinf_i: Option<HinfIBody>,
     /// Agents beyond the leader (default 1).
     #[serde(default, deserialize_with = "integer")]
     pub followers: Option<u32>,

@@ -14,7 +14,7 @@ use serde_json::{json, Map, Value};
 use sim::scenario::{CIRCUMSTANCES, SCENARIOS};
 use wire::bounds::{
     MAX_ANGLE_RAD, MAX_COORDINATE_M, MAX_CRUISE_MPS, MAX_DURATION_S, MAX_FOLLOWERS, MAX_GAIN, MAX_GAMMA,
-    MAX_PUBLISH_EVERY_STEPS, MAX_SPACING_M, MAX_WAYPOINTS, MIN_CRUISE_MPS, MIN_GAMMA,
+    MAX_OBSERVER_RAD_S, MAX_PUBLISH_EVERY_STEPS, MAX_SPACING_M, MAX_WAYPOINTS, MIN_CRUISE_MPS, MIN_GAMMA,
 };
 
 use super::MAX_BODY_BYTES;
@@ -165,6 +165,17 @@ pub fn annotate(doc: &mut Value) -> Vec<String> {
             });
         }
         None => missing.push("AxesBody".into()),
+    }
+    // hinf-i's observer bandwidth has its own, tighter bound than a gain's.
+    match doc.pointer_mut("/components/schemas/HinfIBody/properties/observer_rad_s") {
+        Some(l) => {
+            let one = positive(MAX_OBSERVER_RAD_S);
+            *l = json!({
+                "description": "Observer bandwidth L (rad/s): one for every axis or [x, y, z]; each in (0, 1000]",
+                "oneOf": [{ "type": "null" }, one, { "type": "array", "items": one, "minItems": 3, "maxItems": 3 }],
+            });
+        }
+        None => missing.push("HinfIBody.observer_rad_s".into()),
     }
     let Some(paths) = doc.get_mut("paths").and_then(Value::as_object_mut) else {
         missing.push("paths".into());
