@@ -37,7 +37,7 @@
 //!
 //! let ack = TickAck { mission: 1, agent: AgentId(2), step: 3 };
 //! let bytes = encode(&ack);
-//! assert_eq!(bytes, [3, 1, 2, 3]);
+//! assert_eq!(bytes, [wire::SCHEMA_VERSION, 1, 2, 3]);
 //! assert_eq!(decode::<TickAck>(&bytes), Ok(ack));
 //! ```
 
