@@ -2,7 +2,9 @@
 //!
 //! All are sampled at `t_k = k dt` and held over the step (MODEL.md section 2). A pulse of length
 //! `T` starting at `t_on` covers steps `round(t_on/dt) <= k < round((t_on+T)/dt)`, so its
-//! extent does not depend on floating-point accumulation of time.
+//! extent does not depend on floating-point accumulation of time. Gusts ([`Gusts`]) are a
+//! function of the step index and a seed alone, for the same reason: a sample is the same in
+//! any run, on any thread or machine, and needs no state.
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -103,6 +105,66 @@ impl Wind {
     }
 }
 
+/// Gusts: a smooth random force on every world axis (MODEL.md section 7, "Wind and gusts").
+///
+/// Every `period_s` (a knot) each axis draws an independent value uniform in
+/// `[-amplitude_n, amplitude_n]` from a counter-based generator of `(seed, knot, axis)`; between
+/// knots the force follows the smoothstep `3u^2 - 2u^3` from one knot's value to the next, so
+/// it is continuous with a continuous derivative and never exceeds the amplitude. It depends
+/// on the step index only (no state, no accumulated time).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gusts {
+    /// Largest gust force per world axis [N].
+    pub amplitude_n: [f64; 3],
+    /// Time between independent knots [s]: the gusts' correlation time.
+    pub period_s: f64,
+    pub seed: u64,
+}
+
+/// SplitMix64's output function: a bijective mix of all 64 bits.
+#[inline]
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl Gusts {
+    /// Steps between knots at step length `dt_s` (at least one).
+    pub fn knot_steps(&self, dt_s: f64) -> u64 {
+        (self.period_s / dt_s).round().max(1.0) as u64
+    }
+
+    /// The knot value of `axis` at knot `j`, in `[-1, 1)` (before the amplitude).
+    #[inline]
+    pub fn knot(&self, j: u64, axis: usize) -> f64 {
+        let bits = splitmix64(self.seed ^ splitmix64(j.wrapping_mul(4).wrapping_add(axis as u64)));
+        // 53 random bits: exactly representable, uniform on [0, 1).
+        (bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    /// The gust force over step `k` when knots are `knot_steps` steps apart.
+    #[inline]
+    pub fn at_step(&self, k: u64, knot_steps: u64) -> Vector3<f64> {
+        let (j, r) = (k / knot_steps, k % knot_steps);
+        let u = r as f64 / knot_steps as f64;
+        let s = u * u * (3.0 - 2.0 * u);
+        Vector3::from_fn(|i, _| {
+            let (a, b) = (self.knot(j, i), self.knot(j + 1, i));
+            self.amplitude_n[i] * (a + (b - a) * s)
+        })
+    }
+
+    /// The same gusts with a seed of their own for vehicle `index`: vehicles of one run feel
+    /// independent gusts of the same strength.
+    #[must_use]
+    pub fn for_vehicle(&self, index: usize) -> Self {
+        Self { seed: splitmix64(self.seed ^ splitmix64(!(index as u64))), ..*self }
+    }
+}
+
 /// Everything that disturbs one vehicle during a run.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -114,17 +176,22 @@ pub struct DisturbanceModel {
     pub attitude: Option<Sinusoid>,
     #[serde(default)]
     pub wind: Option<Wind>,
+    #[serde(default)]
+    pub gusts: Option<Gusts>,
 }
 
 impl DisturbanceModel {
     pub fn is_none(&self) -> bool {
-        self.pulses.is_empty() && self.attitude.is_none() && self.wind.is_none()
+        self.pulses.is_empty() && self.attitude.is_none() && self.wind.is_none() && self.gusts.is_none()
     }
 
     /// The disturbance held over step `k`.
     pub fn sample(&self, k: u64, dt_s: f64) -> Disturbance {
         let t = k as f64 * dt_s;
         let mut force = self.wind.as_ref().map_or_else(Vector3::zeros, |w| w.at(t));
+        if let Some(g) = &self.gusts {
+            force += g.at_step(k, g.knot_steps(dt_s));
+        }
         for pulse in &self.pulses {
             let (on, off) = pulse.steps(dt_s);
             if (on..off).contains(&k) {
@@ -161,6 +228,64 @@ mod tests {
             + 0.01 * (0.024 * std::f64::consts::PI * t).sin()
             + 0.05 * (1.32 * std::f64::consts::PI * t).sin();
         assert_eq!(s.at(t), want);
+    }
+
+    fn gusts() -> Gusts {
+        Gusts { amplitude_n: [0.5, 0.2, 0.0], period_s: 0.5, seed: 42 }
+    }
+
+    #[test]
+    fn gusts_are_bounded_smooth_and_pass_through_their_knots() {
+        let g = gusts();
+        let n = g.knot_steps(1e-3);
+        assert_eq!(n, 500);
+        let mut prev = g.at_step(0, n);
+        let mut largest = 0.0f64;
+        for k in 1..20_000u64 {
+            let f = g.at_step(k, n);
+            for i in 0..3 {
+                assert!(f[i].abs() <= g.amplitude_n[i], "step {k} axis {i}: {}", f[i]);
+                // Smoothstep between knots at most 1.5 * 2a / n per step.
+                assert!((f[i] - prev[i]).abs() <= 1.5 * 2.0 * g.amplitude_n[i] / n as f64 + 1e-15);
+            }
+            if k % n == 0 {
+                assert_eq!(f[0], g.amplitude_n[0] * g.knot(k / n, 0));
+            }
+            largest = largest.max(f[0].abs());
+            prev = f;
+        }
+        assert_eq!(prev[2], 0.0, "zero amplitude, no gust");
+        assert!(largest > 0.3, "40 knots of a uniform draw reach beyond 60 % of 0.5 N: {largest}");
+    }
+
+    #[test]
+    fn gusts_depend_on_seed_knot_and_axis_only() {
+        let g = gusts();
+        let again = gusts();
+        assert_eq!(g.at_step(12_345, 500), again.at_step(12_345, 500));
+        let other = Gusts { seed: 43, ..g };
+        assert_ne!(g.knot(3, 0), other.knot(3, 0));
+        assert_ne!(g.knot(3, 0), g.knot(3, 1));
+        assert_ne!(g.knot(3, 0), g.knot(4, 0));
+        assert_ne!(g.for_vehicle(0).seed, g.for_vehicle(1).seed);
+        // Uniform on [-1, 1): the mean of many knots is near 0, the mean square near 1/3.
+        let draws: Vec<f64> = (0..30_000).map(|j| g.knot(j, 1)).collect();
+        let mean = draws.iter().sum::<f64>() / draws.len() as f64;
+        let sq = draws.iter().map(|x| x * x).sum::<f64>() / draws.len() as f64;
+        assert!(mean.abs() < 0.02 && (sq - 1.0 / 3.0).abs() < 0.02, "{mean} {sq}");
+    }
+
+    #[test]
+    fn a_model_without_gusts_samples_what_it_did_before() {
+        let mut model = DisturbanceModel {
+            wind: Some(Wind::Constant { force_n: [0.1, -0.2, 0.3] }),
+            ..Default::default()
+        };
+        let before = model.sample(777, 1e-3);
+        assert_eq!(before.force_n, Vector3::new(0.1, -0.2, 0.3));
+        model.gusts = Some(gusts());
+        let after = model.sample(777, 1e-3);
+        assert_eq!(after.force_n, before.force_n + gusts().at_step(777, 500));
     }
 
     #[test]

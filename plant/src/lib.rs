@@ -22,7 +22,7 @@ pub mod rotation;
 pub mod state;
 pub mod vehicle;
 
-pub use disturbance::{Axis, Disturbance, DisturbanceModel, ForcePulse, Sinusoid, Wind};
+pub use disturbance::{Axis, Disturbance, DisturbanceModel, ForcePulse, Gusts, Sinusoid, Wind};
 pub use dynamics::{derivative, derivative_with, gyroscopic_torque, rk4_step, rk4_step_with, EulerTrig};
 pub use ground::GROUND_Z_M;
 pub use mixer::{mix, Actuation, Command};

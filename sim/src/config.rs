@@ -13,6 +13,8 @@
 //! delay_steps = 0               # leader -> follower communication delay
 //! exchange_every_steps = 1      # leader publishes every N steps (sample-and-hold)
 //! log_hz = 100.0
+//! wind = { constant = { force_n = [0.2, 0.0, 0.0] } }  # N, world frame, on every vehicle; or
+//!                               # { gust = { mean_n = [..], amplitude_n = [..], omega_rad_s = 1.0 } }
 //!
 //! [hinf]
 //! gamma = 2.0
@@ -29,12 +31,18 @@
 //!
 //! [hinf_i]                      # gamma and W1..W4 are [hinf]'s; the tracking loop is designed
 //! observer_rad_s = 20.0         # for sqrt(gamma^2 - 1), so hinf-i needs gamma > sqrt 2 (D1)
+//!
+//! [gusts]                       # smooth random force on every vehicle (MODEL.md section 7)
+//! amplitude_n = [0.3, 0.3, 0.1] # N per world axis, at most MAX_WIND_N
+//! period_s = 0.5                # a new random knot every period_s, in [dt_s, MAX_GUST_PERIOD_S]
+//! seed = 7
 //! ```
 
 use crate::mission::{ControllerKind, RunSpec};
 use crate::scenario::{Circumstance, Scenario, ScenarioError};
 use control::{GainError, HinfGains, IbsGains};
 use nalgebra::Vector3;
+use plant::{Gusts, Wind};
 use serde::{Deserialize, Serialize};
 
 /// One number for every axis, or one per axis.
@@ -116,6 +124,56 @@ pub struct RunConfig {
     pub hinf: Option<HinfConfig>,
     pub ibs: Option<IbsConfig>,
     pub hinf_i: Option<HinfIConfig>,
+    pub wind: Option<Wind>,
+    pub gusts: Option<Gusts>,
+}
+
+/// Largest wind or gust force per axis [N]: four times the nominal vehicle's weight, about
+/// its largest thrust (4 m^ g), beyond which no controller can hold a position.
+pub const MAX_WIND_N: f64 = 20.0;
+/// Largest wind-gust angular frequency [rad/s] (the attitude loop's bandwidth is ~20 rad/s).
+pub const MAX_WIND_OMEGA_RAD_S: f64 = 1000.0;
+/// Longest time between gust knots [s].
+pub const MAX_GUST_PERIOD_S: f64 = 3600.0;
+
+fn check_forces(field: &'static str, f: &[f64; 3]) -> Result<(), ConfigError> {
+    match f.iter().find(|x| !(x.is_finite() && x.abs() <= MAX_WIND_N)) {
+        Some(x) => {
+            Err(invalid(field, format!("every axis must be finite and within +-{MAX_WIND_N} N, got {x}")))
+        }
+        None => Ok(()),
+    }
+}
+
+fn check_wind(wind: &Wind) -> Result<(), ConfigError> {
+    match wind {
+        Wind::Constant { force_n } => check_forces("wind.force_n", force_n),
+        Wind::Gust { mean_n, amplitude_n, omega_rad_s } => {
+            check_forces("wind.mean_n", mean_n)?;
+            check_forces("wind.amplitude_n", amplitude_n)?;
+            if !(omega_rad_s.is_finite() && (0.0..=MAX_WIND_OMEGA_RAD_S).contains(omega_rad_s)) {
+                return Err(invalid(
+                    "wind.omega_rad_s",
+                    format!("must be in [0, {MAX_WIND_OMEGA_RAD_S}] rad/s, got {omega_rad_s}"),
+                ));
+            }
+            Ok(())
+        }
+    }
+}
+
+fn check_gusts(g: &Gusts, dt_s: f64) -> Result<(), ConfigError> {
+    check_forces("gusts.amplitude_n", &g.amplitude_n)?;
+    if let Some(a) = g.amplitude_n.iter().find(|a| **a < 0.0) {
+        return Err(invalid("gusts.amplitude_n", format!("must be >= 0 N, got {a}")));
+    }
+    if !(g.period_s.is_finite() && g.period_s >= dt_s && g.period_s <= MAX_GUST_PERIOD_S) {
+        return Err(invalid(
+            "gusts.period_s",
+            format!("must be in [dt_s = {dt_s}, {MAX_GUST_PERIOD_S}] s, got {}", g.period_s),
+        ));
+    }
+    Ok(())
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -183,6 +241,8 @@ impl RunConfig {
             hinf,
             ibs,
             hinf_i: over.hinf_i.or(self.hinf_i),
+            wind: over.wind.or(self.wind),
+            gusts: over.gusts.or(self.gusts),
         }
     }
 
@@ -243,6 +303,14 @@ impl RunConfig {
             return Err(invalid("exchange_every_steps", "must be at least 1"));
         }
         let log_hz = positive("log_hz", self.log_hz.unwrap_or(100.0))?;
+        if let Some(w) = &self.wind {
+            check_wind(w)?;
+            spec.wind = Some(w.clone());
+        }
+        if let Some(g) = &self.gusts {
+            check_gusts(g, spec.dt_s)?;
+            spec.gusts = Some(*g);
+        }
         if let Some(h) = &self.hinf {
             let d = &mut spec.hinf_design;
             d.gamma = h.gamma.unwrap_or(d.gamma);
@@ -315,6 +383,38 @@ mod tests {
         assert_eq!(spec.scenario.name, "path2");
         assert_eq!(spec.controllers, vec![ControllerKind::Hinf, ControllerKind::Ibs]);
         assert_eq!(out.log_hz, 100.0);
+        assert_eq!(spec.wind, Some(Wind::Constant { force_n: [0.2, 0.0, 0.0] }));
+        assert_eq!(spec.gusts, Some(Gusts { amplitude_n: [0.3, 0.3, 0.1], period_s: 0.5, seed: 7 }));
+        assert!(spec.has_disturbance_signal(), "wind makes the undisturbed twin run");
+    }
+
+    #[test]
+    fn wind_and_gusts_are_bounded_and_reach_every_vehicle() {
+        let bad = |toml: &str| {
+            RunConfig::from_toml(toml).expect("parses").resolve().expect_err("invalid").to_string()
+        };
+        assert!(bad("wind = { constant = { force_n = [25.0, 0.0, 0.0] } }").starts_with("wind.force_n"));
+        assert!(bad("wind = { gust = { mean_n = [0, 0, 0], amplitude_n = [1, 0, 0], omega_rad_s = -1.0 } }")
+            .starts_with("wind.omega_rad_s"));
+        assert!(bad("[gusts]\namplitude_n = [-1, 0, 0]\nperiod_s = 1.0\nseed = 1")
+            .starts_with("gusts.amplitude_n"));
+        assert!(
+            bad("[gusts]\namplitude_n = [1, 0, 0]\nperiod_s = 1e-5\nseed = 1").starts_with("gusts.period_s")
+        );
+        let (spec, _) = RunConfig::from_toml(
+            "followers = 2\nwind = { constant = { force_n = [0.1, 0.0, 0.0] } }\n[gusts]\namplitude_n = [0.2, 0.2, 0.0]\nperiod_s = 1.0\nseed = 3",
+        )
+        .expect("parses")
+        .resolve()
+        .expect("valid");
+        let agents = spec.agents(true);
+        assert_eq!(agents.len(), 3);
+        let seeds: Vec<u64> = agents.iter().map(|a| a.disturbance.gusts.expect("gusts").seed).collect();
+        assert!(seeds[0] != seeds[1] && seeds[1] != seeds[2], "{seeds:?}");
+        assert!(agents.iter().all(|a| a.disturbance.wind == spec.wind));
+        assert!(spec.agents(false).iter().all(|a| a.disturbance.is_none()), "the twin is undisturbed");
+        let (plain, _) = RunConfig::default().resolve().expect("valid");
+        assert!(!plain.has_disturbance_signal() && plain.wind.is_none() && plain.gusts.is_none());
     }
 
     #[test]

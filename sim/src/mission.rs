@@ -6,7 +6,7 @@ use crate::scenario::{Circumstance, Scenario};
 use control::{
     AttitudeGains, Controller, HinfDesign, HinfGains, HinfIDesign, HinfIGains, IbsGains, Law, NominalModel,
 };
-use plant::{State, Vehicle, VehicleParams};
+use plant::{Gusts, State, Vehicle, VehicleParams, Wind};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -82,6 +82,10 @@ pub struct RunSpec {
     pub exchange_every_steps: u64,
     /// Nominal parameters: the controllers' model, and the plant's before the circumstance.
     pub params: VehicleParams,
+    /// Wind on every vehicle, on top of the circumstance (MODEL.md section 7); none by default.
+    pub wind: Option<Wind>,
+    /// Gusts on every vehicle, each with its own stream ([`Gusts::for_vehicle`]); none by default.
+    pub gusts: Option<Gusts>,
 }
 
 impl RunSpec {
@@ -111,7 +115,15 @@ impl RunSpec {
             delay_steps: 0,
             exchange_every_steps: 1,
             params,
+            wind: None,
+            gusts: None,
         })
+    }
+
+    /// Whether the run has disturbance signals (the circumstance's, wind or gusts): then the
+    /// undisturbed twin runs alongside for the empirical L2 gain.
+    pub fn has_disturbance_signal(&self) -> bool {
+        self.circumstance.has_disturbance_signal() || self.wind.is_some() || self.gusts.is_some()
     }
 
     /// The force pulses of this run (the leader's: every pulsed circumstance pulses the
@@ -155,8 +167,13 @@ impl RunSpec {
         starts
             .into_iter()
             .zip(&self.controllers)
-            .map(|((role, start), kind)| {
-                let cond = self.circumstance.for_vehicle(&self.scenario, role == Role::Leader);
+            .enumerate()
+            .map(|(i, ((role, start), kind))| {
+                let mut cond = self.circumstance.for_vehicle(&self.scenario, role == Role::Leader);
+                if self.wind.is_some() {
+                    cond.disturbance.wind.clone_from(&self.wind);
+                }
+                cond.disturbance.gusts = self.gusts.map(|g| g.for_vehicle(i));
                 let truth = self.params.scaled(cond.body_factor).with_mass_factor(cond.mass_factor);
                 Agent {
                     vehicle: Vehicle::new(truth, State::at_rest(start, 0.0)),

@@ -1,6 +1,6 @@
 //! The offline runner: steps every agent once per control step, leader first, and hands
 //! each step to observers (metrics, log, figures). Runs the undisturbed twin alongside when
-//! the circumstance has disturbance signals, for the empirical L2 gain.
+//! the run has disturbance signals (its circumstance's, wind or gusts), for the empirical L2 gain.
 
 use crate::fleet::{Agent, LeaderLink, Role, StepOutcome};
 use crate::metrics::{MetricsObserver, RunMetrics};
@@ -26,15 +26,15 @@ pub trait Observer {
 
 /// A fleet being stepped: the agents, one leader link per follower, and the hold targets
 /// used before a follower has a leader sample.
-struct Fleet {
+pub(crate) struct Fleet {
     agents: Vec<Agent>,
     links: Vec<LeaderLink>,
     holds: Vec<Target>,
-    outcomes: Vec<StepOutcome>,
+    pub(crate) outcomes: Vec<StepOutcome>,
 }
 
 impl Fleet {
-    fn new(agents: Vec<Agent>, spec: &RunSpec) -> Self {
+    pub(crate) fn new(agents: Vec<Agent>, spec: &RunSpec) -> Self {
         let links = agents
             .iter()
             .skip(1)
@@ -44,7 +44,7 @@ impl Fleet {
         Self { outcomes: Vec::with_capacity(agents.len()), agents, links, holds }
     }
 
-    fn step(&mut self, k: u64, t_s: f64, spec: &RunSpec) {
+    pub(crate) fn step(&mut self, k: u64, t_s: f64, spec: &RunSpec) {
         self.outcomes.clear();
         let dt = spec.dt_s;
         let (leader, followers) = self.agents.split_at_mut(1);
@@ -80,7 +80,7 @@ pub fn evaluate(spec: &RunSpec, extra: &mut [&mut dyn Observer]) -> RunMetrics {
 /// Runs `spec` to the end, calling every observer on every step.
 pub fn run(spec: &RunSpec, observers: &mut [&mut dyn Observer]) {
     let mut main = Fleet::new(spec.agents(true), spec);
-    let mut twin = spec.circumstance.has_disturbance_signal().then(|| Fleet::new(spec.agents(false), spec));
+    let mut twin = spec.has_disturbance_signal().then(|| Fleet::new(spec.agents(false), spec));
     let mut pulse_free = (!spec.pulses().is_empty()).then(|| {
         let mut agents = spec.agents(true);
         for a in &mut agents {

@@ -294,6 +294,7 @@ impl Circumstance {
             pulses: pulses(magnitude),
             attitude: Some(Sinusoid::paper_attitude()),
             wind: None,
+            gusts: None,
         };
         let base = VehicleConditions {
             disturbance: DisturbanceModel::default(),

@@ -148,3 +148,31 @@ fn compare(at: &str, got: &serde_json::Value, want: &serde_json::Value, diffs: &
         (a, b) => diffs.push(format!("{at}: {a} != {b}")),
     }
 }
+
+/// A steady side wind pushes H-infinity's formation off by about `F / (m K_p)` and hinf-i's
+/// observer takes it out; gusts are felt (an L2 gain is measured) and are bounded.
+#[test]
+fn wind_and_gusts_reach_the_flight_and_hinf_i_rejects_a_steady_wind() {
+    let windy = |c: ControllerKind| {
+        let mut s = spec("path1", Circumstance::Nominal, c);
+        s.duration_s = 30.0;
+        s.wind = Some(plant::Wind::Constant { force_n: [0.0, 0.5, 0.0] });
+        evaluate(&s, &mut [])
+    };
+    let (h, i) = (windy(ControllerKind::Hinf), windy(ControllerKind::HinfI));
+    let (eh, ei) = (h.formation_rmse_after_m.expect("after"), i.formation_rmse_after_m.expect("after"));
+    // 0.5 N on 0.5 kg against K_p = 4: a 0.25 m offset.
+    assert!((eh - 0.25).abs() < 0.03, "H-infinity in a steady 0.5 N wind: {eh}");
+    assert!(ei < 0.01, "hinf-i in a steady 0.5 N wind: {ei}");
+    assert!(h.vehicles.iter().all(|v| v.l2_gain.is_some()), "wind runs the undisturbed twin");
+
+    let mut s = spec("path1", Circumstance::Nominal, ControllerKind::Hinf);
+    s.duration_s = 30.0;
+    s.gusts = Some(plant::Gusts { amplitude_n: [0.3, 0.3, 0.1], period_s: 0.5, seed: 11 });
+    let gusty = evaluate(&s, &mut []);
+    let calm = evaluate(&spec("path1", Circumstance::Nominal, ControllerKind::Hinf), &mut []);
+    let e = gusty.formation_rmse_after_m.expect("after");
+    assert!(gusty.finite && e > 1e-3 && e < 0.1, "gusts of 0.3 N: {e}");
+    assert!(e > 10.0 * calm.formation_rmse_after_m.expect("after"));
+    assert_eq!(evaluate(&s, &mut []).formation_rmse_after_m, Some(e), "gusts are deterministic");
+}

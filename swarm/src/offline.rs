@@ -75,6 +75,8 @@ impl SimArgs {
             hinf: self.gamma.map(|g| HinfConfig { gamma: Some(g), ..Default::default() }),
             ibs: None,
             hinf_i: None,
+            wind: None,
+            gusts: None,
         }
     }
 }
