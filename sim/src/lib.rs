@@ -8,6 +8,8 @@
 //! - [`fleet`]: one agent (vehicle + controller + disturbance) and the delayed,
 //!   sample-and-hold leader link; shared with the distributed runtime.
 //! - [`runner`]: the step loop and the [`runner::Observer`] hook.
+//! - [`batch`]: the batched core, many worlds at once (struct of arrays), each bit for bit
+//!   what [`runner`] flies; what campaigns and `swarm reproduce` use for metrics.
 //! - [`metrics`]: streaming metrics of MODEL.md section 8.
 //! - [`log`]: the CSV log, decimated to a chosen rate.
 //! - [`figures`]: SVG figures (3-D path, yaw, distance).
@@ -16,6 +18,7 @@
 //! - [`study`]: `swarm reproduce`, the whole matrix in parallel, and REPORT.md.
 //! - [`targets`]: REPORT.md's verdict on hinf-i and the L2-gain certificate lines.
 
+pub mod batch;
 pub mod config;
 pub mod figures;
 pub mod fleet;

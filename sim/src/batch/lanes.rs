@@ -1,0 +1,582 @@
+//! One vehicle slot of [`LANES`] worlds, struct of arrays: the plant (mixer, RK4, ground), the
+//! controller (H-infinity, both IBS, hinf-i) and the disturbance sample, lane by lane.
+//!
+//! Every expression repeats the scalar one of `plant` and `control` operation for operation and
+//! in the same order (no FMA: Rust never contracts `a * b + c`), so each lane computes the bits
+//! `sim::fleet::Agent::step` computes. The attitude's `sin_cos` is the same libm call per lane,
+//! and the cascade (two `asin`, the clips) is `control::cascade::thrust_and_tilt` itself per
+//! lane; everything else is a loop over lanes that the compiler vectorises. Rare branches (a
+//! large RK4 attitude shift, ground contact, a non-finite command) run per lane.
+
+// Lane loops index several arrays with the same lane (and axis) index: iterators over zipped
+// arrays would hide the struct-of-arrays shape the vectoriser needs to see.
+#![allow(clippy::needless_range_loop)]
+
+use super::LANES;
+use control::cascade::{thrust_and_tilt, Saturation};
+use control::controller::MIN_COMPENSATED_THRUST;
+use control::hinf_i::MAX_ESTIMATE_MPS2;
+use control::Law;
+use nalgebra::Vector3;
+use plant::rotation::wrap_angle;
+use plant::{DisturbanceModel, EulerTrig};
+
+pub(crate) type L = [f64; LANES];
+pub(crate) type L3 = [L; 3];
+
+const Z: L = [0.0; LANES];
+const Z3: L3 = [Z; 3];
+
+/// Below this attitude shift an RK4 stage moves the trig by a series (`plant::dynamics`).
+const SMALL_ANGLE_RAD: f64 = 0.05;
+const TINY_ANGLE_RAD: f64 = 2e-3;
+
+/// Which translational law a slot flies (the same in every lane of a block).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub(crate) enum LawKind {
+    Hinf,
+    Ibs,
+    IbsUnprotected,
+    HinfI,
+}
+
+impl LawKind {
+    pub(crate) fn of(law: &Law) -> Self {
+        match law {
+            Law::Hinf(_) => Self::Hinf,
+            Law::Ibs(_) => Self::Ibs,
+            Law::IbsUnprotected(_) => Self::IbsUnprotected,
+            Law::HinfI(_) => Self::HinfI,
+        }
+    }
+}
+
+/// The target of every lane at one step.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Targets {
+    pub p: L3,
+    pub v: L3,
+    pub a: L3,
+    pub psi: L,
+}
+
+impl Default for Targets {
+    fn default() -> Self {
+        Self { p: Z3, v: Z3, a: Z3, psi: Z }
+    }
+}
+
+/// What one step produced in every lane (the fields of `sim::fleet::StepOutcome`).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Outcomes {
+    /// State at `t_k`.
+    pub p: L3,
+    pub v: L3,
+    pub zeta: L3,
+    pub eta: L3,
+    /// Sines and cosines of `zeta` (shared with the metrics' `R e`).
+    pub sin: L3,
+    pub cos: L3,
+    pub thrust_cmd: L,
+    pub torque_cmd: L3,
+    pub specific_thrust: L3,
+    pub zeta_d: L3,
+    pub p_err: L3,
+    pub v_err: L3,
+    pub zeta_err: L3,
+    pub thrust: L,
+    pub torque: L3,
+    pub omega_r: L,
+    pub rotor: [L; 4],
+    /// The derivative at `t_k`.
+    pub dp: L3,
+    pub dv: L3,
+    pub dzeta: L3,
+    pub deta: L3,
+    pub force: L3,
+    pub dist_torque: L3,
+    pub fault: [bool; LANES],
+}
+
+impl Default for Outcomes {
+    fn default() -> Self {
+        Self {
+            p: Z3,
+            v: Z3,
+            zeta: Z3,
+            eta: Z3,
+            sin: Z3,
+            cos: Z3,
+            thrust_cmd: Z,
+            torque_cmd: Z3,
+            specific_thrust: Z3,
+            zeta_d: Z3,
+            p_err: Z3,
+            v_err: Z3,
+            zeta_err: Z3,
+            thrust: Z,
+            torque: Z3,
+            omega_r: Z,
+            rotor: [Z; 4],
+            dp: Z3,
+            dv: Z3,
+            dzeta: Z3,
+            deta: Z3,
+            force: Z3,
+            dist_torque: Z3,
+            fault: [false; LANES],
+        }
+    }
+}
+
+/// The applied actuation of every lane.
+#[derive(Clone, Copy)]
+struct Applied {
+    thrust: L,
+    torque: L3,
+    omega_r: L,
+    rotor: [L; 4],
+}
+
+/// Mixer coefficients of every lane.
+#[derive(Clone, Copy, Default)]
+pub(crate) struct MixerLanes {
+    pub kf: L,
+    pub kd: L,
+    /// `arm * kf`.
+    pub lkf: L,
+}
+
+/// `plant::mix`, lane by lane.
+#[inline]
+fn mix(thrust_cmd: &L, torque_cmd: &L3, m: &MixerLanes) -> Applied {
+    let mut out = Applied { thrust: Z, torque: Z3, omega_r: Z, rotor: [Z; 4] };
+    for i in 0..LANES {
+        let (kf, kd, lkf) = (m.kf[i], m.kd[i], m.lkf[i]);
+        let s = thrust_cmd[i] / kf;
+        let a = torque_cmd[0][i] / lkf;
+        let b = torque_cmd[1][i] / lkf;
+        let c = torque_cmd[2][i] / kd;
+        let odd = 0.5 * (s - c);
+        let even = 0.5 * (s + c);
+        let w0 = (0.5 * (odd - b)).max(0.0);
+        let w1 = (0.5 * (even - a)).max(0.0);
+        let w2 = (0.5 * (odd + b)).max(0.0);
+        let w3 = (0.5 * (even + a)).max(0.0);
+        let (r0, r1, r2, r3) = (w0.sqrt(), w1.sqrt(), w2.sqrt(), w3.sqrt());
+        out.thrust[i] = kf * (w0 + w1 + w2 + w3);
+        out.torque[0][i] = lkf * (w3 - w1);
+        out.torque[1][i] = lkf * (w2 - w0);
+        out.torque[2][i] = kd * (-w0 + w1 - w2 + w3);
+        out.omega_r[i] = -r0 + r1 - r2 + r3;
+        out.rotor[0][i] = r0;
+        out.rotor[1][i] = r1;
+        out.rotor[2][i] = r2;
+        out.rotor[3][i] = r3;
+    }
+    out
+}
+
+/// `plant::dynamics::small_sin_cos`, both branches evaluated and the scalar one's chosen.
+#[inline]
+fn small_sin_cos(x: f64) -> (f64, f64) {
+    let x2 = x * x;
+    let s_tiny = x * (1.0 - x2 * (1.0 / 6.0) * (1.0 - x2 * (1.0 / 20.0)));
+    let c_tiny = 1.0 - x2 * 0.5 * (1.0 - x2 * (1.0 / 12.0));
+    let s = x
+        * (1.0
+            - x2 * (1.0 / 6.0)
+                * (1.0 - x2 * (1.0 / 20.0) * (1.0 - x2 * (1.0 / 42.0) * (1.0 - x2 * (1.0 / 72.0)))));
+    let c =
+        1.0 - x2 * 0.5 * (1.0 - x2 * (1.0 / 12.0) * (1.0 - x2 * (1.0 / 30.0) * (1.0 - x2 * (1.0 / 56.0))));
+    if x.abs() < TINY_ANGLE_RAD {
+        (s_tiny, c_tiny)
+    } else {
+        (s, c)
+    }
+}
+
+/// A state of every lane (RK4 stage or start).
+#[derive(Clone, Copy)]
+struct St {
+    p: L3,
+    v: L3,
+    zeta: L3,
+    eta: L3,
+}
+
+#[derive(Clone, Copy)]
+struct Dot {
+    p: L3,
+    v: L3,
+    zeta: L3,
+    eta: L3,
+}
+
+/// The true parameters of every lane, with the reciprocals `plant::dynamics` uses.
+#[derive(Clone, Copy, Default)]
+pub(crate) struct Plant {
+    pub gravity: L,
+    pub inertia: L3,
+    pub inv_mass: L,
+    pub inv_inertia: L3,
+    pub rotor_inertia: L,
+    pub hover_thrust: L,
+    pub mixer: MixerLanes,
+}
+
+/// `plant::dynamics::derivative_fast`, lane by lane.
+#[inline]
+fn derivative(x: &St, sin: &L3, cos: &L3, act: &Applied, dist: &Dist, pl: &Plant) -> Dot {
+    let mut d = Dot { p: x.v, v: Z3, zeta: x.eta, eta: Z3 };
+    for i in 0..LANES {
+        let (sf, cf, st, ct, sp, cp) = (sin[0][i], cos[0][i], sin[1][i], cos[1][i], sin[2][i], cos[2][i]);
+        let dir = [cp * st * cf + sp * sf, sp * st * cf - cp * sf, ct * cf];
+        for a in 0..3 {
+            d.v[a][i] = (dir[a] * act.thrust[i] + dist.force[a][i]) * pl.inv_mass[i];
+        }
+        d.v[2][i] -= pl.gravity[i];
+        let e = [x.eta[0][i], x.eta[1][i], x.eta[2][i]];
+        let je = [pl.inertia[0][i] * e[0], pl.inertia[1][i] * e[1], pl.inertia[2][i] * e[2]];
+        let cross = [e[1] * je[2] - e[2] * je[1], e[2] * je[0] - e[0] * je[2], e[0] * je[1] - e[1] * je[0]];
+        let k = pl.rotor_inertia[i] * act.omega_r[i];
+        let gyro = [k * e[1], -k * e[0], 0.0];
+        for a in 0..3 {
+            let rhs = act.torque[a][i] - cross[a] - gyro[a] + dist.torque[a][i];
+            d.eta[a][i] = rhs * pl.inv_inertia[a][i];
+        }
+    }
+    d
+}
+
+/// An RK4 stage: `x + h d` and the trig of its attitude shifted from `x`'s.
+#[inline]
+fn stage(x: &St, sin: &L3, cos: &L3, d: &Dot, h: f64) -> (St, L3, L3) {
+    let mut n = St { p: Z3, v: Z3, zeta: Z3, eta: Z3 };
+    let mut delta = Z3;
+    for a in 0..3 {
+        for i in 0..LANES {
+            n.p[a][i] = x.p[a][i] + d.p[a][i] * h;
+            n.v[a][i] = x.v[a][i] + d.v[a][i] * h;
+            n.zeta[a][i] = x.zeta[a][i] + d.zeta[a][i] * h;
+            n.eta[a][i] = x.eta[a][i] + d.eta[a][i] * h;
+            delta[a][i] = d.zeta[a][i] * h;
+        }
+    }
+    let (mut s, mut c) = (*sin, *cos);
+    let mut large = [false; LANES];
+    for i in 0..LANES {
+        // nalgebra's amax: |d0| max |d1| max |d2| (NaN-ignoring `max`).
+        let amax = delta[0][i].abs().max(delta[1][i].abs()).max(delta[2][i].abs());
+        large[i] = amax > SMALL_ANGLE_RAD;
+        for a in 0..3 {
+            let (sd, cd) = small_sin_cos(delta[a][i]);
+            s[a][i] = sin[a][i] * cd + cos[a][i] * sd;
+            c[a][i] = cos[a][i] * cd - sin[a][i] * sd;
+        }
+    }
+    for i in 0..LANES {
+        if large[i] {
+            let zeta = Vector3::new(
+                x.zeta[0][i] + delta[0][i],
+                x.zeta[1][i] + delta[1][i],
+                x.zeta[2][i] + delta[2][i],
+            );
+            let t = EulerTrig::of(&zeta);
+            for a in 0..3 {
+                s[a][i] = t.sin[a];
+                c[a][i] = t.cos[a];
+            }
+        }
+    }
+    (n, s, c)
+}
+
+/// The disturbance held over one step in every lane.
+#[derive(Clone, Copy)]
+struct Dist {
+    force: L3,
+    torque: L3,
+}
+
+/// The controller of every lane: gains, nominal model and state.
+#[derive(Clone, Default)]
+pub(crate) struct Ctrl {
+    pub k_p: L3,
+    pub k_v: L3,
+    pub ibs_b: L3,
+    pub ibs_c: L3,
+    pub ibs_k: L3,
+    pub k_zeta: L3,
+    pub k_eta: L3,
+    /// hinf-i's `1 - exp(-L dt)` per axis, computed as the scalar observer does.
+    pub alpha: L3,
+    pub dt: L,
+    pub mass: L,
+    pub gravity: L,
+    pub rotor_inertia: L,
+    pub nominal_mixer: MixerLanes,
+    /// Hover thrust of the nominal model, flown when a command is not finite.
+    pub hover: L,
+    pub integral: L3,
+    pub estimate: L3,
+    pub observed: [bool; LANES],
+    pub v_prev: L3,
+    pub applied: L3,
+}
+
+/// One vehicle slot of a block: plant, controller, disturbance model of every lane.
+pub(crate) struct Slot {
+    pub law: LawKind,
+    pub p: L3,
+    pub v: L3,
+    pub zeta: L3,
+    pub eta: L3,
+    /// The rotor residual the rotors spin at (the last applied actuation's).
+    pub omega_r: L,
+    pub plant: Plant,
+    pub ctrl: Ctrl,
+    pub disturbance: Vec<DisturbanceModel>,
+    /// The first lane whose disturbance model equals lane `i`'s: its sample is lane `i`'s.
+    pub same: [usize; LANES],
+}
+
+impl Slot {
+    /// One step at index `k` of every lane against `t`, written into `out`.
+    #[inline]
+    pub fn step(&mut self, k: u64, dt_s: f64, t: &Targets, out: &mut Outcomes) {
+        let dist = self.sample(k, dt_s, out);
+        for i in 0..LANES {
+            for a in 0..3 {
+                let (s, c) = self.zeta[a][i].sin_cos();
+                out.sin[a][i] = s;
+                out.cos[a][i] = c;
+            }
+        }
+        out.p = self.p;
+        out.v = self.v;
+        out.zeta = self.zeta;
+        out.eta = self.eta;
+        self.control(t, out);
+        for i in 0..LANES {
+            let finite = out.thrust_cmd[i].is_finite()
+                && out.torque_cmd[0][i].is_finite()
+                && out.torque_cmd[1][i].is_finite()
+                && out.torque_cmd[2][i].is_finite();
+            out.fault[i] = !finite;
+            if !finite {
+                out.thrust_cmd[i] = self.ctrl.hover[i];
+                for a in 0..3 {
+                    out.torque_cmd[a][i] = 0.0;
+                }
+            }
+        }
+        let act = mix(&out.thrust_cmd, &out.torque_cmd, &self.plant.mixer);
+        self.integrate(&act, &dist, dt_s, out);
+        out.thrust = act.thrust;
+        out.torque = act.torque;
+        out.omega_r = act.omega_r;
+        out.rotor = act.rotor;
+        self.omega_r = act.omega_r;
+    }
+
+    fn sample(&self, k: u64, dt_s: f64, out: &mut Outcomes) -> Dist {
+        let mut d = Dist { force: Z3, torque: Z3 };
+        for i in 0..LANES {
+            let j = self.same[i];
+            if j < i {
+                for a in 0..3 {
+                    d.force[a][i] = d.force[a][j];
+                    d.torque[a][i] = d.torque[a][j];
+                }
+                continue;
+            }
+            let s = self.disturbance[i].sample(k, dt_s);
+            for a in 0..3 {
+                d.force[a][i] = s.force_n[a];
+                d.torque[a][i] = s.torque_nm[a];
+            }
+        }
+        out.force = d.force;
+        out.dist_torque = d.torque;
+        d
+    }
+
+    /// `control::Controller::update_with` of every lane: the law, the cascade, the attitude
+    /// law and the law's state update.
+    #[inline]
+    fn control(&mut self, t: &Targets, out: &mut Outcomes) {
+        let c = &mut self.ctrl;
+        let mut a = Z3;
+        for ax in 0..3 {
+            for i in 0..LANES {
+                out.p_err[ax][i] = t.p[ax][i] - self.p[ax][i];
+                out.v_err[ax][i] = t.v[ax][i] - self.v[ax][i];
+            }
+        }
+        let (pe, ve) = (&out.p_err, &out.v_err);
+        match self.law {
+            LawKind::Hinf | LawKind::HinfI => {
+                for ax in 0..3 {
+                    for i in 0..LANES {
+                        a[ax][i] = t.a[ax][i] + c.k_p[ax][i] * pe[ax][i] + c.k_v[ax][i] * ve[ax][i];
+                    }
+                }
+            }
+            LawKind::Ibs | LawKind::IbsUnprotected => {
+                for ax in 0..3 {
+                    for i in 0..LANES {
+                        let (b, cc, kk, xi) =
+                            (c.ibs_b[ax][i], c.ibs_c[ax][i], c.ibs_k[ax][i], c.integral[ax][i]);
+                        let e2 = ve[ax][i] + b * pe[ax][i] + kk * xi;
+                        a[ax][i] = t.a[ax][i] + (1.0 - b * b + kk) * pe[ax][i] + (b + cc) * e2 - b * kk * xi;
+                    }
+                }
+            }
+        }
+        if self.law == LawKind::HinfI {
+            let pd = a;
+            let est = observer_update(c, &self.v);
+            for i in 0..LANES {
+                let g = c.gravity[i];
+                for ax in 0..3 {
+                    a[ax][i] = pd[ax][i] - est[ax][i];
+                }
+                let floor = MIN_COMPENSATED_THRUST * g - g;
+                a[2][i] = a[2][i].max(floor.min(pd[2][i]));
+            }
+        }
+        for i in 0..LANES {
+            a[2][i] += c.gravity[i];
+        }
+        out.specific_thrust = a;
+        // The cascade with the measured attitude's trig: the scalar function itself, per lane
+        // (two `asin` calls and branches on the clips; nothing there to vectorise).
+        let mut sat = [Saturation::default(); LANES];
+        for i in 0..LANES {
+            let (sp, cp) = (out.sin[2][i], out.cos[2][i]);
+            let cos_tilt = out.cos[0][i] * out.cos[1][i];
+            let demand = Vector3::new(a[0][i], a[1][i], a[2][i]);
+            let tt = thrust_and_tilt(&demand, c.mass[i], c.gravity[i], cos_tilt, sp, cp);
+            sat[i] = tt.saturation;
+            out.thrust_cmd[i] = tt.thrust_n;
+            out.zeta_d[0][i] = tt.phi_d_rad;
+            out.zeta_d[1][i] = tt.theta_d_rad;
+            out.zeta_d[2][i] = t.psi[i];
+            out.zeta_err[0][i] = tt.phi_d_rad - self.zeta[0][i];
+            out.zeta_err[1][i] = tt.theta_d_rad - self.zeta[1][i];
+            out.zeta_err[2][i] = wrap_angle(t.psi[i] - self.zeta[2][i]);
+        }
+        // The attitude law (control::cascade::attitude_torque) with the gyroscopic term.
+        for i in 0..LANES {
+            let e = [self.eta[0][i], self.eta[1][i], self.eta[2][i]];
+            let k = c.rotor_inertia[i] * self.omega_r[i];
+            let gyro = [k * e[1], -k * e[0], 0.0];
+            for ax in 0..3 {
+                out.torque_cmd[ax][i] =
+                    c.k_zeta[ax][i] * out.zeta_err[ax][i] - c.k_eta[ax][i] * e[ax] + gyro[ax];
+            }
+        }
+        match self.law {
+            LawKind::Hinf => {}
+            LawKind::Ibs => {
+                for i in 0..LANES {
+                    let demand = Vector3::new(a[0][i], a[1][i], a[2][i]);
+                    let err = Vector3::new(pe[0][i], pe[1][i], pe[2][i]);
+                    for (ax, ok) in sat[i].integrable(&demand, &err).into_iter().enumerate() {
+                        if ok {
+                            c.integral[ax][i] += pe[ax][i] * c.dt[i];
+                        }
+                    }
+                }
+            }
+            LawKind::IbsUnprotected => {
+                for ax in 0..3 {
+                    for i in 0..LANES {
+                        c.integral[ax][i] += pe[ax][i] * c.dt[i];
+                    }
+                }
+            }
+            LawKind::HinfI => {
+                let rotors = mix(&out.thrust_cmd, &out.torque_cmd, &c.nominal_mixer);
+                for i in 0..LANES {
+                    let (s, co) = ([out.sin[0][i], out.sin[1][i]], [out.cos[0][i], out.cos[1][i]]);
+                    let (sp, cp) = (out.sin[2][i], out.cos[2][i]);
+                    let dir = [cp * s[1] * co[0] + sp * s[0], sp * s[1] * co[0] - cp * s[0], co[1] * co[0]];
+                    let f = rotors.thrust[i] / c.mass[i];
+                    c.observed[i] = true;
+                    for ax in 0..3 {
+                        c.v_prev[ax][i] = self.v[ax][i];
+                        c.applied[ax][i] = dir[ax] * f;
+                    }
+                }
+            }
+        }
+    }
+
+    /// RK4 with the actuation and disturbance held, then the ground (`plant::ground::contact`).
+    #[inline]
+    fn integrate(&mut self, act: &Applied, dist: &Dist, dt_s: f64, out: &mut Outcomes) {
+        let x = St { p: self.p, v: self.v, zeta: self.zeta, eta: self.eta };
+        let (sin, cos) = (out.sin, out.cos);
+        let pl = &self.plant;
+        let k1 = derivative(&x, &sin, &cos, act, dist, pl);
+        let (x2, s2, c2) = stage(&x, &sin, &cos, &k1, 0.5 * dt_s);
+        let k2 = derivative(&x2, &s2, &c2, act, dist, pl);
+        let (x3, s3, c3) = stage(&x, &sin, &cos, &k2, 0.5 * dt_s);
+        let k3 = derivative(&x3, &s3, &c3, act, dist, pl);
+        let (x4, s4, c4) = stage(&x, &sin, &cos, &k3, dt_s);
+        let k4 = derivative(&x4, &s4, &c4, act, dist, pl);
+        let w = dt_s / 6.0;
+        let comb = |x: &L3, a: &L3, b: &L3, c: &L3, d: &L3| -> L3 {
+            let mut r = Z3;
+            for ax in 0..3 {
+                for i in 0..LANES {
+                    r[ax][i] = x[ax][i] + (a[ax][i] + (b[ax][i] + c[ax][i]) * 2.0 + d[ax][i]) * w;
+                }
+            }
+            r
+        };
+        self.p = comb(&x.p, &k1.p, &k2.p, &k3.p, &k4.p);
+        self.v = comb(&x.v, &k1.v, &k2.v, &k3.v, &k4.v);
+        self.zeta = comb(&x.zeta, &k1.zeta, &k2.zeta, &k3.zeta, &k4.zeta);
+        self.eta = comb(&x.eta, &k1.eta, &k2.eta, &k3.eta, &k4.eta);
+        out.dp = k1.p;
+        out.dv = k1.v;
+        out.dzeta = k1.zeta;
+        out.deta = k1.eta;
+        for i in 0..LANES {
+            // `contact` returns early on `z >= 0` only: a NaN height is put on the ground too.
+            if self.p[2][i] < plant::GROUND_Z_M || self.p[2][i].is_nan() {
+                self.p[2][i] = plant::GROUND_Z_M;
+                if act.thrust[i] < pl.hover_thrust[i] {
+                    for ax in 0..3 {
+                        self.v[ax][i] = 0.0;
+                        self.eta[ax][i] = 0.0;
+                    }
+                    self.zeta[0][i] = 0.0;
+                    self.zeta[1][i] = 0.0;
+                } else if self.v[2][i] < 0.0 {
+                    self.v[2][i] = 0.0;
+                }
+            }
+        }
+    }
+}
+
+/// `control::hinf_i::DisturbanceObserver::update` of every lane; returns the estimate.
+#[inline]
+fn observer_update(c: &mut Ctrl, v: &L3) -> L3 {
+    for i in 0..LANES {
+        if !c.observed[i] {
+            continue;
+        }
+        for ax in 0..3 {
+            let e3g = if ax == 2 { 1.0 * c.gravity[i] } else { 0.0 * c.gravity[i] };
+            let measured = (v[ax][i] - c.v_prev[ax][i]) / c.dt[i] - c.applied[ax][i] + e3g;
+            let est = c.estimate[ax][i] + c.alpha[ax][i] * (measured - c.estimate[ax][i]);
+            c.estimate[ax][i] = est.clamp(-MAX_ESTIMATE_MPS2, MAX_ESTIMATE_MPS2);
+        }
+    }
+    c.estimate
+}

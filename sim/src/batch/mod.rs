@@ -1,0 +1,431 @@
+//! The batched core: many worlds stepped at once, struct of arrays, each world bit for bit the
+//! run `sim::runner::evaluate` flies (the same states, the same metrics).
+//!
+//! # Layout
+//! - [`run`]: the entry point. Worlds of the same shape (vehicles and their laws, steps, `dt`,
+//!   which twins fly) are grouped, cut into blocks of [`LANES`] worlds, and the blocks are
+//!   spread over threads; memory is one block per thread, whatever the number of worlds.
+//! - [`Block`]: one block: for each fleet (the disturbed run and its twins, as the runner flies
+//!   them) and each vehicle slot a [`lanes`] struct of arrays, the leader links and the
+//!   streaming metrics of every world.
+//! - `lanes`: the plant, the controller and the disturbance of one slot, lane by lane.
+//!
+//! A world the batch cannot represent (a vehicle or controller that does not start fresh, as
+//! [`RunSpec::agents`] builds them) is flown by the scalar runner instead: the result is the
+//! same either way.
+
+mod lanes;
+#[cfg(test)]
+mod tests;
+
+use crate::fleet::{Agent, LeaderLink, Role, StepOutcome};
+use crate::metrics::{MetricsObserver, RunMetrics};
+use crate::mission::RunSpec;
+use crate::reference::Reference;
+use crate::runner::{Frame, Observer};
+use control::{ControlOutput, Controller, Geometry, Law, LeaderSample, Target};
+use lanes::{Ctrl, LawKind, MixerLanes, Outcomes, Plant, Slot, Targets};
+use nalgebra::Vector3;
+use plant::{Actuation, Command, Disturbance, State, StateDot, StepRecord, Vehicle};
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Worlds stepped together in one block: 8 doubles fill an AVX-512 register, or four SSE2
+/// ones, which keeps the lane loops free of remainders.
+pub const LANES: usize = 8;
+
+/// Flies every spec and returns its metrics, in the order of `specs`, on `threads` threads.
+/// Each result equals `sim::runner::evaluate(spec, &mut [])`.
+pub fn run(specs: &[RunSpec], threads: usize) -> Vec<RunMetrics> {
+    let blocks = plan(specs);
+    let next = AtomicUsize::new(0);
+    let mut results: Vec<Option<RunMetrics>> = (0..specs.len()).map(|_| None).collect();
+    let parts: Vec<Vec<(usize, RunMetrics)>> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads.max(1))
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut done = Vec::new();
+                    loop {
+                        let b = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(members) = blocks.get(b) else { break };
+                        done.extend(run_members(specs, members));
+                    }
+                    done
+                })
+            })
+            .collect();
+        // A worker that panicked leaves its worlds to the scalar runner below.
+        workers.into_iter().filter_map(|w| w.join().ok()).collect()
+    });
+    for (i, m) in parts.into_iter().flatten() {
+        results[i] = Some(m);
+    }
+    results
+        .into_iter()
+        .zip(specs)
+        .map(|(m, spec)| m.unwrap_or_else(|| crate::runner::evaluate(spec, &mut [])))
+        .collect()
+}
+
+fn run_members(specs: &[RunSpec], members: &[usize]) -> Vec<(usize, RunMetrics)> {
+    let worlds: Vec<&RunSpec> = members.iter().map(|&i| &specs[i]).collect();
+    match Block::new(&worlds) {
+        Some(mut block) => {
+            block.run();
+            members.iter().copied().zip(block.finish()).collect()
+        }
+        None => members.iter().map(|&i| (i, crate::runner::evaluate(&specs[i], &mut []))).collect(),
+    }
+}
+
+/// What worlds must share to be stepped in one block.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+struct Shape {
+    steps: u64,
+    dt_bits: u64,
+    laws: Vec<LawKind>,
+    twin: bool,
+    pulse_free: bool,
+}
+
+fn shape(spec: &RunSpec) -> Shape {
+    Shape {
+        steps: spec.steps(),
+        dt_bits: spec.dt_s.to_bits(),
+        laws: spec.controllers.iter().map(|k| LawKind::of(&spec.law(*k))).collect(),
+        twin: spec.has_disturbance_signal(),
+        pulse_free: !spec.pulses().is_empty(),
+    }
+}
+
+/// Blocks of at most [`LANES`] indices into `specs`, each of one shape, in first-seen order.
+fn plan(specs: &[RunSpec]) -> Vec<Vec<usize>> {
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut index: HashMap<Shape, usize> = HashMap::new();
+    for (i, spec) in specs.iter().enumerate() {
+        let g = *index.entry(shape(spec)).or_insert_with(|| {
+            groups.push(Vec::new());
+            groups.len() - 1
+        });
+        groups[g].push(i);
+    }
+    groups.into_iter().flat_map(|g| g.chunks(LANES).map(<[usize]>::to_vec).collect::<Vec<_>>()).collect()
+}
+
+/// The agents of the three fleets the runner flies for `spec`: disturbed, undisturbed twin,
+/// pulse-free twin (the twins when they fly).
+fn fleets(spec: &RunSpec) -> Vec<Vec<Agent>> {
+    let mut out = vec![spec.agents(true)];
+    if spec.has_disturbance_signal() {
+        out.push(spec.agents(false));
+    }
+    if !spec.pulses().is_empty() {
+        let mut agents = spec.agents(true);
+        for a in &mut agents {
+            a.disturbance.pulses.clear();
+        }
+        out.push(agents);
+    }
+    out
+}
+
+/// Whether an agent starts as the lanes assume: a fresh vehicle and controller.
+fn fresh(a: &Agent) -> bool {
+    let c = &a.controller;
+    a.vehicle == Vehicle::new(a.vehicle.params, a.vehicle.state)
+        && *c == Controller::new(c.law, c.attitude, c.model, c.dt_s)
+}
+
+/// One fleet of a block: a slot per vehicle, and per follower slot the leader links and the
+/// geometry of every lane.
+struct Fleet {
+    slots: Vec<Slot>,
+    links: Vec<Vec<LeaderLink>>,
+    geometry: Vec<[Option<Geometry>; LANES]>,
+    holds: Vec<[Target; LANES]>,
+    targets: Vec<Targets>,
+    outcomes: Vec<Outcomes>,
+}
+
+/// [`LANES`] worlds of one shape, stepped together. Lanes beyond the worlds given repeat the
+/// last world and are discarded.
+pub struct Block {
+    worlds: usize,
+    steps: u64,
+    dt_s: f64,
+    references: Vec<Reference>,
+    fleets: Vec<Fleet>,
+    metrics: Vec<MetricsObserver>,
+    /// Indices into `fleets` of the undisturbed and the pulse-free twin.
+    twin: Option<usize>,
+    pulse_free: Option<usize>,
+    scratch: Vec<Vec<StepOutcome>>,
+}
+
+fn lane_fn<T: Copy + Default>(f: impl Fn(usize) -> T) -> [T; LANES] {
+    core::array::from_fn(f)
+}
+
+fn v3(f: impl Fn(usize) -> Vector3<f64>) -> [[f64; LANES]; 3] {
+    let vs: [Vector3<f64>; LANES] = core::array::from_fn(f);
+    core::array::from_fn(|a| core::array::from_fn(|i| vs[i][a]))
+}
+
+fn slot(agents: &[&Agent]) -> Slot {
+    let a = |i: usize| agents[i.min(agents.len() - 1)];
+    let law = LawKind::of(&a(0).controller.law);
+    let gains = |i: usize| -> (Vector3<f64>, Vector3<f64>, [Vector3<f64>; 3], Vector3<f64>) {
+        let z = Vector3::zeros();
+        match a(i).controller.law {
+            Law::Hinf(k) => (k.k_p, k.k_v, [z; 3], z),
+            Law::Ibs(k) | Law::IbsUnprotected(k) => (z, z, [k.b, k.c, k.k], z),
+            Law::HinfI(k) => {
+                let dt = a(i).controller.dt_s;
+                (k.hinf.k_p, k.hinf.k_v, [z; 3], k.observer_rad_s.map(|l| -(-l * dt).exp_m1()))
+            }
+        }
+    };
+    let mixer = |p: &dyn Fn(usize) -> plant::VehicleParams| MixerLanes {
+        kf: lane_fn(|i| p(i).kf_n_s2),
+        kd: lane_fn(|i| p(i).kd_nm_s2),
+        lkf: lane_fn(|i| p(i).arm_m * p(i).kf_n_s2),
+    };
+    let truth = |i: usize| a(i).vehicle.params;
+    let model = |i: usize| a(i).controller.model;
+    let inv_mass = lane_fn(|i| 1.0 / truth(i).mass_kg);
+    let plant = Plant {
+        gravity: lane_fn(|i| truth(i).gravity_mps2),
+        inertia: v3(|i| truth(i).inertia_kg_m2),
+        inv_mass,
+        inv_inertia: v3(|i| truth(i).inertia_kg_m2.map(|j| 1.0 / j)),
+        rotor_inertia: lane_fn(|i| truth(i).rotor_inertia_kg_m2),
+        hover_thrust: lane_fn(|i| truth(i).hover_thrust_n()),
+        mixer: mixer(&|i| truth(i)),
+    };
+    let ctrl = Ctrl {
+        k_p: v3(|i| gains(i).0),
+        k_v: v3(|i| gains(i).1),
+        ibs_b: v3(|i| gains(i).2[0]),
+        ibs_c: v3(|i| gains(i).2[1]),
+        ibs_k: v3(|i| gains(i).2[2]),
+        k_zeta: v3(|i| a(i).controller.attitude.k_zeta),
+        k_eta: v3(|i| a(i).controller.attitude.k_eta),
+        alpha: v3(|i| gains(i).3),
+        dt: lane_fn(|i| a(i).controller.dt_s),
+        mass: lane_fn(|i| model(i).mass_kg),
+        gravity: lane_fn(|i| model(i).gravity_mps2),
+        rotor_inertia: lane_fn(|i| model(i).rotor_inertia_kg_m2),
+        nominal_mixer: mixer(&|i| model(i).mixer),
+        hover: lane_fn(|i| model(i).mass_kg * model(i).gravity_mps2),
+        ..Ctrl::default()
+    };
+    let disturbance: Vec<_> = (0..LANES).map(|i| a(i).disturbance.clone()).collect();
+    let same = lane_fn(|i| (0..i).find(|&j| disturbance[j] == disturbance[i]).unwrap_or(i));
+    let state = |i: usize| a(i).vehicle.state;
+    Slot {
+        law,
+        p: v3(|i| state(i).p),
+        v: v3(|i| state(i).v),
+        zeta: v3(|i| state(i).zeta),
+        eta: v3(|i| state(i).eta),
+        omega_r: lane_fn(|i| a(i).vehicle.last.omega_r_rad_s),
+        plant,
+        ctrl,
+        disturbance,
+        same,
+    }
+}
+
+impl Fleet {
+    fn new(worlds: &[Vec<Agent>], spec: &[&RunSpec]) -> Self {
+        let vehicles = worlds[0].len();
+        let at = |i: usize| i.min(worlds.len() - 1);
+        let slots = (0..vehicles).map(|v| slot(&worlds.iter().map(|w| &w[v]).collect::<Vec<_>>())).collect();
+        let links = (1..vehicles)
+            .map(|_| {
+                (0..LANES)
+                    .map(|i| LeaderLink::new(spec[at(i)].delay_steps, spec[at(i)].exchange_every_steps))
+                    .collect()
+            })
+            .collect();
+        let geometry = (0..vehicles)
+            .map(|v| {
+                core::array::from_fn(|i| match worlds[at(i)][v].role {
+                    Role::Follower(g) => Some(g),
+                    Role::Leader => None,
+                })
+            })
+            .collect();
+        let holds = (0..vehicles)
+            .map(|v| {
+                core::array::from_fn(|i| {
+                    let s = worlds[at(i)][v].vehicle.state;
+                    Target::hold(s.p, s.zeta[2])
+                })
+            })
+            .collect();
+        Self {
+            slots,
+            links,
+            geometry,
+            holds,
+            targets: vec![Targets::default(); vehicles],
+            outcomes: vec![Outcomes::default(); vehicles],
+        }
+    }
+
+    /// One step of every vehicle, leader first, as `sim::runner`'s fleet steps.
+    fn step(&mut self, k: u64, dt_s: f64, lead: &Targets) {
+        self.targets[0] = *lead;
+        let (first, rest) = self.outcomes.split_at_mut(1);
+        self.slots[0].step(k, dt_s, lead, &mut first[0]);
+        let o = &first[0];
+        let samples: [LeaderSample; LANES] = core::array::from_fn(|i| LeaderSample {
+            p: Vector3::new(o.p[0][i], o.p[1][i], o.p[2][i]),
+            v: Vector3::new(o.v[0][i], o.v[1][i], o.v[2][i]),
+            a: Vector3::new(o.dv[0][i], o.dv[1][i], o.dv[2][i]),
+            psi_rad: o.zeta[2][i],
+            psi_rate_rad_s: o.eta[2][i],
+            psi_acc_rad_s2: o.deta[2][i],
+        });
+        for (f, out) in rest.iter_mut().enumerate() {
+            let s = f + 1;
+            let t = &mut self.targets[s];
+            for (i, sample) in samples.iter().enumerate() {
+                let link = &mut self.links[f][i];
+                link.publish(k, *sample);
+                let target = match &self.geometry[s][i] {
+                    Some(g) => Agent::follower_target(g, link.at(k), &self.holds[s][i]),
+                    None => self.holds[s][i],
+                };
+                set_target(t, i, &target);
+            }
+            self.slots[s].step(k, dt_s, t, out);
+        }
+    }
+
+    /// The outcome of vehicle `v` in lane `i`, as `sim::fleet::Agent::step` returns it.
+    fn outcome(&self, v: usize, i: usize) -> StepOutcome {
+        let (o, t) = (&self.outcomes[v], &self.targets[v]);
+        let g = |x: &[[f64; LANES]; 3]| Vector3::new(x[0][i], x[1][i], x[2][i]);
+        StepOutcome {
+            state: State { p: g(&o.p), v: g(&o.v), zeta: g(&o.zeta), eta: g(&o.eta) },
+            target: Target { p: g(&t.p), v: g(&t.v), a: g(&t.a), psi_rad: t.psi[i] },
+            output: ControlOutput {
+                command: Command { thrust_n: o.thrust_cmd[i], torque_nm: g(&o.torque_cmd) },
+                specific_thrust: g(&o.specific_thrust),
+                zeta_d: g(&o.zeta_d),
+                p_err: g(&o.p_err),
+                v_err: g(&o.v_err),
+                zeta_err: g(&o.zeta_err),
+            },
+            record: StepRecord {
+                applied: Actuation {
+                    thrust_n: o.thrust[i],
+                    torque_nm: g(&o.torque),
+                    omega_r_rad_s: o.omega_r[i],
+                    rotor_rad_s: [o.rotor[0][i], o.rotor[1][i], o.rotor[2][i], o.rotor[3][i]],
+                },
+                derivative: StateDot { p: g(&o.dp), v: g(&o.dv), zeta: g(&o.dzeta), eta: g(&o.deta) },
+            },
+            disturbance: Disturbance { force_n: g(&o.force), torque_nm: g(&o.dist_torque) },
+            fault: o.fault[i],
+        }
+    }
+}
+
+fn set_target(t: &mut Targets, i: usize, x: &Target) {
+    for a in 0..3 {
+        t.p[a][i] = x.p[a];
+        t.v[a][i] = x.v[a];
+        t.a[a][i] = x.a[a];
+    }
+    t.psi[i] = x.psi_rad;
+}
+
+impl Block {
+    /// A block of `worlds` (1 to [`LANES`], all of one shape); None if a world's agents do
+    /// not start fresh, or the worlds differ in shape.
+    pub fn new(worlds: &[&RunSpec]) -> Option<Self> {
+        let first = worlds.first()?;
+        if worlds.len() > LANES || worlds.iter().any(|w| shape(w) != shape(first)) {
+            return None;
+        }
+        let per_world: Vec<Vec<Vec<Agent>>> = worlds.iter().map(|w| fleets(w)).collect();
+        if per_world.iter().flatten().flatten().any(|a| !fresh(a)) {
+            return None;
+        }
+        let fleets = (0..per_world[0].len())
+            .map(|f| {
+                let agents: Vec<Vec<Agent>> = per_world.iter().map(|w| w[f].clone()).collect();
+                Fleet::new(&agents, worlds)
+            })
+            .collect();
+        let metrics = worlds
+            .iter()
+            .map(|spec| {
+                let roles: Vec<Role> = spec.agents(false).iter().map(|a| a.role).collect();
+                MetricsObserver::new(&roles, &spec.hinf_design, &spec.params, &spec.pulses(), spec.duration_s)
+            })
+            .collect();
+        let references =
+            (0..LANES).map(|i| worlds[i.min(worlds.len() - 1)].scenario.reference.clone()).collect();
+        let sh = shape(first);
+        Some(Self {
+            twin: sh.twin.then_some(1),
+            pulse_free: sh.pulse_free.then_some(1 + usize::from(sh.twin)),
+            worlds: worlds.len(),
+            steps: first.steps(),
+            dt_s: first.dt_s,
+            references,
+            fleets,
+            metrics,
+            scratch: vec![Vec::new(); 3],
+        })
+    }
+
+    /// Steps `k` of every fleet of every world and feeds the metrics.
+    pub fn step(&mut self, k: u64) {
+        let t_s = k as f64 * self.dt_s;
+        let mut lead = Targets::default();
+        for (i, r) in self.references.iter().enumerate() {
+            set_target(&mut lead, i, &r.sample(t_s));
+        }
+        for fleet in &mut self.fleets {
+            fleet.step(k, self.dt_s, &lead);
+        }
+        for i in 0..self.worlds {
+            for (f, fleet) in self.fleets.iter().enumerate() {
+                let buf = &mut self.scratch[f];
+                buf.clear();
+                buf.extend((0..fleet.slots.len()).map(|v| fleet.outcome(v, i)));
+            }
+            let frame = Frame {
+                k,
+                t_s,
+                outcomes: &self.scratch[0],
+                twin: self.twin.map(|f| self.scratch[f].as_slice()),
+                pulse_free: self.pulse_free.map(|f| self.scratch[f].as_slice()),
+            };
+            self.metrics[i].observe(&frame);
+        }
+    }
+
+    /// The outcome of step `k` (the last stepped) of vehicle `v` of fleet `f` (0: disturbed,
+    /// then the undisturbed and the pulse-free twin when they fly) in world `i`.
+    pub fn outcome(&self, f: usize, v: usize, i: usize) -> StepOutcome {
+        self.fleets[f].outcome(v, i)
+    }
+
+    /// Every step to the end.
+    pub fn run(&mut self) {
+        for k in 0..self.steps {
+            self.step(k);
+        }
+    }
+
+    /// The metrics of every world of the block, in order.
+    pub fn finish(self) -> Vec<RunMetrics> {
+        self.metrics.into_iter().map(MetricsObserver::finish).collect()
+    }
+}

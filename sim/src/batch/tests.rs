@@ -1,0 +1,162 @@
+//! The batched core against the scalar one: every outcome of every step, and every metric.
+
+use super::*;
+use crate::metrics::RunMetrics;
+use crate::mission::ControllerKind;
+use crate::scenario::{Circumstance, Scenario, CIRCUMSTANCES, SCENARIOS};
+
+/// A small counter-based generator (SplitMix64), so the worlds are the same in every run.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n as u64) as usize
+    }
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * ((self.next() >> 11) as f64 / (1u64 << 53) as f64)
+    }
+}
+
+/// `n` random worlds of `controller` (or a random one per world): every scenario and
+/// circumstance, 1-3 followers, delays, exchange periods, wind, gusts, off-nominal models.
+fn worlds(seed: u64, n: usize, controller: Option<ControllerKind>, duration_s: f64) -> Vec<RunSpec> {
+    let mut rng = Rng(seed);
+    (0..n)
+        .map(|_| {
+            let scenario = Scenario::named(SCENARIOS[rng.below(SCENARIOS.len())]).expect("known");
+            let circumstance: Circumstance =
+                CIRCUMSTANCES[rng.below(CIRCUMSTANCES.len())].parse().expect("known");
+            let kind = controller.unwrap_or(ControllerKind::ALL[rng.below(4)]);
+            let mut s = RunSpec::new(scenario, circumstance, kind, 1 + rng.below(3)).expect("valid");
+            s.duration_s = duration_s;
+            s.delay_steps = [0, 1, rng.below(40) as u64][rng.below(3)];
+            s.exchange_every_steps = [1, 1 + rng.below(20) as u64][rng.below(2)];
+            if rng.below(3) == 0 {
+                s.wind = Some(plant::Wind::Constant {
+                    force_n: [rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-0.2, 0.2)],
+                });
+            }
+            if rng.below(3) == 0 {
+                s.gusts = Some(plant::Gusts {
+                    amplitude_n: [rng.uniform(0.0, 0.6), rng.uniform(0.0, 0.6), rng.uniform(0.0, 0.2)],
+                    period_s: rng.uniform(0.1, 2.0),
+                    seed: rng.next(),
+                });
+            }
+            s
+        })
+        .collect()
+}
+
+/// Every float of an outcome as bits, so that -0.0, NaN and every ulp count.
+fn bits(o: &StepOutcome) -> Vec<u64> {
+    let mut v: Vec<f64> = o.state.to_array().to_vec();
+    let t = &o.target;
+    v.extend(t.p.iter().chain(&t.v).chain(&t.a).copied());
+    v.push(t.psi_rad);
+    let c = &o.output;
+    v.push(c.command.thrust_n);
+    for x in [c.command.torque_nm, c.specific_thrust, c.zeta_d, c.p_err, c.v_err, c.zeta_err] {
+        v.extend(x.iter().copied());
+    }
+    let r = &o.record;
+    v.push(r.applied.thrust_n);
+    v.extend(r.applied.torque_nm.iter().copied());
+    v.push(r.applied.omega_r_rad_s);
+    v.extend(r.applied.rotor_rad_s);
+    let d = &r.derivative;
+    for x in [d.p, d.v, d.zeta, d.eta, o.disturbance.force_n, o.disturbance.torque_nm] {
+        v.extend(x.iter().copied());
+    }
+    let mut out: Vec<u64> = v.iter().map(|x| x.to_bits()).collect();
+    out.push(u64::from(o.fault));
+    out
+}
+
+/// The scalar fleets of `spec`, built as `sim::runner::run` builds them.
+fn scalar_fleets(spec: &RunSpec) -> Vec<crate::runner::Fleet> {
+    let mut out = vec![crate::runner::Fleet::new(spec.agents(true), spec)];
+    if spec.has_disturbance_signal() {
+        out.push(crate::runner::Fleet::new(spec.agents(false), spec));
+    }
+    if !spec.pulses().is_empty() {
+        let mut agents = spec.agents(true);
+        for a in &mut agents {
+            a.disturbance.pulses.clear();
+        }
+        out.push(crate::runner::Fleet::new(agents, spec));
+    }
+    out
+}
+
+#[test]
+fn every_outcome_of_random_worlds_equals_the_scalar_step_bit_for_bit() {
+    let specs = worlds(1, 40, None, 4.0);
+    let blocks = plan(&specs);
+    assert!(blocks.iter().any(|b| b.len() > 1), "some blocks step several worlds at once");
+    let mut compared = 0u64;
+    for members in &blocks {
+        let members_specs: Vec<&RunSpec> = members.iter().map(|&i| &specs[i]).collect();
+        let mut block = Block::new(&members_specs).expect("fresh agents of one shape");
+        let mut scalar: Vec<Vec<crate::runner::Fleet>> =
+            members_specs.iter().map(|s| scalar_fleets(s)).collect();
+        for k in 0..block.steps {
+            block.step(k);
+            for (i, spec) in members_specs.iter().enumerate() {
+                for (f, fleet) in scalar[i].iter_mut().enumerate() {
+                    fleet.step(k, k as f64 * spec.dt_s, spec);
+                    for (v, want) in fleet.outcomes.iter().enumerate() {
+                        let got = block.outcome(f, v, i);
+                        assert!(
+                            bits(&got) == bits(want),
+                            "world {} fleet {f} vehicle {v} step {k}:\n{got:?}\n{want:?}",
+                            members[i]
+                        );
+                        compared += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(compared > 500_000, "{compared} outcomes compared");
+}
+
+fn json(m: &RunMetrics) -> String {
+    serde_json::to_string(m).expect("metrics serialise")
+}
+
+#[test]
+fn metrics_equal_the_scalar_runner_on_any_thread_count() {
+    let mut specs = worlds(2, 24, Some(ControllerKind::Hinf), 12.5);
+    specs.extend(worlds(3, 20, Some(ControllerKind::HinfI), 12.5));
+    specs.extend(worlds(4, 5, None, 31.0));
+    let want: Vec<String> = specs.iter().map(|s| json(&crate::runner::evaluate(s, &mut []))).collect();
+    for threads in [1, 3] {
+        let got: Vec<String> = run(&specs, threads).iter().map(json).collect();
+        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert_eq!(g, w, "world {i} on {threads} threads");
+        }
+    }
+}
+
+#[test]
+fn worlds_of_different_shapes_go_to_different_blocks_with_the_same_results() {
+    let base = worlds(5, 1, Some(ControllerKind::Ibs), 1.0).remove(0);
+    let mut longer = base.clone();
+    longer.duration_s = 2.0;
+    let mut delayed = base.clone();
+    delayed.delay_steps += 3;
+    assert!(Block::new(&[&base, &longer]).is_none(), "different step counts are different shapes");
+    let mixed = vec![base, longer, delayed];
+    assert_eq!(plan(&mixed), vec![vec![0, 2], vec![1]], "a delay is per lane, a duration is not");
+    let got: Vec<String> = run(&mixed, 2).iter().map(json).collect();
+    let want: Vec<String> = mixed.iter().map(|s| json(&crate::runner::evaluate(s, &mut []))).collect();
+    assert_eq!(got, want);
+}
