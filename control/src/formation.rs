@@ -82,8 +82,14 @@ pub struct LeaderSample {
 /// The follower's target for `geometry` given the leader's sample.
 #[inline]
 pub fn follower_target(geometry: &Geometry, leader: &LeaderSample) -> Target {
-    let delta = geometry.delta();
-    let (s, c) = leader.psi_rad.sin_cos();
+    follower_target_from(&geometry.delta(), leader.psi_rad.sin_cos(), leader)
+}
+
+/// [`follower_target`] from the geometry's `delta` and `(sin, cos)` of the leader's heading,
+/// for callers that keep them (the batched core computes each once, not once per use).
+#[inline]
+pub fn follower_target_from(delta: &Vector3<f64>, psi_sin_cos: (f64, f64), leader: &LeaderSample) -> Target {
+    let (s, c) = psi_sin_cos;
     // Rz delta, Rz' delta and Rz'' delta in closed form (Rz'' delta = -(Rz delta) in x, y).
     let rz = Vector3::new(c * delta[0] - s * delta[1], s * delta[0] + c * delta[1], delta[2]);
     let rz1 = Vector3::new(-s * delta[0] - c * delta[1], c * delta[0] - s * delta[1], 0.0);

@@ -8,7 +8,7 @@
 //!   make it), and the ratios.
 //!
 //! `BATCH_WORLDS` (default 512) and `BATCH_SECONDS` (flight length, default 20) size the
-//! batch; `PEERS=0` skips the peers, `PEER_WORLDS=10000,100000` sets crazyflow's world counts.
+//! batch; `BATCH_ONLY=nominal` (or `disturbed`) flies one case, `SCALAR=0` skips the scalar runner, `PEERS=0` the peers, `PEER_WORLDS=10000,100000` sets crazyflow's world counts.
 
 use sim::metrics::RunMetrics;
 use sim::{Circumstance, ControllerKind, RunSpec, Scenario};
@@ -85,11 +85,22 @@ fn main() {
     for (name, circumstance, gusts) in
         [("nominal", Circumstance::Nominal, false), ("disturbed + gusts", Circumstance::Disturbed, true)]
     {
+        if std::env::var("BATCH_ONLY").is_ok_and(|only| !name.starts_with(only.as_str())) {
+            continue;
+        }
         let specs = worlds(n, seconds, circumstance, gusts);
         let (main, all) = agent_steps(&specs);
         let t = Instant::now();
         let batched = sim::batch::run(&specs, threads);
         let wall = t.elapsed().as_secs_f64();
+        if env_or("SCALAR", 1u8) == 0 {
+            println!("{name}: batch {wall:.2} s");
+            rows.push(Row {
+                what: format!("sim::batch, {name}, {n} worlds, with metrics"),
+                rate: main / wall,
+            });
+            continue;
+        }
         let t = Instant::now();
         let reference = scalar(&specs, threads);
         let scalar_wall = t.elapsed().as_secs_f64();

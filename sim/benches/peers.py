@@ -23,11 +23,17 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 def crazyflow(n_worlds, steps, freq, state_freq):
     import jax
     import jax.numpy as jnp
+    from crazyflow.control import Control
     from crazyflow.sim import Sim
 
-    sim = Sim(n_worlds=n_worlds, n_drones=1, freq=freq, state_freq=state_freq,
-              attitude_freq=freq, force_torque_freq=freq, device="cpu")
-    cmd = jnp.zeros((n_worlds, 1, 13)).at[..., 2].set(1.0)
+    rates = dict(freq=freq, state_freq=state_freq, attitude_freq=freq, force_torque_freq=freq)
+    if freq != 500:
+        rates["body_rate_freq"] = freq
+    sim = Sim(n_worlds=n_worlds, n_drones=1, control=Control.state, device="cpu", **rates)
+    width = 16 if hasattr(Control, "body_rate") else 13  # [pos, vel, acc, yaw, ...]: hover at 1 m
+    cmd = jnp.zeros((n_worlds, 1, width)).at[..., 2].set(1.0)
+    if width == 16:
+        cmd = cmd.at[..., 12].set(1.0)  # the identity quaternion
     sim.state_control(cmd)
     sim.step(steps)  # compile and warm up
     jax.block_until_ready(sim.data)

@@ -240,26 +240,54 @@ impl MetricsObserver {
     }
 }
 
-/// The performance output `z` of one vehicle at one step.
-fn performance_output(m: &Model, o: &StepOutcome) -> SVector<f64, 18> {
-    let (sqrt_w, mass_kg, gravity_mps2) = (&m.sqrt_w, m.mass_kg, m.gravity_mps2);
-    {
-        let [w1, w2, w3, w4] = sqrt_w;
+/// What the performance output `z` of one vehicle at one step is made of.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PerformanceInputs {
+    /// `R(zeta) e`, the thrust direction of the state at `t_k`.
+    pub dir: Vector3<f64>,
+    pub eta: Vector3<f64>,
+    pub target_a: Vector3<f64>,
+    /// The applied thrust, rotor residual and torque.
+    pub thrust_n: f64,
+    pub omega_r_rad_s: f64,
+    pub torque_nm: Vector3<f64>,
+    pub p_err: Vector3<f64>,
+    pub zeta_err: Vector3<f64>,
+    pub v_err: Vector3<f64>,
+}
+
+impl PerformanceInputs {
+    fn of(o: &StepOutcome) -> Self {
         let x = &o.state;
-        let dir = plant::rotation::rotation(&x.zeta).column(2).into_owned();
-        let u_t = o.target.a + E3 * gravity_mps2 - dir * (o.record.applied.thrust_n / mass_kg);
-        let g = plant::gyroscopic_torque(&x.eta, o.record.applied.omega_r_rad_s, m.rotor_inertia_kg_m2);
-        let u_r = g - o.record.applied.torque_nm;
-        let parts = [
-            w1.component_mul(&o.output.p_err),
-            w2.component_mul(&o.output.zeta_err),
-            w3.component_mul(&o.output.v_err),
-            w4.component_mul(&(-x.eta)),
-            u_t,
-            u_r,
-        ];
-        SVector::<f64, 18>::from_iterator(parts.iter().flat_map(|p| p.iter().copied()))
+        Self {
+            dir: plant::rotation::rotation(&x.zeta).column(2).into_owned(),
+            eta: x.eta,
+            target_a: o.target.a,
+            thrust_n: o.record.applied.thrust_n,
+            omega_r_rad_s: o.record.applied.omega_r_rad_s,
+            torque_nm: o.record.applied.torque_nm,
+            p_err: o.output.p_err,
+            zeta_err: o.output.zeta_err,
+            v_err: o.output.v_err,
+        }
     }
+}
+
+/// The performance output `z` of one vehicle at one step.
+fn performance_output(m: &Model, o: &PerformanceInputs) -> SVector<f64, 18> {
+    let [w1, w2, w3, w4] = &m.sqrt_w;
+    let u_t = o.target_a + E3 * m.gravity_mps2 - o.dir * (o.thrust_n / m.mass_kg);
+    let g = plant::gyroscopic_torque(&o.eta, o.omega_r_rad_s, m.rotor_inertia_kg_m2);
+    let u_r = g - o.torque_nm;
+    let parts = [
+        w1.component_mul(&o.p_err),
+        w2.component_mul(&o.zeta_err),
+        w3.component_mul(&o.v_err),
+        w4.component_mul(&(-o.eta)),
+        u_t,
+        u_r,
+    ];
+    SVector::<f64, 18>::from_iterator(parts.iter().flat_map(|p| p.iter().copied()))
 }
 
 impl MetricsObserver {
@@ -312,45 +340,105 @@ impl MetricsObserver {
     }
 }
 
+/// What one step adds to one vehicle's metrics ([`MetricsObserver::add`]), computed by the
+/// caller: [`MetricsObserver::observe`] from a frame, the batched core from its lanes.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Signals {
+    pub finite: bool,
+    /// The tracked error `|p_d - p|`.
+    pub err_m: f64,
+    /// A follower's `||p_L - p_F| - d|`.
+    pub distance_m: Option<f64>,
+    /// The wrapped yaw error.
+    pub yaw_err_rad: f64,
+    /// The applied thrust and the norm of the applied torque.
+    pub thrust_n: f64,
+    pub torque_nm: f64,
+    /// The distance to the pulse-free twin, when it flies.
+    pub response_m: Option<f64>,
+    /// `|z - z_twin|^2` and `|d|^2`, when the undisturbed twin flies.
+    pub l2: Option<(f64, f64)>,
+}
+
+impl MetricsObserver {
+    /// Folds one vehicle's signals of the step at `t_s` into its statistics.
+    pub(crate) fn add(&mut self, vehicle: usize, t_s: f64, s: &Signals) {
+        let hover = self.model.mass_kg * self.model.gravity_mps2;
+        let track = &mut self.tracks[vehicle];
+        self.finite &= s.finite;
+        if let Some(d) = s.distance_m {
+            track.dist.add(t_s, d);
+        }
+        track.err.add(t_s, s.err_m);
+        track.yaw_all.add(s.yaw_err_rad);
+        if t_s >= TRANSIENT_S {
+            track.yaw_after.add(s.yaw_err_rad);
+        }
+        track.thrust.add(s.thrust_n - hover);
+        track.torque.add(s.torque_nm);
+        if let Some(response) = s.response_m {
+            for p in &mut track.pulses {
+                p.add(t_s, s.err_m, response);
+            }
+        }
+        if let Some((num, den)) = s.l2 {
+            track.l2_num += num;
+            track.l2_den += den;
+        }
+    }
+
+    /// Counts a step whose vehicles have all been added.
+    pub(crate) fn step_done(&mut self) {
+        self.steps += 1;
+    }
+
+    /// `(|z - z_twin|^2, |d|^2)` of one vehicle at one step: what the empirical L2 gain sums.
+    pub(crate) fn l2_terms(
+        &self,
+        main: &PerformanceInputs,
+        twin: &PerformanceInputs,
+        dist: &plant::Disturbance,
+    ) -> (f64, f64) {
+        let z = performance_output(&self.model, main);
+        let zn = performance_output(&self.model, twin);
+        (
+            (z - zn).norm_squared(),
+            (dist.force_n / self.model.mass_kg).norm_squared() + dist.torque_nm.norm_squared(),
+        )
+    }
+}
+
 impl Observer for MetricsObserver {
     fn observe(&mut self, frame: &Frame<'_>) {
-        self.steps += 1;
         let t = frame.t_s;
         let lead = &frame.outcomes[0];
         let leader_now: LeaderSample = lead.leader_sample();
-        let hover = self.model.mass_kg * self.model.gravity_mps2;
-        for (i, (track, o)) in self.tracks.iter_mut().zip(frame.outcomes).enumerate() {
+        for (i, o) in frame.outcomes.iter().enumerate() {
             let x = &o.state;
-            self.finite &= x.is_finite();
-            let (err, yaw_err) = match track.role {
-                Role::Leader => ((o.target.p - x.p).norm(), wrap_angle(o.target.psi_rad - x.zeta[2])),
+            let (err, yaw_err, distance) = match self.tracks[i].role {
+                Role::Leader => ((o.target.p - x.p).norm(), wrap_angle(o.target.psi_rad - x.zeta[2]), None),
                 Role::Follower(g) => {
                     let want = follower_target(&g, &leader_now);
                     let d = ((leader_now.p - x.p).norm() - g.d_m).abs();
-                    track.dist.add(t, d);
-                    ((want.p - x.p).norm(), wrap_angle(leader_now.psi_rad - x.zeta[2]))
+                    ((want.p - x.p).norm(), wrap_angle(leader_now.psi_rad - x.zeta[2]), Some(d))
                 }
             };
-            track.err.add(t, err);
-            track.yaw_all.add(yaw_err);
-            if t >= TRANSIENT_S {
-                track.yaw_after.add(yaw_err);
-            }
-            track.thrust.add(o.record.applied.thrust_n - hover);
-            track.torque.add(o.record.applied.torque_nm.norm());
-            if let Some(pf) = frame.pulse_free {
-                let response = (x.p - pf[i].state.p).norm();
-                for p in &mut track.pulses {
-                    p.add(t, err, response);
-                }
-            }
-            if let Some(twin) = frame.twin {
-                let z = performance_output(&self.model, o);
-                let zn = performance_output(&self.model, &twin[i]);
-                track.l2_num += (z - zn).norm_squared();
-                let d = &o.disturbance;
-                track.l2_den += (d.force_n / self.model.mass_kg).norm_squared() + d.torque_nm.norm_squared();
-            }
+            let l2 = frame.twin.map(|twin| {
+                let (z, zn) = (PerformanceInputs::of(o), PerformanceInputs::of(&twin[i]));
+                self.l2_terms(&z, &zn, &o.disturbance)
+            });
+            let signals = Signals {
+                finite: x.is_finite(),
+                err_m: err,
+                distance_m: distance,
+                yaw_err_rad: yaw_err,
+                thrust_n: o.record.applied.thrust_n,
+                torque_nm: o.record.applied.torque_nm.norm(),
+                response_m: frame.pulse_free.map(|pf| (x.p - pf[i].state.p).norm()),
+                l2,
+            };
+            self.add(i, t, &signals);
         }
+        self.step_done();
     }
 }

@@ -70,10 +70,7 @@ impl Default for Targets {
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Outcomes {
     /// State at `t_k`.
-    pub p: L3,
-    pub v: L3,
-    pub zeta: L3,
-    pub eta: L3,
+    pub x: St,
     /// Sines and cosines of `zeta` (shared with the metrics' `R e`).
     pub sin: L3,
     pub cos: L3,
@@ -88,10 +85,8 @@ pub(crate) struct Outcomes {
     pub torque: L3,
     pub omega_r: L,
     pub rotor: [L; 4],
-    /// The derivative at `t_k`.
-    pub dp: L3,
+    /// The derivative at `t_k` (its `p'` and `zeta'` are `v` and `eta`).
     pub dv: L3,
-    pub dzeta: L3,
     pub deta: L3,
     pub force: L3,
     pub dist_torque: L3,
@@ -101,10 +96,7 @@ pub(crate) struct Outcomes {
 impl Default for Outcomes {
     fn default() -> Self {
         Self {
-            p: Z3,
-            v: Z3,
-            zeta: Z3,
-            eta: Z3,
+            x: ST0,
             sin: Z3,
             cos: Z3,
             thrust_cmd: Z,
@@ -118,9 +110,7 @@ impl Default for Outcomes {
             torque: Z3,
             omega_r: Z,
             rotor: [Z; 4],
-            dp: Z3,
             dv: Z3,
-            dzeta: Z3,
             deta: Z3,
             force: Z3,
             dist_torque: Z3,
@@ -148,7 +138,7 @@ pub(crate) struct MixerLanes {
 }
 
 /// `plant::mix`, lane by lane.
-#[inline]
+#[inline(always)]
 fn mix(thrust_cmd: &L, torque_cmd: &L3, m: &MixerLanes) -> Applied {
     let mut out = Applied { thrust: Z, torque: Z3, omega_r: Z, rotor: [Z; 4] };
     for i in 0..LANES {
@@ -178,7 +168,7 @@ fn mix(thrust_cmd: &L, torque_cmd: &L3, m: &MixerLanes) -> Applied {
 }
 
 /// `plant::dynamics::small_sin_cos`, both branches evaluated and the scalar one's chosen.
-#[inline]
+#[inline(always)]
 fn small_sin_cos(x: f64) -> (f64, f64) {
     let x2 = x * x;
     let s_tiny = x * (1.0 - x2 * (1.0 / 6.0) * (1.0 - x2 * (1.0 / 20.0)));
@@ -196,22 +186,16 @@ fn small_sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
-/// A state of every lane (RK4 stage or start).
-#[derive(Clone, Copy)]
-struct St {
-    p: L3,
-    v: L3,
-    zeta: L3,
-    eta: L3,
+/// A state of every lane.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct St {
+    pub p: L3,
+    pub v: L3,
+    pub zeta: L3,
+    pub eta: L3,
 }
 
-#[derive(Clone, Copy)]
-struct Dot {
-    p: L3,
-    v: L3,
-    zeta: L3,
-    eta: L3,
-}
+const ST0: St = St { p: Z3, v: Z3, zeta: Z3, eta: Z3 };
 
 /// The true parameters of every lane, with the reciprocals `plant::dynamics` uses.
 #[derive(Clone, Copy, Default)]
@@ -225,62 +209,70 @@ pub(crate) struct Plant {
     pub mixer: MixerLanes,
 }
 
-/// `plant::dynamics::derivative_fast`, lane by lane.
-#[inline]
-fn derivative(x: &St, sin: &L3, cos: &L3, act: &Applied, dist: &Dist, pl: &Plant) -> Dot {
-    let mut d = Dot { p: x.v, v: Z3, zeta: x.eta, eta: Z3 };
+/// `plant::dynamics::derivative_fast`, lane by lane: `v'` and `eta'` into `dv`, `deta` (the
+/// other halves, `p' = v` and `zeta' = eta`, are the state's own).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn derivative(
+    eta: &L3,
+    sin: &L3,
+    cos: &L3,
+    act: &Applied,
+    dist: &Dist,
+    pl: &Plant,
+    dv: &mut L3,
+    deta: &mut L3,
+) {
     for i in 0..LANES {
         let (sf, cf, st, ct, sp, cp) = (sin[0][i], cos[0][i], sin[1][i], cos[1][i], sin[2][i], cos[2][i]);
         let dir = [cp * st * cf + sp * sf, sp * st * cf - cp * sf, ct * cf];
         for a in 0..3 {
-            d.v[a][i] = (dir[a] * act.thrust[i] + dist.force[a][i]) * pl.inv_mass[i];
+            dv[a][i] = (dir[a] * act.thrust[i] + dist.force[a][i]) * pl.inv_mass[i];
         }
-        d.v[2][i] -= pl.gravity[i];
-        let e = [x.eta[0][i], x.eta[1][i], x.eta[2][i]];
+        dv[2][i] -= pl.gravity[i];
+        let e = [eta[0][i], eta[1][i], eta[2][i]];
         let je = [pl.inertia[0][i] * e[0], pl.inertia[1][i] * e[1], pl.inertia[2][i] * e[2]];
         let cross = [e[1] * je[2] - e[2] * je[1], e[2] * je[0] - e[0] * je[2], e[0] * je[1] - e[1] * je[0]];
         let k = pl.rotor_inertia[i] * act.omega_r[i];
         let gyro = [k * e[1], -k * e[0], 0.0];
         for a in 0..3 {
             let rhs = act.torque[a][i] - cross[a] - gyro[a] + dist.torque[a][i];
-            d.eta[a][i] = rhs * pl.inv_inertia[a][i];
+            deta[a][i] = rhs * pl.inv_inertia[a][i];
         }
     }
-    d
 }
 
-/// An RK4 stage: `x + h d` and the trig of its attitude shifted from `x`'s.
-#[inline]
-fn stage(x: &St, sin: &L3, cos: &L3, d: &Dot, h: f64) -> (St, L3, L3) {
-    let mut n = St { p: Z3, v: Z3, zeta: Z3, eta: Z3 };
-    let mut delta = Z3;
+/// An RK4 stage into `n`, `s`, `c`: `x + h d` with `d = (d_p, d_v, d_zeta, d_eta)`, and the
+/// trig of its attitude shifted from `x`'s (`plant::EulerTrig::shifted`).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn stage(x: &St, sin: &L3, cos: &L3, d: [&L3; 4], h: f64, n: &mut St, s: &mut L3, c: &mut L3) {
+    let [d_p, d_v, d_zeta, d_eta] = d;
+    let mut large = [false; LANES];
+    let mut amax = [0.0f64; LANES];
     for a in 0..3 {
         for i in 0..LANES {
-            n.p[a][i] = x.p[a][i] + d.p[a][i] * h;
-            n.v[a][i] = x.v[a][i] + d.v[a][i] * h;
-            n.zeta[a][i] = x.zeta[a][i] + d.zeta[a][i] * h;
-            n.eta[a][i] = x.eta[a][i] + d.eta[a][i] * h;
-            delta[a][i] = d.zeta[a][i] * h;
-        }
-    }
-    let (mut s, mut c) = (*sin, *cos);
-    let mut large = [false; LANES];
-    for i in 0..LANES {
-        // nalgebra's amax: |d0| max |d1| max |d2| (NaN-ignoring `max`).
-        let amax = delta[0][i].abs().max(delta[1][i].abs()).max(delta[2][i].abs());
-        large[i] = amax > SMALL_ANGLE_RAD;
-        for a in 0..3 {
-            let (sd, cd) = small_sin_cos(delta[a][i]);
+            n.p[a][i] = x.p[a][i] + d_p[a][i] * h;
+            n.v[a][i] = x.v[a][i] + d_v[a][i] * h;
+            n.zeta[a][i] = x.zeta[a][i] + d_zeta[a][i] * h;
+            n.eta[a][i] = x.eta[a][i] + d_eta[a][i] * h;
+            let delta = d_zeta[a][i] * h;
+            // nalgebra's amax: |d0| max |d1| max |d2| (NaN-ignoring `max`).
+            amax[i] = if a == 0 { delta.abs() } else { amax[i].max(delta.abs()) };
+            let (sd, cd) = small_sin_cos(delta);
             s[a][i] = sin[a][i] * cd + cos[a][i] * sd;
             c[a][i] = cos[a][i] * cd - sin[a][i] * sd;
         }
     }
     for i in 0..LANES {
+        large[i] = amax[i] > SMALL_ANGLE_RAD;
+    }
+    for i in 0..LANES {
         if large[i] {
             let zeta = Vector3::new(
-                x.zeta[0][i] + delta[0][i],
-                x.zeta[1][i] + delta[1][i],
-                x.zeta[2][i] + delta[2][i],
+                x.zeta[0][i] + d_zeta[0][i] * h,
+                x.zeta[1][i] + d_zeta[1][i] * h,
+                x.zeta[2][i] + d_zeta[2][i] * h,
             );
             let t = EulerTrig::of(&zeta);
             for a in 0..3 {
@@ -289,7 +281,6 @@ fn stage(x: &St, sin: &L3, cos: &L3, d: &Dot, h: f64) -> (St, L3, L3) {
             }
         }
     }
-    (n, s, c)
 }
 
 /// The disturbance held over one step in every lane.
@@ -343,7 +334,7 @@ pub(crate) struct Slot {
 
 impl Slot {
     /// One step at index `k` of every lane against `t`, written into `out`.
-    #[inline]
+    #[inline(always)]
     pub fn step(&mut self, k: u64, dt_s: f64, t: &Targets, out: &mut Outcomes) {
         let dist = self.sample(k, dt_s, out);
         for i in 0..LANES {
@@ -353,10 +344,7 @@ impl Slot {
                 out.cos[a][i] = c;
             }
         }
-        out.p = self.p;
-        out.v = self.v;
-        out.zeta = self.zeta;
-        out.eta = self.eta;
+        out.x = St { p: self.p, v: self.v, zeta: self.zeta, eta: self.eta };
         self.control(t, out);
         for i in 0..LANES {
             let finite = out.thrust_cmd[i].is_finite()
@@ -404,7 +392,7 @@ impl Slot {
 
     /// `control::Controller::update_with` of every lane: the law, the cascade, the attitude
     /// law and the law's state update.
-    #[inline]
+    #[inline(always)]
     fn control(&mut self, t: &Targets, out: &mut Outcomes) {
         let c = &mut self.ctrl;
         let mut a = Z3;
@@ -435,15 +423,15 @@ impl Slot {
             }
         }
         if self.law == LawKind::HinfI {
-            let pd = a;
-            let est = observer_update(c, &self.v);
+            observer_update(c, &self.v);
             for i in 0..LANES {
                 let g = c.gravity[i];
+                let pd_z = a[2][i];
                 for ax in 0..3 {
-                    a[ax][i] = pd[ax][i] - est[ax][i];
+                    a[ax][i] -= c.estimate[ax][i];
                 }
                 let floor = MIN_COMPENSATED_THRUST * g - g;
-                a[2][i] = a[2][i].max(floor.min(pd[2][i]));
+                a[2][i] = a[2][i].max(floor.min(pd_z));
             }
         }
         for i in 0..LANES {
@@ -515,36 +503,37 @@ impl Slot {
     }
 
     /// RK4 with the actuation and disturbance held, then the ground (`plant::ground::contact`).
-    #[inline]
+    /// The state at `t_k` is `out`'s (copied there by [`Slot::step`]); the new one goes to `self`.
+    #[inline(always)]
     fn integrate(&mut self, act: &Applied, dist: &Dist, dt_s: f64, out: &mut Outcomes) {
-        let x = St { p: self.p, v: self.v, zeta: self.zeta, eta: self.eta };
-        let (sin, cos) = (out.sin, out.cos);
         let pl = &self.plant;
-        let k1 = derivative(&x, &sin, &cos, act, dist, pl);
-        let (x2, s2, c2) = stage(&x, &sin, &cos, &k1, 0.5 * dt_s);
-        let k2 = derivative(&x2, &s2, &c2, act, dist, pl);
-        let (x3, s3, c3) = stage(&x, &sin, &cos, &k2, 0.5 * dt_s);
-        let k3 = derivative(&x3, &s3, &c3, act, dist, pl);
-        let (x4, s4, c4) = stage(&x, &sin, &cos, &k3, dt_s);
-        let k4 = derivative(&x4, &s4, &c4, act, dist, pl);
+        let x = &out.x;
+        let (sin, cos) = (&out.sin, &out.cos);
+        let mut xs = [ST0; 3];
+        let mut acc = [(Z3, Z3); 3];
+        let mut trig = [(Z3, Z3); 3];
+        derivative(&x.eta, sin, cos, act, dist, pl, &mut out.dv, &mut out.deta);
+        let (k1v, k1e) = (&out.dv, &out.deta);
+        let [x2, x3, x4] = &mut xs;
+        let [(s2, c2), (s3, c3), (s4, c4)] = &mut trig;
+        let [(k2v, k2e), (k3v, k3e), (k4v, k4e)] = &mut acc;
+        stage(x, sin, cos, [&x.v, k1v, &x.eta, k1e], 0.5 * dt_s, x2, s2, c2);
+        derivative(&x2.eta, s2, c2, act, dist, pl, k2v, k2e);
+        stage(x, sin, cos, [&x2.v, k2v, &x2.eta, k2e], 0.5 * dt_s, x3, s3, c3);
+        derivative(&x3.eta, s3, c3, act, dist, pl, k3v, k3e);
+        stage(x, sin, cos, [&x3.v, k3v, &x3.eta, k3e], dt_s, x4, s4, c4);
+        derivative(&x4.eta, s4, c4, act, dist, pl, k4v, k4e);
         let w = dt_s / 6.0;
-        let comb = |x: &L3, a: &L3, b: &L3, c: &L3, d: &L3| -> L3 {
-            let mut r = Z3;
-            for ax in 0..3 {
-                for i in 0..LANES {
-                    r[ax][i] = x[ax][i] + (a[ax][i] + (b[ax][i] + c[ax][i]) * 2.0 + d[ax][i]) * w;
-                }
+        for a in 0..3 {
+            for i in 0..LANES {
+                // k_j.p is stage j's v, k_j.zeta its eta (k1's: the state's).
+                self.p[a][i] = x.p[a][i] + (x.v[a][i] + (x2.v[a][i] + x3.v[a][i]) * 2.0 + x4.v[a][i]) * w;
+                self.v[a][i] = x.v[a][i] + (k1v[a][i] + (k2v[a][i] + k3v[a][i]) * 2.0 + k4v[a][i]) * w;
+                self.zeta[a][i] =
+                    x.zeta[a][i] + (x.eta[a][i] + (x2.eta[a][i] + x3.eta[a][i]) * 2.0 + x4.eta[a][i]) * w;
+                self.eta[a][i] = x.eta[a][i] + (k1e[a][i] + (k2e[a][i] + k3e[a][i]) * 2.0 + k4e[a][i]) * w;
             }
-            r
-        };
-        self.p = comb(&x.p, &k1.p, &k2.p, &k3.p, &k4.p);
-        self.v = comb(&x.v, &k1.v, &k2.v, &k3.v, &k4.v);
-        self.zeta = comb(&x.zeta, &k1.zeta, &k2.zeta, &k3.zeta, &k4.zeta);
-        self.eta = comb(&x.eta, &k1.eta, &k2.eta, &k3.eta, &k4.eta);
-        out.dp = k1.p;
-        out.dv = k1.v;
-        out.dzeta = k1.zeta;
-        out.deta = k1.eta;
+        }
         for i in 0..LANES {
             // `contact` returns early on `z >= 0` only: a NaN height is put on the ground too.
             if self.p[2][i] < plant::GROUND_Z_M || self.p[2][i].is_nan() {
@@ -564,9 +553,9 @@ impl Slot {
     }
 }
 
-/// `control::hinf_i::DisturbanceObserver::update` of every lane; returns the estimate.
-#[inline]
-fn observer_update(c: &mut Ctrl, v: &L3) -> L3 {
+/// `control::hinf_i::DisturbanceObserver::update` of every lane, into `c.estimate`.
+#[inline(always)]
+fn observer_update(c: &mut Ctrl, v: &L3) {
     for i in 0..LANES {
         if !c.observed[i] {
             continue;
@@ -578,5 +567,4 @@ fn observer_update(c: &mut Ctrl, v: &L3) -> L3 {
             c.estimate[ax][i] = est.clamp(-MAX_ESTIMATE_MPS2, MAX_ESTIMATE_MPS2);
         }
     }
-    c.estimate
 }

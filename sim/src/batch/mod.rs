@@ -19,13 +19,14 @@ mod lanes;
 mod tests;
 
 use crate::fleet::{Agent, LeaderLink, Role, StepOutcome};
-use crate::metrics::{MetricsObserver, RunMetrics};
+use crate::metrics::{MetricsObserver, PerformanceInputs, RunMetrics, Signals};
 use crate::mission::RunSpec;
 use crate::reference::Reference;
-use crate::runner::{Frame, Observer};
+use control::formation::follower_target_from;
 use control::{ControlOutput, Controller, Geometry, Law, LeaderSample, Target};
 use lanes::{Ctrl, LawKind, MixerLanes, Outcomes, Plant, Slot, Targets};
 use nalgebra::Vector3;
+use plant::rotation::{thrust_direction, wrap_angle};
 use plant::{Actuation, Command, Disturbance, State, StateDot, StepRecord, Vehicle};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -142,6 +143,10 @@ struct Fleet {
     slots: Vec<Slot>,
     links: Vec<Vec<LeaderLink>>,
     geometry: Vec<[Option<Geometry>; LANES]>,
+    /// `geometry.delta()` of every follower slot and lane, computed once.
+    delta: Vec<[Vector3<f64>; LANES]>,
+    /// `sin_cos` of the leader's heading at the current step, per lane.
+    lead_psi: [(f64, f64); LANES],
     holds: Vec<[Target; LANES]>,
     targets: Vec<Targets>,
     outcomes: Vec<Outcomes>,
@@ -159,7 +164,6 @@ pub struct Block {
     /// Indices into `fleets` of the undisturbed and the pulse-free twin.
     twin: Option<usize>,
     pulse_free: Option<usize>,
-    scratch: Vec<Vec<StepOutcome>>,
 }
 
 fn lane_fn<T: Copy + Default>(f: impl Fn(usize) -> T) -> [T; LANES] {
@@ -248,13 +252,17 @@ impl Fleet {
                     .collect()
             })
             .collect();
-        let geometry = (0..vehicles)
+        let geometry: Vec<[Option<Geometry>; LANES]> = (0..vehicles)
             .map(|v| {
                 core::array::from_fn(|i| match worlds[at(i)][v].role {
                     Role::Follower(g) => Some(g),
                     Role::Leader => None,
                 })
             })
+            .collect();
+        let delta = geometry
+            .iter()
+            .map(|g| core::array::from_fn(|i| g[i].map_or_else(Vector3::zeros, |g| g.delta())))
             .collect();
         let holds = (0..vehicles)
             .map(|v| {
@@ -268,6 +276,8 @@ impl Fleet {
             slots,
             links,
             geometry,
+            delta,
+            lead_psi: [(0.0, 1.0); LANES],
             holds,
             targets: vec![Targets::default(); vehicles],
             outcomes: vec![Outcomes::default(); vehicles],
@@ -281,26 +291,54 @@ impl Fleet {
         self.slots[0].step(k, dt_s, lead, &mut first[0]);
         let o = &first[0];
         let samples: [LeaderSample; LANES] = core::array::from_fn(|i| LeaderSample {
-            p: Vector3::new(o.p[0][i], o.p[1][i], o.p[2][i]),
-            v: Vector3::new(o.v[0][i], o.v[1][i], o.v[2][i]),
+            p: Vector3::new(o.x.p[0][i], o.x.p[1][i], o.x.p[2][i]),
+            v: Vector3::new(o.x.v[0][i], o.x.v[1][i], o.x.v[2][i]),
             a: Vector3::new(o.dv[0][i], o.dv[1][i], o.dv[2][i]),
-            psi_rad: o.zeta[2][i],
-            psi_rate_rad_s: o.eta[2][i],
+            psi_rad: o.x.zeta[2][i],
+            psi_rate_rad_s: o.x.eta[2][i],
             psi_acc_rad_s2: o.deta[2][i],
         });
+        self.lead_psi = core::array::from_fn(|i| o.x.zeta[2][i].sin_cos());
         for (f, out) in rest.iter_mut().enumerate() {
             let s = f + 1;
             let t = &mut self.targets[s];
             for (i, sample) in samples.iter().enumerate() {
                 let link = &mut self.links[f][i];
                 link.publish(k, *sample);
-                let target = match &self.geometry[s][i] {
-                    Some(g) => Agent::follower_target(g, link.at(k), &self.holds[s][i]),
-                    None => self.holds[s][i],
+                let target = match (&self.geometry[s][i], link.at(k)) {
+                    (Some(_), Some(l)) => {
+                        // The held sample is mostly this step's: its heading's trig is known.
+                        let trig = if l.psi_rad.to_bits() == sample.psi_rad.to_bits() {
+                            self.lead_psi[i]
+                        } else {
+                            l.psi_rad.sin_cos()
+                        };
+                        follower_target_from(&self.delta[s][i], trig, l)
+                    }
+                    _ => self.holds[s][i],
                 };
                 set_target(t, i, &target);
             }
             self.slots[s].step(k, dt_s, t, out);
+        }
+    }
+
+    /// What `sim::metrics` computes `z` from, for vehicle `v` in lane `i`.
+    fn performance(&self, v: usize, i: usize) -> PerformanceInputs {
+        let (o, t) = (&self.outcomes[v], &self.targets[v]);
+        let g = |x: &[[f64; LANES]; 3]| Vector3::new(x[0][i], x[1][i], x[2][i]);
+        let (s, c) = (g(&o.sin), g(&o.cos));
+        PerformanceInputs {
+            // R(zeta) e from the step's own trig: `rotation` computes the same sines and cosines.
+            dir: thrust_direction(s[0], c[0], s[1], c[1], s[2], c[2]),
+            eta: g(&o.x.eta),
+            target_a: g(&t.a),
+            thrust_n: o.thrust[i],
+            omega_r_rad_s: o.omega_r[i],
+            torque_nm: g(&o.torque),
+            p_err: g(&o.p_err),
+            zeta_err: g(&o.zeta_err),
+            v_err: g(&o.v_err),
         }
     }
 
@@ -309,7 +347,7 @@ impl Fleet {
         let (o, t) = (&self.outcomes[v], &self.targets[v]);
         let g = |x: &[[f64; LANES]; 3]| Vector3::new(x[0][i], x[1][i], x[2][i]);
         StepOutcome {
-            state: State { p: g(&o.p), v: g(&o.v), zeta: g(&o.zeta), eta: g(&o.eta) },
+            state: State { p: g(&o.x.p), v: g(&o.x.v), zeta: g(&o.x.zeta), eta: g(&o.x.eta) },
             target: Target { p: g(&t.p), v: g(&t.v), a: g(&t.a), psi_rad: t.psi[i] },
             output: ControlOutput {
                 command: Command { thrust_n: o.thrust_cmd[i], torque_nm: g(&o.torque_cmd) },
@@ -326,7 +364,7 @@ impl Fleet {
                     omega_r_rad_s: o.omega_r[i],
                     rotor_rad_s: [o.rotor[0][i], o.rotor[1][i], o.rotor[2][i], o.rotor[3][i]],
                 },
-                derivative: StateDot { p: g(&o.dp), v: g(&o.dv), zeta: g(&o.dzeta), eta: g(&o.deta) },
+                derivative: StateDot { p: g(&o.x.v), v: g(&o.dv), zeta: g(&o.x.eta), eta: g(&o.deta) },
             },
             disturbance: Disturbance { force_n: g(&o.force), torque_nm: g(&o.dist_torque) },
             fault: o.fault[i],
@@ -380,7 +418,6 @@ impl Block {
             references,
             fleets,
             metrics,
-            scratch: vec![Vec::new(); 3],
         })
     }
 
@@ -394,20 +431,55 @@ impl Block {
         for fleet in &mut self.fleets {
             fleet.step(k, self.dt_s, &lead);
         }
+        self.observe(t_s);
+    }
+
+    /// Feeds step `t_s` of every world to its metrics: the signals `sim::metrics` computes
+    /// from a frame, from the lanes (the trig of the step and of the leader's heading reused).
+    fn observe(&mut self, t_s: f64) {
+        let main = &self.fleets[0];
+        let lead = &main.outcomes[0];
         for i in 0..self.worlds {
-            for (f, fleet) in self.fleets.iter().enumerate() {
-                let buf = &mut self.scratch[f];
-                buf.clear();
-                buf.extend((0..fleet.slots.len()).map(|v| fleet.outcome(v, i)));
-            }
-            let frame = Frame {
-                k,
-                t_s,
-                outcomes: &self.scratch[0],
-                twin: self.twin.map(|f| self.scratch[f].as_slice()),
-                pulse_free: self.pulse_free.map(|f| self.scratch[f].as_slice()),
+            let g = |x: &[[f64; LANES]; 3]| Vector3::new(x[0][i], x[1][i], x[2][i]);
+            let leader = LeaderSample {
+                p: g(&lead.x.p),
+                v: g(&lead.x.v),
+                a: g(&lead.dv),
+                psi_rad: lead.x.zeta[2][i],
+                psi_rate_rad_s: lead.x.eta[2][i],
+                psi_acc_rad_s2: lead.deta[2][i],
             };
-            self.metrics[i].observe(&frame);
+            let metrics = &mut self.metrics[i];
+            for v in 0..main.slots.len() {
+                let (o, t) = (&main.outcomes[v], &main.targets[v]);
+                let (p, zeta, eta, vel) = (g(&o.x.p), g(&o.x.zeta), g(&o.x.eta), g(&o.x.v));
+                let (err, yaw_err, distance) = match &main.geometry[v][i] {
+                    None => ((g(&t.p) - p).norm(), wrap_angle(t.psi[i] - zeta[2]), None),
+                    Some(geometry) => {
+                        let want = follower_target_from(&main.delta[v][i], main.lead_psi[i], &leader);
+                        let d = ((leader.p - p).norm() - geometry.d_m).abs();
+                        ((want.p - p).norm(), wrap_angle(leader.psi_rad - zeta[2]), Some(d))
+                    }
+                };
+                let finite = [p, vel, zeta, eta].iter().all(|x| x.iter().all(|c| c.is_finite()));
+                let response = self.pulse_free.map(|f| (p - g(&self.fleets[f].outcomes[v].x.p)).norm());
+                let l2 = self.twin.map(|f| {
+                    let dist = Disturbance { force_n: g(&o.force), torque_nm: g(&o.dist_torque) };
+                    metrics.l2_terms(&main.performance(v, i), &self.fleets[f].performance(v, i), &dist)
+                });
+                let signals = Signals {
+                    finite,
+                    err_m: err,
+                    distance_m: distance,
+                    yaw_err_rad: yaw_err,
+                    thrust_n: o.thrust[i],
+                    torque_nm: g(&o.torque).norm(),
+                    response_m: response,
+                    l2,
+                };
+                metrics.add(v, t_s, &signals);
+            }
+            metrics.step_done();
         }
     }
 
