@@ -187,6 +187,12 @@ impl DisturbanceModel {
 
     /// The disturbance held over step `k`.
     pub fn sample(&self, k: u64, dt_s: f64) -> Disturbance {
+        Disturbance { force_n: self.force_at(k, dt_s), torque_nm: self.torque_at(k, dt_s) }
+    }
+
+    /// The force of [`Self::sample`]: wind, gusts and pulses.
+    #[inline]
+    pub fn force_at(&self, k: u64, dt_s: f64) -> Vector3<f64> {
         let t = k as f64 * dt_s;
         let mut force = self.wind.as_ref().map_or_else(Vector3::zeros, |w| w.at(t));
         if let Some(g) = &self.gusts {
@@ -198,8 +204,14 @@ impl DisturbanceModel {
                 force[pulse.axis.index()] += pulse.force_n;
             }
         }
-        let torque = self.attitude.as_ref().map_or_else(Vector3::zeros, |s| Vector3::repeat(s.at(t)));
-        Disturbance { force_n: force, torque_nm: torque }
+        force
+    }
+
+    /// The torque of [`Self::sample`]: the attitude sinusoid on all three axes.
+    #[inline]
+    pub fn torque_at(&self, k: u64, dt_s: f64) -> Vector3<f64> {
+        let t = k as f64 * dt_s;
+        self.attitude.as_ref().map_or_else(Vector3::zeros, |s| Vector3::repeat(s.at(t)))
     }
 }
 

@@ -69,6 +69,18 @@ fn scalar(specs: &[RunSpec], threads: usize) -> Vec<RunMetrics> {
 struct Row {
     what: String,
     rate: f64,
+    /// Agent-steps per CPU second, when measured: what one core does (less sensitive to load).
+    per_cpu: Option<f64>,
+}
+
+/// CPU seconds this process has used (user + system, every thread; /proc/self/stat).
+fn cpu_s() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // Fields after the command name's closing parenthesis; utime and stime are 14 and 15.
+    let rest = stat.rsplit_once(')').map_or("", |x| x.1);
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
 }
 
 fn load() -> String {
@@ -90,20 +102,21 @@ fn main() {
         }
         let specs = worlds(n, seconds, circumstance, gusts);
         let (main, all) = agent_steps(&specs);
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), cpu_s());
         let batched = sim::batch::run(&specs, threads);
-        let wall = t.elapsed().as_secs_f64();
+        let (wall, cpu) = (t.elapsed().as_secs_f64(), cpu_s() - c);
         if env_or("SCALAR", 1u8) == 0 {
             println!("{name}: batch {wall:.2} s");
             rows.push(Row {
                 what: format!("sim::batch, {name}, {n} worlds, with metrics"),
                 rate: main / wall,
+                per_cpu: Some(main / cpu),
             });
             continue;
         }
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), cpu_s());
         let reference = scalar(&specs, threads);
-        let scalar_wall = t.elapsed().as_secs_f64();
+        let (scalar_wall, scalar_cpu) = (t.elapsed().as_secs_f64(), cpu_s() - c);
         let same = batched
             .iter()
             .zip(&reference)
@@ -111,16 +124,22 @@ fn main() {
         println!(
             "{name}: {n} worlds x 2 vehicles x {seconds} s at 1 kHz, {threads} threads: batch {wall:.2} s, scalar {scalar_wall:.2} s, metrics identical: {same}"
         );
-        rows.push(Row { what: format!("sim::batch, {name}, {n} worlds, with metrics"), rate: main / wall });
+        rows.push(Row {
+            what: format!("sim::batch, {name}, {n} worlds, with metrics"),
+            rate: main / wall,
+            per_cpu: Some(main / cpu),
+        });
         if all > main {
             rows.push(Row {
                 what: format!("sim::batch, {name}, every fleet stepped (twins too)"),
                 rate: all / wall,
+                per_cpu: Some(all / cpu),
             });
         }
         rows.push(Row {
             what: format!("scalar runner, {name}, {n} worlds, with metrics"),
             rate: main / scalar_wall,
+            per_cpu: Some(main / scalar_cpu),
         });
     }
     let python = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/bench-venv/bin/python");
@@ -129,7 +148,9 @@ fn main() {
     if env_or("PEERS", 1u8) == 1 && python.exists() {
         let counts = std::env::var("PEER_WORLDS").unwrap_or_else(|_| "10000,100000".into());
         println!("load average before the peers: {}", load());
-        match Command::new(&python).arg(&script).args(counts.split(',')).output() {
+        // MuJoCo leaves its log in the working directory: keep it in target/.
+        let cwd = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target");
+        match Command::new(&python).arg(&script).args(counts.split(',')).current_dir(cwd).output() {
             Ok(out) => {
                 for line in String::from_utf8_lossy(&out.stdout).lines() {
                     let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else { continue };
@@ -145,6 +166,7 @@ fn main() {
                             v["worlds"]
                         ),
                         rate,
+                        per_cpu: None,
                     });
                 }
                 if !out.status.success() {
@@ -157,9 +179,10 @@ fn main() {
         println!("peers skipped (PEERS=0 or no {})", python.display());
     }
     println!("load average after: {}", load());
-    println!("\n| measurement | agent-steps/s | x best crazyflow |\n|---|---|---|");
+    println!("\n| measurement | agent-steps/s | per CPU second | x best crazyflow |\n|---|---|---|---|");
     for r in &rows {
         let ratio = if best_crazyflow > 0.0 { format!("{:.1}", r.rate / best_crazyflow) } else { "-".into() };
-        println!("| {} | {:.3e} | {ratio} |", r.what, r.rate);
+        let per_cpu = r.per_cpu.map_or("-".into(), |x| format!("{x:.3e}"));
+        println!("| {} | {:.3e} | {per_cpu} | {ratio} |", r.what, r.rate);
     }
 }

@@ -35,43 +35,83 @@ pub fn run_to_dir(
     dir: &Path,
     title: &str,
 ) -> Result<RunMetrics, OutputError> {
-    let parent = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    fs::create_dir_all(parent).map_err(io_at(parent))?;
-    let name = dir.file_name().map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());
-    let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
-    let result = write_all(spec, opts, &staging, title).and_then(|m| {
-        fs::create_dir_all(dir).map_err(io_at(dir))?;
-        for entry in fs::read_dir(&staging).map_err(io_at(&staging))? {
-            let entry = entry.map_err(io_at(&staging))?;
-            let to = dir.join(entry.file_name());
-            fs::rename(entry.path(), &to).map_err(io_at(&to))?;
-        }
-        Ok(m)
-    });
-    let _ = fs::remove_dir_all(&staging);
-    result
+    let mut writer = RunWriter::create(spec, opts, dir, title)?;
+    let [log, figures] = writer.observers();
+    let metrics = evaluate(spec, &mut [log, figures]);
+    writer.finish(metrics)
 }
 
-fn write_all(
-    spec: &RunSpec,
-    opts: &OutputOptions,
-    staging: &Path,
-    title: &str,
-) -> Result<RunMetrics, OutputError> {
-    fs::create_dir_all(staging).map_err(io_at(staging))?;
-    let log_path = staging.join("log.csv");
-    let file = fs::File::create(&log_path).map_err(io_at(&log_path))?;
-    let mut log =
-        CsvLog::new(BufWriter::with_capacity(1 << 16, file), opts.log_hz, spec.dt_s, spec.followers() + 1);
-    let roles = spec.agents(false).iter().map(|a| a.role).collect();
-    let mut figures = FigureSampler::new(roles, (FIGURE_PERIOD_S / spec.dt_s).round() as u64);
-    let metrics = evaluate(spec, &mut [&mut log as &mut dyn Observer, &mut figures]);
-    log.finish().map_err(io_at(&log_path))?;
-    let metrics_path = staging.join("metrics.json");
-    fs::write(&metrics_path, serde_json::to_string_pretty(&metrics)? + "\n").map_err(io_at(&metrics_path))?;
-    for (file, svg) in figures.render(title) {
-        let p = staging.join(file);
-        fs::write(&p, svg).map_err(io_at(&p))?;
+/// The outputs of one run being written: the log and the figure sampler observe the run's
+/// steps (from the scalar runner or the batched core), [`RunWriter::finish`] writes the
+/// metrics and the figures and moves everything into place.
+pub struct RunWriter {
+    dir: PathBuf,
+    staging: PathBuf,
+    title: String,
+    log_path: PathBuf,
+    log: CsvLog<BufWriter<fs::File>>,
+    figures: FigureSampler,
+}
+
+impl RunWriter {
+    /// Opens the staging directory (a hidden sibling of `dir`) and the log in it.
+    pub fn create(
+        spec: &RunSpec,
+        opts: &OutputOptions,
+        dir: &Path,
+        title: &str,
+    ) -> Result<Self, OutputError> {
+        let parent = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        fs::create_dir_all(parent).map_err(io_at(parent))?;
+        let name = dir.file_name().map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());
+        let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
+        fs::create_dir_all(&staging).map_err(io_at(&staging))?;
+        let log_path = staging.join("log.csv");
+        let file = fs::File::create(&log_path).map_err(|e| {
+            let _ = fs::remove_dir_all(&staging);
+            io_at(&log_path)(e)
+        })?;
+        let log = CsvLog::new(
+            BufWriter::with_capacity(1 << 16, file),
+            opts.log_hz,
+            spec.dt_s,
+            spec.followers() + 1,
+        );
+        let roles = spec.agents(false).iter().map(|a| a.role).collect();
+        let figures = FigureSampler::new(roles, (FIGURE_PERIOD_S / spec.dt_s).round() as u64);
+        Ok(Self { dir: dir.to_path_buf(), staging, title: title.to_string(), log_path, log, figures })
     }
-    Ok(metrics)
+
+    /// The observers every step of the run goes to.
+    pub fn observers(&mut self) -> [&mut dyn Observer; 2] {
+        [&mut self.log, &mut self.figures]
+    }
+
+    /// Writes `metrics` and the figures, and moves the outputs into the run's directory.
+    pub fn finish(self, metrics: RunMetrics) -> Result<RunMetrics, OutputError> {
+        let (staging, dir) = (self.staging.clone(), self.dir.clone());
+        let result = self.write(metrics).and_then(|m| {
+            fs::create_dir_all(&dir).map_err(io_at(&dir))?;
+            for entry in fs::read_dir(&staging).map_err(io_at(&staging))? {
+                let entry = entry.map_err(io_at(&staging))?;
+                let to = dir.join(entry.file_name());
+                fs::rename(entry.path(), &to).map_err(io_at(&to))?;
+            }
+            Ok(m)
+        });
+        let _ = fs::remove_dir_all(&staging);
+        result
+    }
+
+    fn write(self, metrics: RunMetrics) -> Result<RunMetrics, OutputError> {
+        self.log.finish().map_err(io_at(&self.log_path))?;
+        let metrics_path = self.staging.join("metrics.json");
+        fs::write(&metrics_path, serde_json::to_string_pretty(&metrics)? + "\n")
+            .map_err(io_at(&metrics_path))?;
+        for (file, svg) in self.figures.render(&self.title) {
+            let p = self.staging.join(file);
+            fs::write(&p, svg).map_err(io_at(&p))?;
+        }
+        Ok(metrics)
+    }
 }

@@ -7,7 +7,8 @@
 use crate::config::OutputOptions;
 use crate::metrics::RunMetrics;
 use crate::mission::{ControllerKind, RunSpec};
-use crate::output::{run_to_dir, OutputError};
+use crate::output::{run_to_dir, OutputError, RunWriter};
+use crate::runner::Observer;
 use crate::scenario::{Circumstance, Scenario};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -58,7 +59,9 @@ pub struct CaseResult {
 }
 
 /// Runs the cases on `threads` threads, writing each into `out/<case>/`; `progress` is told
-/// after each finished case (done, total, case).
+/// after each finished case (done, total, case). Cases of one shape fly together in the
+/// batched core ([`crate::batch`]), which gives the log, the figures and the metrics the
+/// scalar runner would.
 pub fn run_matrix(
     cases: &[Case],
     out: &Path,
@@ -66,6 +69,11 @@ pub fn run_matrix(
     threads: usize,
     progress: &(dyn Fn(usize, usize, &Case) + Sync),
 ) -> Result<Vec<CaseResult>, OutputError> {
+    let specs: Vec<Result<RunSpec, OutputError>> = cases.iter().map(|c| case_spec(c, out)).collect();
+    let valid: Vec<usize> = (0..cases.len()).filter(|&i| specs[i].is_ok()).collect();
+    let flyable: Vec<RunSpec> = valid.iter().filter_map(|&i| specs[i].as_ref().ok().cloned()).collect();
+    let blocks: Vec<Vec<usize>> =
+        crate::batch::plan(&flyable).into_iter().map(|b| b.into_iter().map(|j| valid[j]).collect()).collect();
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<Result<RunMetrics, OutputError>>>> =
@@ -73,18 +81,27 @@ pub fn run_matrix(
     std::thread::scope(|scope| {
         for _ in 0..threads.max(1) {
             scope.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(case) = cases.get(i) else { break };
-                let r = run_case(case, out, log_hz);
-                // A poisoned lock only means another worker panicked; its slot stays None.
-                if let Ok(mut slots) = results.lock() {
-                    slots[i] = Some(r);
+                let b = next.fetch_add(1, Ordering::Relaxed);
+                let Some(members) = blocks.get(b) else { break };
+                let members_specs: Vec<&RunSpec> =
+                    members.iter().filter_map(|&i| specs[i].as_ref().ok()).collect();
+                let flown = fly_block(&members_specs, members, cases, out, log_hz);
+                for (i, r) in members.iter().copied().zip(flown) {
+                    // A poisoned lock only means another worker panicked; its slot stays None.
+                    if let Ok(mut slots) = results.lock() {
+                        slots[i] = Some(r);
+                    }
+                    progress(done.fetch_add(1, Ordering::Relaxed) + 1, cases.len(), &cases[i]);
                 }
-                progress(done.fetch_add(1, Ordering::Relaxed) + 1, cases.len(), case);
             });
         }
     });
-    let slots = results.into_inner().unwrap_or_else(|p| p.into_inner());
+    let mut slots = results.into_inner().unwrap_or_else(|p| p.into_inner());
+    for (i, spec) in specs.into_iter().enumerate() {
+        if let Err(e) = spec {
+            slots[i] = Some(Err(e));
+        }
+    }
     cases
         .iter()
         .zip(slots)
@@ -99,13 +116,55 @@ pub fn run_matrix(
         .collect()
 }
 
-fn run_case(case: &Case, out: &Path, log_hz: f64) -> Result<RunMetrics, OutputError> {
-    let scenario = Scenario::named(case.scenario)
-        .map_err(|e| OutputError::Io { path: out.into(), source: std::io::Error::other(e.to_string()) })?;
-    let spec = RunSpec::new(scenario, case.circumstance, case.controller, 1)
-        .map_err(|e| OutputError::Io { path: out.into(), source: std::io::Error::other(e.to_string()) })?;
-    let title = format!("{} {} {}", case.scenario, case.circumstance, case.controller);
-    run_to_dir(&spec, &OutputOptions { log_hz }, &out.join(case.dir_name()), &title)
+fn case_spec(case: &Case, out: &Path) -> Result<RunSpec, OutputError> {
+    let failed = |e: String| OutputError::Io { path: out.into(), source: std::io::Error::other(e) };
+    let scenario = Scenario::named(case.scenario).map_err(|e| failed(e.to_string()))?;
+    RunSpec::new(scenario, case.circumstance, case.controller, 1).map_err(|e| failed(e.to_string()))
+}
+
+fn title(case: &Case) -> String {
+    format!("{} {} {}", case.scenario, case.circumstance, case.controller)
+}
+
+/// Flies one block of cases (`members`, their `specs`) in the batched core with a writer per
+/// case; case by case through [`run_to_dir`] if the block cannot be formed.
+fn fly_block(
+    specs: &[&RunSpec],
+    members: &[usize],
+    cases: &[Case],
+    out: &Path,
+    log_hz: f64,
+) -> Vec<Result<RunMetrics, OutputError>> {
+    let opts = OutputOptions { log_hz };
+    let one_by_one = || -> Vec<Result<RunMetrics, OutputError>> {
+        members
+            .iter()
+            .zip(specs)
+            .map(|(&i, spec)| run_to_dir(spec, &opts, &out.join(cases[i].dir_name()), &title(&cases[i])))
+            .collect()
+    };
+    let Some(mut block) = crate::batch::Block::new(specs) else { return one_by_one() };
+    let writers: Result<Vec<RunWriter>, OutputError> = members
+        .iter()
+        .zip(specs)
+        .map(|(&i, spec)| RunWriter::create(spec, &opts, &out.join(cases[i].dir_name()), &title(&cases[i])))
+        .collect();
+    let mut writers = match writers {
+        Ok(w) => w,
+        Err(e) => {
+            return members
+                .iter()
+                .map(|_| {
+                    Err(OutputError::Io { path: out.into(), source: std::io::Error::other(e.to_string()) })
+                })
+                .collect()
+        }
+    };
+    let mut observers: Vec<Vec<&mut dyn Observer>> =
+        writers.iter_mut().map(|w| w.observers().into()).collect();
+    block.run_observed(&mut observers);
+    drop(observers);
+    writers.into_iter().zip(block.finish()).map(|(w, m)| w.finish(m)).collect()
 }
 
 /// `-` for a metric that has no value (nothing sampled).
@@ -328,6 +387,40 @@ fn list_exceptions(v: &[String]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Two cases of one shape fly in one block of the batched core: every file they write
+    /// (log, metrics, figures) is byte for byte what the scalar runner writes.
+    #[test]
+    fn the_batched_study_writes_what_the_scalar_runner_writes() {
+        let cases: Vec<Case> = [Circumstance::Nominal, Circumstance::Mass20]
+            .map(|circumstance| Case { scenario: "square", circumstance, controller: ControllerKind::Hinf })
+            .to_vec();
+        let root = std::env::temp_dir().join(format!("sim-study-batch-{}", std::process::id()));
+        let (batched, scalar) = (root.join("batched"), root.join("scalar"));
+        let got = run_matrix(&cases, &batched, 5.0, 2, &|_, _, _| {}).expect("batched study");
+        assert_eq!(
+            crate::batch::plan(&cases.iter().map(|c| case_spec(c, &root).expect("spec")).collect::<Vec<_>>())
+                .len(),
+            1
+        );
+        for (case, result) in cases.iter().zip(&got) {
+            let spec = case_spec(case, &root).expect("spec");
+            let dir = scalar.join(case.dir_name());
+            let want =
+                run_to_dir(&spec, &OutputOptions { log_hz: 5.0 }, &dir, &title(case)).expect("scalar run");
+            assert_eq!(serde_json::to_string(&result.metrics).ok(), serde_json::to_string(&want).ok());
+            let mut files: Vec<_> =
+                std::fs::read_dir(&dir).expect("written").filter_map(Result::ok).collect();
+            files.sort_by_key(|e| e.file_name());
+            assert_eq!(files.len(), 5, "log, metrics and three figures");
+            for f in files {
+                let other = batched.join(case.dir_name()).join(f.file_name());
+                let (a, b) = (std::fs::read(f.path()).expect("read"), std::fs::read(&other).expect("read"));
+                assert!(a == b, "{} differs", other.display());
+            }
+        }
+        let _ = std::fs::remove_dir_all(&root);
+    }
 
     #[test]
     fn matrix_has_every_case_once() {

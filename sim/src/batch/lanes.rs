@@ -328,15 +328,17 @@ pub(crate) struct Slot {
     pub plant: Plant,
     pub ctrl: Ctrl,
     pub disturbance: Vec<DisturbanceModel>,
-    /// The first lane whose disturbance model equals lane `i`'s: its sample is lane `i`'s.
+    /// The first lane whose disturbance model equals lane `i`'s: its force is lane `i`'s.
     pub same: [usize; LANES],
+    /// Which of the block's distinct attitude sinusoids lane `i` feels, if any.
+    pub attitude_id: [Option<usize>; LANES],
 }
 
 impl Slot {
     /// One step at index `k` of every lane against `t`, written into `out`.
     #[inline(always)]
-    pub fn step(&mut self, k: u64, dt_s: f64, t: &Targets, out: &mut Outcomes) {
-        let dist = self.sample(k, dt_s, out);
+    pub fn step(&mut self, k: u64, dt_s: f64, attitude: &[f64], t: &Targets, out: &mut Outcomes) {
+        let dist = self.sample(k, dt_s, attitude, out);
         for i in 0..LANES {
             for a in 0..3 {
                 let (s, c) = self.zeta[a][i].sin_cos();
@@ -368,21 +370,22 @@ impl Slot {
         self.omega_r = act.omega_r;
     }
 
-    fn sample(&self, k: u64, dt_s: f64, out: &mut Outcomes) -> Dist {
+    /// The disturbance of every lane: the force per lane (or copied from an equal model's
+    /// lane), the attitude torque from `attitude`, the block's values of its distinct
+    /// sinusoids at this step (`attitude_id` says which is whose).
+    fn sample(&self, k: u64, dt_s: f64, attitude: &[f64], out: &mut Outcomes) -> Dist {
         let mut d = Dist { force: Z3, torque: Z3 };
         for i in 0..LANES {
             let j = self.same[i];
-            if j < i {
-                for a in 0..3 {
-                    d.force[a][i] = d.force[a][j];
-                    d.torque[a][i] = d.torque[a][j];
-                }
-                continue;
-            }
-            let s = self.disturbance[i].sample(k, dt_s);
+            let f = if j < i {
+                [d.force[0][j], d.force[1][j], d.force[2][j]]
+            } else {
+                self.disturbance[i].force_at(k, dt_s).into()
+            };
+            let torque = self.attitude_id[i].map_or(0.0, |id| attitude[id]);
             for a in 0..3 {
-                d.force[a][i] = s.force_n[a];
-                d.torque[a][i] = s.torque_nm[a];
+                d.force[a][i] = f[a];
+                d.torque[a][i] = torque;
             }
         }
         out.force = d.force;

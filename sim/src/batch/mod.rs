@@ -22,6 +22,7 @@ use crate::fleet::{Agent, LeaderLink, Role, StepOutcome};
 use crate::metrics::{MetricsObserver, PerformanceInputs, RunMetrics, Signals};
 use crate::mission::RunSpec;
 use crate::reference::Reference;
+use crate::runner::{Frame, Observer};
 use control::formation::follower_target_from;
 use control::{ControlOutput, Controller, Geometry, Law, LeaderSample, Target};
 use lanes::{Ctrl, LawKind, MixerLanes, Outcomes, Plant, Slot, Targets};
@@ -100,7 +101,7 @@ fn shape(spec: &RunSpec) -> Shape {
 }
 
 /// Blocks of at most [`LANES`] indices into `specs`, each of one shape, in first-seen order.
-fn plan(specs: &[RunSpec]) -> Vec<Vec<usize>> {
+pub fn plan(specs: &[RunSpec]) -> Vec<Vec<usize>> {
     let mut groups: Vec<Vec<usize>> = Vec::new();
     let mut index: HashMap<Shape, usize> = HashMap::new();
     for (i, spec) in specs.iter().enumerate() {
@@ -161,6 +162,9 @@ pub struct Block {
     references: Vec<Reference>,
     fleets: Vec<Fleet>,
     metrics: Vec<MetricsObserver>,
+    /// The distinct attitude sinusoids of the block's vehicles, and their values this step.
+    sinusoids: Vec<plant::Sinusoid>,
+    attitude: Vec<f64>,
     /// Indices into `fleets` of the undisturbed and the pulse-free twin.
     twin: Option<usize>,
     pulse_free: Option<usize>,
@@ -237,6 +241,7 @@ fn slot(agents: &[&Agent]) -> Slot {
         ctrl,
         disturbance,
         same,
+        attitude_id: [None; LANES],
     }
 }
 
@@ -285,10 +290,10 @@ impl Fleet {
     }
 
     /// One step of every vehicle, leader first, as `sim::runner`'s fleet steps.
-    fn step(&mut self, k: u64, dt_s: f64, lead: &Targets) {
+    fn step(&mut self, k: u64, dt_s: f64, attitude: &[f64], lead: &Targets) {
         self.targets[0] = *lead;
         let (first, rest) = self.outcomes.split_at_mut(1);
-        self.slots[0].step(k, dt_s, lead, &mut first[0]);
+        self.slots[0].step(k, dt_s, attitude, lead, &mut first[0]);
         let o = &first[0];
         let samples: [LeaderSample; LANES] = core::array::from_fn(|i| LeaderSample {
             p: Vector3::new(o.x.p[0][i], o.x.p[1][i], o.x.p[2][i]),
@@ -319,7 +324,7 @@ impl Fleet {
                 };
                 set_target(t, i, &target);
             }
-            self.slots[s].step(k, dt_s, t, out);
+            self.slots[s].step(k, dt_s, attitude, t, out);
         }
     }
 
@@ -393,12 +398,24 @@ impl Block {
         if per_world.iter().flatten().flatten().any(|a| !fresh(a)) {
             return None;
         }
-        let fleets = (0..per_world[0].len())
+        let mut fleets: Vec<Fleet> = (0..per_world[0].len())
             .map(|f| {
                 let agents: Vec<Vec<Agent>> = per_world.iter().map(|w| w[f].clone()).collect();
                 Fleet::new(&agents, worlds)
             })
             .collect();
+        let mut sinusoids: Vec<plant::Sinusoid> = Vec::new();
+        for slot in fleets.iter_mut().flat_map(|f| f.slots.iter_mut()) {
+            for i in 0..LANES {
+                if let Some(s) = &slot.disturbance[i].attitude {
+                    let id = sinusoids.iter().position(|x| x == s).unwrap_or_else(|| {
+                        sinusoids.push(s.clone());
+                        sinusoids.len() - 1
+                    });
+                    slot.attitude_id[i] = Some(id);
+                }
+            }
+        }
         let metrics = worlds
             .iter()
             .map(|spec| {
@@ -410,6 +427,8 @@ impl Block {
             (0..LANES).map(|i| worlds[i.min(worlds.len() - 1)].scenario.reference.clone()).collect();
         let sh = shape(first);
         Some(Self {
+            attitude: vec![0.0; sinusoids.len()],
+            sinusoids,
             twin: sh.twin.then_some(1),
             pulse_free: sh.pulse_free.then_some(1 + usize::from(sh.twin)),
             worlds: worlds.len(),
@@ -428,8 +447,12 @@ impl Block {
         for (i, r) in self.references.iter().enumerate() {
             set_target(&mut lead, i, &r.sample(t_s));
         }
+        // Every vehicle of the block feeling the same sinusoid feels the same torque now.
+        for (value, s) in self.attitude.iter_mut().zip(&self.sinusoids) {
+            *value = s.at(t_s);
+        }
         for fleet in &mut self.fleets {
-            fleet.step(k, self.dt_s, &lead);
+            fleet.step(k, self.dt_s, &self.attitude, &lead);
         }
         self.observe(t_s);
     }
@@ -493,6 +516,35 @@ impl Block {
     pub fn run(&mut self) {
         for k in 0..self.steps {
             self.step(k);
+        }
+    }
+
+    /// [`Block::run`], also handing every step of world `i` to each of `observers[i]` (a log,
+    /// figures) as the frame `sim::runner::run` would give them.
+    pub fn run_observed(&mut self, observers: &mut [Vec<&mut dyn Observer>]) {
+        let mut frames: [Vec<StepOutcome>; 3] = Default::default();
+        for k in 0..self.steps {
+            self.step(k);
+            let t_s = k as f64 * self.dt_s;
+            for (i, world) in observers.iter_mut().enumerate().take(self.worlds) {
+                if world.is_empty() {
+                    continue;
+                }
+                for (f, fleet) in self.fleets.iter().enumerate() {
+                    frames[f].clear();
+                    frames[f].extend((0..fleet.slots.len()).map(|v| fleet.outcome(v, i)));
+                }
+                let frame = Frame {
+                    k,
+                    t_s,
+                    outcomes: &frames[0],
+                    twin: self.twin.map(|f| frames[f].as_slice()),
+                    pulse_free: self.pulse_free.map(|f| frames[f].as_slice()),
+                };
+                for o in world.iter_mut() {
+                    o.observe(&frame);
+                }
+            }
         }
     }
 
