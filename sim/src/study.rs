@@ -7,7 +7,7 @@
 use crate::config::OutputOptions;
 use crate::metrics::RunMetrics;
 use crate::mission::{ControllerKind, RunSpec};
-use crate::output::{run_to_dir, OutputError};
+use crate::output::{run_to_dir_recorded, OutputError, RecorderFactory};
 use crate::scenario::{Circumstance, Scenario};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -66,6 +66,18 @@ pub fn run_matrix(
     threads: usize,
     progress: &(dyn Fn(usize, usize, &Case) + Sync),
 ) -> Result<Vec<CaseResult>, OutputError> {
+    run_matrix_recorded(cases, out, log_hz, threads, progress, None)
+}
+
+/// [`run_matrix`], each case also recorded by the recorder `recorder` makes (into its directory).
+pub fn run_matrix_recorded(
+    cases: &[Case],
+    out: &Path,
+    log_hz: f64,
+    threads: usize,
+    progress: &(dyn Fn(usize, usize, &Case) + Sync),
+    recorder: Option<RecorderFactory<'_>>,
+) -> Result<Vec<CaseResult>, OutputError> {
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<Result<RunMetrics, OutputError>>>> =
@@ -75,7 +87,7 @@ pub fn run_matrix(
             scope.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(case) = cases.get(i) else { break };
-                let r = run_case(case, out, log_hz);
+                let r = run_case(case, out, log_hz, recorder);
                 // A poisoned lock only means another worker panicked; its slot stays None.
                 if let Ok(mut slots) = results.lock() {
                     slots[i] = Some(r);
@@ -99,13 +111,18 @@ pub fn run_matrix(
         .collect()
 }
 
-fn run_case(case: &Case, out: &Path, log_hz: f64) -> Result<RunMetrics, OutputError> {
+fn run_case(
+    case: &Case,
+    out: &Path,
+    log_hz: f64,
+    recorder: Option<RecorderFactory<'_>>,
+) -> Result<RunMetrics, OutputError> {
     let scenario = Scenario::named(case.scenario)
         .map_err(|e| OutputError::Io { path: out.into(), source: std::io::Error::other(e.to_string()) })?;
     let spec = RunSpec::new(scenario, case.circumstance, case.controller, 1)
         .map_err(|e| OutputError::Io { path: out.into(), source: std::io::Error::other(e.to_string()) })?;
     let title = format!("{} {} {}", case.scenario, case.circumstance, case.controller);
-    run_to_dir(&spec, &OutputOptions { log_hz }, &out.join(case.dir_name()), &title)
+    run_to_dir_recorded(&spec, &OutputOptions { log_hz }, &out.join(case.dir_name()), &title, recorder)
 }
 
 /// `-` for a metric that has no value (nothing sampled).

@@ -1,0 +1,682 @@
+//! [`Decoder`]: one wire sample in, the messages of every channel it feeds out (its raw channel,
+//! and the decoded ones). Library-neutral and sans-IO: the caller passes the receipt time and
+//! decides where the messages go (an MCAP file, a WebSocket server).
+//!
+//! What the decoder remembers (bounded by the roster bound, [`wire::bounds::MAX_AGENTS`]
+//! agents): each agent's newest state and assignment (role, leader, geometry), the current
+//! mission and its reference path. From them it derives each follower's target point
+//! `p_Fd = p_L - Rz(psi_L) delta` (the leader's newest state and the follower's geometry, as
+//! the agent computes it; known only when the follower's assignment was seen) and each agent's
+//! distance to the leader.
+//!
+//! Rates: `/tf` and the telemetry channels carry every state; the scene topics are sent when
+//! the current mission's time passes a tick of [`DecoderConfig`] (targets every 0.1 s, vehicle
+//! markers every 1 s and on a role change, the reference path every 10 s and on a new
+//! mission), so a reader that seeks finds each within one tick.
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
+
+use serde::Serialize;
+use wire::keys::Key;
+use wire::{AgentId, AgentState, Assignment, DecodeCounts, DecodeStats, Event, Prefix, Role};
+
+use crate::channels::{self, Channel, Message, Schema};
+use crate::foxglove::{
+    Color, FrameTransform, FrameTransforms, LinePrimitive, Pose, Quaternion, SceneEntity, SceneUpdate,
+    SpherePrimitive, TextPrimitive, Time, Vector3,
+};
+use crate::schemas::{self, RawKind};
+
+/// The largest payload recorded (the biggest message, `Completed` with its 1 MiB metrics, fits
+/// with room); larger ones are dropped and counted.
+pub const MAX_PAYLOAD_BYTES: usize = 2 << 20;
+/// The most points of a reference path drawn.
+pub const MAX_PATH_POINTS: usize = 2000;
+
+/// Scene tick periods, in mission time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DecoderConfig {
+    pub targets_period_s: f64,
+    pub vehicles_period_s: f64,
+    pub reference_period_s: f64,
+}
+
+impl Default for DecoderConfig {
+    fn default() -> Self {
+        Self { targets_period_s: 0.1, vehicles_period_s: 1.0, reference_period_s: 10.0 }
+    }
+}
+
+/// What the decoder refused or could not read, besides what [`DecodeStats`] counts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Refused {
+    /// Keys outside the prefix or not recorded (presence, command, history).
+    pub foreign_keys: u64,
+    /// Payloads over [`MAX_PAYLOAD_BYTES`].
+    pub oversized: u64,
+    /// Samples of agents beyond [`wire::bounds::MAX_AGENTS`].
+    pub agents_over_bound: u64,
+}
+
+/// Which key of the protocol a sample came on, as far as recording cares.
+fn raw_kind(key: &Key) -> Option<RawKind> {
+    Some(match key {
+        Key::State { .. } => RawKind::AgentState,
+        Key::Ack { .. } => RawKind::TickAck,
+        Key::Assignment { .. } => RawKind::Assignment,
+        Key::Clock { .. } => RawKind::ClockTick,
+        Key::Event { .. } => RawKind::Event,
+        Key::EStop { .. } => RawKind::EStop,
+        Key::History { .. }
+        | Key::Command { .. }
+        | Key::AgentPresence { .. }
+        | Key::CoordinatorPresence { .. } => return None,
+    })
+}
+
+/// What the decoder knows of one agent.
+#[derive(Debug, Default)]
+struct Member {
+    last: Option<AgentState>,
+    /// From the newest assignment: (mission, epoch), leader, geometry (followers).
+    assigned: Option<((u64, u64), AgentId, Option<wire::Geometry>)>,
+    /// The role its marker was last drawn with.
+    drawn: Option<Role>,
+}
+
+/// A channel and the sequence number of its next message.
+struct Open {
+    channel: Arc<Channel>,
+    next_sequence: u32,
+}
+
+/// The decoded schemas, created once.
+struct Schemas {
+    tf: Arc<Schema>,
+    scene: Arc<Schema>,
+    telemetry: Arc<Schema>,
+    event: Arc<Schema>,
+    raw: BTreeMap<RawKind, Arc<Schema>>,
+}
+
+impl Schemas {
+    fn new() -> Self {
+        let json = |id, value: serde_json::Value| {
+            let name = value["title"].as_str().unwrap_or_default().to_owned();
+            Arc::new(Schema {
+                id,
+                name,
+                encoding: channels::JSON_SCHEMA.into(),
+                data: value.to_string().into_bytes(),
+            })
+        };
+        let raw = RawKind::ALL
+            .iter()
+            .enumerate()
+            .map(|(i, kind)| {
+                let schema = Schema {
+                    id: 10 + i as u16,
+                    name: kind.schema_name(),
+                    encoding: channels::raw_encoding(),
+                    data: kind.schema_text().into_bytes(),
+                };
+                (*kind, Arc::new(schema))
+            })
+            .collect();
+        Self {
+            tf: json(1, schemas::frame_transforms()),
+            scene: json(2, schemas::scene_update()),
+            telemetry: json(3, schemas::telemetry()),
+            event: json(4, schemas::event()),
+            raw,
+        }
+    }
+}
+
+/// Next tick times of the scene topics, in the current mission's time.
+#[derive(Debug, Clone, Copy, Default)]
+struct Ticks {
+    targets_s: f64,
+    vehicles_s: f64,
+    reference_s: f64,
+}
+
+/// Wire samples to channel messages (module docs).
+pub struct Decoder {
+    prefix: Prefix,
+    config: DecoderConfig,
+    schemas: Schemas,
+    channels: HashMap<String, Open>,
+    next_channel_id: u16,
+    members: BTreeMap<AgentId, Member>,
+    /// The newest mission seen in a state or an assignment.
+    mission: Option<u64>,
+    /// The agent whose newest state of the current mission says it leads.
+    leader: Option<AgentId>,
+    /// The current mission's reference path, from its first assignment.
+    reference: Option<(u64, Vec<[f64; 3]>)>,
+    ticks: Ticks,
+    stats: DecodeStats,
+    refused: Refused,
+}
+
+impl Decoder {
+    #[must_use]
+    pub fn new(prefix: Prefix, config: DecoderConfig) -> Self {
+        Self {
+            prefix,
+            config,
+            schemas: Schemas::new(),
+            channels: HashMap::new(),
+            next_channel_id: 1,
+            members: BTreeMap::new(),
+            mission: None,
+            leader: None,
+            reference: None,
+            ticks: Ticks::default(),
+            stats: DecodeStats::new(),
+            refused: Refused::default(),
+        }
+    }
+
+    /// The prefix whose keys are recorded.
+    #[must_use]
+    pub fn prefix(&self) -> &Prefix {
+        &self.prefix
+    }
+
+    /// Every channel created so far, by id.
+    #[must_use]
+    pub fn channels(&self) -> Vec<Arc<Channel>> {
+        let mut all: Vec<_> = self.channels.values().map(|o| o.channel.clone()).collect();
+        all.sort_by_key(|c| c.id);
+        all
+    }
+
+    /// Payloads that did not decode or were out of bounds (raw channels still carry them).
+    #[must_use]
+    pub fn decode_counts(&self) -> DecodeCounts {
+        self.stats.snapshot()
+    }
+
+    /// Samples not recorded at all.
+    #[must_use]
+    pub fn refused(&self) -> Refused {
+        self.refused
+    }
+
+    /// One sample received on `key` at `receipt_ns` (ns since the Unix epoch): its raw message,
+    /// then what it decodes to, appended to `out`. Keys outside the prefix or not recorded,
+    /// oversized payloads and agents beyond the bound add nothing (counted in [`Self::refused`]).
+    pub fn sample(&mut self, key: &str, payload: &[u8], receipt_ns: u64, out: &mut Vec<Message>) {
+        let parsed = key.parse::<Key>().ok().filter(|k| *k.prefix() == self.prefix);
+        let Some((parsed, kind)) = parsed.and_then(|k| raw_kind(&k).map(|kind| (k, kind))) else {
+            self.refused.foreign_keys += 1;
+            return;
+        };
+        if payload.len() > MAX_PAYLOAD_BYTES {
+            self.refused.oversized += 1;
+            return;
+        }
+        if let Some(agent) = parsed.agent() {
+            if !self.admit(agent) {
+                return;
+            }
+        }
+        let schema = self.schemas.raw[&kind].clone();
+        let metadata = BTreeMap::from([("wire_schema_version".to_owned(), wire::SCHEMA_VERSION.to_string())]);
+        let raw_at = out.len();
+        self.push(
+            key,
+            &schema,
+            &channels::raw_encoding(),
+            metadata,
+            receipt_ns,
+            receipt_ns,
+            payload.to_vec(),
+            out,
+        );
+        let mission_time = match kind {
+            RawKind::AgentState => self.stats.accept::<AgentState>(key, payload).map(|s| {
+                let t = ns(s.time_s);
+                self.state(&s, receipt_ns, out);
+                t
+            }),
+            RawKind::Assignment => self.stats.accept::<Assignment>(key, payload).map(|a| {
+                self.assignment(&a);
+                receipt_ns
+            }),
+            RawKind::Event => self.stats.accept::<Event>(key, payload).map(|e| {
+                let t = ns(e.time_s);
+                self.event(&e, receipt_ns, out);
+                t
+            }),
+            RawKind::TickAck => self.stats.accept::<wire::TickAck>(key, payload).map(|_| receipt_ns),
+            RawKind::ClockTick => self.stats.accept::<wire::ClockTick>(key, payload).map(|_| receipt_ns),
+            RawKind::EStop => self.stats.decode::<wire::EStop>(key, payload).map(|_| receipt_ns),
+        };
+        if let (Some(t), Some(raw)) = (mission_time, out.get_mut(raw_at)) {
+            raw.publish_time_ns = t;
+        }
+    }
+
+    /// A state (decoded from the wire, or made by the offline runner) logged at `log_ns`:
+    /// its transform and telemetry, and the scene topics when a tick is due.
+    pub fn state(&mut self, s: &AgentState, log_ns: u64, out: &mut Vec<Message>) {
+        if !self.current(s.agent, s.mission) {
+            return;
+        }
+        if s.role == Role::Leader {
+            self.leader = Some(s.agent);
+        }
+        let publish_ns = ns(s.time_s);
+        let p = [s.state[0], s.state[1], s.state[2]];
+        let tf = FrameTransforms {
+            transforms: vec![FrameTransform {
+                timestamp: Time::from_ns(log_ns),
+                parent_frame_id: channels::WORLD_FRAME.into(),
+                child_frame_id: channels::agent_frame(s.agent),
+                translation: p.into(),
+                rotation: Quaternion::from_zyx_euler(s.state[6], s.state[7], s.state[8]),
+            }],
+        };
+        let schema = self.schemas.tf.clone();
+        self.push_json(channels::TF_TOPIC, &schema, BTreeMap::new(), log_ns, publish_ns, &tf, out);
+        let leader_p = self
+            .leader
+            .filter(|l| *l != s.agent)
+            .and_then(|l| self.members.get(&l)?.last.as_ref())
+            .map(|l| [l.state[0], l.state[1], l.state[2]]);
+        let telemetry = Telemetry::of(s, leader_p.map(|l| distance(&l, &p)));
+        let schema = self.schemas.telemetry.clone();
+        let metadata = BTreeMap::from([("agent".to_owned(), s.agent.to_string())]);
+        let topic = channels::telemetry_topic(s.agent);
+        self.push_json(&topic, &schema, metadata, log_ns, publish_ns, &telemetry, out);
+        let member = self.members.entry(s.agent).or_default();
+        member.last = Some(s.clone());
+        let redraw = member.drawn != Some(s.role);
+        self.scene(s.time_s, redraw, log_ns, publish_ns, out);
+    }
+
+    /// An assignment: the agent's leader and geometry, and the mission's reference path.
+    pub fn assignment(&mut self, a: &Assignment) {
+        if !self.current(a.agent, a.mission) {
+            return;
+        }
+        let member = self.members.entry(a.agent).or_default();
+        if member.assigned.is_none_or(|(at, ..)| (a.mission, a.epoch) > at) {
+            member.assigned = Some(((a.mission, a.epoch), a.leader, a.geometry));
+        }
+        if self.reference.as_ref().is_none_or(|(m, _)| *m != a.mission) {
+            if let Some(path) = reference_path_of_assignment(a) {
+                self.reference = Some((a.mission, path));
+                self.ticks.reference_s = 0.0;
+            }
+        }
+    }
+
+    /// An event, readable on [`channels::EVENTS_TOPIC`].
+    pub fn event(&mut self, e: &Event, log_ns: u64, out: &mut Vec<Message>) {
+        let text = format!("{:?}", e.kind);
+        let kind = text.split(|c: char| !c.is_alphanumeric()).next().unwrap_or_default().to_owned();
+        let json = EventJson { mission: e.mission, epoch: e.epoch, time_s: e.time_s, kind, text };
+        let schema = self.schemas.event.clone();
+        self.push_json(channels::EVENTS_TOPIC, &schema, BTreeMap::new(), log_ns, ns(e.time_s), &json, out);
+    }
+
+    /// Sets what an assignment would (the offline runner has none): `agent` flies under
+    /// `leader`, with `geometry` when it follows.
+    pub fn set_member(
+        &mut self,
+        mission: u64,
+        agent: AgentId,
+        leader: AgentId,
+        geometry: Option<wire::Geometry>,
+    ) {
+        if !self.current(agent, mission) {
+            return;
+        }
+        self.members.entry(agent).or_default().assigned = Some(((mission, 0), leader, geometry));
+    }
+
+    /// Sets the current mission's reference path (the offline runner knows it directly).
+    pub fn set_reference(&mut self, mission: u64, path: Vec<[f64; 3]>) {
+        self.reference = Some((mission, path));
+        self.ticks.reference_s = 0.0;
+    }
+
+    /// Whether a message of `agent` about `mission` is to be decoded: the agent is admitted
+    /// and the mission is the current one (a newer one becomes current; a late message of an
+    /// older mission gets its raw message only).
+    fn current(&mut self, agent: AgentId, mission: u64) -> bool {
+        if !self.admit(agent) {
+            return false;
+        }
+        if self.mission.is_none_or(|m| mission > m) {
+            self.new_mission(mission);
+        }
+        Some(mission) == self.mission
+    }
+
+    /// Whether `agent` is known or there is room for it.
+    fn admit(&mut self, agent: AgentId) -> bool {
+        let ok = self.members.contains_key(&agent) || self.members.len() < wire::bounds::MAX_AGENTS;
+        if !ok {
+            self.refused.agents_over_bound += 1;
+        }
+        ok
+    }
+
+    fn new_mission(&mut self, mission: u64) {
+        self.mission = Some(mission);
+        self.leader = None;
+        self.ticks = Ticks::default();
+        for member in self.members.values_mut() {
+            member.last = None;
+            member.drawn = None;
+        }
+        if self.reference.as_ref().is_some_and(|(m, _)| *m != mission) {
+            self.reference = None;
+        }
+    }
+
+    /// The scene topics whose tick `t_s` has reached (vehicles also when `redraw`).
+    fn scene(&mut self, t_s: f64, redraw: bool, log_ns: u64, publish_ns: u64, out: &mut Vec<Message>) {
+        let stamp = Time::from_ns(log_ns);
+        let schema = self.schemas.scene.clone();
+        let next = |t: f64, period: f64| ((t / period).floor() + 1.0) * period;
+        if redraw || t_s >= self.ticks.vehicles_s {
+            self.ticks.vehicles_s = next(t_s, self.config.vehicles_period_s);
+            let entities = self.members.iter_mut().filter_map(|(id, m)| {
+                let role = m.last.as_ref()?.role;
+                m.drawn = Some(role);
+                Some(vehicle_marker(stamp, *id, role))
+            });
+            let update = SceneUpdate { deletions: [], entities: entities.collect() };
+            self.push_json(
+                channels::VEHICLES_TOPIC,
+                &schema,
+                BTreeMap::new(),
+                log_ns,
+                publish_ns,
+                &update,
+                out,
+            );
+        }
+        if t_s >= self.ticks.targets_s {
+            self.ticks.targets_s = next(t_s, self.config.targets_period_s);
+            let leader = self.leader.and_then(|l| self.members.get(&l)?.last.clone());
+            let entities: Vec<SceneEntity> = match leader {
+                Some(l) => self
+                    .members
+                    .iter()
+                    .filter_map(|(id, m)| {
+                        let (_, of, geometry) = m.assigned?;
+                        (of == l.agent && *id != l.agent).then_some(())?;
+                        Some(target_marker(stamp, *id, follower_target(&geometry?, &l)))
+                    })
+                    .collect(),
+                None => Vec::new(),
+            };
+            if !entities.is_empty() {
+                let update = SceneUpdate { deletions: [], entities };
+                self.push_json(
+                    channels::TARGETS_TOPIC,
+                    &schema,
+                    BTreeMap::new(),
+                    log_ns,
+                    publish_ns,
+                    &update,
+                    out,
+                );
+            }
+        }
+        if t_s >= self.ticks.reference_s {
+            if let Some((_, path)) = &self.reference {
+                self.ticks.reference_s = next(t_s, self.config.reference_period_s);
+                let update = SceneUpdate { deletions: [], entities: vec![reference_line(stamp, path)] };
+                self.push_json(
+                    channels::REFERENCE_TOPIC,
+                    &schema,
+                    BTreeMap::new(),
+                    log_ns,
+                    publish_ns,
+                    &update,
+                    out,
+                );
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn push_json<T: Serialize>(
+        &mut self,
+        topic: &str,
+        schema: &Arc<Schema>,
+        metadata: BTreeMap<String, String>,
+        log_ns: u64,
+        publish_ns: u64,
+        value: &T,
+        out: &mut Vec<Message>,
+    ) {
+        // Serialising these plain structs of finite numbers cannot fail; a non-finite float
+        // (bounds keep them out of wire states) would be written as `null`.
+        let data = serde_json::to_vec(value).unwrap_or_default();
+        self.push(topic, schema, channels::JSON, metadata, log_ns, publish_ns, data, out);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn push(
+        &mut self,
+        topic: &str,
+        schema: &Arc<Schema>,
+        encoding: &str,
+        metadata: BTreeMap<String, String>,
+        log_ns: u64,
+        publish_ns: u64,
+        data: Vec<u8>,
+        out: &mut Vec<Message>,
+    ) {
+        if !self.channels.contains_key(topic) {
+            // At most MAX_AGENTS agents with four channels each plus the global ones: far below
+            // u16::MAX, so ids never run out.
+            let id = self.next_channel_id;
+            self.next_channel_id = self.next_channel_id.saturating_add(1);
+            let channel = Channel {
+                id,
+                topic: topic.to_owned(),
+                message_encoding: encoding.to_owned(),
+                schema: schema.clone(),
+                metadata,
+            };
+            self.channels.insert(topic.to_owned(), Open { channel: Arc::new(channel), next_sequence: 0 });
+        }
+        let Some(open) = self.channels.get_mut(topic) else { return };
+        let sequence = open.next_sequence;
+        open.next_sequence = open.next_sequence.wrapping_add(1);
+        out.push(Message {
+            channel: open.channel.clone(),
+            sequence,
+            log_time_ns: log_ns,
+            publish_time_ns: publish_ns,
+            data,
+        });
+    }
+}
+
+/// Seconds (finite, >= 0 by the wire bounds) to ns.
+fn ns(t_s: f64) -> u64 {
+    (t_s.max(0.0) * 1e9).round() as u64
+}
+
+fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// `p_Fd` of a follower with `geometry` behind the leader's state `l` (control's formula).
+fn follower_target(geometry: &wire::Geometry, l: &AgentState) -> [f64; 3] {
+    let v = |i: usize| nalgebra::Vector3::new(l.state[i], l.state[i + 1], l.state[i + 2]);
+    let sample = control::LeaderSample {
+        p: v(0),
+        v: v(3),
+        a: nalgebra::Vector3::from(l.accel_mps2),
+        psi_rad: l.state[8],
+        psi_rate_rad_s: l.yaw_rate_rad_s,
+        psi_acc_rad_s2: l.yaw_accel_rad_s2,
+    };
+    let g = control::Geometry { d_m: geometry.d_m, rho_rad: geometry.rho_rad, sigma_rad: geometry.sigma_rad };
+    control::follower_target(&g, &sample).p.into()
+}
+
+/// The reference of an assignment's scenario (named, or its waypoints) over its duration.
+fn reference_path_of_assignment(a: &Assignment) -> Option<Vec<[f64; 3]>> {
+    let scenario = match &a.reference {
+        Some(r) => sim::Scenario::waypoints(&r.points_m, r.cruise_mps).ok()?,
+        None => sim::Scenario::named(&a.scenario).ok()?,
+    };
+    Some(reference_path(&scenario.reference, a.duration_s))
+}
+
+/// `reference` sampled over `[0, duration_s]`: every 0.1 s, or coarser to stay within
+/// [`MAX_PATH_POINTS`].
+#[must_use]
+pub fn reference_path(reference: &sim::reference::Reference, duration_s: f64) -> Vec<[f64; 3]> {
+    let duration_s =
+        if duration_s.is_finite() { duration_s.clamp(0.0, wire::bounds::MAX_DURATION_S) } else { 0.0 };
+    let n = ((duration_s / 0.1).ceil() as usize).clamp(1, MAX_PATH_POINTS - 1);
+    (0..=n).map(|i| reference.sample(duration_s * i as f64 / n as f64).p.into()).collect()
+}
+
+const LEADER_COLOR: Color = Color { r: 0.95, g: 0.45, b: 0.1, a: 1.0 };
+const FOLLOWER_COLOR: Color = Color { r: 0.2, g: 0.5, b: 0.95, a: 1.0 };
+const IDLE_COLOR: Color = Color { r: 0.6, g: 0.6, b: 0.6, a: 1.0 };
+const TARGET_COLOR: Color = Color { r: 0.2, g: 0.85, b: 0.3, a: 0.6 };
+const PATH_COLOR: Color = Color { r: 0.95, g: 0.45, b: 0.1, a: 0.5 };
+
+/// A sphere with the agent's id in its own frame, so it moves with `/tf`.
+fn vehicle_marker(stamp: Time, agent: AgentId, role: Role) -> SceneEntity {
+    let color = match role {
+        Role::Leader => LEADER_COLOR,
+        Role::Follower => FOLLOWER_COLOR,
+        Role::Unassigned => IDLE_COLOR,
+    };
+    let mut e = SceneEntity::new(stamp, &channels::agent_frame(agent), format!("vehicle-{agent}"));
+    e.frame_locked = true;
+    e.spheres.push(SpherePrimitive {
+        pose: Pose::at(Vector3 { x: 0.0, y: 0.0, z: 0.0 }),
+        size: Vector3 { x: 0.3, y: 0.3, z: 0.1 },
+        color,
+    });
+    e.texts.push(TextPrimitive {
+        pose: Pose::at(Vector3 { x: 0.0, y: 0.0, z: 0.3 }),
+        billboard: true,
+        font_size: 14.0,
+        scale_invariant: true,
+        color,
+        text: format!("{agent} {role:?}"),
+    });
+    e
+}
+
+fn target_marker(stamp: Time, agent: AgentId, p: [f64; 3]) -> SceneEntity {
+    let mut e = SceneEntity::new(stamp, channels::WORLD_FRAME, format!("target-{agent}"));
+    e.spheres.push(SpherePrimitive {
+        pose: Pose::at(p.into()),
+        size: Vector3 { x: 0.12, y: 0.12, z: 0.12 },
+        color: TARGET_COLOR,
+    });
+    e
+}
+
+fn reference_line(stamp: Time, path: &[[f64; 3]]) -> SceneEntity {
+    let mut e = SceneEntity::new(stamp, channels::WORLD_FRAME, "reference".into());
+    e.lines.push(LinePrimitive {
+        kind: 0,
+        pose: Pose::at(Vector3 { x: 0.0, y: 0.0, z: 0.0 }),
+        thickness: 0.03,
+        scale_invariant: false,
+        points: path.iter().map(|p| Vector3::from(*p)).collect(),
+        color: PATH_COLOR,
+        colors: [],
+        indices: [],
+    });
+    e
+}
+
+/// `swarm.AgentTelemetry` (`schemas::telemetry`).
+#[derive(Debug, Serialize)]
+struct Telemetry {
+    agent: u32,
+    mission: u64,
+    epoch: u64,
+    seq: u64,
+    step: u64,
+    time_s: f64,
+    role: String,
+    mode: String,
+    mode_index: u8,
+    position_m: Vector3,
+    velocity_mps: Vector3,
+    speed_mps: f64,
+    attitude_rad: Attitude,
+    thrust_n: f64,
+    torque_nm: Vector3,
+    formation_error_m: Option<f64>,
+    distance_to_leader_m: Option<f64>,
+    leader_sample_age_ms: Option<u32>,
+    decode_errors: u64,
+    missed_deadlines: u64,
+    rejected_payloads: u64,
+    dropped_commands: u64,
+}
+
+#[derive(Debug, Serialize)]
+struct Attitude {
+    roll: f64,
+    pitch: f64,
+    yaw: f64,
+}
+
+impl Telemetry {
+    fn of(s: &AgentState, distance_to_leader_m: Option<f64>) -> Self {
+        let x = &s.state;
+        Self {
+            agent: s.agent.get(),
+            mission: s.mission,
+            epoch: s.epoch,
+            seq: s.seq,
+            step: s.step,
+            time_s: s.time_s,
+            role: format!("{:?}", s.role),
+            mode: format!("{:?}", s.mode),
+            mode_index: s.mode as u8,
+            position_m: [x[0], x[1], x[2]].into(),
+            velocity_mps: [x[3], x[4], x[5]].into(),
+            speed_mps: (x[3] * x[3] + x[4] * x[4] + x[5] * x[5]).sqrt(),
+            attitude_rad: Attitude { roll: x[6], pitch: x[7], yaw: x[8] },
+            thrust_n: s.thrust_n,
+            torque_nm: s.torque_nm.into(),
+            formation_error_m: s.formation_error_m,
+            distance_to_leader_m,
+            leader_sample_age_ms: s.health.leader_age_ms,
+            decode_errors: s.health.decode_errors,
+            missed_deadlines: s.health.missed_deadlines,
+            rejected_payloads: s.health.rejected_payloads,
+            dropped_commands: s.health.dropped_commands,
+        }
+    }
+}
+
+/// `swarm.Event` (`schemas::event`).
+#[derive(Debug, Serialize)]
+struct EventJson {
+    mission: u64,
+    epoch: u64,
+    time_s: f64,
+    kind: String,
+    text: String,
+}
+
+#[cfg(test)]
+mod tests;
