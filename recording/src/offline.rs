@@ -44,7 +44,9 @@ impl<W: Write> OfflineRecorder<W> {
     pub fn new(out: W, spec: &RunSpec, log_hz: f64) -> Result<Self, McapError> {
         let roles: Vec<SimRole> = spec.agents(false).iter().map(|a| a.role).collect();
         let prefix = OFFLINE_PREFIX.parse().map_err(|e| McapError::Io(io::Error::other(format!("{e}"))))?;
-        let mut decoder = Decoder::new(prefix, DecoderConfig::default());
+        // Every sampled step decoded: the file follows the CSV row for row.
+        let config = DecoderConfig { decoded_period_s: 0.0, ..DecoderConfig::default() };
+        let mut decoder = Decoder::new(prefix, config);
         for (i, role) in roles.iter().enumerate() {
             let geometry = match role {
                 SimRole::Follower(g) => {

@@ -7,13 +7,17 @@
 //! - `swarm watch`: live decoded telemetry of a deployment.
 //! - `swarm demo`: coordinator (router) + leader + followers as processes on loopback.
 //! - `swarm acl`: the secure router's configuration (TLS, certificates, access control).
+//! - `swarm record`: everything under a prefix into an MCAP file (raw and decoded for Foxglove).
+//! - `swarm replay`: a recording's states and events back into zenoh.
 //!
 //! Bad configuration exits with code 2 before anything is written; run-time failures exit 1.
 
 mod acl;
 mod demo;
 mod offline;
+mod record;
 mod remote;
+mod replay;
 mod watch;
 
 use clap::{Parser, Subcommand};
@@ -49,6 +53,13 @@ enum Command {
     /// Write the secure zenoh router configuration (TLS, client certificates, access control
     /// from the role table of WIRE.md section 8).
     Acl(acl::AclArgs),
+    /// Record everything published under a prefix into an MCAP file: the raw wire payloads and
+    /// decoded channels Foxglove shows (frames, markers, telemetry), until ctrl-c or the end of
+    /// --mission.
+    Record(record::RecordArgs),
+    /// Publish a recording's states and events again (under --prefix), at the recorded pace or
+    /// --speed times faster.
+    Replay(replay::ReplayArgs),
 }
 
 fn main() -> ExitCode {
@@ -61,6 +72,8 @@ fn main() -> ExitCode {
         Command::Watch(args) => watch::watch(args),
         Command::Demo(args) => demo::demo(args),
         Command::Acl(args) => acl::acl(args),
+        Command::Record(args) => record::record(args),
+        Command::Replay(args) => replay::replay(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

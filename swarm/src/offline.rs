@@ -2,10 +2,15 @@
 
 use anyhow::Context;
 use clap::Args;
+use recording::offline::FileRecorder;
 use sim::config::{Axes, HinfConfig, OutputOptions, RunConfig};
+use sim::output::{Recorder, RecorderFactory};
 use sim::study;
 use std::path::PathBuf;
 use std::time::Instant;
+
+/// The MCAP file of a case of `swarm reproduce --mcap`, beside its log.
+pub const MCAP_NAME: &str = "recording.mcap";
 
 /// A usage error (exit 2, nothing written) or a run failure (exit 1).
 pub enum Failure {
@@ -57,6 +62,9 @@ pub struct SimArgs {
     /// Output directory
     #[arg(long, default_value = "out/sim")]
     out: PathBuf,
+    /// Also write the run as MCAP (the decoded channels of `swarm record`, at the log rate).
+    #[arg(long)]
+    mcap: Option<PathBuf>,
 }
 
 impl SimArgs {
@@ -97,8 +105,19 @@ pub fn sim(args: SimArgs) -> Result<(), Failure> {
         spec.controllers.iter().map(|c| c.to_string()).collect::<Vec<_>>().join("/")
     );
     let started = Instant::now();
-    let m = sim::output::run_to_dir(&spec, &opts, &args.out, &title)
-        .with_context(|| format!("writing {}", args.out.display()))?;
+    let log_hz = opts.log_hz;
+    let to_mcap = |spec: &sim::RunSpec, _staging: &std::path::Path| -> std::io::Result<Box<dyn Recorder>> {
+        let path = args.mcap.as_deref().unwrap_or(std::path::Path::new(MCAP_NAME));
+        Ok(Box::new(FileRecorder::create(path, spec, log_hz)?))
+    };
+    let m = sim::output::run_to_dir_recorded(
+        &spec,
+        &opts,
+        &args.out,
+        &title,
+        args.mcap.is_some().then_some(&to_mcap as RecorderFactory<'_>),
+    )
+    .with_context(|| format!("writing {}", args.out.display()))?;
     println!("{title}: {} steps in {:.3} s", m.steps, started.elapsed().as_secs_f64());
     // A metric with nothing sampled (e.g. after the transient of a short run) prints as `-`.
     let (f, e) = (
@@ -113,6 +132,9 @@ pub fn sim(args: SimArgs) -> Result<(), Failure> {
         f(m.distance_rmse_m)
     );
     println!("wrote {}/{{log.csv, metrics.json, path3d.svg, yaw.svg, distance.svg}}", args.out.display());
+    if let Some(path) = &args.mcap {
+        println!("wrote {}", path.display());
+    }
     Ok(())
 }
 
@@ -126,6 +148,9 @@ pub struct ReproduceArgs {
     /// Log rate of each case [Hz]
     #[arg(long, default_value_t = 20.0)]
     log_hz: f64,
+    /// Also write each case as MCAP (`recording.mcap` beside its log.csv).
+    #[arg(long)]
+    mcap: bool,
 }
 
 pub fn reproduce(args: ReproduceArgs) -> Result<(), Failure> {
@@ -148,8 +173,13 @@ pub fn reproduce(args: ReproduceArgs) -> Result<(), Failure> {
             eprintln!();
         }
     };
-    let results =
-        study::run_matrix(&cases, &args.out, args.log_hz, threads, &progress).context("running the study")?;
+    let log_hz = args.log_hz;
+    let to_mcap = |spec: &sim::RunSpec, staging: &std::path::Path| -> std::io::Result<Box<dyn Recorder>> {
+        Ok(Box::new(FileRecorder::create(&staging.join(MCAP_NAME), spec, log_hz)?))
+    };
+    let recorder = args.mcap.then_some(&to_mcap as RecorderFactory<'_>);
+    let results = study::run_matrix_recorded(&cases, &args.out, args.log_hz, threads, &progress, recorder)
+        .context("running the study")?;
     let wall = started.elapsed().as_secs_f64();
     let base = sim::RunSpec::new(
         sim::Scenario::named("path1").map_err(|e| Failure::Run(e.into()))?,

@@ -9,10 +9,12 @@
 //! the agent computes it; known only when the follower's assignment was seen) and each agent's
 //! distance to the leader.
 //!
-//! Rates: `/tf` and the telemetry channels carry every state; the scene topics are sent when
-//! the current mission's time passes a tick of [`DecoderConfig`] (targets every 0.1 s, vehicle
-//! markers every 1 s and on a role change, the reference path every 10 s and on a new
-//! mission), so a reader that seeks finds each within one tick.
+//! Rates, in mission time ([`DecoderConfig`]): raw channels carry every sample; `/tf` and the
+//! telemetry channels an agent's states every 0.05 s (20 Hz: a 160 s four-agent mission at
+//! 100 Hz stays under 10 MB; 0 decodes every state); the scene topics are sent when the
+//! current mission's time passes a tick (targets every 0.1 s, vehicle markers every 1 s and on
+//! a role change, the reference path every 10 s and on a new mission), so a reader that seeks
+//! finds each within one tick.
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
@@ -34,9 +36,11 @@ pub const MAX_PAYLOAD_BYTES: usize = 2 << 20;
 /// The most points of a reference path drawn.
 pub const MAX_PATH_POINTS: usize = 2000;
 
-/// Scene tick periods, in mission time.
+/// Decoded rates, as periods in mission time (module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DecoderConfig {
+    /// `/tf` and telemetry per agent; 0: every state.
+    pub decoded_period_s: f64,
     pub targets_period_s: f64,
     pub vehicles_period_s: f64,
     pub reference_period_s: f64,
@@ -44,7 +48,12 @@ pub struct DecoderConfig {
 
 impl Default for DecoderConfig {
     fn default() -> Self {
-        Self { targets_period_s: 0.1, vehicles_period_s: 1.0, reference_period_s: 10.0 }
+        Self {
+            decoded_period_s: 0.05,
+            targets_period_s: 0.1,
+            vehicles_period_s: 1.0,
+            reference_period_s: 10.0,
+        }
     }
 }
 
@@ -83,6 +92,8 @@ struct Member {
     assigned: Option<((u64, u64), AgentId, Option<wire::Geometry>)>,
     /// The role its marker was last drawn with.
     drawn: Option<Role>,
+    /// Mission time from which its next state is decoded.
+    next_decoded_s: f64,
 }
 
 /// A channel and the sequence number of its next message.
@@ -270,6 +281,19 @@ impl Decoder {
         if s.role == Role::Leader {
             self.leader = Some(s.agent);
         }
+        let member = self.members.entry(s.agent).or_default();
+        let decoded = due(s.time_s, &mut member.next_decoded_s, self.config.decoded_period_s);
+        if decoded {
+            self.decoded(s, log_ns, out);
+        }
+        let member = self.members.entry(s.agent).or_default();
+        member.last = Some(s.clone());
+        let redraw = member.drawn != Some(s.role);
+        self.scene(s.time_s, redraw, log_ns, ns(s.time_s), out);
+    }
+
+    /// `/tf` and telemetry of a state.
+    fn decoded(&mut self, s: &AgentState, log_ns: u64, out: &mut Vec<Message>) {
         let publish_ns = ns(s.time_s);
         let p = [s.state[0], s.state[1], s.state[2]];
         let tf = FrameTransforms {
@@ -293,10 +317,6 @@ impl Decoder {
         let metadata = BTreeMap::from([("agent".to_owned(), s.agent.to_string())]);
         let topic = channels::telemetry_topic(s.agent);
         self.push_json(&topic, &schema, metadata, log_ns, publish_ns, &telemetry, out);
-        let member = self.members.entry(s.agent).or_default();
-        member.last = Some(s.clone());
-        let redraw = member.drawn != Some(s.role);
-        self.scene(s.time_s, redraw, log_ns, publish_ns, out);
     }
 
     /// An assignment: the agent's leader and geometry, and the mission's reference path.
@@ -375,6 +395,7 @@ impl Decoder {
         for member in self.members.values_mut() {
             member.last = None;
             member.drawn = None;
+            member.next_decoded_s = 0.0;
         }
         if self.reference.as_ref().is_some_and(|(m, _)| *m != mission) {
             self.reference = None;
@@ -385,9 +406,8 @@ impl Decoder {
     fn scene(&mut self, t_s: f64, redraw: bool, log_ns: u64, publish_ns: u64, out: &mut Vec<Message>) {
         let stamp = Time::from_ns(log_ns);
         let schema = self.schemas.scene.clone();
-        let next = |t: f64, period: f64| ((t / period).floor() + 1.0) * period;
-        if redraw || t_s >= self.ticks.vehicles_s {
-            self.ticks.vehicles_s = next(t_s, self.config.vehicles_period_s);
+        let vehicles = due(t_s, &mut self.ticks.vehicles_s, self.config.vehicles_period_s);
+        if redraw || vehicles {
             let entities = self.members.iter_mut().filter_map(|(id, m)| {
                 let role = m.last.as_ref()?.role;
                 m.drawn = Some(role);
@@ -404,8 +424,7 @@ impl Decoder {
                 out,
             );
         }
-        if t_s >= self.ticks.targets_s {
-            self.ticks.targets_s = next(t_s, self.config.targets_period_s);
+        if due(t_s, &mut self.ticks.targets_s, self.config.targets_period_s) {
             let leader = self.leader.and_then(|l| self.members.get(&l)?.last.clone());
             let entities: Vec<SceneEntity> = match leader {
                 Some(l) => self
@@ -432,9 +451,8 @@ impl Decoder {
                 );
             }
         }
-        if t_s >= self.ticks.reference_s {
+        if self.reference.is_some() && due(t_s, &mut self.ticks.reference_s, self.config.reference_period_s) {
             if let Some((_, path)) = &self.reference {
-                self.ticks.reference_s = next(t_s, self.config.reference_period_s);
                 let update = SceneUpdate { deletions: [], entities: vec![reference_line(stamp, path)] };
                 self.push_json(
                     channels::REFERENCE_TOPIC,
@@ -503,6 +521,22 @@ impl Decoder {
             data,
         });
     }
+}
+
+/// Whether mission time `t_s` has reached the tick `*next_s`; if so `*next_s` moves to the
+/// first tick of `period_s` after `t_s`. Ticks are multiples of the period, compared with a
+/// margin far below a control step so that `k dt` landing a rounding error short of a tick
+/// still counts. A period of 0 is due every time.
+fn due(t_s: f64, next_s: &mut f64, period_s: f64) -> bool {
+    const EPS: f64 = 1e-9;
+    if period_s <= 0.0 {
+        return true;
+    }
+    if t_s + EPS < *next_s {
+        return false;
+    }
+    *next_s = ((t_s / period_s + 1e-6).floor() + 1.0) * period_s;
+    true
 }
 
 /// Seconds (finite, >= 0 by the wire bounds) to ns.

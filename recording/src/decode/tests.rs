@@ -175,3 +175,18 @@ fn events_are_readable() {
     assert_eq!(decoded["kind"], "MissionState");
     assert_eq!(decoded["text"], "MissionState(Running)");
 }
+
+#[test]
+fn transforms_and_telemetry_are_decoded_at_their_rate_raw_at_every_state() {
+    let mut d = Decoder::new(prefix(), DecoderConfig::default());
+    let mut out = Vec::new();
+    for k in 0..100 {
+        let s = state(1, Role::Leader, k as f64 * 0.01, 0.0);
+        d.sample("swarm/rec/agent/1/state", &encode(&s), T0 + k, &mut out);
+    }
+    assert_eq!(on(&out, "swarm/rec/agent/1/state").len(), 100);
+    assert_eq!(on(&out, channels::TF_TOPIC).len(), 20, "every 0.05 s");
+    assert_eq!(on(&out, "/agent/1/telemetry").len(), 20);
+    let times: Vec<u64> = on(&out, channels::TF_TOPIC).iter().map(|m| m.publish_time_ns).collect();
+    assert_eq!(times.iter().step_by(2).take(3).copied().collect::<Vec<_>>(), [0, 100_000_000, 200_000_000]);
+}

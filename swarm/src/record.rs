@@ -1,0 +1,300 @@
+//! `swarm record`: everything published under a prefix (states, events, assignments, acks,
+//! clock ticks, e-stops) into an MCAP file, raw and decoded (`recording`).
+//!
+//! Zenoh's callback stamps each sample with its receipt time and hands it over a bounded queue
+//! ([`QUEUE`] samples; when full a sample is dropped and counted, the subscriber never waits) to
+//! a writer thread that owns the file. Ctrl-C, SIGTERM or, with `--mission`, the end of that
+//! mission (its `Completed` event or `MissionState(Aborted)`, plus `--linger-ms` for the
+//! samples still in flight) stop it; the writer then closes the file with its summary. In
+//! lockstep nothing of the mission is still in flight then: every agent publishes its states
+//! before it acknowledges the tick, the coordinator completes after the last acknowledgement,
+//! and the router forwards one client's messages of one priority in order. Receipt times are
+//! made non-decreasing in queue order (zenoh delivers one link's samples in order; this keeps
+//! log times monotonic per channel whatever a clock step does). Query/reply traffic (`command`, `history`) is point to point in
+//! zenoh and not seen by a subscriber: a mission's requests show in the recording through their
+//! effects (assignments, events).
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{bail, Context};
+use clap::Args;
+use recording::mcap::WriterOptions;
+use recording::{DecoderConfig, McapRecorder};
+use wire::keys::Key;
+use wire::{Event, EventKind, Lifecycle, Prefix};
+
+use crate::offline::Failure;
+
+/// Samples waiting for the writer at most (about 200 bytes each: a few MB).
+pub const QUEUE: usize = 16_384;
+
+#[derive(Args, Debug)]
+pub struct RecordArgs {
+    /// Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447.
+    #[arg(long, required = true)]
+    connect: Vec<String>,
+    /// Deployment prefix to record (`swarm/{prefix}/**`).
+    #[arg(long)]
+    prefix: Prefix,
+    /// The MCAP file to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Record only this mission's samples (e-stops always) and stop once it completes or
+    /// aborts: a mission number, or `next` for the next mission created (everything before it
+    /// is recorded too).
+    #[arg(long, value_parser = parse_mission)]
+    mission: Option<Selected>,
+    /// With --mission: how long to keep recording after its end (states still in flight).
+    #[arg(long, default_value_t = 1000)]
+    linger_ms: u64,
+}
+
+/// Which mission `--mission` names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Selected {
+    Number(u64),
+    Next,
+}
+
+fn parse_mission(s: &str) -> Result<Selected, String> {
+    match s {
+        "next" => Ok(Selected::Next),
+        n => n.parse().map(Selected::Number).map_err(|e| format!("{n:?}: {e} (a mission number or `next`)")),
+    }
+}
+
+/// What the zenoh callback hands to the writer.
+enum Item {
+    Sample { key: String, payload: Vec<u8>, receipt_ns: u64 },
+    Stop,
+}
+
+/// ns since the Unix epoch.
+fn now_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// The mission a payload on `key` belongs to, for the messages that carry one.
+fn mission_of(key: &Key, payload: &[u8]) -> Option<u64> {
+    match key {
+        Key::State { .. } => wire::decode::<wire::AgentState>(payload).ok().map(|s| s.mission),
+        Key::Assignment { .. } => wire::decode::<wire::Assignment>(payload).ok().map(|a| a.mission),
+        Key::Ack { .. } => wire::decode::<wire::TickAck>(payload).ok().map(|a| a.mission),
+        Key::Clock { .. } => wire::decode::<wire::ClockTick>(payload).ok().map(|t| t.mission),
+        Key::Event { .. } => wire::decode::<Event>(payload).ok().map(|e| e.mission),
+        _ => None,
+    }
+}
+
+/// Whether `payload` on `key` is the event that ends `mission`.
+fn ends(key: &Key, payload: &[u8], mission: u64) -> bool {
+    matches!(key, Key::Event { .. })
+        && wire::decode::<Event>(payload).is_ok_and(|e| {
+            e.mission == mission
+                && matches!(e.kind, EventKind::Completed { .. } | EventKind::MissionState(Lifecycle::Aborted))
+        })
+}
+
+/// What the writer did.
+struct Written {
+    messages: u64,
+    channels: usize,
+    bytes: u64,
+    undecodable: u64,
+    mission_ended: bool,
+}
+
+/// The mission a `next` selection takes: the one a `Created` event or an assignment names.
+fn created(key: &Key, payload: &[u8]) -> Option<u64> {
+    match key {
+        Key::Event { .. } => wire::decode::<Event>(payload)
+            .ok()
+            .filter(|e| e.kind == EventKind::MissionState(Lifecycle::Created))
+            .map(|e| e.mission),
+        Key::Assignment { .. } => wire::decode::<wire::Assignment>(payload).ok().map(|a| a.mission),
+        _ => None,
+    }
+}
+
+/// The writer thread: samples into `recorder` until `Stop`, the queue closing, or the end of
+/// the selected mission plus `linger`.
+fn write_loop(
+    items: Receiver<Item>,
+    mut recorder: McapRecorder<BufWriter<File>>,
+    mut selected: Option<Selected>,
+    linger: Duration,
+) -> anyhow::Result<Written> {
+    let mut stop_at: Option<Instant> = None;
+    let mut last_ns = 0u64;
+    loop {
+        let wait =
+            stop_at.map_or(Duration::from_millis(200), |t| t.saturating_duration_since(Instant::now()));
+        match items.recv_timeout(wait) {
+            Ok(Item::Sample { key, payload, receipt_ns }) => {
+                let parsed = key.parse::<Key>().ok();
+                if let (Some(Selected::Next), Some(k)) = (selected, parsed.as_ref()) {
+                    selected = created(k, &payload).map(Selected::Number).or(selected);
+                }
+                if let (Some(Selected::Number(m)), Some(k)) = (selected, parsed.as_ref()) {
+                    if mission_of(k, &payload).is_some_and(|of| of != m) {
+                        continue;
+                    }
+                    if stop_at.is_none() && ends(k, &payload, m) {
+                        stop_at = Some(Instant::now() + linger);
+                    }
+                }
+                last_ns = last_ns.max(receipt_ns);
+                recorder.sample(&key, &payload, last_ns).context("writing the recording")?;
+            }
+            Ok(Item::Stop) | Err(RecvTimeoutError::Disconnected) => break,
+            Err(RecvTimeoutError::Timeout) => {}
+        }
+        if stop_at.is_some_and(|t| Instant::now() >= t) {
+            break;
+        }
+    }
+    let counts = recorder.decoder().decode_counts().total();
+    let (messages, channels) = (recorder.writer().message_count(), recorder.decoder().channels().len());
+    let file = recorder.finish().context("closing the recording")?;
+    let file = file.into_inner().map_err(|e| e.into_error()).context("flushing the recording")?;
+    file.sync_all().context("syncing the recording")?;
+    let bytes = file.metadata().map_or(0, |m| m.len());
+    Ok(Written { messages, channels, bytes, undecodable: counts, mission_ended: stop_at.is_some() })
+}
+
+async fn record_async(args: RecordArgs) -> anyhow::Result<()> {
+    let file = File::create(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let recorder = McapRecorder::new(
+        BufWriter::with_capacity(1 << 16, file),
+        args.prefix.clone(),
+        DecoderConfig::default(),
+        WriterOptions::default(),
+    )?;
+    let (tx, rx): (SyncSender<Item>, Receiver<Item>) = sync_channel(QUEUE);
+    let (mission, linger) = (args.mission, Duration::from_millis(args.linger_ms));
+    let writer = std::thread::Builder::new()
+        .name("mcap-writer".into())
+        .spawn(move || write_loop(rx, recorder, mission, linger))
+        .context("starting the writer")?;
+    let config = wire::session::client_config(&args.connect).context("zenoh configuration")?;
+    let session = wire::session::open(config).await.context("zenoh session")?;
+    let dropped = Arc::new(AtomicU64::new(0));
+    let (sender, lost) = (tx.clone(), dropped.clone());
+    let all = format!("{}/{}/**", wire::keys::ROOT, args.prefix);
+    let subscriber = session
+        .declare_subscriber(all.clone())
+        .callback(move |sample| {
+            let item = Item::Sample {
+                key: sample.key_expr().as_str().to_owned(),
+                payload: sample.payload().to_bytes().into_owned(),
+                receipt_ns: now_ns(),
+            };
+            if let Err(TrySendError::Full(_)) = sender.try_send(item) {
+                lost.fetch_add(1, Ordering::Relaxed);
+            }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("subscribe {all}: {e}"))?;
+    eprintln!("recording {all} into {} (ctrl-c to stop)", args.out.display());
+    let done = tokio::task::spawn_blocking(move || writer.join());
+    tokio::pin!(done);
+    let joined = tokio::select! {
+        () = wire::session::terminated() => {
+            // The writer may be blocked on nothing but this queue: a blocking send is fine.
+            let _ = tx.send(Item::Stop);
+            (&mut done).await
+        }
+        joined = &mut done => joined,
+    };
+    let _ = subscriber.undeclare().await;
+    let _ = session.close().await;
+    let written = match joined {
+        Ok(Ok(result)) => result?,
+        _ => bail!("the writer thread failed"),
+    };
+    println!(
+        "wrote {}: {} messages on {} channels, {} bytes; {} samples dropped (queue full), {} did not decode{}",
+        args.out.display(),
+        written.messages,
+        written.channels,
+        written.bytes,
+        dropped.load(Ordering::Relaxed),
+        written.undecodable,
+        if written.mission_ended { "; the mission ended" } else { "" }
+    );
+    Ok(())
+}
+
+pub fn record(args: RecordArgs) -> Result<(), Failure> {
+    let runtime = tokio::runtime::Runtime::new().context("async runtime")?;
+    Ok(runtime.block_on(record_async(args))?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use recording::mcap::McapReader;
+    use wire::{encode, AgentId, TickAck};
+
+    fn event(mission: u64, kind: EventKind) -> Vec<u8> {
+        encode(&Event { mission, epoch: 1, time_s: 0.0, kind })
+    }
+
+    fn ack(mission: u64, step: u64) -> Vec<u8> {
+        encode(&TickAck { mission, agent: AgentId(1), step })
+    }
+
+    #[test]
+    fn next_records_the_next_mission_and_stops_at_its_end() {
+        let path = std::env::temp_dir().join(format!("swarm-record-{}.mcap", std::process::id()));
+        let file = BufWriter::new(File::create(&path).expect("file"));
+        let prefix: Prefix = "p".parse().expect("prefix");
+        let recorder = McapRecorder::new(file, prefix, DecoderConfig::default(), WriterOptions::default())
+            .expect("recorder");
+        let (tx, rx) = sync_channel(64);
+        let sample =
+            |key: &str, payload: Vec<u8>, receipt_ns| Item::Sample { key: key.into(), payload, receipt_ns };
+        for item in [
+            sample("swarm/p/agent/1/ack", ack(6, 1), 10),
+            sample("swarm/p/event", event(7, EventKind::MissionState(Lifecycle::Created)), 20),
+            sample("swarm/p/agent/1/ack", ack(6, 2), 30),
+            // A clock step backwards: the log time stays at 20.
+            sample("swarm/p/agent/1/ack", ack(7, 3), 5),
+            sample("swarm/p/event", event(7, EventKind::Completed { metrics_json: "{}".into() }), 40),
+            sample("swarm/p/agent/1/ack", ack(7, 4), 50),
+        ] {
+            tx.send(item).expect("queue");
+        }
+        let written = write_loop(rx, recorder, Some(Selected::Next), Duration::ZERO).expect("written");
+        assert!(written.mission_ended);
+        let file = File::open(&path).expect("open");
+        let raw: Vec<(String, u64, Vec<u8>)> = McapReader::new(std::io::BufReader::new(file))
+            .expect("mcap")
+            .map(|m| m.expect("message"))
+            .filter(|m| m.channel.topic.starts_with("swarm/"))
+            .map(|m| (m.channel.topic.clone(), m.log_time_ns, m.data))
+            .collect();
+        let _ = std::fs::remove_file(&path);
+        let acks: Vec<(u64, Vec<u8>)> =
+            raw.iter().filter(|(t, ..)| t.ends_with("/ack")).map(|(_, t, d)| (*t, d.clone())).collect();
+        assert_eq!(
+            acks,
+            [(10, ack(6, 1)), (20, ack(7, 3))],
+            "before the selection everything, then mission 7 only"
+        );
+        assert_eq!(raw.iter().filter(|(t, ..)| t == "swarm/p/event").count(), 2, "nothing after the end");
+    }
+
+    #[test]
+    fn a_mission_is_a_number_or_next() {
+        assert_eq!(parse_mission("next"), Ok(Selected::Next));
+        assert_eq!(parse_mission("42"), Ok(Selected::Number(42)));
+        assert!(parse_mission("-1").is_err());
+    }
+}
