@@ -176,6 +176,11 @@ async fn record_async(args: RecordArgs) -> anyhow::Result<()> {
         DecoderConfig::default(),
         WriterOptions::default(),
     )?;
+    // Registered before anything is subscribed: a SIGTERM from the moment samples can arrive
+    // closes the file properly.
+    #[cfg(unix)]
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        .context("SIGTERM handler")?;
     let (tx, rx): (SyncSender<Item>, Receiver<Item>) = sync_channel(QUEUE);
     let (mission, linger) = (args.mission, Duration::from_millis(args.linger_ms));
     let writer = std::thread::Builder::new()
@@ -204,8 +209,17 @@ async fn record_async(args: RecordArgs) -> anyhow::Result<()> {
     eprintln!("recording {all} into {} (ctrl-c to stop)", args.out.display());
     let done = tokio::task::spawn_blocking(move || writer.join());
     tokio::pin!(done);
+    #[cfg(unix)]
+    let stopped = async move {
+        tokio::select! {
+            _ = term.recv() => {}
+            _ = tokio::signal::ctrl_c() => {}
+        }
+    };
+    #[cfg(not(unix))]
+    let stopped = wire::session::terminated();
     let joined = tokio::select! {
-        () = wire::session::terminated() => {
+        () = stopped => {
             // The writer may be blocked on nothing but this queue: a blocking send is fine.
             let _ = tx.send(Item::Stop);
             (&mut done).await
