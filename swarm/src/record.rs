@@ -1,9 +1,11 @@
 //! `swarm record`: everything published under a prefix (states, events, assignments, acks,
 //! clock ticks, e-stops) into an MCAP file, raw and decoded (`recording`).
 //!
-//! Zenoh's callback stamps each sample with its receipt time and hands it over a bounded queue
-//! ([`QUEUE`] samples; when full a sample is dropped and counted, the subscriber never waits) to
-//! a writer thread that owns the file. Ctrl-C, SIGTERM or, with `--mission`, the end of that
+//! Zenoh's callback stamps each sample with its receipt time and hands it over a queue bounded
+//! in bytes ([`MAX_QUEUED_BYTES`]; beyond it a sample is dropped and counted, the subscriber
+//! never waits: a recorder must not slow the swarm down) to a writer thread that owns the
+//! file. The bound is in bytes because a lockstep mission publishes in bursts: a whole
+//! 160 s four-agent mission (13 MB of states) can arrive within seconds. Ctrl-C, SIGTERM or, with `--mission`, the end of that
 //! mission (its `Completed` event or `MissionState(Aborted)`, plus `--linger-ms` for the
 //! samples still in flight) stop it; the writer then closes the file with its summary. In
 //! lockstep nothing of the mission is still in flight then: every agent publishes its states
@@ -17,8 +19,8 @@
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -31,8 +33,13 @@ use wire::{Event, EventKind, Lifecycle, Prefix};
 
 use crate::offline::Failure;
 
-/// Samples waiting for the writer at most (about 200 bytes each: a few MB).
-pub const QUEUE: usize = 16_384;
+/// Bytes of samples (key, payload and bookkeeping) waiting for the writer at most.
+pub const MAX_QUEUED_BYTES: usize = 64 << 20;
+
+/// What a queued sample counts against [`MAX_QUEUED_BYTES`].
+fn queued_bytes(key: &str, payload: &[u8]) -> usize {
+    key.len() + payload.len() + 64
+}
 
 #[derive(Args, Debug)]
 pub struct RecordArgs {
@@ -53,6 +60,9 @@ pub struct RecordArgs {
     /// With --mission: how long to keep recording after its end (states still in flight).
     #[arg(long, default_value_t = 1000)]
     linger_ms: u64,
+    /// Chunk compression: zstd (smallest files), lz4 (least CPU) or none.
+    #[arg(long, default_value = "zstd")]
+    compression: recording::mcap::Compression,
 }
 
 /// Which mission `--mission` names.
@@ -126,6 +136,7 @@ fn created(key: &Key, payload: &[u8]) -> Option<u64> {
 /// the selected mission plus `linger`.
 fn write_loop(
     items: Receiver<Item>,
+    queued: &AtomicUsize,
     mut recorder: McapRecorder<BufWriter<File>>,
     mut selected: Option<Selected>,
     linger: Duration,
@@ -137,6 +148,7 @@ fn write_loop(
             stop_at.map_or(Duration::from_millis(200), |t| t.saturating_duration_since(Instant::now()));
         match items.recv_timeout(wait) {
             Ok(Item::Sample { key, payload, receipt_ns }) => {
+                queued.fetch_sub(queued_bytes(&key, &payload), Ordering::Relaxed);
                 let parsed = key.parse::<Key>().ok();
                 if let (Some(Selected::Next), Some(k)) = (selected, parsed.as_ref()) {
                     selected = created(k, &payload).map(Selected::Number).or(selected);
@@ -174,18 +186,20 @@ async fn record_async(args: RecordArgs) -> anyhow::Result<()> {
         BufWriter::with_capacity(1 << 16, file),
         args.prefix.clone(),
         DecoderConfig::default(),
-        WriterOptions::default(),
+        WriterOptions { compression: args.compression, ..WriterOptions::default() },
     )?;
     // Registered before anything is subscribed: a SIGTERM from the moment samples can arrive
     // closes the file properly.
     #[cfg(unix)]
     let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
         .context("SIGTERM handler")?;
-    let (tx, rx): (SyncSender<Item>, Receiver<Item>) = sync_channel(QUEUE);
+    let (tx, rx): (Sender<Item>, Receiver<Item>) = channel();
+    let queued = Arc::new(AtomicUsize::new(0));
+    let in_queue = queued.clone();
     let (mission, linger) = (args.mission, Duration::from_millis(args.linger_ms));
     let writer = std::thread::Builder::new()
         .name("mcap-writer".into())
-        .spawn(move || write_loop(rx, recorder, mission, linger))
+        .spawn(move || write_loop(rx, &in_queue, recorder, mission, linger))
         .context("starting the writer")?;
     let config = wire::session::client_config(&args.connect).context("zenoh configuration")?;
     let session = wire::session::open(config).await.context("zenoh session")?;
@@ -195,14 +209,17 @@ async fn record_async(args: RecordArgs) -> anyhow::Result<()> {
     let subscriber = session
         .declare_subscriber(all.clone())
         .callback(move |sample| {
-            let item = Item::Sample {
-                key: sample.key_expr().as_str().to_owned(),
-                payload: sample.payload().to_bytes().into_owned(),
-                receipt_ns: now_ns(),
-            };
-            if let Err(TrySendError::Full(_)) = sender.try_send(item) {
+            let receipt_ns = now_ns();
+            let (key, payload) = (sample.key_expr().as_str(), sample.payload().to_bytes());
+            let size = queued_bytes(key, &payload);
+            if queued.fetch_add(size, Ordering::Relaxed) + size > MAX_QUEUED_BYTES {
+                queued.fetch_sub(size, Ordering::Relaxed);
                 lost.fetch_add(1, Ordering::Relaxed);
+                return;
             }
+            let item = Item::Sample { key: key.to_owned(), payload: payload.into_owned(), receipt_ns };
+            // Fails only once the writer is gone (shutting down).
+            let _ = sender.send(item);
         })
         .await
         .map_err(|e| anyhow::anyhow!("subscribe {all}: {e}"))?;
@@ -220,7 +237,6 @@ async fn record_async(args: RecordArgs) -> anyhow::Result<()> {
     let stopped = wire::session::terminated();
     let joined = tokio::select! {
         () = stopped => {
-            // The writer may be blocked on nothing but this queue: a blocking send is fine.
             let _ = tx.send(Item::Stop);
             (&mut done).await
         }
@@ -233,7 +249,7 @@ async fn record_async(args: RecordArgs) -> anyhow::Result<()> {
         _ => bail!("the writer thread failed"),
     };
     println!(
-        "wrote {}: {} messages on {} channels, {} bytes; {} samples dropped (queue full), {} did not decode{}",
+        "wrote {}: {} messages on {} channels, {} bytes; {} samples dropped (writer 64 MB behind), {} did not decode{}",
         args.out.display(),
         written.messages,
         written.channels,
@@ -271,7 +287,7 @@ mod tests {
         let prefix: Prefix = "p".parse().expect("prefix");
         let recorder = McapRecorder::new(file, prefix, DecoderConfig::default(), WriterOptions::default())
             .expect("recorder");
-        let (tx, rx) = sync_channel(64);
+        let (tx, rx) = channel();
         let sample =
             |key: &str, payload: Vec<u8>, receipt_ns| Item::Sample { key: key.into(), payload, receipt_ns };
         for item in [
@@ -285,7 +301,9 @@ mod tests {
         ] {
             tx.send(item).expect("queue");
         }
-        let written = write_loop(rx, recorder, Some(Selected::Next), Duration::ZERO).expect("written");
+        let queued = AtomicUsize::new(usize::MAX / 2);
+        let written =
+            write_loop(rx, &queued, recorder, Some(Selected::Next), Duration::ZERO).expect("written");
         assert!(written.mission_ended);
         let file = File::open(&path).expect("open");
         let raw: Vec<(String, u64, Vec<u8>)> = McapReader::new(std::io::BufReader::new(file))

@@ -31,12 +31,27 @@ pub(crate) mod op {
 }
 
 /// Chunk compression.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Compression {
     /// `zstd` (ruzstd's fastest level, about zstd's level 1).
+    #[default]
     Zstd,
+    /// `lz4` (LZ4 frames): several times faster to write, files about a third larger.
+    Lz4,
     /// No compression (`""`): for tests and for readers without zstd.
     None,
+}
+
+impl std::str::FromStr for Compression {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "zstd" => Ok(Self::Zstd),
+            "lz4" => Ok(Self::Lz4),
+            "none" => Ok(Self::None),
+            other => Err(format!("unknown compression {other:?} (zstd, lz4 or none)")),
+        }
+    }
 }
 
 impl Compression {
@@ -45,6 +60,7 @@ impl Compression {
     pub fn name(self) -> &'static str {
         match self {
             Self::Zstd => "zstd",
+            Self::Lz4 => "lz4",
             Self::None => "",
         }
     }

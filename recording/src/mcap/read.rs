@@ -225,6 +225,12 @@ fn decompress_chunk(body: &[u8]) -> Result<Vec<u8>, String> {
             decoder.take(size + 1).read_to_end(&mut out).map_err(|e| format!("zstd: {e}"))?;
             out
         }
+        "lz4" => {
+            let mut out = Vec::with_capacity(size as usize);
+            let decoder = lz4_flex::frame::FrameDecoder::new(data);
+            decoder.take(size + 1).read_to_end(&mut out).map_err(|e| format!("lz4: {e}"))?;
+            out
+        }
         other => return Err(format!("unsupported compression {other:?}")),
     };
     if records.len() as u64 != size {

@@ -40,7 +40,7 @@ fn write(ms: &[Message], options: WriterOptions) -> Vec<u8> {
 #[test]
 fn what_is_written_reads_back_in_order_with_its_channels() {
     let ms = messages(500);
-    for compression in [Compression::Zstd, Compression::None] {
+    for compression in [Compression::Zstd, Compression::Lz4, Compression::None] {
         let options = WriterOptions { compression, chunk_size: 1000, ..Default::default() };
         let file = write(&ms, options);
         assert_eq!(&file[..8], &MAGIC);

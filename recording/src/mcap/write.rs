@@ -238,6 +238,11 @@ impl<W: Write> McapWriter<W> {
                 &chunk.records[..],
                 ruzstd::encoding::CompressionLevel::Fastest,
             ),
+            Compression::Lz4 => {
+                let mut encoder = lz4_flex::frame::FrameEncoder::new(Vec::new());
+                encoder.write_all(&chunk.records)?;
+                encoder.finish().map_err(|e| McapError::Io(std::io::Error::other(e)))?
+            }
             Compression::None => chunk.records.clone(),
         };
         let mut out = std::mem::take(&mut self.scratch);
