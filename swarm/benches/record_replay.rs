@@ -123,7 +123,8 @@ async fn until_matched(session: &zenoh::Session, key: &str) -> Res<()> {
 async fn load(dir: &Path, tmp: &Path, compression: &str) -> Res<()> {
     let port = wire::session::free_port()?;
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let router = wire::session::open(wire::session::router_config(&[endpoint.clone()], &[])?).await?;
+    let router =
+        wire::session::open(wire::session::router_config(std::slice::from_ref(&endpoint), &[])?).await?;
     let prefix: Prefix = format!("bench-rec-{}", std::process::id()).parse()?;
     let file = tmp.join(format!("load-{compression}.mcap"));
     let out = file.to_string_lossy();
@@ -208,7 +209,7 @@ async fn mission(dir: &Path, tmp: &Path) -> Res<()> {
         "0",
     ];
     let recorder = spawn(dir, "swarm", &args.map(String::from))?;
-    let session = wire::session::open(wire::session::client_config(&[endpoint.clone()])?).await?;
+    let session = wire::session::open(wire::session::client_config(std::slice::from_ref(&endpoint))?).await?;
     until_matched(&session, &format!("swarm/{p}/bench-probe")).await?;
     let ask = |r: MissionRequest| {
         let (session, prefix) = (&session, &prefix);
