@@ -174,7 +174,12 @@ async fn load(dir: &Path, tmp: &Path, compression: &str) -> Res<()> {
     let size = std::fs::metadata(&file)?.len() as f64 / 1e6;
     let messages =
         recording::mcap::McapReader::new(std::io::BufReader::new(std::fs::File::open(&file)?))?.count();
-    println!("| recorder ({compression}), {AGENTS} agents x {RATE_HZ} Hz for {LOAD_S} s | CPU {:.1} % of one core (after {WARM_UP_S} s) | peak RSS {hwm:.1} MB (now {rss:.1} MB) | {} states sent | file {size:.2} MB, {messages} messages |", cpu * 100.0, sent.load(Ordering::Relaxed));
+    let (cpu_pct, sent) = (cpu * 100.0, sent.load(Ordering::Relaxed));
+    println!(
+        "| recorder ({compression}), {AGENTS} agents x {RATE_HZ} Hz for {LOAD_S} s \
+         | CPU {cpu_pct:.1} % of one core (after {WARM_UP_S} s) | peak RSS {hwm:.1} MB (now {rss:.1} MB) \
+         | {sent} states sent | file {size:.2} MB, {messages} messages |"
+    );
     println!("recorder said: {}", summary.trim());
     if std::env::var_os("RECORDING_KEEP").is_none() {
         let _ = std::fs::remove_file(&file);
@@ -260,7 +265,10 @@ async fn mission(dir: &Path, tmp: &Path) -> Res<()> {
             (first, last) = (first.min(m.log_time_ns), last.max(m.log_time_ns));
         }
     }
-    println!("| lockstep path1, 160 s, 1 + 3 agents at 100 Hz | flown and recorded in {flown:.1} s | file {size:.2} MB | {states} states |");
+    println!(
+        "| lockstep path1, 160 s, 1 + 3 agents at 100 Hz | flown and recorded in {flown:.1} s \
+         | file {size:.2} MB | {states} states |"
+    );
     println!("recorder said: {}", String::from_utf8_lossy(&out.stdout).trim());
 
     let fresh = format!("{p}-replay");
@@ -283,7 +291,8 @@ async fn mission(dir: &Path, tmp: &Path) -> Res<()> {
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
     println!(
-        "| replay --speed 100 of that file | {wall:.2} s for a {span_s:.1} s span ({:.0} x real time; process start and session included) | {} of {states} states received | {status} |",
+        "| replay --speed 100 of that file | {wall:.2} s for a {span_s:.1} s span \
+         ({:.0} x real time; process start and session included) | {} of {states} states received | {status} |",
         span_s / wall,
         received.load(Ordering::Relaxed)
     );
