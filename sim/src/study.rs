@@ -355,4 +355,40 @@ mod tests {
         names.dedup();
         assert_eq!(names.len(), m.len());
     }
+
+    /// Counts the frames it sees into `frames.txt` of the staging directory.
+    struct Counter {
+        frames: u64,
+        path: std::path::PathBuf,
+    }
+
+    impl crate::runner::Observer for Counter {
+        fn observe(&mut self, _: &crate::runner::Frame<'_>) {
+            self.frames += 1;
+        }
+    }
+
+    impl crate::output::Recorder for Counter {
+        fn finish(self: Box<Self>) -> std::io::Result<()> {
+            std::fs::write(&self.path, self.frames.to_string())
+        }
+    }
+
+    #[test]
+    fn a_recorder_sees_every_step_and_its_file_lands_beside_the_log() {
+        let out = std::env::temp_dir().join(format!("sim-recorded-{}", std::process::id()));
+        let case = Case {
+            scenario: "square",
+            circumstance: Circumstance::Nominal,
+            controller: ControllerKind::Hinf,
+        };
+        let make = |_: &RunSpec, staging: &Path| -> std::io::Result<Box<dyn crate::output::Recorder>> {
+            Ok(Box::new(Counter { frames: 0, path: staging.join("frames.txt") }))
+        };
+        let results = run_matrix_recorded(&[case], &out, 5.0, 1, &|_, _, _| {}, Some(&make)).expect("runs");
+        let dir = out.join(case.dir_name());
+        let frames = std::fs::read_to_string(dir.join("frames.txt")).expect("the recorder's file");
+        let _ = std::fs::remove_dir_all(&out);
+        assert_eq!(frames, results[0].metrics.steps.to_string());
+    }
 }
