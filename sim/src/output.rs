@@ -27,6 +27,16 @@ fn io_at(path: &Path) -> impl FnOnce(io::Error) -> OutputError + '_ {
 /// Figures sample every 20 ms whatever the log rate.
 const FIGURE_PERIOD_S: f64 = 0.02;
 
+/// One more output of a run beside its log (e.g. an MCAP recording, `swarm sim --mcap`): an
+/// observer of every step, finished once after the last.
+pub trait Recorder: Observer {
+    fn finish(self: Box<Self>) -> io::Result<()>;
+}
+
+/// Makes a run's [`Recorder`] from its spec and the staging directory (files created there
+/// move into the run's directory with the others).
+pub type RecorderFactory<'a> = &'a (dyn Fn(&RunSpec, &Path) -> io::Result<Box<dyn Recorder>> + Sync);
+
 /// Runs `spec` and writes its outputs into `dir` (created if missing; files it already holds
 /// with the same names are replaced).
 pub fn run_to_dir(
@@ -35,15 +45,25 @@ pub fn run_to_dir(
     dir: &Path,
     title: &str,
 ) -> Result<RunMetrics, OutputError> {
-    let mut writer = RunWriter::create(spec, opts, dir, title)?;
-    let [log, figures] = writer.observers();
-    let metrics = evaluate(spec, &mut [log, figures]);
+    run_to_dir_recorded(spec, opts, dir, title, None)
+}
+
+/// [`run_to_dir`], with the recorder `recorder` makes fed alongside the log.
+pub fn run_to_dir_recorded(
+    spec: &RunSpec,
+    opts: &OutputOptions,
+    dir: &Path,
+    title: &str,
+    recorder: Option<RecorderFactory<'_>>,
+) -> Result<RunMetrics, OutputError> {
+    let mut writer = RunWriter::create(spec, opts, dir, title, recorder)?;
+    let metrics = evaluate(spec, &mut writer.observers());
     writer.finish(metrics)
 }
 
-/// The outputs of one run being written: the log and the figure sampler observe the run's
-/// steps (from the scalar runner or the batched core), [`RunWriter::finish`] writes the
-/// metrics and the figures and moves everything into place.
+/// The outputs of one run being written: the log, the figure sampler and an optional
+/// [`Recorder`] observe the run's steps (from the scalar runner or the batched core),
+/// [`RunWriter::finish`] writes the metrics and the figures and moves everything into place.
 pub struct RunWriter {
     dir: PathBuf,
     staging: PathBuf,
@@ -51,6 +71,7 @@ pub struct RunWriter {
     log_path: PathBuf,
     log: CsvLog<BufWriter<fs::File>>,
     figures: FigureSampler,
+    recorder: Option<Box<dyn Recorder>>,
 }
 
 impl RunWriter {
@@ -60,17 +81,19 @@ impl RunWriter {
         opts: &OutputOptions,
         dir: &Path,
         title: &str,
+        recorder: Option<RecorderFactory<'_>>,
     ) -> Result<Self, OutputError> {
         let parent = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
         fs::create_dir_all(parent).map_err(io_at(parent))?;
         let name = dir.file_name().map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());
         let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
         fs::create_dir_all(&staging).map_err(io_at(&staging))?;
-        let log_path = staging.join("log.csv");
-        let file = fs::File::create(&log_path).map_err(|e| {
+        let cleanup = |e: OutputError| {
             let _ = fs::remove_dir_all(&staging);
-            io_at(&log_path)(e)
-        })?;
+            e
+        };
+        let log_path = staging.join("log.csv");
+        let file = fs::File::create(&log_path).map_err(|e| cleanup(io_at(&log_path)(e)))?;
         let log = CsvLog::new(
             BufWriter::with_capacity(1 << 16, file),
             opts.log_hz,
@@ -79,12 +102,18 @@ impl RunWriter {
         );
         let roles = spec.agents(false).iter().map(|a| a.role).collect();
         let figures = FigureSampler::new(roles, (FIGURE_PERIOD_S / spec.dt_s).round() as u64);
-        Ok(Self { dir: dir.to_path_buf(), staging, title: title.to_string(), log_path, log, figures })
+        let recorder =
+            recorder.map(|make| make(spec, &staging)).transpose().map_err(|e| cleanup(io_at(&staging)(e)))?;
+        Ok(Self { dir: dir.to_path_buf(), staging, title: title.to_string(), log_path, log, figures, recorder })
     }
 
     /// The observers every step of the run goes to.
-    pub fn observers(&mut self) -> [&mut dyn Observer; 2] {
-        [&mut self.log, &mut self.figures]
+    pub fn observers(&mut self) -> Vec<&mut dyn Observer> {
+        let mut all: Vec<&mut dyn Observer> = vec![&mut self.log, &mut self.figures];
+        if let Some(r) = self.recorder.as_mut() {
+            all.push(&mut **r);
+        }
+        all
     }
 
     /// Writes `metrics` and the figures, and moves the outputs into the run's directory.
@@ -105,6 +134,9 @@ impl RunWriter {
 
     fn write(self, metrics: RunMetrics) -> Result<RunMetrics, OutputError> {
         self.log.finish().map_err(io_at(&self.log_path))?;
+        if let Some(r) = self.recorder {
+            r.finish().map_err(io_at(&self.staging))?;
+        }
         let metrics_path = self.staging.join("metrics.json");
         fs::write(&metrics_path, serde_json::to_string_pretty(&metrics)? + "\n")
             .map_err(io_at(&metrics_path))?;
