@@ -29,6 +29,8 @@ pub mod bus;
 pub mod client;
 pub mod dashboard;
 pub mod error;
+pub mod foxglove;
+pub mod recorder;
 pub mod registry;
 pub mod report;
 pub mod telemetry;
