@@ -33,6 +33,7 @@ pub mod foxglove;
 pub mod recorder;
 pub mod registry;
 pub mod report;
+pub mod tap;
 pub mod telemetry;
 pub mod validate;
 pub mod ws;
@@ -50,7 +51,7 @@ use tokio::sync::mpsc;
 use wire::DecodeStats;
 use wire::Prefix;
 
-pub use api::{app, AppState};
+pub use api::{app, AppState, Extras};
 pub use error::AppError;
 
 /// How the service is set up (the binary's flags).
@@ -67,6 +68,18 @@ pub struct Options {
     pub frame_hz: f64,
     /// How long to wait for the coordinator's reply.
     pub command_timeout: Duration,
+    /// Where missions are recorded and the byte budget; `None`: recording off.
+    pub record: Option<recorder::RecordOptions>,
+    /// Where the live Foxglove WebSocket server listens; `None`: off.
+    pub foxglove: Option<FoxgloveListen>,
+}
+
+/// The Foxglove WebSocket server's address.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FoxgloveListen {
+    pub addr: std::net::SocketAddr,
+    /// A failure to bind only warns (the default address, which another service may hold).
+    pub optional: bool,
 }
 
 /// Why the service could not start.
@@ -76,6 +89,10 @@ pub enum LaunchError {
     Zenoh(String),
     #[error("frame rate must be in (0, 1000] Hz, got {0}")]
     FrameRate(f64),
+    #[error("recording directory {0}: {1}")]
+    Recorder(String, std::io::Error),
+    #[error("foxglove server on {0}: {1}")]
+    Foxglove(std::net::SocketAddr, std::io::Error),
 }
 
 #[cfg(feature = "session")]
@@ -100,7 +117,57 @@ pub async fn launch(
             tracing::error!(error = %e, "telemetry subscriptions failed");
         }
     });
-    let (telemetry, _task) = telemetry::spawn(rx, Duration::from_secs_f64(1.0 / options.frame_hz), shutdown);
+    let shutdown = futures_util::FutureExt::shared(shutdown);
+    let (telemetry, _task) =
+        telemetry::spawn(rx, Duration::from_secs_f64(1.0 / options.frame_hz), shutdown.clone());
+    let recorder = match &options.record {
+        Some(r) => Some(
+            recorder::start(r, recorder::mcap_file::opener(options.prefix.clone()), recorder::belongs)
+                .map_err(|e| LaunchError::Recorder(r.dir.display().to_string(), e))?,
+        ),
+        None => None,
+    };
+    let (feed, foxglove_addr) = match &options.foxglove {
+        Some(f) => start_foxglove(f, &options.prefix, shutdown).await?,
+        None => (None, None),
+    };
+    if recorder.is_some() || feed.is_some() {
+        let (session, prefix, recorder) = (session.clone(), options.prefix.clone(), recorder.clone());
+        tokio::spawn(async move {
+            if let Err(e) = tap::run(session, prefix, recorder, feed).await {
+                tracing::error!(error = %e, "recording subscription failed");
+            }
+        });
+    }
     let link = bus::ZenohLink::new(session, options.prefix.clone(), options.command_timeout);
-    Ok(AppState::new(Arc::new(link), telemetry, options.token.clone(), options.cors_origins.clone()))
+    Ok(AppState::with_extras(
+        Arc::new(link),
+        telemetry,
+        options.token.clone(),
+        options.cors_origins.clone(),
+        api::Extras { recorder, foxglove_addr },
+    ))
+}
+
+#[cfg(feature = "session")]
+/// Binds the Foxglove server and starts it with its feed; an optional address that cannot be
+/// bound leaves it off.
+async fn start_foxglove(
+    f: &FoxgloveListen,
+    prefix: &Prefix,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(Option<tap::Outlet<Arc<tap::RawSample>>>, Option<std::net::SocketAddr>), LaunchError> {
+    let listener = match tokio::net::TcpListener::bind(f.addr).await {
+        Ok(l) => l,
+        Err(e) if f.optional => {
+            tracing::warn!(addr = %f.addr, error = %e, "foxglove server off: cannot listen");
+            return Ok((None, None));
+        }
+        Err(e) => return Err(LaunchError::Foxglove(f.addr, e)),
+    };
+    let addr = listener.local_addr().map_err(|e| LaunchError::Foxglove(f.addr, e))?;
+    let (publisher, handle) = foxglove::live();
+    let feed = foxglove::feed::start(prefix.clone(), publisher).map_err(|e| LaunchError::Foxglove(addr, e))?;
+    tokio::spawn(foxglove::serve(listener, handle, shutdown));
+    Ok((Some(feed), Some(addr)))
 }

@@ -10,6 +10,7 @@
 //! a free port). Stops cleanly on ctrl-c or SIGTERM.
 
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
@@ -45,6 +46,58 @@ struct Args {
     /// How long to wait for the coordinator's reply (ms).
     #[arg(long, default_value_t = 2000)]
     command_timeout_ms: u64,
+    /// Directory of the mission recordings (or set SWARM_WEB_RECORD_DIR; default: TMPDIR/swarm-web/PREFIX).
+    /// One web service per directory.
+    #[arg(long)]
+    record_dir: Option<PathBuf>,
+    /// Bytes the recordings may take together, oldest deleted first (or set
+    /// SWARM_WEB_RECORD_MAX_BYTES; 1 MiB to 1 TiB; default 1 GiB).
+    #[arg(long)]
+    record_max_bytes: Option<u64>,
+    /// Record nothing.
+    #[arg(long)]
+    no_record: bool,
+    /// Address of the live Foxglove WebSocket server [default: 127.0.0.1:8765, skipped with a
+    /// warning if taken]. It checks no token: beyond loopback it needs --insecure-open.
+    #[arg(long)]
+    foxglove: Option<SocketAddr>,
+    /// No Foxglove server.
+    #[arg(long, conflicts_with = "foxglove")]
+    no_foxglove: bool,
+}
+
+/// Where the Foxglove server listens unless told otherwise.
+const FOXGLOVE_DEFAULT: SocketAddr =
+    SocketAddr::new(std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST), 8765);
+/// Recording budget unless told otherwise (bytes).
+const RECORD_DEFAULT_BYTES: u64 = 1 << 30;
+/// Largest recording budget accepted (bytes).
+const RECORD_MAX_BYTES: u64 = 1 << 40;
+const RECORD_DIR_ENV: &str = "SWARM_WEB_RECORD_DIR";
+const RECORD_BYTES_ENV: &str = "SWARM_WEB_RECORD_MAX_BYTES";
+
+/// The recorder's directory and budget from the flags, else the environment, else defaults.
+fn record_options(args: &Args) -> anyhow::Result<Option<web::recorder::RecordOptions>> {
+    if args.no_record {
+        return Ok(None);
+    }
+    let env = |name: &str| std::env::var(name).ok().filter(|v| !v.is_empty());
+    let dir = args
+        .record_dir
+        .clone()
+        .or_else(|| env(RECORD_DIR_ENV).map(PathBuf::from))
+        .unwrap_or_else(|| std::env::temp_dir().join("swarm-web").join(args.prefix.as_str()));
+    let max_bytes = match (args.record_max_bytes, env(RECORD_BYTES_ENV)) {
+        (Some(b), _) => b,
+        (None, Some(text)) => text.parse().with_context(|| format!("{RECORD_BYTES_ENV}={text:?} is not a byte count"))?,
+        (None, None) => RECORD_DEFAULT_BYTES,
+    };
+    let min = web::recorder::library::MIN_BUDGET_BYTES;
+    anyhow::ensure!(
+        (min..=RECORD_MAX_BYTES).contains(&max_bytes),
+        "the recording budget must be {min} to {RECORD_MAX_BYTES} bytes, got {max_bytes}"
+    );
+    Ok(Some(web::recorder::RecordOptions { dir, max_bytes }))
 }
 
 #[tokio::main]
@@ -73,6 +126,19 @@ async fn main() -> anyhow::Result<()> {
         .iter()
         .map(|o| o.parse().with_context(|| format!("--cors {o:?} is not a valid origin")))
         .collect::<anyhow::Result<Vec<_>>>()?;
+    let foxglove = match (args.no_foxglove, args.foxglove) {
+        (true, _) => None,
+        (false, Some(addr)) => Some(web::FoxgloveListen { addr, optional: false }),
+        (false, None) => Some(web::FoxgloveListen { addr: FOXGLOVE_DEFAULT, optional: true }),
+    };
+    if let Some(f) = &foxglove {
+        anyhow::ensure!(
+            f.addr.ip().is_loopback() || args.insecure_open,
+            "refusing to serve Foxglove on {} (it checks no token): give --insecure-open, or --no-foxglove",
+            f.addr
+        );
+    }
+    let record = record_options(&args)?;
     let options = web::Options {
         connect: args.connect,
         prefix: args.prefix,
@@ -80,12 +146,21 @@ async fn main() -> anyhow::Result<()> {
         cors_origins,
         frame_hz: args.frame_hz,
         command_timeout: Duration::from_millis(args.command_timeout_ms),
+        record,
+        foxglove,
     };
     let (stop_tx, stop_rx) = watch::channel(false);
     let stopped = |mut rx: watch::Receiver<bool>| async move {
         let _ = rx.wait_for(|s| *s).await;
     };
     let state = web::launch(&options, stopped(stop_rx.clone())).await.context("starting the service")?;
+    let extras = state.extras.clone();
+    if let Some(addr) = extras.foxglove_addr {
+        println!("web: foxglove on ws://{addr}");
+    }
+    if let Some(r) = &options.record {
+        tracing::info!(dir = %r.dir.display(), max_bytes = r.max_bytes, "recording missions");
+    }
     let listener = tokio::net::TcpListener::bind(args.listen)
         .await
         .with_context(|| format!("binding {}", args.listen))?;
@@ -104,6 +179,12 @@ async fn main() -> anyhow::Result<()> {
     tokio::select! {
         served = serve => served.context("serving")?,
         () = grace => tracing::info!("stopped with telemetry clients still connected"),
+    }
+    // Open recordings get their summary and footer before the process ends.
+    if let Some(recorder) = &extras.recorder {
+        if tokio::time::timeout(Duration::from_secs(10), recorder.stop()).await.is_err() {
+            tracing::error!("the recorder did not finish its files within 10 s");
+        }
     }
     Ok(())
 }

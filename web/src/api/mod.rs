@@ -5,6 +5,7 @@ pub mod body;
 pub mod catalog;
 pub mod estop;
 pub mod missions;
+pub mod recording;
 pub mod schema;
 
 use std::any::Any;
@@ -24,6 +25,7 @@ use utoipa_axum::routes;
 
 use crate::bus::CommandLink;
 use crate::error::AppError;
+use crate::recorder::RecorderHandle;
 use crate::registry::Registry;
 use crate::telemetry::TelemetryHandle;
 use crate::{dashboard, ws};
@@ -45,6 +47,16 @@ pub struct Shared {
     /// Serialises mission creation, so that two retries with one `Idempotency-Key` cannot both
     /// start a mission. A tokio lock, because it is held across the coordinator round trip.
     pub create_lock: tokio::sync::Mutex<()>,
+    pub extras: Extras,
+}
+
+/// What a launched service has beyond the API: the recorder and the live Foxglove server.
+#[derive(Debug, Clone, Default)]
+pub struct Extras {
+    /// The recorder thread, when this service records missions.
+    pub recorder: Option<RecorderHandle>,
+    /// Where the Foxglove WebSocket server listens, when it runs.
+    pub foxglove_addr: Option<std::net::SocketAddr>,
 }
 
 /// Handler state: cheap to clone.
@@ -59,6 +71,19 @@ impl AppState {
         token: Option<String>,
         cors_origins: Vec<HeaderValue>,
     ) -> Self {
+        Self::with_extras(link, telemetry, token, cors_origins, Extras::default())
+    }
+
+    /// [`AppState::new`] with the recorder (which `GET /api/missions/{id}/recording.mcap`
+    /// asks) and the Foxglove server's address.
+    #[must_use]
+    pub fn with_extras(
+        link: Arc<dyn CommandLink>,
+        telemetry: TelemetryHandle,
+        token: Option<String>,
+        cors_origins: Vec<HeaderValue>,
+        extras: Extras,
+    ) -> Self {
         Self(Arc::new(Shared {
             link,
             telemetry,
@@ -66,6 +91,7 @@ impl AppState {
             token,
             cors_origins,
             create_lock: tokio::sync::Mutex::new(()),
+            extras,
         }))
     }
 }
@@ -117,6 +143,7 @@ pub fn api_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .routes(routes!(missions::stop))
         .routes(routes!(missions::change_formation))
         .routes(routes!(missions::report))
+        .routes(routes!(recording::recording))
         .routes(routes!(catalog::agents))
         .routes(routes!(estop::estop))
         .routes(routes!(catalog::scenarios))

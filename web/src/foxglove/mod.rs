@@ -3,6 +3,8 @@
 //! 3-D as it flies. [`server`] is the tokio shell: the publisher, the accept loop and one task
 //! per client.
 
+#[cfg(feature = "session")]
+pub mod feed;
 pub mod protocol;
 pub mod server;
 

@@ -164,6 +164,11 @@ impl Library {
         Action::Close { mission }
     }
 
+    /// The file of a recording could not be created: it is not one.
+    pub fn forget(&mut self, mission: u64, started_unix_ms: u64) {
+        self.entries.retain(|e| !(e.mission == mission && e.started_unix_ms == started_unix_ms));
+    }
+
     /// The size of the open file of `mission` now.
     pub fn on_size(&mut self, mission: u64, bytes: u64) {
         if let Some(e) = self.open_entry(mission) {
