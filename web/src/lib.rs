@@ -167,7 +167,8 @@ async fn start_foxglove(
     };
     let addr = listener.local_addr().map_err(|e| LaunchError::Foxglove(f.addr, e))?;
     let (publisher, handle) = foxglove::live();
-    let feed = foxglove::feed::start(prefix.clone(), publisher).map_err(|e| LaunchError::Foxglove(addr, e))?;
+    let feed =
+        foxglove::feed::start(prefix.clone(), publisher).map_err(|e| LaunchError::Foxglove(addr, e))?;
     tokio::spawn(foxglove::serve(listener, handle, shutdown));
     Ok((Some(feed), Some(addr)))
 }

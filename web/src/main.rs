@@ -89,7 +89,9 @@ fn record_options(args: &Args) -> anyhow::Result<Option<web::recorder::RecordOpt
         .unwrap_or_else(|| std::env::temp_dir().join("swarm-web").join(args.prefix.as_str()));
     let max_bytes = match (args.record_max_bytes, env(RECORD_BYTES_ENV)) {
         (Some(b), _) => b,
-        (None, Some(text)) => text.parse().with_context(|| format!("{RECORD_BYTES_ENV}={text:?} is not a byte count"))?,
+        (None, Some(text)) => {
+            text.parse().with_context(|| format!("{RECORD_BYTES_ENV}={text:?} is not a byte count"))?
+        }
         (None, None) => RECORD_DEFAULT_BYTES,
     };
     let min = web::recorder::library::MIN_BUDGET_BYTES;

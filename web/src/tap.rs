@@ -20,7 +20,9 @@ pub struct RawSample {
 /// Now, in ns since the Unix epoch.
 #[must_use]
 pub fn unix_ns_now() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
 /// A bounded queue into a consumer thread, counting what it had to drop.

@@ -43,6 +43,8 @@ async fn world(frame_hz: f64) -> World {
         cors_origins: vec![],
         frame_hz,
         command_timeout: Duration::from_secs(2),
+        record: None,
+        foxglove: None,
     };
     let state = web::launch(&options, std::future::pending()).await.unwrap();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();

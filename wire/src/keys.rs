@@ -228,6 +228,8 @@ pub enum Pattern {
     AllPresence { prefix: Prefix },
     /// `swarm/*/agent/*/state`: every agent's state under every prefix (monitoring).
     StatesEverywhere,
+    /// `swarm/{prefix}/**`: every key under one prefix (recorders).
+    Everything { prefix: Prefix },
 }
 
 impl Pattern {
@@ -242,6 +244,7 @@ impl Pattern {
             | (Self::AllPresence { prefix }, Key::AgentPresence { prefix: p, .. })
             | (Self::AllPresence { prefix }, Key::CoordinatorPresence { prefix: p }) => p == prefix,
             (Self::StatesEverywhere, Key::State { .. }) => true,
+            (Self::Everything { prefix }, key) => key.prefix() == prefix,
             _ => false,
         }
     }
@@ -261,6 +264,7 @@ impl fmt::Display for Pattern {
             Self::AgentPresence { prefix } => write!(f, "{ROOT}/{prefix}/presence/agent/*"),
             Self::AllPresence { prefix } => write!(f, "{ROOT}/{prefix}/presence/**"),
             Self::StatesEverywhere => write!(f, "{ROOT}/*/agent/*/state"),
+            Self::Everything { prefix } => write!(f, "{ROOT}/{prefix}/**"),
         }
     }
 }

@@ -31,7 +31,8 @@ pub fn belongs(sample: &RawSample) -> Belongs {
             let Ok(e) = decode::<Event>(p) else { return Belongs::None };
             let over = matches!(
                 e.kind,
-                EventKind::Completed { .. } | EventKind::MissionState(Lifecycle::Completed | Lifecycle::Aborted)
+                EventKind::Completed { .. }
+                    | EventKind::MissionState(Lifecycle::Completed | Lifecycle::Aborted)
             );
             return if e.mission == 0 { Belongs::None } else { Belongs::Mission(e.mission, over) };
         }

@@ -125,7 +125,9 @@ fn scan(dir: &Path) -> std::io::Result<Vec<(u64, u64, u64)>> {
     let mut found = Vec::new();
     for entry in std::fs::read_dir(dir)? {
         let entry = entry?;
-        let Some((mission, started)) = entry.file_name().to_str().and_then(library::parse_name) else { continue };
+        let Some((mission, started)) = entry.file_name().to_str().and_then(library::parse_name) else {
+            continue;
+        };
         match seal::repair(&entry.path()) {
             Ok(Some(bytes)) => found.push((mission, started, bytes)),
             Ok(None) => tracing::warn!(path = %entry.path().display(), "not an MCAP file; left alone"),
@@ -147,7 +149,8 @@ pub fn start(
     let mut library = Library::new(options.max_bytes, found);
     let (tx, rx) = mpsc::sync_channel(QUEUE);
     let (done_tx, done_rx) = watch::channel(false);
-    let mut recorder = Recorder { dir: options.dir.clone(), opener, belongs, open: BTreeMap::new(), origin: Instant::now() };
+    let mut recorder =
+        Recorder { dir: options.dir.clone(), opener, belongs, open: BTreeMap::new(), origin: Instant::now() };
     // Found files may already be over a smaller budget than last time.
     let actions = library.enforce_budget();
     recorder.carry_out(&mut library, actions);
@@ -174,7 +177,9 @@ struct Recorder {
 }
 
 fn unix_ms() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| u64::try_from(d.as_millis()).unwrap_or(u64::MAX))
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_millis()).unwrap_or(u64::MAX))
 }
 
 impl Recorder {

@@ -28,6 +28,7 @@ fn all_patterns(p: &Prefix) -> Vec<Pattern> {
         Pattern::AgentPresence { prefix: p.clone() },
         Pattern::AllPresence { prefix: p.clone() },
         Pattern::StatesEverywhere,
+        Pattern::Everything { prefix: p.clone() },
     ]
 }
 
