@@ -19,6 +19,12 @@
 //! - [`registry`]: missions started here and their `Idempotency-Key`s.
 //! - [`report`]: metrics and SVG figures of a finished mission.
 //! - [`dashboard`]: the embedded page (`static/`).
+//! - [`tap`]: every sample under the prefix, raw, into bounded queues (recorder, live feed).
+//! - [`recorder`]: every mission to MCAP under a disk budget ([`recorder::library`] decides,
+//!   [`recorder::task`] is the thread that writes, [`recorder::seal`] makes unfinished files
+//!   valid); served by [`api::recording`].
+//! - [`foxglove`]: the live Foxglove WebSocket server ([`foxglove::protocol`] sans-IO,
+//!   [`foxglove::server`] the tokio shell, `foxglove::feed` the decoding thread).
 //! - [`client`]: a minimal HTTP client for this API (bench, tests, process harness).
 //! - [`launch`] (feature `session`, default): wires it all to a real Zenoh session; `main.rs`
 //!   adds flags and signals. Without the feature the crate has no zenoh (the fuzz targets).

@@ -6,8 +6,11 @@
 //! The bearer token comes from `--token-file` or the `SWARM_WEB_TOKEN` environment variable,
 //! never from the command line (visible to every local user). Listening beyond loopback
 //! without a token is refused unless `--insecure-open` is given.
+//! Records every mission to MCAP in `--record-dir` within `--record-max-bytes` (`--no-record`)
+//! and serves Foxglove live on `--foxglove ADDR` (default 127.0.0.1:8765, `--no-foxglove`); prints
+//! `web: foxglove on ws://ADDR` when that server runs.
 //! Prints `web: listening on http://ADDR` once it accepts connections (`--listen HOST:0` picks
-//! a free port). Stops cleanly on ctrl-c or SIGTERM.
+//! a free port). Stops cleanly on ctrl-c or SIGTERM, open recordings finished.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;

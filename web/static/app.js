@@ -160,6 +160,9 @@ function follow(id) {
   $("reform-fields").disabled = false;
   showEpoch(null, null);
   $("report-link").hidden = true;
+  // Recorded from its first sample: the link works while the mission flies, too.
+  $("recording-link").href = `/api/missions/${id}/recording.mcap`;
+  $("recording-link").hidden = false;
   $("events").innerHTML = "";
   ui.dirty = true;
   // Joined during the mission: the header comes from the API now, not from the next event.

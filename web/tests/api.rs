@@ -276,6 +276,7 @@ async fn the_openapi_document_matches_the_routes() {
         ("POST", "/api/missions"),
         ("GET", "/api/missions/{id}"),
         ("POST", "/api/missions/{id}/formation"),
+        ("GET", "/api/missions/{id}/recording.mcap"),
         ("GET", "/api/missions/{id}/report"),
         ("POST", "/api/missions/{id}/stop"),
         ("GET", "/api/missions/{id}/telemetry"),

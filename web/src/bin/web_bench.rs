@@ -39,6 +39,19 @@ struct Args {
     /// Measurement window (s), after a 2 s warm-up.
     #[arg(long, default_value_t = 20)]
     seconds: u64,
+    /// An extra argument for `web` (repeatable), e.g. `--web-arg=--no-record`.
+    #[arg(long, allow_hyphen_values = true)]
+    web_arg: Vec<String>,
+}
+
+/// CPU time (user + system) a process has used so far, from `/proc/PID/stat` (s).
+fn cpu_s(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    // Fields after the command name (which may hold spaces) start after the last ')'.
+    let fields: Vec<&str> = stat.rsplit_once(')').map_or("", |(_, rest)| rest).split_whitespace().collect();
+    let ticks = |i: usize| fields.get(i).and_then(|f| f.parse::<f64>().ok()).unwrap_or(0.0);
+    // utime and stime are fields 14 and 15 of stat, 12 and 13 after the name; 100 ticks/s on Linux.
+    (ticks(11) + ticks(12)) / 100.0
 }
 
 fn sibling(name: &str) -> anyhow::Result<PathBuf> {
@@ -154,7 +167,17 @@ async fn main() -> anyhow::Result<()> {
             prefix.clone(),
             "--listen".into(),
             "127.0.0.1:0".into(),
-        ],
+        ]
+        .into_iter()
+        // A free port for the Foxglove server, unless it is turned off.
+        .chain(
+            (!args.web_arg.iter().any(|a| a == "--no-foxglove"))
+                .then(|| ["--foxglove".to_string(), "127.0.0.1:0".to_string()])
+                .into_iter()
+                .flatten(),
+        )
+        .chain(args.web_arg.iter().cloned())
+        .collect::<Vec<String>>(),
     )?;
     let web_pid = web.id().context("web pid")?;
     let mut lines = BufReader::new(web.stdout.take().context("web stdout")?).lines();
@@ -210,6 +233,7 @@ async fn main() -> anyhow::Result<()> {
     tokio::time::sleep(Duration::from_secs(2)).await;
     *measuring.lock().await = true;
     let t0 = Instant::now();
+    let cpu0 = cpu_s(web_pid);
     let mut peak_rss = 0;
     while t0.elapsed() < Duration::from_secs(args.seconds) {
         tokio::time::sleep(Duration::from_millis(500)).await;
@@ -217,6 +241,7 @@ async fn main() -> anyhow::Result<()> {
     }
     *measuring.lock().await = false;
     let window = t0.elapsed().as_secs_f64();
+    let cpu_pct = (cpu_s(web_pid) - cpu0) / window * 100.0;
     let (rss_end, hwm) = rss_kib(web_pid);
     let mut frames = 0;
     let mut dropped = 0;
@@ -230,10 +255,10 @@ async fn main() -> anyhow::Result<()> {
         ages.extend_from_slice(&s.ages_ms);
     }
     ages.sort_by(f64::total_cmp);
-    println!("| clients | agents | agent rate | frames/s (all clients) | frames/s per client (min) | frame age p50 / p99 / max | dropped | web RSS idle / end / peak |");
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("| clients | agents | agent rate | frames/s (all clients) | frames/s per client (min) | frame age p50 / p99 / max | dropped | web RSS idle / end / peak | web CPU | web flags |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     println!(
-        "| {} | 1 + {} | {} Hz | {:.0} | {:.1} ({:.1}) | {:.1} / {:.1} / {:.1} ms | {} | {:.1} / {:.1} / {:.1} MiB |",
+        "| {} | 1 + {} | {} Hz | {:.0} | {:.1} ({:.1}) | {:.1} / {:.1} / {:.1} ms | {} | {:.1} / {:.1} / {:.1} MiB | {:.1} % | {} |",
         args.clients,
         args.followers,
         args.hz,
@@ -247,6 +272,8 @@ async fn main() -> anyhow::Result<()> {
         rss_idle as f64 / 1024.0,
         rss_end as f64 / 1024.0,
         peak_rss.max(hwm) as f64 / 1024.0,
+        cpu_pct,
+        if args.web_arg.is_empty() { "(defaults)".to_string() } else { args.web_arg.join(" ") },
     );
     Ok(())
 }
