@@ -202,7 +202,9 @@ async fn a_mission_is_recorded_while_it_flies_and_when_it_is_over_and_shown_live
         let expected: Vec<Vec<u8>> = (0..steps).map(|k| wire::encode(&state(a, 5, k))).collect();
         assert_eq!(payloads[&raw_topic(a)], expected, "agent {a}'s raw payloads, in order");
     }
-    assert!(counts.get("/tf").is_some_and(|n| *n >= steps as usize), "{counts:?}");
+    // Decoded channels (decimated in mission time by the decoder): transforms and telemetry.
+    assert!(counts.get("/tf").is_some_and(|n| *n >= agents.len()), "{counts:?}");
+    assert!(counts.contains_key("/agent/2/telemetry"), "{counts:?}");
     assert!(!counts.contains_key(&raw_topic(9)), "the probe mission has its own file");
 
     // Over: after its linger the file is finished, with a summary, and holds the same states.
