@@ -133,10 +133,11 @@ pub async fn launch(
         ),
         None => None,
     };
-    let (feed, foxglove_addr) = match &options.foxglove {
+    let foxglove = match &options.foxglove {
         Some(f) => start_foxglove(f, &options.prefix, shutdown).await?,
-        None => (None, None),
+        None => None,
     };
+    let (feed, foxglove_addr) = foxglove.unzip();
     if recorder.is_some() || feed.is_some() {
         let (session, prefix, recorder) = (session.clone(), options.prefix.clone(), recorder.clone());
         tokio::spawn(async move {
@@ -156,18 +157,18 @@ pub async fn launch(
 }
 
 #[cfg(feature = "session")]
-/// Binds the Foxglove server and starts it with its feed; an optional address that cannot be
-/// bound leaves it off.
+/// Binds the Foxglove server and starts it with its feed (returned with the bound address);
+/// an optional address that cannot be bound leaves it off.
 async fn start_foxglove(
     f: &FoxgloveListen,
     prefix: &Prefix,
     shutdown: impl Future<Output = ()> + Send + 'static,
-) -> Result<(Option<tap::Outlet<Arc<tap::RawSample>>>, Option<std::net::SocketAddr>), LaunchError> {
+) -> Result<Option<(foxglove::feed::Feed, std::net::SocketAddr)>, LaunchError> {
     let listener = match tokio::net::TcpListener::bind(f.addr).await {
         Ok(l) => l,
         Err(e) if f.optional => {
             tracing::warn!(addr = %f.addr, error = %e, "foxglove server off: cannot listen");
-            return Ok((None, None));
+            return Ok(None);
         }
         Err(e) => return Err(LaunchError::Foxglove(f.addr, e)),
     };
@@ -176,5 +177,5 @@ async fn start_foxglove(
     let feed =
         foxglove::feed::start(prefix.clone(), publisher).map_err(|e| LaunchError::Foxglove(addr, e))?;
     tokio::spawn(foxglove::serve(listener, handle, shutdown));
-    Ok((Some(feed), Some(addr)))
+    Ok(Some((feed, addr)))
 }

@@ -17,6 +17,9 @@ use super::server::Publisher;
 use crate::recorder::{belongs, Belongs};
 use crate::tap::{Outlet, RawSample};
 
+/// The tap's side of the feed thread.
+pub type Feed = Outlet<Arc<RawSample>>;
+
 /// Samples queued for the feed before the tap starts dropping them.
 pub const QUEUE: usize = 16_384;
 
@@ -46,7 +49,7 @@ fn announced(sample: &RawSample) -> Option<u64> {
 }
 
 /// Starts the feed thread for `prefix`; it ends when every outlet is dropped.
-pub fn start(prefix: Prefix, mut publisher: Publisher) -> std::io::Result<Outlet<Arc<RawSample>>> {
+pub fn start(prefix: Prefix, mut publisher: Publisher) -> std::io::Result<Feed> {
     let (tx, rx) = mpsc::sync_channel::<Arc<RawSample>>(QUEUE);
     std::thread::Builder::new().name("foxglove-feed".into()).spawn(move || {
         let mut decoder = Decoder::new(prefix.clone(), DecoderConfig::default());

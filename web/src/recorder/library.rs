@@ -34,8 +34,8 @@ pub fn file_name(mission: u64, started_unix_ms: u64) -> String {
 #[must_use]
 pub fn parse_name(name: &str) -> Option<(u64, u64)> {
     let (mission, started) = name.strip_prefix("mission-")?.strip_suffix(".mcap")?.split_once('-')?;
-    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
-    (digits(mission) && digits(started)).then(|| Some((mission.parse().ok()?, started.parse().ok()?)))?
+    let number = |s: &str| s.bytes().all(|b| b.is_ascii_digit()).then(|| s.parse().ok()).flatten();
+    Some((number(mission)?, number(started)?))
 }
 
 /// One recording.
