@@ -110,15 +110,19 @@ fn summary_start(file: &[u8]) -> u64 {
     u64::from_le_bytes(file[body..body + 8].try_into().unwrap())
 }
 
-/// Messages per topic, and the raw payloads per topic in order.
-fn read(file: &[u8]) -> (BTreeMap<String, usize>, BTreeMap<String, Vec<Vec<u8>>>) {
+/// The payloads per topic, in order.
+fn read(file: &[u8]) -> BTreeMap<String, Vec<Vec<u8>>> {
     let mut reader = McapReader::new(file).unwrap();
-    let (mut counts, mut payloads) = (BTreeMap::new(), BTreeMap::<String, Vec<Vec<u8>>>::new());
+    let mut payloads = BTreeMap::<String, Vec<Vec<u8>>>::new();
     while let Some(m) = reader.next_message().unwrap() {
-        *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
         payloads.entry(m.channel.topic.clone()).or_default().push(m.data);
     }
-    (counts, payloads)
+    payloads
+}
+
+/// Messages per topic.
+fn per_topic(payloads: &BTreeMap<String, Vec<Vec<u8>>>) -> BTreeMap<String, usize> {
+    payloads.iter().map(|(t, p)| (t.clone(), p.len())).collect()
 }
 
 type Client = tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
@@ -188,7 +192,7 @@ async fn a_mission_is_recorded_while_it_flies_and_when_it_is_over_and_shown_live
         loop {
             let (status, file) = get(&w, "/api/missions/5/recording.mcap").await;
             assert_eq!(status, StatusCode::OK);
-            let (counts, _) = read(&file);
+            let counts = per_topic(&read(&file));
             if agents.iter().all(|a| counts.get(&raw_topic(*a)) == Some(&(steps as usize))) {
                 return file;
             }
@@ -197,7 +201,8 @@ async fn a_mission_is_recorded_while_it_flies_and_when_it_is_over_and_shown_live
     };
     let live = tokio::time::timeout(T, wait_for_states).await.expect("every state recorded");
     assert_eq!(summary_start(&live), 0, "a file still being written has no summary");
-    let (counts, payloads) = read(&live);
+    let payloads = read(&live);
+    let counts = per_topic(&payloads);
     for a in agents {
         let expected: Vec<Vec<u8>> = (0..steps).map(|k| wire::encode(&state(a, 5, k))).collect();
         assert_eq!(payloads[&raw_topic(a)], expected, "agent {a}'s raw payloads, in order");
@@ -220,7 +225,7 @@ async fn a_mission_is_recorded_while_it_flies_and_when_it_is_over_and_shown_live
     })
     .await
     .expect("the recording is finished after the mission");
-    let (counts, _) = read(&finished);
+    let counts = per_topic(&read(&finished));
     for a in agents {
         assert_eq!(counts[&raw_topic(a)], steps as usize);
     }
