@@ -109,6 +109,7 @@ fn patterns_have_the_documented_spelling() {
             "swarm/t1/presence/agent/*",
             "swarm/t1/presence/**",
             "swarm/*/agent/*/state",
+            "swarm/t1/**",
         ]
     );
 }
