@@ -256,9 +256,13 @@ async fn the_budget_deletes_the_oldest_recordings_first() {
     fake_recording(&newer, 600 << 10);
     let foreign = dir.join("notes.txt");
     std::fs::write(&foreign, "not a recording").unwrap();
+    // A recording killed before its header reached the disk.
+    let empty = dir.join(library::file_name(3, 3000));
+    std::fs::write(&empty, "").unwrap();
     let w = world(&dir, library::MIN_BUDGET_BYTES, false).await;
     assert!(!old.exists(), "the oldest recording goes first");
     assert!(newer.exists() && foreign.exists(), "the newer one and files that are not recordings stay");
+    assert!(!empty.exists(), "an empty recording is removed");
     assert_eq!(get(&w, "/api/missions/1/recording.mcap").await.0, StatusCode::NOT_FOUND);
     let (status, served) = get(&w, "/api/missions/2/recording.mcap").await;
     assert_eq!((status, served), (StatusCode::OK, std::fs::read(&newer).unwrap()));

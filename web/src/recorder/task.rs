@@ -130,6 +130,10 @@ fn scan(dir: &Path) -> std::io::Result<Vec<(u64, u64, u64)>> {
         };
         match seal::repair(&entry.path()) {
             Ok(Some(bytes)) => found.push((mission, started, bytes)),
+            // Named by us but killed before its header reached the disk: nothing to keep.
+            Ok(None) if seal::size(&entry.path()) < seal::MAGIC.len() as u64 => {
+                let _ = std::fs::remove_file(entry.path());
+            }
             Ok(None) => tracing::warn!(path = %entry.path().display(), "not an MCAP file; left alone"),
             Err(e) => tracing::warn!(path = %entry.path().display(), error = %e, "unreadable recording"),
         }
