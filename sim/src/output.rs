@@ -104,7 +104,15 @@ impl RunWriter {
         let figures = FigureSampler::new(roles, (FIGURE_PERIOD_S / spec.dt_s).round() as u64);
         let recorder =
             recorder.map(|make| make(spec, &staging)).transpose().map_err(|e| cleanup(io_at(&staging)(e)))?;
-        Ok(Self { dir: dir.to_path_buf(), staging, title: title.to_string(), log_path, log, figures, recorder })
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            staging,
+            title: title.to_string(),
+            log_path,
+            log,
+            figures,
+            recorder,
+        })
     }
 
     /// The observers every step of the run goes to.

@@ -177,8 +177,7 @@ fn fly_block(
                 .collect()
         }
     };
-    let mut observers: Vec<Vec<&mut dyn Observer>> =
-        writers.iter_mut().map(RunWriter::observers).collect();
+    let mut observers: Vec<Vec<&mut dyn Observer>> = writers.iter_mut().map(RunWriter::observers).collect();
     block.run_observed(&mut observers);
     drop(observers);
     writers.into_iter().zip(block.finish()).map(|(w, m)| w.finish(m)).collect()
@@ -423,8 +422,8 @@ mod tests {
         for (case, result) in cases.iter().zip(&got) {
             let spec = case_spec(case, &root).expect("spec");
             let dir = scalar.join(case.dir_name());
-            let want =
-                run_to_dir(&spec, &OutputOptions { log_hz: 5.0 }, &dir, &title(case)).expect("scalar run");
+            let want = crate::output::run_to_dir(&spec, &OutputOptions { log_hz: 5.0 }, &dir, &title(case))
+                .expect("scalar run");
             assert_eq!(serde_json::to_string(&result.metrics).ok(), serde_json::to_string(&want).ok());
             let mut files: Vec<_> =
                 std::fs::read_dir(&dir).expect("written").filter_map(Result::ok).collect();

@@ -160,6 +160,10 @@ function follow(id) {
   $("reform-fields").disabled = false;
   showEpoch(null, null);
   $("report-link").hidden = true;
+  // Recorded from its first sample: the link works while the mission flies, too.
+  $("recording-link").href = `/api/missions/${id}/recording.mcap`;
+  $("recording-link").dataset.mission = id;
+  $("recording-link").hidden = false;
   $("events").innerHTML = "";
   ui.dirty = true;
   // Joined during the mission: the header comes from the API now, not from the next event.
@@ -425,6 +429,19 @@ $("estop").addEventListener("click", estop);
 $("reform").addEventListener("click", reform);
 $("scenario").addEventListener("change", onScenarioChange);
 $("waypoints").addEventListener("input", () => { ui.dirty = true; });
+// With a token the download must carry it: a plain link cannot set Authorization.
+$("recording-link").addEventListener("click", async (ev) => {
+  if (!$("token").value.trim()) return;
+  ev.preventDefault();
+  const id = ev.currentTarget.dataset.mission;
+  const res = await fetch(`/api/missions/${id}/recording.mcap`, { headers: headers(false) });
+  if (!res.ok) return;
+  const url = URL.createObjectURL(await res.blob());
+  const a = Object.assign(document.createElement("a"), { href: url, download: `mission-${id}.mcap` });
+  a.click();
+  setTimeout(() => URL.revokeObjectURL(url), 10000);
+});
+
 const saved = localStorage.getItem("swarm-token");
 if (saved) $("token").value = saved;
 $("token").addEventListener("change", () => {

@@ -28,6 +28,7 @@ fn all_patterns(p: &Prefix) -> Vec<Pattern> {
         Pattern::AgentPresence { prefix: p.clone() },
         Pattern::AllPresence { prefix: p.clone() },
         Pattern::StatesEverywhere,
+        Pattern::Everything { prefix: p.clone() },
     ]
 }
 
@@ -108,6 +109,7 @@ fn patterns_have_the_documented_spelling() {
             "swarm/t1/presence/agent/*",
             "swarm/t1/presence/**",
             "swarm/*/agent/*/state",
+            "swarm/t1/**",
         ]
     );
 }
