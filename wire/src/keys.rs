@@ -222,6 +222,9 @@ pub enum Pattern {
     States { prefix: Prefix },
     /// `swarm/{prefix}/agent/*/ack`: every agent's tick acknowledgement under one prefix.
     Acks { prefix: Prefix },
+    /// `swarm/{prefix}/agent/*/assignment`: every agent's assignment under one prefix (a run
+    /// recorder, `tests/src/bin/lab-recorder.rs`).
+    Assignments { prefix: Prefix },
     /// `swarm/{prefix}/presence/agent/*`: every agent's liveliness token under one prefix.
     AgentPresence { prefix: Prefix },
     /// `swarm/{prefix}/presence/**`: agents' and the coordinator's liveliness tokens.
@@ -238,6 +241,7 @@ impl Pattern {
         match (self, key) {
             (Self::States { prefix }, Key::State { prefix: p, .. })
             | (Self::Acks { prefix }, Key::Ack { prefix: p, .. })
+            | (Self::Assignments { prefix }, Key::Assignment { prefix: p, .. })
             | (Self::AgentPresence { prefix }, Key::AgentPresence { prefix: p, .. })
             | (Self::AllPresence { prefix }, Key::AgentPresence { prefix: p, .. })
             | (Self::AllPresence { prefix }, Key::CoordinatorPresence { prefix: p }) => p == prefix,
@@ -258,6 +262,7 @@ impl fmt::Display for Pattern {
         match self {
             Self::States { prefix } => write!(f, "{ROOT}/{prefix}/agent/*/state"),
             Self::Acks { prefix } => write!(f, "{ROOT}/{prefix}/agent/*/ack"),
+            Self::Assignments { prefix } => write!(f, "{ROOT}/{prefix}/agent/*/assignment"),
             Self::AgentPresence { prefix } => write!(f, "{ROOT}/{prefix}/presence/agent/*"),
             Self::AllPresence { prefix } => write!(f, "{ROOT}/{prefix}/presence/**"),
             Self::StatesEverywhere => write!(f, "{ROOT}/*/agent/*/state"),

@@ -8,6 +8,13 @@
 //! A process may start from a zenoh configuration file named by `ZENOH_CONFIG` ([`CONFIG_ENV`],
 //! zenoh's own convention): the deployment uses it for TLS and user/password authentication
 //! (`deploy/zenoh-client-tls.json5`). Mode, endpoints and scouting are still set on top of it.
+//!
+//! Link lease: every configuration announces a lease of [`LINK_LEASE_MS`] (1 s) with
+//! [`LINK_KEEP_ALIVE`] (4) keep-alives in it, so a silent peer (a hung process, a pulled cable)
+//! is dropped about a second after its last message instead of after zenoh's default 10 s; its
+//! liveliness tokens go with it, which is how the coordinator notices a lost agent. Configured
+//! here, in one place; a deployment changes it by setting `transport/link/tx/lease` and
+//! `keep_alive` in its [`CONFIG_ENV`] file (a file value other than zenoh's default wins).
 
 use std::ffi::OsStr;
 use std::str::FromStr;
@@ -80,10 +87,27 @@ fn base(mode: &str) -> Result<Config, SessionError> {
     base_from(file_config()?, mode)
 }
 
+/// The link lease every configuration announces (ms); see the module documentation.
+pub const LINK_LEASE_MS: u64 = 1000;
+/// Keep-alive messages per [`LINK_LEASE_MS`]: one every 250 ms on an otherwise idle link.
+pub const LINK_KEEP_ALIVE: u32 = 4;
+
+const LEASE_KEY: &str = "transport/link/tx/lease";
+const KEEP_ALIVE_KEY: &str = "transport/link/tx/keep_alive";
+
 fn base_from(mut config: Config, mode: &str) -> Result<Config, SessionError> {
     set(&mut config, "mode", &format!("{mode:?}"))?;
     set(&mut config, "scouting/multicast/enabled", "false")?;
     set(&mut config, "scouting/gossip/enabled", "false")?;
+    // Only where the file kept zenoh's defaults: a deployment's own lease wins.
+    let zenoh_default = Config::default();
+    for (key, value) in
+        [(LEASE_KEY, LINK_LEASE_MS.to_string()), (KEEP_ALIVE_KEY, LINK_KEEP_ALIVE.to_string())]
+    {
+        if config.get_json(key).ok() == zenoh_default.get_json(key).ok() {
+            set(&mut config, key, &value)?;
+        }
+    }
     Ok(config)
 }
 
@@ -153,12 +177,15 @@ pub fn secure_router_json(router: &SecureRouter) -> Result<String, SessionError>
     let file = |name: &str| format!("{}/{name}", router.tls_dir.trim_end_matches('/'));
     let listen: Vec<String> = serde_json::from_str(&endpoint_list(&router.listen)?)
         .map_err(|e| SessionError::Config { key: "listen/endpoints".into(), reason: e.to_string() })?;
-    let mut transport = serde_json::json!({ "link": { "tls": {
-        "root_ca_certificate": file("ca.pem"),
-        "listen_certificate": file("router.pem"),
-        "listen_private_key": file("router-key.pem"),
-        "enable_mtls": router.credential == Credential::CertCommonName,
-    } } });
+    let mut transport = serde_json::json!({ "link": {
+        "tx": { "lease": LINK_LEASE_MS, "keep_alive": LINK_KEEP_ALIVE },
+        "tls": {
+            "root_ca_certificate": file("ca.pem"),
+            "listen_certificate": file("router.pem"),
+            "listen_private_key": file("router-key.pem"),
+            "enable_mtls": router.credential == Credential::CertCommonName,
+        },
+    } });
     if router.credential == Credential::Username {
         transport["auth"] = serde_json::json!({ "usrpwd": { "dictionary_file": file("users.txt") } });
     }
@@ -316,6 +343,25 @@ mod tests {
     }
 
     #[test]
+    fn every_config_announces_a_one_second_lease_with_four_keep_alives() {
+        let client = client_config(&["tcp/127.0.0.1:7447".into()]).expect("client");
+        let router = router_config(&["tcp/127.0.0.1:0".into()], &[]).expect("router");
+        for config in [client, router] {
+            assert_eq!(config.get_json(LEASE_KEY).expect("key"), "1000");
+            assert_eq!(config.get_json(KEEP_ALIVE_KEY).expect("key"), "4");
+        }
+        assert_ne!(Config::default().get_json(LEASE_KEY).expect("key"), "1000", "not zenoh's default");
+    }
+
+    #[test]
+    fn a_config_file_may_set_its_own_lease() {
+        let file = Config::from_json5("{ transport: { link: { tx: { lease: 3000 } } } }").expect("parses");
+        let config = client_config_from(file, &["tcp/127.0.0.1:7447".into()]).expect("client");
+        assert_eq!(config.get_json(LEASE_KEY).expect("key"), "3000");
+        assert_eq!(config.get_json(KEEP_ALIVE_KEY).expect("key"), "4", "the keep-alive still ours");
+    }
+
+    #[test]
     fn a_config_file_is_the_base_and_scouting_stays_off() {
         let path = std::env::temp_dir().join(format!("wire-session-{}.json5", std::process::id()));
         std::fs::write(&path, r#"{ scouting: { multicast: { enabled: true } }, transport: { auth: { usrpwd: { user: "u", password: "p" } } } }"#).expect("write");
@@ -348,6 +394,7 @@ mod tests {
                 "\"/etc/zenoh/certs/router.pem\""
             );
             assert_eq!(config.get_json("scouting/multicast/enabled").expect("key"), "false");
+            assert_eq!(config.get_json(LEASE_KEY).expect("key"), "1000", "zenohd announces ours too");
         }
         let open = router_config(&["tcp/127.0.0.1:0".into()], &[]).expect("router");
         assert!(!access_control_enabled(&open), "the plain router is open");

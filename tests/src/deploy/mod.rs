@@ -4,8 +4,15 @@
 //! - [`binary`]: the real binaries of the system, built once per test binary.
 //! - [`deploy_dir`], [`gen_certs`]: the `deploy/` directory and its certificate script.
 //! - [`netns`]: network namespaces as hosts joined by veth links ([`netns::Lab`]).
+//! - [`faults`]: faults of a lab: netem impairments, cut and healed links, signals, restarts.
+//! - [`record`], [`invariants`]: the run recorder's JSON lines and the checks and timings on them.
+//! - [`scenarios`]: the fault scenarios of RELIABILITY.md in a lab with the whole system.
 
+pub mod faults;
+pub mod invariants;
 pub mod netns;
+pub mod record;
+pub mod scenarios;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

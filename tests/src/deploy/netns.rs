@@ -3,7 +3,8 @@
 //! A [`Lab`] is a star of namespaces: one hub namespace holds a bridge (the network's switch)
 //! with the address `10.77.0.1/24`, and every host namespace is joined to it by its own veth
 //! link (`eth0` in the host, `v<n>` on the bridge). Processes run inside a host with
-//! `ip netns exec`; [`Lab::cut`] takes a host's link down as a pulled cable would.
+//! `ip netns exec`; [`Lab::cut`] takes a host's link down as a pulled cable would. The other
+//! faults (netem impairments, heal, signals, restarts) are in [`super::faults`].
 //!
 //! The addresses live only inside the lab's namespaces, so concurrent labs never clash;
 //! namespace names carry the test's pid and a counter. Dropping the lab kills its processes
@@ -40,7 +41,7 @@ pub fn unavailable() -> Option<String> {
 }
 
 /// Runs `ip ARGS`, panicking with its stderr on failure.
-fn ip(args: &[&str]) {
+pub(crate) fn ip(args: &[&str]) {
     let out = Command::new("ip").args(args).output().unwrap_or_else(|e| panic!("ip {}: {e}", args.join(" ")));
     assert!(out.status.success(), "ip {} failed: {}", args.join(" "), String::from_utf8_lossy(&out.stderr));
 }
@@ -53,7 +54,19 @@ pub struct Host {
     /// Its address on the lab network.
     pub addr: Ipv4Addr,
     /// Its link's end on the bridge, in the hub namespace.
-    hub_end: String,
+    pub(crate) hub_end: String,
+}
+
+/// A process of the lab and how it was started, so that it can be started again
+/// ([`Lab::restart`](super::faults)) with its output going on into the same [`Lines`].
+pub(crate) struct LabProcess {
+    pub(crate) name: String,
+    pub(crate) host: String,
+    pub(crate) program: std::path::PathBuf,
+    pub(crate) args: Vec<String>,
+    pub(crate) env: Vec<(String, String)>,
+    pub(crate) lines: Lines,
+    pub(crate) child: Child,
 }
 
 /// Output lines of a lab process (stdout), shared with the thread that reads them.
@@ -69,7 +82,9 @@ pub struct Lab {
     pub hub: Host,
     pub hosts: BTreeMap<String, Host>,
     namespaces: Vec<String>,
-    children: Vec<(String, Child)>,
+    pub(crate) children: Vec<LabProcess>,
+    /// Every fault injected, in order (see [`super::faults::Fault`]).
+    pub(crate) faults: Mutex<Vec<super::faults::Fault>>,
 }
 
 impl Lab {
@@ -78,8 +93,13 @@ impl Lab {
         static N: AtomicU32 = AtomicU32::new(0);
         let run = format!("swl{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed));
         let hub = Host { netns: format!("{run}-hub"), addr: HUB_ADDR, hub_end: String::new() };
-        let mut lab =
-            Self { hub: hub.clone(), hosts: BTreeMap::new(), namespaces: Vec::new(), children: Vec::new() };
+        let mut lab = Self {
+            hub: hub.clone(),
+            hosts: BTreeMap::new(),
+            namespaces: Vec::new(),
+            children: Vec::new(),
+            faults: Mutex::default(),
+        };
         ip(&["netns", "add", &hub.netns]);
         lab.namespaces.push(hub.netns.clone());
         ip(&["-n", &hub.netns, "link", "set", "lo", "up"]);
@@ -147,20 +167,47 @@ impl Lab {
         args: &[String],
         env: &[(&str, &str)],
     ) -> Lines {
+        let lines: Lines = Arc::default();
+        let process = LabProcess {
+            name: name.to_string(),
+            host: host.to_string(),
+            program: program.to_path_buf(),
+            args: args.to_vec(),
+            env: env.iter().map(|(k, v)| ((*k).to_string(), (*v).to_string())).collect(),
+            child: self.start(name, host, program, args, env, lines.clone()),
+            lines: lines.clone(),
+        };
+        self.children.push(process);
+        lines
+    }
+
+    /// Starts one process whose stdout lines go to `sink`.
+    pub(crate) fn start(
+        &self,
+        name: &str,
+        host: &str,
+        program: &Path,
+        args: &[String],
+        env: &[(&str, &str)],
+        sink: Lines,
+    ) -> Child {
         let mut child = self
             .command(host, program, args, env)
             .stdout(Stdio::piped())
             .spawn()
             .unwrap_or_else(|e| panic!("starting {name} ({}): {e}", program.display()));
-        let lines: Lines = Arc::default();
-        let (sink, stdout) = (lines.clone(), child.stdout.take().expect("piped stdout"));
+        let stdout = child.stdout.take().expect("piped stdout");
         std::thread::spawn(move || {
             for line in BufReader::new(stdout).lines().map_while(Result::ok) {
                 sink.lock().unwrap_or_else(PoisonError::into_inner).push(line);
             }
         });
-        self.children.push((name.to_string(), child));
-        lines
+        child
+    }
+
+    /// The process started as `name`.
+    pub(crate) fn process(&mut self, name: &str) -> &mut LabProcess {
+        self.children.iter_mut().find(|p| p.name == name).unwrap_or_else(|| panic!("no process {name}"))
     }
 
     /// Runs `program` inside `host` to completion, killed after `timeout`.
@@ -178,14 +225,15 @@ impl Lab {
     }
 
     /// Takes `host`'s link down at the bridge: the host is cut off, its processes keep running.
+    /// [`Lab::heal`](super::faults) brings it back.
     pub fn cut(&self, host: &str) {
         ip(&["-n", &self.hub.netns, "link", "set", &self.host(host).hub_end, "down"]);
+        self.record(super::faults::FaultKind::Cut, host);
     }
 
     /// Sends SIGTERM to the process started as `name` and waits up to `timeout` for its exit.
     pub fn terminate(&mut self, name: &str, timeout: Duration) -> Option<ExitStatus> {
-        let (_, child) =
-            self.children.iter_mut().find(|(n, _)| n == name).unwrap_or_else(|| panic!("no process {name}"));
+        let child = &mut self.process(name).child;
         let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
         let deadline = Instant::now() + timeout;
         while Instant::now() < deadline {
@@ -200,9 +248,10 @@ impl Lab {
 
 impl Drop for Lab {
     fn drop(&mut self) {
-        for (_, child) in &mut self.children {
-            let _ = child.kill();
-            let _ = child.wait();
+        for p in &mut self.children {
+            // SIGKILL, which also ends a process left stopped by a fault.
+            let _ = p.child.kill();
+            let _ = p.child.wait();
         }
         // Deleting a namespace destroys its interfaces, and a veth dies with either end.
         for ns in self.namespaces.iter().rev() {

@@ -25,6 +25,7 @@ fn all_patterns(p: &Prefix) -> Vec<Pattern> {
     vec![
         Pattern::States { prefix: p.clone() },
         Pattern::Acks { prefix: p.clone() },
+        Pattern::Assignments { prefix: p.clone() },
         Pattern::AgentPresence { prefix: p.clone() },
         Pattern::AllPresence { prefix: p.clone() },
         Pattern::StatesEverywhere,
