@@ -237,6 +237,8 @@ struct Seen {
     time_s: f64,
     p: Vector3<f64>,
     v: Vector3<f64>,
+    /// When it arrived (an isolated leader hears nobody: [`Neighbours::last_heard`]).
+    arrived: Instant,
 }
 
 /// The newest state of every other agent, written by the zenoh callback of every state of
@@ -269,6 +271,7 @@ impl Neighbours {
             time_s: state.time_s,
             p: Vector3::new(s[0], s[1], s[2]),
             v: Vector3::new(s[3], s[4], s[5]),
+            arrived: Instant::now(),
         };
         let mut map = self.lock();
         if map.len() >= MAX_NEIGHBOURS && !map.contains_key(&state.agent) {
@@ -278,6 +281,11 @@ impl Neighbours {
             }
         }
         map.insert(state.agent, seen);
+    }
+
+    /// When the newest state of another agent flying `mission` arrived; `None` before any.
+    pub fn last_heard(&self, mission: u64) -> Option<Instant> {
+        self.lock().values().filter(|s| s.mission == mission).map(|s| s.arrived).max()
     }
 
     /// The neighbours flying `mission` near mission time `t_s`, moved to `t_s` at their
@@ -463,6 +471,19 @@ mod tests {
         assert_eq!(seen.len(), 1, "not itself, not too old, not another mission");
         assert_eq!(seen[0].agent, AgentId(1));
         assert!((seen[0].p[0] - 0.1).abs() < 1e-12, "moved on for 50 ms at 2 m/s");
+    }
+
+    #[test]
+    fn the_last_heard_neighbour_is_per_mission_and_never_oneself() {
+        let n = Neighbours::new(AgentId(9));
+        let s = state(1, 0);
+        assert_eq!(n.last_heard(s.mission), None, "nobody heard yet");
+        n.offer(&AgentState { agent: AgentId(9), ..s.clone() });
+        assert_eq!(n.last_heard(s.mission), None, "its own state does not count");
+        let before = Instant::now();
+        n.offer(&s);
+        assert!(n.last_heard(s.mission).is_some_and(|t| t >= before));
+        assert_eq!(n.last_heard(s.mission + 1), None, "another mission's agents do not count");
     }
 
     #[test]

@@ -9,6 +9,12 @@
 //! epoch (an `Assignment` to every member and a `LeaderChanged` event). A lost follower is only
 //! dropped: the others keep flying unchanged.
 //!
+//! Return rule: a lost member that is back in the roster and reports a state of the running
+//! (realtime) mission under an older epoch, e.g. a leader that hung or was cut off for longer
+//! than the lease and was replaced, is readmitted as the last follower under a new epoch (an
+//! `Assignment` to every member and a `FormationChanged` event), so that it stops leading the
+//! superseded epoch and one epoch is in force again.
+//!
 //! Reform rule (`MissionRequest::Reform`, [`crate::plan::reform`]): only the members of an
 //! active mission take part. A requested leader must be a live member. The new formation (or
 //! the current one) is laid out under a new epoch: an `Assignment` to every member,
@@ -225,10 +231,19 @@ impl Core {
             e.last_seen = Some(now);
             e.last = Some((s.mission, s.epoch, s.mode));
         }
+        let in_roster = self.roster.contains_key(&s.agent);
         let Some(m) = self.mission.as_mut().filter(|m| m.is_active() && m.id == s.mission) else {
             return self.learn(now, s);
         };
         m.observe(s);
+        let returning = m.lifecycle == Lifecycle::Running
+            && in_roster
+            && s.epoch < m.epoch
+            && m.role_of(s.agent) == Role::Unassigned
+            && matches!(s.mode, Mode::Flying | Mode::Hold);
+        if returning {
+            return self.readmit(now, s.agent);
+        }
         match (m.lifecycle, m.clock()) {
             (Lifecycle::Assigning, _) if s.mode == Mode::Waiting => self.maybe_run(now),
             (Lifecycle::Running, ClockMode::Realtime) if s.mode == Mode::Done => self.maybe_complete(now),

@@ -448,3 +448,47 @@ fn an_adopted_mission_completes_when_its_members_are_done() {
     core.handle_state(now + ADOPT_GIVE_UP, &state(2, 43, 3, Mode::Hold, Role::Follower, 200));
     assert!(core.mission().is_none(), "and not tried again");
 }
+
+#[test]
+fn a_replaced_leader_that_comes_back_is_readmitted_as_a_follower_under_a_new_epoch() {
+    let mut h = Harness::new(4, config());
+    let mission = h.running(3, ClockMode::Realtime);
+    h.actions();
+    h.core.handle_presence(h.now, AgentId(1), false);
+    h.actions();
+    // Back: its liveliness returns, then its state of the old epoch, still leading.
+    h.core.handle_presence(h.now, AgentId(1), true);
+    assert_eq!(
+        events(&h.actions()),
+        vec![EventKind::AgentJoined(AgentId(1))],
+        "joining alone changes nothing"
+    );
+    h.core.handle_state(h.now, &state(1, mission, 1, Mode::Flying, Role::Leader, 9000));
+    let actions = h.actions();
+    let a = assignments(&actions);
+    assert_eq!(a.len(), 4, "every member, the returning one included: {a:?}");
+    assert!(a.iter().all(|a| a.epoch == 3), "{a:?}");
+    let back = a.iter().find(|a| a.agent == AgentId(1)).expect("the returning agent");
+    assert_eq!((back.role, back.leader), (Role::Follower, AgentId(2)));
+    let changed = events(&actions);
+    let [EventKind::FormationChanged { leader, followers }] = changed.as_slice() else {
+        panic!("one FormationChanged: {actions:?}")
+    };
+    assert_eq!(
+        (*leader, followers.len(), followers.last()),
+        (AgentId(2), 3, Some(&AgentId(1))),
+        "the last follower"
+    );
+    // Once readmitted, its states of the old epoch (until it takes the new one) change nothing.
+    h.core.handle_state(h.now, &state(1, mission, 1, Mode::Flying, Role::Leader, 9010));
+    assert!(assignments(&h.actions()).is_empty());
+    // A lockstep member is not readmitted: its clock went on without it.
+    let mut h = Harness::new(3, config());
+    let mission = h.running(2, ClockMode::Lockstep);
+    h.actions();
+    h.core.handle_presence(h.now, AgentId(1), false);
+    h.core.handle_presence(h.now, AgentId(1), true);
+    h.actions();
+    h.core.handle_state(h.now, &state(1, mission, 1, Mode::Flying, Role::Leader, 9000));
+    assert!(assignments(&h.actions()).is_empty());
+}

@@ -28,10 +28,13 @@ use wire::{
     MissionRequest, MissionSpec, Prefix,
 };
 
-/// `target/debug` of this build, from the test executable's path (`target/debug/deps/x`).
+/// `target/debug` of this build, from the executable's path: `target/debug/deps/x` for a test,
+/// `target/debug/x` for a binary of this crate (`chaos`).
 fn target_dir() -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable path");
-    exe.parent().and_then(|deps| deps.parent()).expect("target/debug").to_path_buf()
+    let exe = std::env::current_exe().expect("executable path");
+    let dir = exe.parent().expect("target/debug");
+    if dir.file_name().is_some_and(|n| n == "deps") { dir.parent().expect("target/debug") } else { dir }
+        .to_path_buf()
 }
 
 /// The path of a binary of the workspace, built (once per test binary) with the cargo that

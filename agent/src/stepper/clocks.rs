@@ -114,7 +114,12 @@ impl<S: Sink> Stepper<S> {
             if elapsed - f.next_k as f64 * dt > 2.0 * period {
                 self.missed += 1;
             }
-            let target = if f.is_follower() { self.realtime_target(&mut f, now) } else { None };
+            let target = if f.is_follower() {
+                self.realtime_target(&mut f, now)
+            } else {
+                self.realtime_isolation(&mut f, now);
+                None
+            };
             for k in f.next_k..due {
                 if self.fault_exit(&f) || !f.machine.is_stepping() {
                     break;
@@ -127,6 +132,18 @@ impl<S: Sink> Stepper<S> {
             }
         }
         self.flight = Some(f);
+    }
+
+    /// A realtime leader that heard from members of its mission and then hears nobody for
+    /// `leader_timeout_ms` is cut off (its link is down): it holds where it is, and lands
+    /// after `land_after_ms`, as a follower of a stale leader does. Flying on along the
+    /// reference would take it where the coordinator, which lost it, sends the new leader.
+    pub(super) fn realtime_isolation(&mut self, f: &mut Flight, now: Instant) {
+        let Some(heard) = self.neighbours.last_heard(f.plan.assignment.mission) else { return };
+        let timeout = Duration::from_millis(u64::from(f.plan.assignment.leader_timeout_ms));
+        let state = f.agent.vehicle.state;
+        f.machine.handle_leader(f.now_s(), &state, now.saturating_duration_since(heard) > timeout);
+        self.events(f);
     }
 
     /// Realtime follower target for one wake; tells the mode machine whether the leader's

@@ -1,5 +1,5 @@
-//! New epochs of a running mission: re-election after a leader loss, reform on request, and
-//! the reshape both share (the rules are in the module docs of [`super`]).
+//! New epochs of a running mission: re-election after a leader loss, reform on request, a lost
+//! member's return, and the reshape they share (the rules are in the module docs of [`super`]).
 
 use std::time::Instant;
 
@@ -36,6 +36,33 @@ impl Core {
         self.assign_all();
         self.publish(now, EventKind::LeaderChanged { old: Some(old), new });
         self.advance(now);
+    }
+
+    /// A member that was lost (its liveliness went: a hung process, a cut link) and is back
+    /// still flies the epoch it was lost in; a returning leader would go on leading it. It is
+    /// readmitted as the last follower under a new epoch, so that one epoch is in force again.
+    /// Its slot is new and it is far from it (a leader was flying the reference), so this
+    /// epoch flies without a transition. Realtime missions with a known formation only: a
+    /// lockstep member's clock went on without it, an adopted mission cannot be re-planned.
+    pub(super) fn readmit(&mut self, now: Instant, agent: AgentId) {
+        let Some(m) = self.mission.as_ref().filter(|m| m.clock() == ClockMode::Realtime) else { return };
+        let Some(plan) = &m.plan else { return };
+        let mut others = m.followers.clone();
+        others.push(agent);
+        let geometries = match geometries_for(&plan.spec.formation, &plan.scenario, others.len()) {
+            Ok(g) => g,
+            Err(reason) => {
+                tracing::warn!(%agent, %reason, "a returning member cannot be readmitted");
+                return;
+            }
+        };
+        let leader = m.leader;
+        tracing::info!(%agent, "a lost member is back: readmitted as a follower under a new epoch");
+        self.reshape(now, leader, others, geometries);
+        let Some(m) = self.mission.as_ref() else { return };
+        let followers = m.followers.clone();
+        self.assign_all();
+        self.publish(now, EventKind::FormationChanged { leader, followers });
     }
 
     pub(super) fn reform(

@@ -89,6 +89,8 @@ fn main() -> Result<()> {
         }
         summary(&what, &outcomes)
     };
+    // The lab goes before the exit: `exit` runs no destructors, the namespaces would stay.
+    drop(fleet);
     if broken > 0 {
         std::process::exit(1);
     }

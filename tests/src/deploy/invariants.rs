@@ -49,8 +49,9 @@ pub fn one_leader_per_epoch(log: &[Record]) -> Vec<Violation> {
     out
 }
 
-/// Never two agents leading the same mission at once under the same epoch ("at once": both
-/// newest states saying so are at most [`LEADING_FRESH_US`] old). An agent leading under an
+/// Never two agents leading the same mission at once under the same epoch ("leading": a state
+/// in `Flying` as the leader; "at once": both newest states saying so are at most
+/// [`LEADING_FRESH_US`] old). An agent leading under an
 /// epoch older than the newest one assigned (a leader that was stopped or cut off and came
 /// back) may do so for at most `superseded_max_us`, the time it has to take the new epoch.
 #[must_use]
@@ -72,7 +73,8 @@ pub fn never_two_leading(log: &[Record], superseded_max_us: u64) -> Vec<Violatio
             }
             Payload::State(s) => {
                 let agents = leading.entry(s.mission).or_default();
-                if s.role != Role::Leader {
+                // A holding or landed leader flies nobody's reference: it does not lead.
+                if s.role != Role::Leader || s.mode != Mode::Flying {
                     agents.remove(&s.agent);
                     superseded_since.remove(&(s.mission, s.agent));
                     continue;
@@ -292,23 +294,31 @@ pub fn all_held(log: &[Record], followers: &[AgentId], from_us: u64) -> Option<u
 }
 
 /// The first state of `agent` at or after `from_us` that no longer leads an epoch older than
-/// `epoch` (it took `epoch` or a later one, or follows): when the old leader took the new epoch.
+/// `epoch` (it took `epoch` or a later one, follows, or holds or lands as a cut-off leader
+/// does): when the old leader gave up the old epoch.
 #[must_use]
 pub fn took_epoch(log: &[Record], agent: AgentId, epoch: u64, from_us: u64) -> Option<u64> {
     first_after(log, from_us, |r| {
-        r.state().is_some_and(|s| s.agent == agent && (s.epoch >= epoch || s.role != Role::Leader))
+        r.state().is_some_and(|s| {
+            s.agent == agent && (s.epoch >= epoch || s.role != Role::Leader || s.mode != Mode::Flying)
+        })
     })
 }
 
-/// From when on (at or after `from_us`) every state of `mission` carries one and the same
-/// epoch, up to `to_us`: the arrival just after the last state of another epoch (`from_us`
-/// when there was none). `None` when there are no states in the interval.
+/// From when on (at or after `from_us`) every state of `mission` in flight (`Flying` or
+/// `Hold`; a landed agent is out of it) carries one and the same epoch, up to `to_us`: the
+/// arrival just after the last state of another epoch (`from_us` when there was none). `None`
+/// when there are no such states in the interval.
 #[must_use]
 pub fn one_epoch_from(log: &[Record], mission: u64, from_us: u64, to_us: u64) -> Option<u64> {
     let states: Vec<(u64, u64)> = log
         .iter()
         .filter(|r| r.t_us >= from_us && r.t_us < to_us)
-        .filter_map(|r| r.state().filter(|s| s.mission == mission).map(|s| (r.t_us, s.epoch)))
+        .filter_map(|r| {
+            let s =
+                r.state().filter(|s| s.mission == mission && matches!(s.mode, Mode::Flying | Mode::Hold))?;
+            Some((r.t_us, s.epoch))
+        })
         .collect();
     let last_epoch = states.last()?.1;
     Some(states.iter().rev().find(|(_, e)| *e != last_epoch).map_or(from_us, |(t, _)| t + 1))

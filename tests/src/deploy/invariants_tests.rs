@@ -210,3 +210,18 @@ fn records_round_trip_through_their_json_lines() {
     let parsed = super::super::record::parse(&lines);
     assert_eq!(parsed, vec![log[1].clone(), log[0].clone()], "sorted by arrival");
 }
+
+#[test]
+fn a_cut_off_leader_that_holds_or_lands_no_longer_leads() {
+    let mut log = flight(100);
+    log.push(assignment(1200, 2, 2, Role::Leader));
+    log.extend((1210..3000).step_by(10).map(|t| state(t, 2, 2, Role::Leader, Mode::Flying)));
+    // Old leader 1, cut off, holds and then lands still under epoch 1 for 1.5 s.
+    log.extend((1300..2800).step_by(10).map(|t| state(t, 1, 1, Role::Leader, Mode::Hold)));
+    log.push(state(2900, 1, 1, Role::Leader, Mode::Landed));
+    log.sort_by_key(|r| r.t_us);
+    assert_eq!(never_two_leading(&log, 500 * MS), []);
+    assert_eq!(took_epoch(&log, AgentId(1), 2, 1300 * MS), Some(1300 * MS));
+    // The landed one is out of the flight: epoch 2 alone is in force.
+    assert_eq!(one_epoch_from(&log, 1, 2850 * MS, 3000 * MS), Some(2850 * MS));
+}
