@@ -148,7 +148,7 @@ pub enum Command {
 
 /// Every acknowledged command took effect: an accepted start flies (a state of the mission in
 /// `Flying`), an acknowledged stop ends it (its `Completed` or `Aborted` event), a reform changes the
-/// formation (its `FormationChanged` event); and no mission flies that no accepted start
+/// formation (its `FormationChanged` event); and no mission is assigned that no accepted start
 /// asked for (a client's retry must not start a second one).
 #[must_use]
 pub fn commands_applied(log: &[Record], commands: &[(u64, Command)]) -> Vec<Violation> {
@@ -182,12 +182,19 @@ pub fn commands_applied(log: &[Record], commands: &[(u64, Command)]) -> Vec<Viol
             out.push(Violation { at_us: *at_us, what });
         }
     }
-    let flown: BTreeSet<u64> =
-        log.iter().filter_map(|r| r.state()).map(|s| s.mission).filter(|m| *m > 0).collect();
+    // By assignments, not states: an agent still reports the mission it flew last (landed or
+    // done) after a new recording began, but only a start makes the coordinator assign.
+    let assigned = |r: &Record| match &r.what {
+        Payload::Assignment(a) => Some(a.mission),
+        _ => None,
+    };
+    let flown: BTreeSet<u64> = log.iter().filter_map(assigned).collect();
     for mission in flown.difference(&started) {
-        let at_us =
-            log.iter().find(|r| r.state().is_some_and(|s| s.mission == *mission)).map_or(0, |r| r.t_us);
-        out.push(Violation { at_us, what: format!("mission {mission} flew without an accepted start") });
+        let at_us = log.iter().find(|r| assigned(r) == Some(*mission)).map_or(0, |r| r.t_us);
+        out.push(Violation {
+            at_us,
+            what: format!("mission {mission} was assigned without an accepted start"),
+        });
     }
     out
 }
@@ -250,6 +257,25 @@ pub fn formation_error(log: &[Record], from_us: u64, to_us: u64) -> Option<Error
         #[allow(clippy::cast_precision_loss)] // fewer than 2^52 samples
         rms_m: (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt(),
     })
+}
+
+/// The largest distance (m) of a leader flying in `[from_us, to_us)` from its reference
+/// position `reference(time_s)` (the scenario's path): how far it drifted off its path.
+pub fn leader_path_error(
+    log: &[Record],
+    from_us: u64,
+    to_us: u64,
+    reference: impl Fn(f64) -> [f64; 3],
+) -> Option<f64> {
+    log.iter()
+        .filter(|r| r.t_us >= from_us && r.t_us < to_us)
+        .filter_map(|r| r.state())
+        .filter(|s| s.role == Role::Leader && s.mode == Mode::Flying)
+        .map(|s| {
+            let p = reference(s.time_s);
+            ((p[0] - s.state[0]).powi(2) + (p[1] - s.state[1]).powi(2) + (p[2] - s.state[2]).powi(2)).sqrt()
+        })
+        .reduce(f64::max)
 }
 
 /// The first record at or after `from_us` that `pred` accepts: its arrival.

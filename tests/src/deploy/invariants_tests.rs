@@ -190,6 +190,10 @@ fn the_timings_read_the_times_they_name() {
     assert_eq!(took_epoch(&log, AgentId(1), 2, 2250 * MS), Some(2400 * MS));
     assert_eq!(one_epoch_from(&log, 1, 2000 * MS, 3000 * MS), Some(2300 * MS + 1));
     assert_eq!(all_joined(&log, &[AgentId(1)], at), Some(2600 * MS));
+    // Leader 1 sits at x = 1: 1 m off a reference at the origin, on a reference at x = 1.
+    assert_eq!(leader_path_error(&log, 0, 1000 * MS, |_| [0.0, 0.0, 1.0]), Some(1.0));
+    assert_eq!(leader_path_error(&log, 0, 1000 * MS, |_| [1.0, 0.0, 1.0]), Some(0.0));
+    assert_eq!(leader_path_error(&log, 5000 * MS, 6000 * MS, |_| [0.0; 3]), None);
     let e = formation_error(&log, 0, 3000 * MS).expect("samples");
     assert!((e.max_m - 0.05).abs() < 1e-12 && e.samples == 99 + 1, "{e:?}");
 }

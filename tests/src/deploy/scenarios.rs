@@ -287,7 +287,8 @@ fn completion_seen(log: &[Record], mission: u64) -> bool {
 
 /// Figure 3: the coordinator is killed (SIGKILL) for `down_s`, then restarted; the client
 /// retries its start after the restart, which must find the running mission and not start a
-/// second. Values: `drift_m` (max formation error while it is down), `roster_ms` (restart to
+/// second. Values: `drift_m` (max follower formation error while it is down),
+/// `leader_drift_m` (max distance of the leader from its path meanwhile), `roster_ms` (restart to
 /// every agent joined again), `leader_role_lost` (1 if the leader stopped leading meanwhile).
 pub fn coordinator_killed(fleet: &mut FleetLab, down_s: f64, fault_at_s: f64) -> Outcome {
     let duration_s = fault_at_s + down_s + 10.0;
@@ -317,7 +318,13 @@ pub fn coordinator_killed(fleet: &mut FleetLab, down_s: f64, fault_at_s: f64) ->
         std::thread::sleep(Duration::from_millis(200));
     }
     let log = fleet.log();
-    out.set("drift_m", inv::formation_error(&log, t0, t1).map(|e| e.max_m).or(Some(f64::INFINITY)));
+    out.set("drift_m", inv::formation_error(&log, t0, t1).map(|e| e.max_m));
+    let path = sim::scenario::Scenario::named("path1").expect("path1").reference;
+    let reference = |t_s: f64| {
+        let p = path.sample(t_s).p;
+        [p[0], p[1], p[2]]
+    };
+    out.set("leader_drift_m", inv::leader_path_error(&log, t0, t1, reference));
     let ids: Vec<AgentId> = fleet.agents.iter().map(|a| AgentId(*a)).collect();
     out.set("roster_ms", inv::all_joined(&log, &ids, t1).map(|t| ms(t1, t)));
     let led_throughout = log
