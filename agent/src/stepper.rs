@@ -172,6 +172,11 @@ pub struct Stepper<S: Sink> {
     missed: u64,
     leader_age_ms: Option<u32>,
     last_heartbeat: Option<Instant>,
+    /// The last realtime wake, and since when this agent has woken without a stall (longer
+    /// than two exchange periods between wakes: the process itself stood still, e.g. it was
+    /// stopped). An isolated leader is one that heard nobody while it ran.
+    last_wake: Option<Instant>,
+    awake_since: Option<Instant>,
 }
 
 impl<S: Sink> Stepper<S> {
@@ -193,6 +198,8 @@ impl<S: Sink> Stepper<S> {
             missed: 0,
             leader_age_ms: None,
             last_heartbeat: None,
+            last_wake: None,
+            awake_since: None,
         }
     }
 

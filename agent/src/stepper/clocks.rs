@@ -138,8 +138,19 @@ impl<S: Sink> Stepper<S> {
     /// `leader_timeout_ms` is cut off (its link is down): it holds where it is, and lands
     /// after `land_after_ms`, as a follower of a stale leader does. Flying on along the
     /// reference would take it where the coordinator, which lost it, sends the new leader.
+    ///
+    /// Silence that began while the process itself stood still (stopped, starved of CPU) is
+    /// its own stall, not a cut link: it counts from the first wake after it, so that a
+    /// continued leader does not catch up a whole stop in a hold (and land) before it hears
+    /// the others again.
     pub(super) fn realtime_isolation(&mut self, f: &mut Flight, now: Instant) {
+        let period = Duration::from_secs_f64(f.plan.publish_every as f64 * f.dt());
+        if self.last_wake.is_none_or(|t| now.saturating_duration_since(t) > 2 * period) {
+            self.awake_since = Some(now);
+        }
+        self.last_wake = Some(now);
         let Some(heard) = self.neighbours.last_heard(f.plan.assignment.mission) else { return };
+        let heard = self.awake_since.map_or(heard, |t| heard.max(t));
         let timeout = Duration::from_millis(u64::from(f.plan.assignment.leader_timeout_ms));
         let state = f.agent.vehicle.state;
         f.machine.handle_leader(f.now_s(), &state, now.saturating_duration_since(heard) > timeout);

@@ -319,11 +319,17 @@ pub fn all_held(log: &[Record], followers: &[AgentId], from_us: u64) -> Option<u
         .try_fold(0, |latest, t| t.map(|t| latest.max(t)))
 }
 
-/// The first state of `agent` at or after `from_us` that no longer leads an epoch older than
-/// `epoch` (it took `epoch` or a later one, follows, or holds or lands as a cut-off leader
-/// does): when the old leader gave up the old epoch.
+/// The first state of `agent` at or after `from_us` under `epoch` or a later one: when the old
+/// leader took the new epoch.
 #[must_use]
 pub fn took_epoch(log: &[Record], agent: AgentId, epoch: u64, from_us: u64) -> Option<u64> {
+    first_after(log, from_us, |r| r.state().is_some_and(|s| s.agent == agent && s.epoch >= epoch))
+}
+
+/// The first state of `agent` at or after `from_us` that no longer leads an epoch older than
+/// `epoch`: it took `epoch` or a later one, follows, or holds or lands as a cut-off leader does.
+#[must_use]
+pub fn gave_up_lead(log: &[Record], agent: AgentId, epoch: u64, from_us: u64) -> Option<u64> {
     first_after(log, from_us, |r| {
         r.state().is_some_and(|s| {
             s.agent == agent && (s.epoch >= epoch || s.role != Role::Leader || s.mode != Mode::Flying)

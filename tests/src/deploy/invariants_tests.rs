@@ -188,6 +188,7 @@ fn the_timings_read_the_times_they_name() {
     assert_eq!(all_held(&log, &[AgentId(2)], at), Some(1400 * MS));
     assert_eq!(all_held(&log, &[AgentId(2), AgentId(3)], at), None);
     assert_eq!(took_epoch(&log, AgentId(1), 2, 2250 * MS), Some(2400 * MS));
+    assert_eq!(gave_up_lead(&log, AgentId(1), 2, 2250 * MS), Some(2400 * MS));
     assert_eq!(one_epoch_from(&log, 1, 2000 * MS, 3000 * MS), Some(2300 * MS + 1));
     assert_eq!(all_joined(&log, &[AgentId(1)], at), Some(2600 * MS));
     // Leader 1 sits at x = 1: 1 m off a reference at the origin, on a reference at x = 1.
@@ -225,7 +226,8 @@ fn a_cut_off_leader_that_holds_or_lands_no_longer_leads() {
     log.push(state(2900, 1, 1, Role::Leader, Mode::Landed));
     log.sort_by_key(|r| r.t_us);
     assert_eq!(never_two_leading(&log, 500 * MS), []);
-    assert_eq!(took_epoch(&log, AgentId(1), 2, 1300 * MS), Some(1300 * MS));
+    assert_eq!(gave_up_lead(&log, AgentId(1), 2, 1300 * MS), Some(1300 * MS));
+    assert_eq!(took_epoch(&log, AgentId(1), 2, 1300 * MS), None, "it never took epoch 2");
     // The landed one is out of the flight: epoch 2 alone is in force.
     assert_eq!(one_epoch_from(&log, 1, 2850 * MS, 3000 * MS), Some(2850 * MS));
 }

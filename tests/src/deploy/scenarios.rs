@@ -215,14 +215,14 @@ fn followers(agents: &[u32], leader: u32) -> Vec<AgentId> {
 /// Figure 1: the leader is stopped (SIGSTOP) for `stop_s`, then continued. Values: `detect_ms`
 /// (stop to `AgentLost`), `hold_ms` (the leader's last state to every follower holding),
 /// `elect_ms` (stop to `LeaderChanged`), `take_epoch_ms` (continue to the old leader's first
-/// state no longer leading the old epoch), `formation_after_m` (max formation error from 5 s
-/// after the continue to the end).
+/// state under the new epoch), `gave_up_ms` (continue to its first state no longer leading the
+/// old epoch), `formation_after_m` (max formation error from 5 s after the continue to the end).
 pub fn leader_stopped(fleet: &mut FleetLab, stop_s: f64, fault_at_s: f64) -> Outcome {
     leader_fault(fleet, stop_s, fault_at_s, LeaderFault::Stop)
 }
 
 /// Figure 2: the leader's link is cut for `cut_s`, then healed. Values as
-/// [`leader_stopped`] (`take_epoch_ms` from the heal), plus `one_epoch_ms` (heal to one epoch
+/// [`leader_stopped`] but `take_epoch_ms` (`gave_up_ms` from the heal), plus `one_epoch_ms` (heal to one epoch
 /// in force) and `formation_after_m` (max formation error from 5 s after the heal).
 pub fn leader_partitioned(fleet: &mut FleetLab, cut_s: f64, fault_at_s: f64) -> Outcome {
     leader_fault(fleet, cut_s, fault_at_s, LeaderFault::Cut)
@@ -267,7 +267,12 @@ fn leader_fault(fleet: &mut FleetLab, fault_s: f64, fault_at_s: f64, fault: Lead
     let elected = inv::leader_changed(&log, t0);
     out.set("elect_ms", elected.map(|(t, ..)| ms(t0, t)));
     if let Some((_, _, epoch)) = elected {
-        out.set("take_epoch_ms", inv::took_epoch(&log, old, epoch, t1).map(|t| ms(t1, t)));
+        // A stopped leader is readmitted when continued; a cut-off one has landed by the heal
+        // of a long partition, and holds after a short one (readmitted once it flies again).
+        if fault == LeaderFault::Stop {
+            out.set("take_epoch_ms", inv::took_epoch(&log, old, epoch, t1).map(|t| ms(t1, t)));
+        }
+        out.set("gave_up_ms", inv::gave_up_lead(&log, old, epoch, t1).map(|t| ms(t1, t)));
     }
     let end = log.last().map_or(t1, |r| r.t_us);
     if fault == LeaderFault::Cut {
