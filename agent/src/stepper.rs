@@ -173,8 +173,9 @@ pub struct Stepper<S: Sink> {
     leader_age_ms: Option<u32>,
     last_heartbeat: Option<Instant>,
     /// The last realtime wake, and since when this agent has woken without a stall (longer
-    /// than two exchange periods between wakes: the process itself stood still, e.g. it was
-    /// stopped). An isolated leader is one that heard nobody while it ran.
+    /// than `leader_timeout_ms` between wakes: the process itself stood still, e.g. it was
+    /// stopped; shorter gaps of a starved CPU do not count). An isolated leader is one that
+    /// heard nobody while it ran.
     last_wake: Option<Instant>,
     awake_since: Option<Instant>,
 }

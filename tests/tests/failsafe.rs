@@ -136,7 +136,20 @@ fn signal(proc: &Proc, sig: &str) {
 fn followers_of_a_frozen_leader_hold_then_land() {
     let _serial = serial();
     block_on(async {
-        let swarm = Swarm::start("frozen", 3);
+        // The leader announces a 9 s link lease (its own ZENOH_CONFIG; the system's is 1 s,
+        // `wire::session`), so the router keeps it, frozen, in the roster: no re-election
+        // comes before the followers' land timeout, which is what this test is about.
+        let dir = integration_tests::TempDir::new("frozen");
+        let config = dir.0.join("long-lease.json5");
+        std::fs::write(&config, "{ transport: { link: { tx: { lease: 9000 } } } }").expect("config");
+        let mut swarm = Swarm::new("frozen");
+        swarm.start_coordinator();
+        let args = ["--id", "1", "--prefix", swarm.prefix.as_str(), "--connect", swarm.endpoint.as_str()];
+        let env = [("ZENOH_CONFIG", config.as_os_str())];
+        swarm.agents.insert(1, Proc::spawn_with_env("agent", &args.map(str::to_owned), &env));
+        for id in [2, 3] {
+            swarm.start_agent(id);
+        }
         let probe = Probe::connect(&swarm).await;
         probe.wait_roster(3, Duration::from_secs(20)).await;
         let land_after_ms = 1000;

@@ -144,14 +144,13 @@ impl<S: Sink> Stepper<S> {
     /// continued leader does not catch up a whole stop in a hold (and land) before it hears
     /// the others again.
     pub(super) fn realtime_isolation(&mut self, f: &mut Flight, now: Instant) {
-        let period = Duration::from_secs_f64(f.plan.publish_every as f64 * f.dt());
-        if self.last_wake.is_none_or(|t| now.saturating_duration_since(t) > 2 * period) {
+        let timeout = Duration::from_millis(u64::from(f.plan.assignment.leader_timeout_ms));
+        if self.last_wake.is_none_or(|t| now.saturating_duration_since(t) > timeout) {
             self.awake_since = Some(now);
         }
         self.last_wake = Some(now);
         let Some(heard) = self.neighbours.last_heard(f.plan.assignment.mission) else { return };
         let heard = self.awake_since.map_or(heard, |t| heard.max(t));
-        let timeout = Duration::from_millis(u64::from(f.plan.assignment.leader_timeout_ms));
         let state = f.agent.vehicle.state;
         f.machine.handle_leader(f.now_s(), &state, now.saturating_duration_since(heard) > timeout);
         self.events(f);
