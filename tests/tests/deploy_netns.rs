@@ -12,9 +12,9 @@
 //! coordinator reports it lost and drops it from the roster while the others keep flying in
 //! formation to the end, checks the mission's metrics, and stops every process with SIGTERM.
 //!
-//! Between the cut and the loss (about 10 s) the other followers hold: the leader's states are
-//! published with `CongestionControl::Block`, and the router's push to the dead link blocks its
-//! forwarding for up to `wait_before_close` (5 s) at a time. The test therefore checks the
+//! Between the cut and the loss (about 1 s with the link lease of `wire::session`) the other
+//! followers may hold: the leader's states are published with `CongestionControl::Block`, and
+//! the router's push to the dead link blocks its forwarding until the link is dropped. The test therefore checks the
 //! formation before the cut and from the loss on, not over the whole mission.
 //!
 //! The router is the coordinator (`--listen`), not `zenohd`: building `zenohd` from crates.io
