@@ -248,6 +248,7 @@ async fn mission(dir: &Path, tmp: &Path) -> Res<()> {
         hinf_gains: None,
         ibs_gains: None,
         failsafe: None,
+        observer_rad_s: None,
     };
     let started = Instant::now();
     match ask(MissionRequest::Start(spec)).await? {

@@ -25,6 +25,7 @@ fn all_patterns(p: &Prefix) -> Vec<Pattern> {
     vec![
         Pattern::States { prefix: p.clone() },
         Pattern::Acks { prefix: p.clone() },
+        Pattern::Assignments { prefix: p.clone() },
         Pattern::AgentPresence { prefix: p.clone() },
         Pattern::AllPresence { prefix: p.clone() },
         Pattern::StatesEverywhere,
@@ -106,6 +107,7 @@ fn patterns_have_the_documented_spelling() {
         [
             "swarm/t1/agent/*/state",
             "swarm/t1/agent/*/ack",
+            "swarm/t1/agent/*/assignment",
             "swarm/t1/presence/agent/*",
             "swarm/t1/presence/**",
             "swarm/*/agent/*/state",
