@@ -15,6 +15,7 @@
 //! - [`config`]: the TOML run configuration, validated into a [`RunSpec`].
 //! - [`study`]: `swarm reproduce`, the whole matrix in parallel, and REPORT.md.
 //! - [`targets`]: REPORT.md's verdict on hinf-i and the L2-gain certificate lines.
+//! - [`sweep`]: the offline delay and loss sweeps, the delay margin and their plots (issue 12).
 
 pub mod config;
 pub mod figures;
@@ -27,6 +28,7 @@ pub mod reference;
 pub mod runner;
 pub mod scenario;
 pub mod study;
+pub mod sweep;
 pub mod targets;
 
 pub use mission::{ControllerKind, RunSpec};

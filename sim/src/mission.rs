@@ -80,6 +80,8 @@ pub struct RunSpec {
     pub delay_steps: u64,
     /// The leader publishes every this many steps; followers sample-and-hold in between.
     pub exchange_every_steps: u64,
+    /// Loss and jitter of every leader link (none unless a sweep sets them).
+    pub link_faults: crate::fleet::LinkFaults,
     /// Nominal parameters: the controllers' model, and the plant's before the circumstance.
     pub params: VehicleParams,
 }
@@ -110,6 +112,7 @@ impl RunSpec {
             dt_s: 1e-3,
             delay_steps: 0,
             exchange_every_steps: 1,
+            link_faults: Default::default(),
             params,
         })
     }

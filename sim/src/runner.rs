@@ -38,7 +38,11 @@ impl Fleet {
         let links = agents
             .iter()
             .skip(1)
-            .map(|_| LeaderLink::new(spec.delay_steps, spec.exchange_every_steps))
+            .enumerate()
+            .map(|(i, _)| {
+                LeaderLink::new(spec.delay_steps, spec.exchange_every_steps)
+                    .with_faults(&spec.link_faults, i as u64)
+            })
             .collect();
         let holds = agents.iter().map(|a| Target::hold(a.vehicle.state.p, a.vehicle.state.zeta[2])).collect();
         Self { outcomes: Vec::with_capacity(agents.len()), agents, links, holds }
