@@ -7,6 +7,7 @@
 //! - `swarm watch`: live decoded telemetry of a deployment.
 //! - `swarm demo`: coordinator (router) + leader + followers as processes on loopback.
 //! - `swarm acl`: the secure router's configuration (TLS, certificates, access control).
+//! - `swarm router`: a plain zenoh router, e.g. the second router of a routed mesh.
 //!
 //! Bad configuration exits with code 2 before anything is written; run-time failures exit 1.
 
@@ -14,6 +15,7 @@ mod acl;
 mod demo;
 mod offline;
 mod remote;
+mod router;
 mod watch;
 
 use clap::{Parser, Subcommand};
@@ -49,6 +51,9 @@ enum Command {
     /// Write the secure zenoh router configuration (TLS, client certificates, access control
     /// from the role table of WIRE.md section 8).
     Acl(acl::AclArgs),
+    /// A plain zenoh router (no coordinator): listen, and connect to other routers, so agents
+    /// and clients can be split across a routed mesh.
+    Router(router::RouterArgs),
 }
 
 fn main() -> ExitCode {
@@ -61,6 +66,7 @@ fn main() -> ExitCode {
         Command::Watch(args) => watch::watch(args),
         Command::Demo(args) => demo::demo(args),
         Command::Acl(args) => acl::acl(args),
+        Command::Router(args) => router::router(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -21,7 +21,7 @@ pub struct Remote {
     /// Deployment prefix of the coordinator.
     #[arg(long)]
     pub prefix: Prefix,
-    /// How long to wait for the reply.
+    /// How long to wait for the reply; unanswered attempts are retried (1 s each) within it.
     #[arg(long, default_value_t = 5000)]
     pub timeout_ms: u64,
 }
@@ -225,16 +225,15 @@ pub fn estop(args: EStopArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-/// Sends one request and returns the reply.
+/// Sends one request, retried until answered within `--timeout-ms`, and returns the reply.
 pub async fn ask(remote: &Remote, request: &MissionRequest) -> anyhow::Result<MissionReply> {
     let config = wire::session::client_config(&remote.connect).context("zenoh configuration")?;
     let session = tokio::time::timeout(Duration::from_millis(remote.timeout_ms), wire::session::open(config))
         .await
         .context("could not reach the router in time")?
         .context("zenoh session")?;
-    let reply =
-        wire::session::request(&session, &remote.prefix, request, Duration::from_millis(remote.timeout_ms))
-            .await;
+    let retry = wire::session::Retry::within(Duration::from_millis(remote.timeout_ms));
+    let reply = wire::session::request_until_answered(&session, &remote.prefix, request, retry).await;
     let _ = session.close().await;
     Ok(reply?)
 }

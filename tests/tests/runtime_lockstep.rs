@@ -1,12 +1,12 @@
 //! (b) A lockstep run equals the offline runner with a one-step communication delay and the
 //! same exchange period, bit for bit: every published sample's step and all 12 state
 //! components are `==` the offline run's, whatever the coordinator's tick window (the default
-//! 1000 steps, and 7, which ends windows between exchanges).
+//! 1000 steps, and 7, which ends windows between exchanges), also across a mesh of two routers.
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use integration_tests::{block_on, last_published_step, serial, spec, Probe, Swarm};
+use integration_tests::{block_on, last_published_step, serial, spec, Probe, Proc, Swarm};
 use sim::runner::{run, Frame, Observer};
 use sim::{Circumstance, ControllerKind, RunSpec, Scenario};
 use wire::{
@@ -115,6 +115,42 @@ fn lockstep_equals_offline_for_hinf_i_under_model_error() {
 fn lockstep_equals_offline_with_windows_ending_between_exchanges() {
     let _serial = serial();
     fly_and_compare(HINF_NOMINAL, Some("7"), &[(1.0, 10)]);
+}
+
+/// A routed mesh (issue 12): the coordinator's router and a second router (`swarm router`,
+/// connected to the first), the leader and one follower on the first, two followers and the
+/// recording probe on the second. Ticks, acks and the leader's states cross between the
+/// routers, and the run still equals the offline one bit for bit: the ordering lockstep relies
+/// on (a follower waits for exactly the sample of its step, whatever route it takes) holds for
+/// more than one router.
+#[test]
+fn lockstep_equals_offline_across_a_mesh_of_two_routers() {
+    let _serial = serial();
+    block_on(async {
+        let mut swarm = Swarm::new("lockstep-mesh");
+        swarm.start_coordinator();
+        let second = format!("tcp/127.0.0.1:{}", integration_tests::free_port());
+        let _router = Proc::spawn(
+            "swarm",
+            &["router", "--listen", second.as_str(), "--connect", swarm.endpoint.as_str()].map(String::from),
+        );
+        for id in 1..=4u32 {
+            let router = if id % 2 == 1 { swarm.endpoint.clone() } else { second.clone() };
+            let prefix = swarm.prefix.to_string();
+            let id_text = id.to_string();
+            let args = ["--id", id_text.as_str(), "--prefix", prefix.as_str(), "--connect", router.as_str()]
+                .map(String::from);
+            swarm.agents.insert(id, Proc::spawn("agent", &args));
+        }
+        let config = wire::session::client_config(std::slice::from_ref(&second)).expect("client config");
+        let probe = Probe::connect_with(config, &swarm.prefix).await;
+        probe.wait_roster(4, Duration::from_secs(30)).await;
+        let (duration_s, every) = (3.0, 10);
+        let mission = probe.start(spec(3, ClockMode::Lockstep, duration_s, every)).await;
+        probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(60)).await;
+        probe.until_published(mission, &[1, 2, 3, 4], last_published_step(duration_s, every)).await;
+        check(&probe, mission, &offline(HINF_NOMINAL, 3, duration_s, u64::from(every)));
+    });
 }
 
 /// (b') Killing the leader mid-lockstep: a new leader takes over, the followers waiting for the

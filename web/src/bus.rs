@@ -62,7 +62,7 @@ mod zenoh_side {
     pub struct ZenohLink {
         session: Session,
         prefix: Prefix,
-        /// How long to wait for the coordinator's reply.
+        /// How long to wait for the coordinator's reply, retrying unanswered attempts.
         timeout: Duration,
     }
 
@@ -76,13 +76,14 @@ mod zenoh_side {
     impl CommandLink for ZenohLink {
         fn request(&self, request: MissionRequest) -> ReplyFuture<'_> {
             Box::pin(async move {
-                wire::session::request(&self.session, &self.prefix, &request, self.timeout).await.map_err(
-                    |e| match e {
+                let retry = wire::session::Retry::within(self.timeout);
+                wire::session::request_until_answered(&self.session, &self.prefix, &request, retry)
+                    .await
+                    .map_err(|e| match e {
                         SessionError::NoReply { .. } => LinkError::NoReply(self.timeout),
                         SessionError::BadReply => LinkError::Decode(e.to_string()),
                         other => LinkError::Zenoh(other.to_string()),
-                    },
-                )
+                    })
             })
         }
 

@@ -399,6 +399,17 @@ function drawRoster() {
   }).join("") + `<span><i style="background:#6b7899"></i>reference (dashed)</span>`;
 }
 
+// Link health: one row per agent with a state, from its frame's health and link fields.
+function drawLinkHealth() {
+  const rows = [...ui.agents.values()].sort((a, b) => a.id - b.id).map((a) => {
+    const h = a.health || {}, l = a.link || {};
+    const loss = l.loss_rate == null ? "–" : (100 * l.loss_rate).toFixed(1);
+    return `<tr><td>${a.id}</td><td>${a.role || "–"}</td><td>${h.leader_age_ms ?? "–"}</td>` +
+      `<td>${loss}</td><td>${l.lost ?? "–"} / ${l.received ?? "–"}</td></tr>`;
+  });
+  $("link-health").querySelector("tbody").innerHTML = rows.join("");
+}
+
 function render() {
   if (ui.dirty) {
     ui.dirty = false;
@@ -407,6 +418,7 @@ function render() {
     drawSeries("dist", ui.dist, "d");
     drawSeries("err", ui.err, "e");
     drawRoster();
+    drawLinkHealth();
     updateLeaderOptions();
     const mine = [...ui.agents.values()].filter((a) => a.mission === ui.mission);
     const t = mine.reduce((m, a) => Math.max(m, a.time_s), 0);

@@ -250,6 +250,58 @@ pub async fn request(
     }
 }
 
+/// How [`request_until_answered`] retries a command whose reply does not come: each attempt
+/// waits up to `attempt`, and attempts go on until one is answered or `total` has passed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Retry {
+    pub attempt: Duration,
+    pub total: Duration,
+}
+
+impl Retry {
+    /// Attempts of 1 s (a query over a lossy TCP link may wait for a retransmission of a few
+    /// hundred ms) for up to `total`.
+    #[must_use]
+    pub fn within(total: Duration) -> Self {
+        Self { attempt: total.min(Duration::from_secs(1)), total }
+    }
+}
+
+/// A failed attempt is retried when nothing answered (no reply, or zenoh could not send);
+/// an answer, even a refusal or an undecodable one, ends the round trip.
+fn retryable(e: &SessionError) -> bool {
+    matches!(e, SessionError::NoReply { .. } | SessionError::Zenoh(_))
+}
+
+/// [`request`], retried as `retry` says until the coordinator answers: what every client
+/// (`swarm mission`, the web service) sends commands with, so a query or a reply lost on a
+/// bad link costs an attempt, not the command. A retry of a command that did arrive gets the
+/// first answer again: the coordinator answers a repeated start, stop or reform idempotently
+/// (`coordinator::core`). Returns the last error when no attempt was answered.
+pub async fn request_until_answered(
+    session: &Session,
+    prefix: &Prefix,
+    req: &MissionRequest,
+    retry: Retry,
+) -> Result<MissionReply, SessionError> {
+    let deadline = tokio::time::Instant::now() + retry.total;
+    loop {
+        let left = deadline.saturating_duration_since(tokio::time::Instant::now());
+        let started = tokio::time::Instant::now();
+        match request(session, prefix, req, retry.attempt.min(left).max(Duration::from_millis(1))).await {
+            Err(e) if retryable(&e) && tokio::time::Instant::now() < deadline => {
+                tracing::debug!(error = %e, "command not answered; retrying");
+                // An attempt that failed at once (no route yet) must not spin.
+                tokio::time::sleep_until((started + Duration::from_millis(100)).min(deadline)).await;
+            }
+            Err(SessionError::NoReply { key, .. }) => {
+                return Err(SessionError::NoReply { key, timeout_ms: retry.total.as_millis() })
+            }
+            other => return other,
+        }
+    }
+}
+
 /// Publishes an e-stop on `swarm/{prefix}/estop`, straight to the agents (no coordinator in the
 /// path): reliable, at the highest priority and without batching, blocking rather than dropped
 /// under congestion. The id list is bounded by [`EStop::MAX_AGENTS`](crate::EStop::MAX_AGENTS).
@@ -351,6 +403,44 @@ mod tests {
         }
         let open = router_config(&["tcp/127.0.0.1:0".into()], &[]).expect("router");
         assert!(!access_control_enabled(&open), "the plain router is open");
+    }
+
+    /// A coordinator that loses the first two queries (as a bad link would) still gets the
+    /// command: the client's third attempt is answered.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_command_is_retried_until_it_is_answered() {
+        use std::sync::atomic::{AtomicU32, Ordering};
+        use std::sync::Arc;
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port().expect("port"));
+        let router = open(router_config(std::slice::from_ref(&endpoint), &[]).expect("router"))
+            .await
+            .expect("router session");
+        let prefix = Prefix::new(&format!("retry-{}", std::process::id())).expect("prefix");
+        let seen = Arc::new(AtomicU32::new(0));
+        let counter = seen.clone();
+        let _queryable = router
+            .declare_queryable(Key::command(&prefix).to_keyexpr().expect("key"))
+            .callback(move |query| {
+                if counter.fetch_add(1, Ordering::SeqCst) >= 2 {
+                    let reply = crate::encode(&MissionReply::Stopped { mission: 7 });
+                    let _ = zenoh::Wait::wait(query.reply(query.key_expr().clone(), reply));
+                }
+            })
+            .await
+            .expect("queryable");
+        let client = open(client_config(&[endpoint]).expect("client")).await.expect("client session");
+        let retry = Retry { attempt: Duration::from_millis(300), total: Duration::from_secs(10) };
+        let stop = MissionRequest::Stop { mission: 7 };
+        let reply = request_until_answered(&client, &prefix, &stop, retry).await.expect("answered");
+        assert_eq!(reply, MissionReply::Stopped { mission: 7 });
+        assert_eq!(seen.load(Ordering::SeqCst), 3, "two lost attempts, the third answered");
+        // Nobody on another prefix: the last error after the whole budget, not after one try.
+        let nobody = Prefix::new("retry-nobody").expect("prefix");
+        let short = Retry { attempt: Duration::from_millis(100), total: Duration::from_millis(450) };
+        let started = std::time::Instant::now();
+        let err = request_until_answered(&client, &nobody, &stop, short).await.expect_err("no one answers");
+        assert!(matches!(err, SessionError::NoReply { timeout_ms: 450, .. }), "{err}");
+        assert!(started.elapsed() >= Duration::from_millis(400), "{:?}", started.elapsed());
     }
 
     #[test]

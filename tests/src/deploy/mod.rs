@@ -4,7 +4,10 @@
 //! - [`binary`]: the real binaries of the system, built once per test binary.
 //! - [`deploy_dir`], [`gen_certs`]: the `deploy/` directory and its certificate script.
 //! - [`netns`]: network namespaces as hosts joined by veth links ([`netns::Lab`]).
+//! - [`fleet`]: a realtime fleet in a lab, faults on a link with netem, and the formation error
+//!   as the offline metrics define it (the delay and loss sweeps of issue 12).
 
+pub mod fleet;
 pub mod netns;
 
 use std::path::{Path, PathBuf};

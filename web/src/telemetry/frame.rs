@@ -3,13 +3,15 @@
 //!
 //! ```json
 //! {"seq": 12, "mission": 1, "built_unix_ms": 1.7e12, "oldest_sample_unix_ms": 1.7e12,
-//!  "dropped": 0, "agents": [{"id": 0, "role": "leader", "mode": "flying", "p_m": [2, 0, 1], ...}],
+//!  "dropped": 0, "agents": [{"id": 0, "role": "leader", "mode": "flying", "p_m": [2, 0, 1], ...,
+//!    "link": {"loss_rate": 0.01, "received": 990, "lost": 10}}],
 //!  "events": [{"mission": 1, "kind": "leader_changed", "agent": 0, ...}]}
 //! ```
 
 use serde::Serialize;
 use wire::{EventKind, Lifecycle, Mode, Role};
 
+use super::link::LinkView;
 use crate::api::body::HealthView;
 
 /// One agent in a frame.
@@ -34,6 +36,9 @@ pub struct AgentFrame {
     /// `|p_L - p_F|` to the mission's leader (m); none for the leader itself.
     pub leader_distance_m: Option<f64>,
     pub health: HealthView,
+    /// Loss of this agent's states on their way here, from the gaps in their `seq`; with
+    /// `health.leader_age_ms` the dashboard's link health.
+    pub link: LinkView,
     /// Since this service received the sample (ms).
     pub age_ms: u64,
 }

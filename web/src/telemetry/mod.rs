@@ -5,6 +5,7 @@
 //! waits for a client.
 
 pub mod frame;
+pub mod link;
 pub mod state;
 
 use std::future::Future;

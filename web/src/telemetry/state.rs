@@ -10,6 +10,7 @@ use wire::{AgentId, AgentState, Event, EventKind, Lifecycle, Role};
 use super::frame::{
     lifecycle_name, mode_name, parse_metrics, role_name, AgentFrame, Batch, EventFrame, Frame,
 };
+use super::link::SeqLoss;
 use crate::api::body::{HealthView, LiveMetrics, MissionAgent, RosterAgent};
 
 /// Mission time between two history samples of one agent (s): 20 Hz is plenty for figures.
@@ -89,6 +90,8 @@ struct AgentEntry {
     latest: Option<AgentState>,
     received: Option<Instant>,
     leader_distance_m: Option<f64>,
+    /// Loss from the gaps in the agent's `seq`.
+    link: SeqLoss,
 }
 
 /// Everything the telemetry task knows.
@@ -267,6 +270,7 @@ impl TelemetryState {
 
     fn store_latest(&mut self, state: AgentState, at: Instant, leader_distance_m: Option<f64>) {
         let entry = self.agents.entry(state.agent).or_default();
+        entry.link.on_seq(state.seq);
         entry.latest = Some(state);
         entry.received = Some(at);
         entry.leader_distance_m = leader_distance_m;
@@ -340,6 +344,7 @@ impl TelemetryState {
                 missed_deadlines: s.health.missed_deadlines,
                 leader_age_ms: s.health.leader_age_ms,
             },
+            link: e.link.view(),
             age_ms: e.received.map_or(0, |r| ms(now.saturating_duration_since(r))),
         })
     }

@@ -1,0 +1,315 @@
+//! A realtime fleet in a [`Lab`], for the delay and loss sweeps of issue 12 (figures 4 and 5,
+//! `tests/tests/reliability_netns.rs`, `docs/reliability-sweeps.md`).
+//!
+//! The coordinator (the router) runs on the hub; the leader (`lead`, agent 1) and each follower
+//! (`f1`.., agents 2..) in their own namespace, and `ops` holds `swarm watch` (every state,
+//! printed) and the `swarm mission` commands. Faults go on a host's link with `tc netem` on its
+//! `eth0`, which shapes what the host *sends*: on `lead` that delays or loses the leader's states
+//! on their way to the followers, while assignments and the `Running` event still reach it at
+//! once, so the followers' and the leader's mission clocks start together and the delay a
+//! follower sees is the netem delay, as the offline runner's `delay_steps` is.
+//!
+//! The formation error is computed as the offline metrics compute it (MODEL.md section 8): a
+//! follower's state at step `k` against the spot that the leader's state of the same step puts
+//! it at, so delay and loss show up as error; `swarm watch` prints positions to the millimetre.
+
+use std::collections::BTreeMap;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use control::{follower_target, Geometry, LeaderSample};
+use nalgebra::Vector3;
+
+use super::binary;
+use super::netns::{self, snapshot, Lab, Lines};
+
+/// The leader's agent id.
+pub const LEADER: u32 = 1;
+
+/// One state line of `swarm watch`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Seen {
+    pub time_s: f64,
+    pub agent: u32,
+    pub role: String,
+    pub mode: String,
+    pub epoch: u64,
+    pub p_m: [f64; 3],
+    pub psi_rad: f64,
+}
+
+/// Parses `t 12.340 s  agent 2 Follower Flying epoch 3 p (1.000, 2.000, 1.000) psi 0.000 ...`.
+pub fn parse_state(line: &str) -> Option<Seen> {
+    let w: Vec<&str> = line.split_whitespace().collect();
+    if w.first() != Some(&"t") || w.get(3) != Some(&"agent") {
+        return None;
+    }
+    let after = |tag: &str| w.iter().position(|x| *x == tag).map(|i| i + 1);
+    let num = |i: usize| w.get(i)?.trim_matches(|c| c == '(' || c == ')' || c == ',').parse::<f64>().ok();
+    let p = after("p")?;
+    Some(Seen {
+        time_s: w.get(1)?.parse().ok()?,
+        agent: w.get(4)?.parse().ok()?,
+        role: (*w.get(5)?).to_string(),
+        mode: (*w.get(6)?).to_string(),
+        epoch: w.get(after("epoch")?)?.parse().ok()?,
+        p_m: [num(p)?, num(p + 1)?, num(p + 2)?],
+        psi_rad: num(after("psi")?)?,
+    })
+}
+
+/// The after-transient formation RMSE of every follower (worst one), offline's definition:
+/// follower states paired with the leader's state of the same step. `None` without pairs.
+pub fn formation_rmse_after(seen: &[Seen], geometries: &BTreeMap<u32, Geometry>, transient_s: f64) -> Option<f64> {
+    let step = |t: f64| (t * 1000.0).round() as i64;
+    let leader: BTreeMap<i64, &Seen> =
+        seen.iter().filter(|s| s.agent == LEADER && s.mode == "Flying").map(|s| (step(s.time_s), s)).collect();
+    let mut worst: Option<f64> = None;
+    for (id, g) in geometries {
+        let (mut sum, mut n) = (0.0, 0u64);
+        let flown = |s: &&Seen| s.agent == *id && s.time_s >= transient_s && (s.mode == "Flying" || s.mode == "Hold");
+        for s in seen.iter().filter(flown) {
+            let Some(l) = leader.get(&step(s.time_s)) else { continue };
+            let sample = LeaderSample { p: Vector3::from(l.p_m), psi_rad: l.psi_rad, ..LeaderSample::default() };
+            let e = (follower_target(g, &sample).p - Vector3::from(s.p_m)).norm();
+            sum += e * e;
+            n += 1;
+        }
+        if n > 0 {
+            let rmse = (sum / n as f64).sqrt();
+            worst = Some(worst.map_or(rmse, |w| w.max(rmse)));
+        }
+    }
+    worst
+}
+
+/// The geometry of each follower id of a path1 mission with the scenario's formation: the
+/// coordinator gives followers, in id order, the scenario's geometries in order.
+pub fn path1_geometries(followers: usize) -> BTreeMap<u32, Geometry> {
+    let scenario = sim::Scenario::named("path1").expect("path1");
+    scenario.followers(followers).into_iter().enumerate().map(|(i, (g, _))| (LEADER + 1 + i as u32, g)).collect()
+}
+
+/// One mission flown.
+#[derive(Debug, Clone)]
+pub struct Flight {
+    pub mission: u64,
+    /// Every state of the mission, as `swarm watch` printed it.
+    pub seen: Vec<Seen>,
+    /// Every event line of the mission.
+    pub events: Vec<String>,
+}
+
+/// The coordinator, the agents and `swarm watch` in their namespaces.
+pub struct FleetLab {
+    pub lab: Lab,
+    pub router: String,
+    pub prefix: String,
+    pub followers: usize,
+    pub watch: Lines,
+}
+
+/// Polls `f` every 100 ms until it returns `Some`, for at most `timeout`.
+pub fn wait_for<T>(timeout: Duration, what: &str, mut f: impl FnMut() -> Option<T>) -> T {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(Instant::now() < deadline, "timed out after {timeout:?}: {what}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn strings(args: &[&str]) -> Vec<String> {
+    args.iter().map(|a| (*a).to_string()).collect()
+}
+
+impl FleetLab {
+    /// A leader and `followers` followers, every agent in the roster and seen by `swarm watch`.
+    pub fn new(tag: &str, followers: usize) -> Self {
+        let mut hosts = vec!["ops".to_string(), "lead".to_string()];
+        hosts.extend((1..=followers).map(|i| format!("f{i}")));
+        let names: Vec<&str> = hosts.iter().map(String::as_str).collect();
+        let mut lab = Lab::new(&names);
+        let router = format!("tcp/{}:7447", netns::HUB_ADDR);
+        let prefix = format!("{tag}-{}", std::process::id());
+        let quiet = [("RUST_LOG", "warn")];
+        lab.spawn(
+            "coordinator",
+            "hub",
+            &binary("coordinator"),
+            &strings(&["--prefix", &prefix, "--listen", &router]),
+            &quiet,
+        );
+        for (i, host) in hosts.iter().skip(1).enumerate() {
+            let id = (LEADER as usize + i).to_string();
+            lab.spawn(
+                host,
+                host,
+                &binary("agent"),
+                &strings(&["--id", &id, "--connect", &router, "--prefix", &prefix]),
+                &quiet,
+            );
+        }
+        let watch = lab.spawn(
+            "watch",
+            "ops",
+            &binary("swarm"),
+            &strings(&["watch", "--connect", &router, "--prefix", &prefix, "--every", "1"]),
+            &quiet,
+        );
+        let fleet = Self { lab, router, prefix, followers, watch };
+        wait_for(Duration::from_secs(40), "every agent in the roster", || {
+            let out = fleet.swarm(&["mission", "status"], Duration::from_secs(10));
+            let n = String::from_utf8_lossy(&out.stdout).lines().filter(|l| l.trim().starts_with("agent ")).count();
+            (n == followers + 1).then_some(())
+        });
+        fleet
+    }
+
+    /// Runs `swarm ARGS --connect .. --prefix ..` on `ops`.
+    pub fn swarm(&self, args: &[&str], timeout: Duration) -> std::process::Output {
+        let mut all = strings(args);
+        all.extend(strings(&["--connect", &self.router, "--prefix", &self.prefix]));
+        self.lab.run("ops", &binary("swarm"), &all, timeout)
+    }
+
+    /// Replaces the netem qdisc on `host`'s `eth0` (`spec` as `tc` takes it, e.g.
+    /// `delay 50ms 10ms` or `loss 10%`); an empty `spec` removes it.
+    pub fn netem(&self, host: &str, spec: &str) {
+        let ns = &self.lab.host(host).netns;
+        let mut args = vec!["netns", "exec", ns, "tc", "qdisc"];
+        let words: Vec<&str> = spec.split_whitespace().collect();
+        if words.is_empty() {
+            args.extend(["del", "dev", "eth0", "root"]);
+            let _ = Command::new("ip").args(&args).output();
+            return;
+        }
+        args.extend(["replace", "dev", "eth0", "root", "netem"]);
+        args.extend(words);
+        let out = Command::new("ip").args(&args).output().expect("tc runs");
+        assert!(out.status.success(), "ip {}: {}", args.join(" "), String::from_utf8_lossy(&out.stderr));
+    }
+
+    /// Starts a path1 mission of `duration_s` with `controller` (agent 1 leading), retrying the
+    /// command until it is answered; returns its number.
+    pub fn start(&self, controller: &str, duration_s: f64) -> u64 {
+        let followers = self.followers.to_string();
+        let duration = duration_s.to_string();
+        let leader = LEADER.to_string();
+        let out = self.swarm(
+            &[
+                "mission",
+                "start",
+                "--controller",
+                controller,
+                "--followers",
+                &followers,
+                "--leader",
+                &leader,
+                "--duration-s",
+                &duration,
+                "--timeout-ms",
+                "20000",
+            ],
+            Duration::from_secs(30),
+        );
+        let reply = String::from_utf8_lossy(&out.stdout).to_string();
+        assert!(out.status.success(), "mission start: {reply}{}", String::from_utf8_lossy(&out.stderr));
+        reply
+            .split("mission ")
+            .nth(1)
+            .and_then(|r| r.split(',').next())
+            .and_then(|m| m.trim().parse().ok())
+            .unwrap_or_else(|| panic!("no mission number in {reply:?}"))
+    }
+
+    /// Waits for `mission`'s completion and returns what was seen of it.
+    pub fn finish(&self, mission: u64, timeout: Duration) -> Flight {
+        let tag = format!("[event] mission {mission} ");
+        wait_for(timeout, &format!("mission {mission} completes"), || {
+            snapshot(&self.watch).iter().any(|l| l.starts_with(&tag) && l.contains("completed: ")).then_some(())
+        });
+        self.flight(mission)
+    }
+
+    /// What was seen of `mission` so far.
+    pub fn flight(&self, mission: u64) -> Flight {
+        let lines = snapshot(&self.watch);
+        let tag = format!("[event] mission {mission} ");
+        // States carry no mission number in the watch line: those after the mission's first
+        // event belong to it (missions are flown one after another).
+        let first = lines.iter().position(|l| l.starts_with(&tag)).unwrap_or(lines.len());
+        Flight {
+            mission,
+            seen: lines[first..].iter().filter_map(|l| parse_state(l)).collect(),
+            events: lines[first..].iter().filter(|l| l.starts_with(&tag)).cloned().collect(),
+        }
+    }
+
+    /// One realtime mission under `netem` on the leader's link: the after-transient formation
+    /// RMSE (offline's definition), and the flight.
+    pub fn fly(&self, controller: &str, duration_s: f64, leader_netem: &str) -> (Option<f64>, Flight) {
+        self.netem("lead", leader_netem);
+        let mission = self.start(controller, duration_s);
+        let flight = self.finish(mission, Duration::from_secs_f64(duration_s + 40.0));
+        self.netem("lead", "");
+        let rmse = formation_rmse_after(&flight.seen, &path1_geometries(self.followers), sim::metrics::TRANSIENT_S);
+        (rmse, flight)
+    }
+}
+
+/// The realtime tests need root and `tc`; `None` when they can run.
+pub fn unavailable() -> Option<String> {
+    netns::unavailable().or_else(|| match Command::new("tc").arg("-V").output() {
+        Ok(o) if o.status.success() => None,
+        _ => Some("`tc` not found (iproute2)".into()),
+    })
+}
+
+/// The directory of this crate, for writing sweep results next to the docs.
+pub fn docs_figures() -> std::path::PathBuf {
+    super::workspace().join("docs").join("figures")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_watch_line_parses() {
+        let line = "t   12.340 s  agent   2 Follower Flying  epoch 3 p (  1.000,  -2.500,   1.250) psi  0.524 err 0.010 m decode errors 0";
+        let s = parse_state(line).expect("parses");
+        assert_eq!((s.time_s, s.agent, s.epoch), (12.34, 2, 3));
+        assert_eq!(s.p_m, [1.0, -2.5, 1.25]);
+        assert_eq!((s.role.as_str(), s.mode.as_str(), s.psi_rad), ("Follower", "Flying", 0.524));
+        assert!(parse_state("[event] mission 1 epoch 1 t 0.000 s: mission Running").is_none());
+    }
+
+    #[test]
+    fn a_follower_on_its_spot_has_no_error_and_one_off_by_a_metre_has_one() {
+        let g = path1_geometries(1);
+        let leader = |t: f64| Seen {
+            time_s: t,
+            agent: LEADER,
+            role: "Leader".into(),
+            mode: "Flying".into(),
+            epoch: 1,
+            p_m: [2.0, 0.0, 1.0],
+            psi_rad: 0.0,
+        };
+        let spot = follower_target(&g[&2], &LeaderSample { p: Vector3::new(2.0, 0.0, 1.0), ..Default::default() }).p;
+        let follower = |t: f64, dx: f64| Seen {
+            agent: 2,
+            role: "Follower".into(),
+            p_m: [spot[0] + dx, spot[1], spot[2]],
+            ..leader(t)
+        };
+        let seen = vec![leader(10.0), follower(10.0, 0.0), leader(10.01), follower(10.01, 0.0), follower(9.0, 5.0)];
+        assert!(formation_rmse_after(&seen, &g, 10.0).expect("pairs") < 1e-12);
+        let off = vec![leader(10.0), follower(10.0, 1.0)];
+        assert!((formation_rmse_after(&off, &g, 10.0).expect("pairs") - 1.0).abs() < 1e-12);
+        assert_eq!(formation_rmse_after(&[follower(10.0, 0.0)], &g, 10.0), None, "no leader state, no pair");
+    }
+}

@@ -1,0 +1,98 @@
+//! The realtime delay and loss sweeps of issue 12 (figures 4 and 5) across network namespaces:
+//! a long run, not CI (ignored; about 40 s per mission):
+//!
+//! ```text
+//! SWEEP_REPS=3 cargo test -p integration-tests --test reliability_sweeps -- --ignored --nocapture
+//! ```
+//!
+//! Each point is `SWEEP_REPS` missions (default 3) of `SWEEP_DURATION_S` (default 25 s) with
+//! netem on the leader's link, next to the offline runner's value for the same run length;
+//! writes `docs/figures/sweeps-realtime.json`, `delay-realtime.svg` and `loss-realtime.svg`.
+
+use std::fmt::Write as _;
+
+use integration_tests::deploy::fleet::{self, docs_figures, FleetLab};
+use sim::sweep::{self, jitter, loss, Line, Setup, DELAYS_MS, LOSSES};
+use sim::ControllerKind;
+
+fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+const CONTROLLERS: [ControllerKind; 2] = [ControllerKind::Hinf, ControllerKind::Ibs];
+
+#[test]
+#[ignore = "a long run: the realtime sweeps of docs/reliability-sweeps.md"]
+fn realtime_delay_and_loss_sweeps() {
+    if let Some(why) = fleet::unavailable() {
+        integration_tests::skip(&format!("the realtime sweeps: {why}"));
+        return;
+    }
+    let reps: u64 = env_or("SWEEP_REPS", 3);
+    let duration_s: f64 = env_or("SWEEP_DURATION_S", 25.0);
+    let fleet = FleetLab::new("rel-sweep", 1);
+    let setup = Setup { duration_s: Some(duration_s), ..Setup::default() };
+    let mut json = Vec::new();
+    let mut md = String::new();
+    let _ = writeln!(md, "| controller | netem on the leader | realtime p50 [cm] | realtime p99 [cm] | offline p50 [cm] | runs |\n|---|---|---|---|---|---|");
+    let mut delay_lines = Vec::new();
+    let mut loss_lines = Vec::new();
+    for c in CONTROLLERS {
+        let mut realtime_delay = Vec::new();
+        let mut offline_delay = Vec::new();
+        let mut realtime_loss = Vec::new();
+        let points: Vec<(String, f64, bool, sim::fleet::LinkFaults, u64)> = DELAYS_MS
+            .iter()
+            .map(|&d| {
+                let spec = if d == 0 { String::new() } else { format!("delay {d}ms {}ms", d / 5) };
+                (spec, d as f64, true, jitter(0.2, 0), d)
+            })
+            .chain(LOSSES.iter().map(|&l| (format!("loss {}%", l * 100.0), l * 100.0, false, loss(l, false, 0), 0)))
+            .collect();
+        for (netem, x, is_delay, faults, delay_ms) in points {
+            let mut runs = Vec::new();
+            for _ in 0..reps {
+                let (rmse, _) = fleet.fly(&c.to_string(), duration_s, &netem);
+                runs.push(rmse.unwrap_or(f64::INFINITY));
+                eprintln!("{c} [{netem}]: {:?}", runs.last());
+            }
+            let offline: Vec<f64> = (0..reps.max(1))
+                .map(|seed| {
+                    let f = sim::fleet::LinkFaults { seed, ..faults };
+                    setup.run(c, delay_ms, f).expect("offline").rmse_m()
+                })
+                .collect();
+            let (rt, off) = (sweep::percentiles(&runs), sweep::percentiles(&offline));
+            let _ = writeln!(
+                md,
+                "| {c} | {} | {:.2} | {:.2} | {:.2} | {} |",
+                if netem.is_empty() { "none" } else { &netem },
+                rt.p50_m * 100.0,
+                rt.p99_m * 100.0,
+                off.p50_m * 100.0,
+                rt.n
+            );
+            json.push(serde_json::json!({"controller": c.to_string(), "netem": netem, "x": x,
+                "realtime_m": runs, "offline_m": offline}));
+            if is_delay {
+                realtime_delay.push((x, rt));
+                offline_delay.push((x, off));
+            } else {
+                realtime_loss.push((x, rt));
+            }
+        }
+        delay_lines.push(Line { name: format!("{c} realtime"), points: realtime_delay });
+        delay_lines.push(Line { name: format!("{c} offline"), points: offline_delay });
+        loss_lines.push(Line { name: format!("{c} realtime"), points: realtime_loss });
+    }
+    let out = docs_figures();
+    std::fs::create_dir_all(&out).expect("docs/figures");
+    std::fs::write(out.join("sweeps-realtime.json"), serde_json::to_string_pretty(&json).expect("json")).expect("write");
+    std::fs::write(out.join("sweeps-realtime.md"), &md).expect("write");
+    let title = format!("Formation error against leader-link delay, realtime over netns ({reps} runs of {duration_s} s)");
+    std::fs::write(out.join("delay-realtime.svg"), sweep::plot(&title, "delay [ms]", &delay_lines, sweep::MARGIN_RMSE_M))
+        .expect("write");
+    let title = format!("Formation error against leader-link loss, realtime over netns ({reps} runs of {duration_s} s)");
+    std::fs::write(out.join("loss-realtime.svg"), sweep::plot(&title, "loss [%]", &loss_lines, 0.10)).expect("write");
+    print!("{md}");
+}
