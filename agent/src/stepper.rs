@@ -16,7 +16,9 @@
 //!   exchange rate rather than at 1 kHz is what lets 100 agents share two cores.
 //! - **Modes and failsafes** are decided by [`ModeMachine`] (`mode`), a pure state machine
 //!   this thread feeds with mission time: the leader's age (realtime followers: older than
-//!   `leader_timeout_ms`, or none that long after the start or the last assignment, is stale),
+//!   `leader_timeout_ms`, or none that long after the start or the last assignment, is stale;
+//!   a sample is as old as the time since it arrived or its step's lag behind this agent's
+//!   mission clock, whichever is longer, so a steady but delayed stream is stale too),
 //!   the neighbours' states on exchange steps, e-stops, the geofence and the hold timeout.
 //!   Every control step flies what it says ([`Guidance`]).
 //! - **Own clock**: a lockstep agent that starts landing leaves the coordinator's clock (it

@@ -23,6 +23,11 @@
 //! peaks at `transition_speed_mps` ([`crate::transition::TRANSITION_SPEED_MPS`] by default; 0
 //! jumps at once, the behaviour before transitions).
 //!
+//! Retries (`wire::session::request_until_answered`: a client resends a command whose answer
+//! was lost): a start equal to the active mission's start request gets that first answer; a
+//! stop of an aborted mission answers `Stopped`; a reform equal to the one in force (no epoch
+//! since) gets its answer again. A retried command never makes a second mission or epoch.
+//!
 //! Restart: a coordinator that finds agents flying a mission it does not know (it was
 //! restarted) adopts it from their states ([`ADOPT_SETTLE`]): the mission number, epoch, leader
 //! and followers as reported, realtime, `Running`. An adopted mission answers status, stops and
@@ -338,6 +343,10 @@ impl Core {
 
     fn start(&mut self, now: Instant, spec: MissionSpec) -> MissionReply {
         if let Some(m) = self.mission.as_ref().filter(|m| m.is_active()) {
+            // A client retrying the start it sent (its answer was lost) gets that answer again.
+            if let Some((_, reply)) = m.started_by.as_ref().filter(|(s, _)| *s == spec) {
+                return reply.clone();
+            }
             return MissionReply::Refused {
                 reason: format!("mission {} is {:?}: stop it first", m.id, m.lifecycle),
             };
@@ -361,6 +370,7 @@ impl Core {
         let mut mission = Mission::new(self.last_mission, self.last_epoch, plan, now);
         mission.window_steps = self.config.window_steps;
         let (id, epoch, leader) = (mission.id, mission.epoch, mission.leader);
+        mission.started_by = Some((spec, MissionReply::Accepted { mission: id, epoch, leader }));
         self.mission = Some(mission);
         self.publish(now, EventKind::MissionState(Lifecycle::Created));
         self.publish(now, EventKind::LeaderChanged { old: None, new: leader });
@@ -377,6 +387,10 @@ impl Core {
         match &self.mission {
             Some(m) if m.id == mission && m.is_active() => {
                 self.finish(now, Lifecycle::Aborted, "stopped by request");
+                MissionReply::Stopped { mission }
+            }
+            // Stopped already (a retried stop, or aborted otherwise): the stop holds.
+            Some(m) if m.id == mission && m.lifecycle == Lifecycle::Aborted => {
                 MissionReply::Stopped { mission }
             }
             Some(m) if m.id == mission => {

@@ -191,7 +191,8 @@ fn a_start_assigns_every_member_and_runs_once_all_are_waiting() {
         h.core.handle_state(h.now, &state(id, mission, epoch, Mode::Waiting, Role::Follower, 0));
     }
     assert!(events(&h.actions()).is_empty(), "agent 4 has not reported");
-    let (again, _) = h.ask(MissionRequest::Start(spec(3, ClockMode::Realtime)));
+    // Another start while this one is active (the same one again is a retry: its answer).
+    let (again, _) = h.ask(MissionRequest::Start(spec(2, ClockMode::Realtime)));
     assert!(matches!(again, MissionReply::Refused { reason } if reason.contains("stop it first")));
     h.core.handle_state(h.now, &state(4, mission, epoch, Mode::Waiting, Role::Follower, 0));
     assert_eq!(events(&h.actions()), vec![EventKind::MissionState(Lifecycle::Running)]);
@@ -354,8 +355,9 @@ fn a_stop_aborts_once() {
     let (reply, actions) = h.ask(MissionRequest::Stop { mission });
     assert_eq!(reply, MissionReply::Stopped { mission });
     assert_eq!(events(&actions), vec![EventKind::MissionState(Lifecycle::Aborted)]);
-    let (reply, _) = h.ask(MissionRequest::Stop { mission });
-    assert!(matches!(reply, MissionReply::Refused { reason } if reason.contains("already Aborted")));
+    let (reply, actions) = h.ask(MissionRequest::Stop { mission });
+    assert_eq!(reply, MissionReply::Stopped { mission }, "a retried stop: the stop holds");
+    assert!(events(&actions).is_empty(), "aborted once");
     let (reply, _) = h.ask(MissionRequest::Stop { mission: 7 });
     assert!(matches!(reply, MissionReply::Refused { reason } if reason.contains("unknown mission 7")));
     let id = h.request(MissionRequest::Status { mission: Some(7) });
@@ -366,6 +368,31 @@ fn a_stop_aborts_once() {
         Harness::reply(&h.actions(), h.next_request),
         Some(MissionReply::Refused { reason: "bad bytes".into() })
     );
+}
+
+#[test]
+fn retried_commands_get_their_first_answer_and_never_a_second_mission_or_epoch() {
+    let mut h = Harness::new(3, config());
+    let (first, _) = h.ask(MissionRequest::Start(spec(2, ClockMode::Realtime)));
+    let MissionReply::Accepted { mission, .. } = first else { panic!("{first:?}") };
+    let (again, actions) = h.ask(MissionRequest::Start(spec(2, ClockMode::Realtime)));
+    assert_eq!(again, first, "the retried start");
+    assert!(assignments(&actions).is_empty() && events(&actions).is_empty(), "{actions:?}");
+    let (other, _) = h.ask(MissionRequest::Start(spec(1, ClockMode::Realtime)));
+    assert!(matches!(other, MissionReply::Refused { reason } if reason.contains("stop it first")));
+    let line = FormationSpec::Shape { name: "line".into(), spacing_m: 2.0 };
+    let reform = MissionRequest::Reform { mission, formation: Some(line.clone()), leader: None };
+    let (reformed, _) = h.ask(reform.clone());
+    let MissionReply::Reformed { epoch, .. } = reformed else { panic!("{reformed:?}") };
+    let (again, actions) = h.ask(reform.clone());
+    assert_eq!(again, reformed, "the retried reform");
+    assert!(assignments(&actions).is_empty() && events(&actions).is_empty(), "no new epoch: {actions:?}");
+    assert_eq!(h.core.mission().map(|m| m.epoch), Some(epoch));
+    // A different reform is a new one, and the first asked again after it is new again.
+    let (moved, _) = h.ask(MissionRequest::Reform { mission, formation: None, leader: Some(AgentId(2)) });
+    assert!(matches!(moved, MissionReply::Reformed { epoch: e, .. } if e > epoch), "{moved:?}");
+    let (back, _) = h.ask(reform);
+    assert!(matches!(back, MissionReply::Reformed { epoch: e, .. } if e > epoch + 1), "{back:?}");
 }
 
 #[test]

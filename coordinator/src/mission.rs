@@ -8,7 +8,10 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
-use wire::{AgentId, AgentState, Assignment, ClockMode, Geometry, Lifecycle, Role};
+use wire::{
+    AgentId, AgentState, Assignment, ClockMode, FormationSpec, Geometry, Lifecycle, MissionReply,
+    MissionSpec, Role,
+};
 
 use crate::plan::{MissionPlan, DT_S};
 use crate::separation::Separation;
@@ -51,6 +54,19 @@ pub struct Mission {
     pub leader_changes: u32,
     /// The move into the current epoch's formation, when it has one.
     pub transition: Option<Transition>,
+    /// The start request and its answer: a client's retry of it gets the same answer.
+    pub started_by: Option<(MissionSpec, MissionReply)>,
+    /// The last reform applied: a retry of it while its epoch is in force gets the same answer
+    /// instead of one more epoch.
+    pub last_reform: Option<AppliedReform>,
+}
+
+/// A reform as it was asked for, and its answer (which names the epoch it made).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AppliedReform {
+    pub formation: Option<FormationSpec>,
+    pub leader: Option<AgentId>,
+    pub reply: MissionReply,
 }
 
 impl Mission {
@@ -90,6 +106,8 @@ impl Mission {
             separation: Separation::default(),
             leader_changes: 0,
             transition: None,
+            started_by: None,
+            last_reform: None,
         }
     }
 

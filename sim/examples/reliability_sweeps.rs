@@ -130,20 +130,30 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ),
     )?;
 
-    // Delay margins, deterministic (no jitter).
+    // Delay margins, deterministic (no jitter), on both paths (path2 is four times as fast).
     let _ = writeln!(md, "\n### Delay margin, offline (first delay with RMSE > 20 cm; no jitter)\n");
     let _ = writeln!(
         md,
-        "| controller | last within [ms] | margin [ms] | RMSE at 200 ms [cm] |\n|---|---|---|---|"
+        "| scenario | controller | last within [ms] | margin [ms] | RMSE at 200 ms [cm] |\n|---|---|---|---|---|"
     );
     let mut margin_json = Vec::new();
-    for c in CONTROLLERS {
-        let m = sweep::delay_margin(&setup, c, &DELAYS_MS, 60_000)?;
-        let at200 = m.tried.iter().find(|(d, _)| *d == 200).map_or(f64::NAN, |(_, o)| o.rmse_m());
-        let show = |x: Option<u64>| x.map_or("-".into(), |x| x.to_string());
-        let _ = writeln!(md, "| {c} | {} | {} | {} |", show(m.last_within_ms), show(m.margin_ms), cm(at200));
-        margin_json.push(serde_json::json!({"controller": c.to_string(), "last_within_ms": m.last_within_ms, "margin_ms": m.margin_ms,
-            "tried": m.tried.iter().map(|(d, o)| serde_json::json!([d, o.rmse_m()])).collect::<Vec<_>>()}));
+    for scenario in ["path1", "path2"] {
+        let s = Setup { scenario, ..setup };
+        for c in CONTROLLERS {
+            let m = sweep::delay_margin(&s, c, &DELAYS_MS, 60_000)?;
+            let at200 = m.tried.iter().find(|(d, _)| *d == 200).map_or(f64::NAN, |(_, o)| o.rmse_m());
+            let show = |x: Option<u64>| x.map_or("-".into(), |x| x.to_string());
+            let _ = writeln!(
+                md,
+                "| {scenario} | {c} | {} | {} | {} |",
+                show(m.last_within_ms),
+                show(m.margin_ms),
+                cm(at200)
+            );
+            margin_json.push(serde_json::json!({"scenario": scenario, "controller": c.to_string(),
+                "last_within_ms": m.last_within_ms, "margin_ms": m.margin_ms,
+                "tried": m.tried.iter().map(|(d, o)| serde_json::json!([d, o.rmse_m()])).collect::<Vec<_>>()}));
+        }
     }
     json.insert("margin".into(), margin_json.into());
 

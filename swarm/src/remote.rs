@@ -198,8 +198,9 @@ pub struct EStopArgs {
 }
 
 /// Publishes the e-stop straight on `swarm/{prefix}/estop`: the agents take it themselves, so
-/// it works with the coordinator dead. Nothing answers; the agents' `Landing` events and modes
-/// show it took effect (`swarm watch`).
+/// it works with the coordinator dead. Nothing answers: it is re-published until every agent
+/// it is for shows in its state that it no longer flies (exit 1 naming those that did not
+/// within `--timeout-ms`).
 pub fn estop(args: EStopArgs) -> Result<(), Failure> {
     if args.ids.len() > EStop::MAX_AGENTS {
         return Err(Failure::Usage(format!("at most {} ids", EStop::MAX_AGENTS)));
@@ -207,21 +208,36 @@ pub fn estop(args: EStopArgs) -> Result<(), Failure> {
     let action = if args.cut { EStopAction::Cut } else { EStopAction::Land };
     let estop = EStop { agents: (!args.ids.is_empty()).then(|| args.ids.clone()), action };
     let runtime = tokio::runtime::Runtime::new().context("async runtime")?;
-    runtime.block_on(async {
+    let missing = runtime.block_on(async {
         let timeout = Duration::from_millis(args.remote.timeout_ms);
         let config = wire::session::client_config(&args.remote.connect).context("zenoh configuration")?;
         let session = tokio::time::timeout(timeout, wire::session::open(config))
             .await
             .context("could not reach the router in time")?
             .context("zenoh session")?;
-        wire::session::estop(&session, &args.remote.prefix, &estop).await.context("publishing the e-stop")?;
+        let missing = wire::session::estop_until_acknowledged(&session, &args.remote.prefix, &estop, timeout)
+            .await
+            .context("publishing the e-stop")?;
         let _ = session.close().await;
-        anyhow::Ok(())
-    })?;
-    let whom = estop.agents.map_or("every agent".to_owned(), |ids| {
+        anyhow::Ok(missing)
+    });
+    let missing = match missing {
+        Ok(m) => m,
+        Err(e) => return Err(Failure::Run(e)),
+    };
+    let whom = estop.agents.as_ref().map_or("every agent".to_owned(), |ids| {
         ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", ")
     });
     println!("e-stop ({action:?}) published on {} for {whom}", wire::Key::estop(&args.remote.prefix));
+    if !missing.is_empty() {
+        let ids: Vec<String> = missing.iter().map(ToString::to_string).collect();
+        return Err(Failure::Run(anyhow::anyhow!(
+            "no acknowledgement within {} ms from agent(s) {}",
+            args.remote.timeout_ms,
+            ids.join(", ")
+        )));
+    }
+    println!("acknowledged by every agent it was for");
     Ok(())
 }
 

@@ -15,7 +15,9 @@
 
 use std::time::Duration;
 
-use integration_tests::deploy::fleet::{self, formation_rmse_after, path1_geometries, wait_for, FleetLab, LEADER};
+use integration_tests::deploy::fleet::{
+    self, formation_rmse_after, path1_geometries, wait_for, FleetLab, LEADER,
+};
 use integration_tests::deploy::netns::snapshot;
 use sim::sweep::{jitter, Setup};
 use sim::ControllerKind;
@@ -57,7 +59,9 @@ fn a_delayed_leader_link_costs_what_offline_says_and_a_stale_leader_gives_hold()
         let f = fleet.flight(mission);
         f.seen.iter().any(|s| s.agent == follower && s.mode == "Flying" && s.time_s >= t).then_some(())
     };
-    wait_for(Duration::from_secs(40), "the follower flies past the transient", || in_formation_at(TRANSIENT_S));
+    wait_for(Duration::from_secs(40), "the follower flies past the transient", || {
+        in_formation_at(TRANSIENT_S)
+    });
     fleet.netem("lead", "delay 700ms");
     let hold = format!("agent {follower} holds (leader state too old)");
     wait_for(Duration::from_secs(10), "the follower holds", || {
@@ -76,9 +80,16 @@ fn a_delayed_leader_link_costs_what_offline_says_and_a_stale_leader_gives_hold()
         f.seen.iter().any(|s| s.agent == follower && s.time_s >= hold_from + 2.0).then_some(())
     });
     let f = fleet.flight(mission);
-    let holding: Vec<_> =
-        f.seen.iter().filter(|s| s.agent == follower && s.time_s >= hold_from && s.time_s <= hold_from + 2.0).collect();
-    assert!(holding.iter().all(|s| s.mode == "Hold"), "held for 2 s: {:?}", holding.iter().map(|s| &s.mode).collect::<Vec<_>>());
+    let holding: Vec<_> = f
+        .seen
+        .iter()
+        .filter(|s| s.agent == follower && s.time_s >= hold_from && s.time_s <= hold_from + 2.0)
+        .collect();
+    assert!(
+        holding.iter().all(|s| s.mode == "Hold"),
+        "held for 2 s: {:?}",
+        holding.iter().map(|s| &s.mode).collect::<Vec<_>>()
+    );
     let spread = holding.iter().map(|s| {
         let d: f64 = (0..3).map(|i| (s.p_m[i] - holding[0].p_m[i]).powi(2)).sum();
         d.sqrt()
@@ -105,10 +116,9 @@ fn commands_get_through_lossy_links_and_the_formation_holds_at_ten_percent_loss(
     fleet.netem("ops", "loss 30%");
     let mission = fleet.start("hinf", 60.0);
     let follower = LEADER + 1;
-    let past = |t: f64| {
-        move || fleet.flight(mission).seen.iter().any(|s| s.agent == LEADER && s.time_s >= t).then_some(())
-    };
-    wait_for(Duration::from_secs(60), "the mission flies 16 s", past(16.0));
+    wait_for(Duration::from_secs(60), "the mission flies 16 s", || {
+        fleet.flight(mission).seen.iter().any(|s| s.agent == LEADER && s.time_s >= 16.0).then_some(())
+    });
     let f = fleet.flight(mission);
     let before_reform: Vec<_> = f.seen.iter().filter(|s| s.time_s <= 16.0).cloned().collect();
     let rmse = formation_rmse_after(&before_reform, &path1_geometries(1), TRANSIENT_S).expect("pairs");
@@ -117,8 +127,10 @@ fn commands_get_through_lossy_links_and_the_formation_holds_at_ten_percent_loss(
     let text = |o: &std::process::Output| String::from_utf8_lossy(&o.stdout).to_string();
     let m = mission.to_string();
     let long = Duration::from_secs(40);
-    let reform =
-        fleet.swarm(&["mission", "reform", "--mission", &m, "--shape", "line", "--spacing", "2", "--timeout-ms", "20000"], long);
+    let reform = fleet.swarm(
+        &["mission", "reform", "--mission", &m, "--shape", "line", "--spacing", "2", "--timeout-ms", "20000"],
+        long,
+    );
     assert!(reform.status.success() && text(&reform).starts_with("reformed"), "reform: {}", text(&reform));
     let estop = fleet.swarm(&["estop", "--timeout-ms", "20000"], long);
     assert!(estop.status.success(), "estop: {}", text(&estop));
@@ -126,13 +138,22 @@ fn commands_get_through_lossy_links_and_the_formation_holds_at_ten_percent_loss(
         let f = fleet.flight(mission);
         [LEADER, follower]
             .iter()
-            .all(|id| f.seen.iter().rev().find(|s| s.agent == *id).is_some_and(|s| s.mode == "Landing" || s.mode == "Landed"))
+            .all(|id| {
+                f.seen
+                    .iter()
+                    .rev()
+                    .find(|s| s.agent == *id)
+                    .is_some_and(|s| s.mode == "Landing" || s.mode == "Landed")
+            })
             .then_some(())
     });
     let stop = fleet.swarm(&["mission", "stop", "--mission", &m, "--timeout-ms", "20000"], long);
     assert!(stop.status.success() && text(&stop).starts_with("stopped"), "stop: {}", text(&stop));
     let aborted = format!("[event] mission {mission} ");
     wait_for(Duration::from_secs(10), "the mission is aborted", || {
-        snapshot(&fleet.watch).iter().any(|l| l.starts_with(&aborted) && l.ends_with("mission Aborted")).then_some(())
+        snapshot(&fleet.watch)
+            .iter()
+            .any(|l| l.starts_with(&aborted) && l.ends_with("mission Aborted"))
+            .then_some(())
     });
 }

@@ -47,7 +47,11 @@ fn realtime_delay_and_loss_sweeps() {
                 let spec = if d == 0 { String::new() } else { format!("delay {d}ms {}ms", d / 5) };
                 (spec, d as f64, true, jitter(0.2, 0), d)
             })
-            .chain(LOSSES.iter().map(|&l| (format!("loss {}%", l * 100.0), l * 100.0, false, loss(l, false, 0), 0)))
+            .chain(
+                LOSSES
+                    .iter()
+                    .map(|&l| (format!("loss {}%", l * 100.0), l * 100.0, false, loss(l, false, 0), 0)),
+            )
             .collect();
         for (netem, x, is_delay, faults, delay_ms) in points {
             let mut runs = Vec::new();
@@ -87,12 +91,21 @@ fn realtime_delay_and_loss_sweeps() {
     }
     let out = docs_figures();
     std::fs::create_dir_all(&out).expect("docs/figures");
-    std::fs::write(out.join("sweeps-realtime.json"), serde_json::to_string_pretty(&json).expect("json")).expect("write");
-    std::fs::write(out.join("sweeps-realtime.md"), &md).expect("write");
-    let title = format!("Formation error against leader-link delay, realtime over netns ({reps} runs of {duration_s} s)");
-    std::fs::write(out.join("delay-realtime.svg"), sweep::plot(&title, "delay [ms]", &delay_lines, sweep::MARGIN_RMSE_M))
+    std::fs::write(out.join("sweeps-realtime.json"), serde_json::to_string_pretty(&json).expect("json"))
         .expect("write");
-    let title = format!("Formation error against leader-link loss, realtime over netns ({reps} runs of {duration_s} s)");
-    std::fs::write(out.join("loss-realtime.svg"), sweep::plot(&title, "loss [%]", &loss_lines, 0.10)).expect("write");
+    std::fs::write(out.join("sweeps-realtime.md"), &md).expect("write");
+    let title = format!(
+        "Formation error against leader-link delay, realtime over netns ({reps} runs of {duration_s} s)"
+    );
+    std::fs::write(
+        out.join("delay-realtime.svg"),
+        sweep::plot(&title, "delay [ms]", &delay_lines, sweep::MARGIN_RMSE_M),
+    )
+    .expect("write");
+    let title = format!(
+        "Formation error against leader-link loss, realtime over netns ({reps} runs of {duration_s} s)"
+    );
+    std::fs::write(out.join("loss-realtime.svg"), sweep::plot(&title, "loss [%]", &loss_lines, 0.10))
+        .expect("write");
     print!("{md}");
 }

@@ -321,6 +321,64 @@ pub async fn estop(session: &Session, prefix: &Prefix, estop: &crate::EStop) -> 
         .map_err(|e| SessionError::Zenoh(e.to_string()))
 }
 
+/// [`estop`], re-published every 250 ms until each agent it is for has acknowledged it by a
+/// state that shows it no longer flies a mission (`Landing`, `Landed`, `Done` or `Idle`), or
+/// `total` has passed: an e-stop has no reply, so its agents' states are its acknowledgement.
+/// An e-stop for the whole prefix is for every agent present (its liveliness token) when it is
+/// first sent. Returns the agents that did not acknowledge (none: all did). Agents latch an
+/// e-stop, so a repeated one changes nothing for an agent that already has it.
+pub async fn estop_until_acknowledged(
+    session: &Session,
+    prefix: &Prefix,
+    stop: &crate::EStop,
+    total: Duration,
+) -> Result<Vec<crate::AgentId>, SessionError> {
+    use crate::keys::Pattern;
+    use crate::Mode;
+    let z = |e: zenoh::Error| SessionError::Zenoh(e.to_string());
+    let deadline = tokio::time::Instant::now() + total;
+    let states = session
+        .declare_subscriber(Pattern::States { prefix: prefix.clone() }.to_keyexpr()?)
+        .await
+        .map_err(z)?;
+    let mut pending: std::collections::BTreeSet<crate::AgentId> = match &stop.agents {
+        Some(ids) => ids.iter().copied().collect(),
+        None => {
+            let replies = session
+                .liveliness()
+                .get(Pattern::AgentPresence { prefix: prefix.clone() }.to_keyexpr()?)
+                .timeout(total.min(Duration::from_secs(2)))
+                .await
+                .map_err(z)?;
+            let mut ids = std::collections::BTreeSet::new();
+            while let Ok(reply) = replies.recv_async().await {
+                let key = reply.result().ok().and_then(|s| s.key_expr().as_str().parse::<Key>().ok());
+                ids.extend(key.and_then(|k| k.agent()));
+            }
+            ids
+        }
+    };
+    let stats = DecodeStats::new();
+    while !pending.is_empty() {
+        estop(session, prefix, stop).await?;
+        let round = (tokio::time::Instant::now() + Duration::from_millis(250)).min(deadline);
+        while let Ok(Ok(sample)) = tokio::time::timeout_at(round, states.recv_async()).await {
+            let Some(state) =
+                stats.decode::<crate::AgentState>(sample.key_expr().as_str(), &sample.payload().to_bytes())
+            else {
+                continue;
+            };
+            if !matches!(state.mode, Mode::Waiting | Mode::Flying | Mode::Hold) {
+                pending.remove(&state.agent);
+            }
+        }
+        if tokio::time::Instant::now() >= deadline {
+            break;
+        }
+    }
+    Ok(pending.into_iter().collect())
+}
+
 /// A loopback TCP port that was free a moment ago (bound to port 0, then released): for a
 /// router or a service a test, a bench or `swarm demo` starts on `127.0.0.1`. Another process
 /// may take it before it is bound again; callers that must not race bind port 0 themselves.

@@ -134,8 +134,9 @@ impl<S: Sink> Stepper<S> {
     pub(super) fn realtime_target(&mut self, f: &mut Flight, now: Instant) -> Option<Target> {
         let SimRole::Follower(g) = f.agent.role else { return None };
         let latest = self.slot.latest();
-        let age =
-            latest.map_or(now.saturating_duration_since(f.since), |r| now.saturating_duration_since(r.at));
+        let age = latest.map_or(now.saturating_duration_since(f.since), |r| {
+            sample_age(now.saturating_duration_since(r.at), f.now_s(), r.step as f64 * f.dt())
+        });
         self.leader_age_ms = latest.map(|_| age.as_millis().min(u128::from(u32::MAX)) as u32);
         let timeout = Duration::from_millis(u64::from(f.plan.assignment.leader_timeout_ms));
         let state = f.agent.vehicle.state;
@@ -147,5 +148,39 @@ impl<S: Sink> Stepper<S> {
         Some(
             moving.unwrap_or_else(|| Agent::follower_target(&g, latest.as_ref().map(|r| &r.sample), &f.hold)),
         )
+    }
+}
+
+/// How old a realtime follower's newest leader sample is: the time since it arrived, or, when
+/// longer, how far the leader's mission time (`sample_time_s`, its step) lags this agent's
+/// (`own_time_s`). Both mission clocks start from the `Running` event, so a sample that took
+/// 700 ms on its way is 700 ms old even when samples arrive at a steady rate: against
+/// `leader_timeout_ms` it makes the follower hold rather than chase a stale leader.
+pub(crate) fn sample_age(since_arrival: Duration, own_time_s: f64, sample_time_s: f64) -> Duration {
+    let lag_s = own_time_s - sample_time_s;
+    let lag = if lag_s.is_finite() && lag_s > 0.0 {
+        Duration::from_secs_f64(lag_s.min(1e6))
+    } else {
+        Duration::ZERO
+    };
+    since_arrival.max(lag)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sample_is_as_old_as_its_arrival_or_its_lag_behind_the_mission_clock() {
+        let ms = Duration::from_millis;
+        // Arrived 5 ms ago and 12 ms behind: one exchange period and the network, fresh.
+        assert_eq!(sample_age(ms(5), 10.012, 10.0), ms(12));
+        // Arriving steadily but 700 ms behind: stale against a 500 ms timeout.
+        assert!(sample_age(ms(3), 20.7, 20.0) > ms(500));
+        // Nothing new for a second: the arrival age says so.
+        assert_eq!(sample_age(ms(1000), 20.0, 19.99), ms(1000));
+        // A leader a little ahead (its clock started first) or garbage times lag nothing.
+        assert_eq!(sample_age(ms(2), 10.0, 10.004), ms(2));
+        assert_eq!(sample_age(ms(2), f64::NAN, 10.0), ms(2));
     }
 }

@@ -53,6 +53,13 @@ impl Core {
                 reason: format!("mission {mission} is already {:?}", m.lifecycle),
             };
         }
+        let asked = (formation.cloned(), leader);
+        if let Some(done) = m.last_reform.as_ref().filter(|r| (r.formation.clone(), r.leader) == asked) {
+            // A retry of the reform in force: its answer again, not one more epoch.
+            if matches!(done.reply, MissionReply::Reformed { epoch, .. } if epoch == m.epoch) {
+                return done.reply.clone();
+            }
+        }
         let Some(plan) = &m.plan else {
             let reason = format!(
                 "mission {mission} was adopted after a coordinator restart: its formation is unknown, \
@@ -84,7 +91,12 @@ impl Core {
             self.publish(now, EventKind::LeaderChanged { old: Some(old), new: r.leader });
         }
         self.publish(now, EventKind::FormationChanged { leader: r.leader, followers });
-        MissionReply::Reformed { mission, epoch, leader: r.leader }
+        let reply = MissionReply::Reformed { mission, epoch, leader: r.leader };
+        if let Some(m) = self.mission.as_mut() {
+            let (formation, leader) = asked;
+            m.last_reform = Some(crate::mission::AppliedReform { formation, leader, reply: reply.clone() });
+        }
+        reply
     }
 
     /// A new epoch with `leader` and the formation `geometries` for `others` (in the order of

@@ -45,32 +45,43 @@ pub fn parse_state(line: &str) -> Option<Seen> {
         return None;
     }
     let after = |tag: &str| w.iter().position(|x| *x == tag).map(|i| i + 1);
-    let num = |i: usize| w.get(i)?.trim_matches(|c| c == '(' || c == ')' || c == ',').parse::<f64>().ok();
-    let p = after("p")?;
+    let num = |i: usize| w.get(i)?.parse::<f64>().ok();
+    // `p (  1.000, -2.500,  1.250)`: the numbers between the parentheses.
+    let inside = line.split_once(" p (")?.1.split_once(')')?.0;
+    let p: Vec<f64> = inside.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().ok()?;
     Some(Seen {
         time_s: w.get(1)?.parse().ok()?,
         agent: w.get(4)?.parse().ok()?,
         role: (*w.get(5)?).to_string(),
         mode: (*w.get(6)?).to_string(),
         epoch: w.get(after("epoch")?)?.parse().ok()?,
-        p_m: [num(p)?, num(p + 1)?, num(p + 2)?],
+        p_m: <[f64; 3]>::try_from(p).ok()?,
         psi_rad: num(after("psi")?)?,
     })
 }
 
 /// The after-transient formation RMSE of every follower (worst one), offline's definition:
 /// follower states paired with the leader's state of the same step. `None` without pairs.
-pub fn formation_rmse_after(seen: &[Seen], geometries: &BTreeMap<u32, Geometry>, transient_s: f64) -> Option<f64> {
+pub fn formation_rmse_after(
+    seen: &[Seen],
+    geometries: &BTreeMap<u32, Geometry>,
+    transient_s: f64,
+) -> Option<f64> {
     let step = |t: f64| (t * 1000.0).round() as i64;
-    let leader: BTreeMap<i64, &Seen> =
-        seen.iter().filter(|s| s.agent == LEADER && s.mode == "Flying").map(|s| (step(s.time_s), s)).collect();
+    let leader: BTreeMap<i64, &Seen> = seen
+        .iter()
+        .filter(|s| s.agent == LEADER && s.mode == "Flying")
+        .map(|s| (step(s.time_s), s))
+        .collect();
     let mut worst: Option<f64> = None;
     for (id, g) in geometries {
         let (mut sum, mut n) = (0.0, 0u64);
-        let flown = |s: &&Seen| s.agent == *id && s.time_s >= transient_s && (s.mode == "Flying" || s.mode == "Hold");
+        let flown =
+            |s: &&Seen| s.agent == *id && s.time_s >= transient_s && (s.mode == "Flying" || s.mode == "Hold");
         for s in seen.iter().filter(flown) {
             let Some(l) = leader.get(&step(s.time_s)) else { continue };
-            let sample = LeaderSample { p: Vector3::from(l.p_m), psi_rad: l.psi_rad, ..LeaderSample::default() };
+            let sample =
+                LeaderSample { p: Vector3::from(l.p_m), psi_rad: l.psi_rad, ..LeaderSample::default() };
             let e = (follower_target(g, &sample).p - Vector3::from(s.p_m)).norm();
             sum += e * e;
             n += 1;
@@ -87,7 +98,12 @@ pub fn formation_rmse_after(seen: &[Seen], geometries: &BTreeMap<u32, Geometry>,
 /// coordinator gives followers, in id order, the scenario's geometries in order.
 pub fn path1_geometries(followers: usize) -> BTreeMap<u32, Geometry> {
     let scenario = sim::Scenario::named("path1").expect("path1");
-    scenario.followers(followers).into_iter().enumerate().map(|(i, (g, _))| (LEADER + 1 + i as u32, g)).collect()
+    scenario
+        .followers(followers)
+        .into_iter()
+        .enumerate()
+        .map(|(i, (g, _))| (LEADER + 1 + i as u32, g))
+        .collect()
 }
 
 /// One mission flown.
@@ -162,7 +178,10 @@ impl FleetLab {
         let fleet = Self { lab, router, prefix, followers, watch };
         wait_for(Duration::from_secs(40), "every agent in the roster", || {
             let out = fleet.swarm(&["mission", "status"], Duration::from_secs(10));
-            let n = String::from_utf8_lossy(&out.stdout).lines().filter(|l| l.trim().starts_with("agent ")).count();
+            let n = String::from_utf8_lossy(&out.stdout)
+                .lines()
+                .filter(|l| l.trim().starts_with("agent "))
+                .count();
             (n == followers + 1).then_some(())
         });
         fleet
@@ -229,7 +248,10 @@ impl FleetLab {
     pub fn finish(&self, mission: u64, timeout: Duration) -> Flight {
         let tag = format!("[event] mission {mission} ");
         wait_for(timeout, &format!("mission {mission} completes"), || {
-            snapshot(&self.watch).iter().any(|l| l.starts_with(&tag) && l.contains("completed: ")).then_some(())
+            snapshot(&self.watch)
+                .iter()
+                .any(|l| l.starts_with(&tag) && l.contains("completed: "))
+                .then_some(())
         });
         self.flight(mission)
     }
@@ -255,7 +277,8 @@ impl FleetLab {
         let mission = self.start(controller, duration_s);
         let flight = self.finish(mission, Duration::from_secs_f64(duration_s + 40.0));
         self.netem("lead", "");
-        let rmse = formation_rmse_after(&flight.seen, &path1_geometries(self.followers), sim::metrics::TRANSIENT_S);
+        let rmse =
+            formation_rmse_after(&flight.seen, &path1_geometries(self.followers), sim::metrics::TRANSIENT_S);
         (rmse, flight)
     }
 }
@@ -299,14 +322,16 @@ mod tests {
             p_m: [2.0, 0.0, 1.0],
             psi_rad: 0.0,
         };
-        let spot = follower_target(&g[&2], &LeaderSample { p: Vector3::new(2.0, 0.0, 1.0), ..Default::default() }).p;
+        let spot =
+            follower_target(&g[&2], &LeaderSample { p: Vector3::new(2.0, 0.0, 1.0), ..Default::default() }).p;
         let follower = |t: f64, dx: f64| Seen {
             agent: 2,
             role: "Follower".into(),
             p_m: [spot[0] + dx, spot[1], spot[2]],
             ..leader(t)
         };
-        let seen = vec![leader(10.0), follower(10.0, 0.0), leader(10.01), follower(10.01, 0.0), follower(9.0, 5.0)];
+        let seen =
+            vec![leader(10.0), follower(10.0, 0.0), leader(10.01), follower(10.01, 0.0), follower(9.0, 5.0)];
         assert!(formation_rmse_after(&seen, &g, 10.0).expect("pairs") < 1e-12);
         let off = vec![leader(10.0), follower(10.0, 1.0)];
         assert!((formation_rmse_after(&off, &g, 10.0).expect("pairs") - 1.0).abs() < 1e-12);

@@ -79,7 +79,8 @@ fn completion_sets_lifecycle_and_metrics() {
 fn each_agent_frame_carries_its_link_health_from_seq_gaps_and_its_leader_age() {
     let mut t = TelemetryState::new();
     let now = Instant::now();
-    for seq in (0..200).filter(|s| s % 4 != 3) {
+    // Every fourth lost, the last received one being 200.
+    for seq in (0..=200).filter(|s| s % 4 != 3) {
         let mut s = state(1, 1, Role::Follower, 1.0, seq as f64 * 0.01);
         s.seq = seq;
         s.health.leader_age_ms = Some(12);
@@ -87,7 +88,7 @@ fn each_agent_frame_carries_its_link_health_from_seq_gaps_and_its_leader_age() {
     }
     let b = t.build(now).unwrap();
     let a = &b.all.agents[0];
-    assert_eq!((a.link.received, a.link.lost), (150, 50));
+    assert_eq!((a.link.received, a.link.lost), (151, 50));
     let rate = a.link.loss_rate.unwrap();
     assert!((rate - 0.25).abs() < 0.01, "{rate}");
     assert_eq!(a.health.leader_age_ms, Some(12));
