@@ -160,6 +160,7 @@ async fn demo_async(args: DemoArgs) -> anyhow::Result<()> {
         connect: vec![deployment.endpoint.clone()],
         prefix: deployment.prefix.clone(),
         timeout_ms: 2000,
+        attempt_ms: 1000,
     };
     let session = wire::session::open(wire::session::client_config(&remote.connect)?).await?;
     let latest: Arc<Mutex<BTreeMap<u32, AgentState>>> = Arc::default();

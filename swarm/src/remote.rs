@@ -24,6 +24,9 @@ pub struct Remote {
     /// How long to wait for the reply; unanswered attempts are retried (1 s each) within it.
     #[arg(long, default_value_t = 5000)]
     pub timeout_ms: u64,
+    /// How long one attempt waits for the reply before the command is sent again.
+    #[arg(long, default_value_t = 1000)]
+    pub attempt_ms: u64,
 }
 
 #[derive(Args, Debug)]
@@ -248,7 +251,9 @@ pub async fn ask(remote: &Remote, request: &MissionRequest) -> anyhow::Result<Mi
         .await
         .context("could not reach the router in time")?
         .context("zenoh session")?;
-    let retry = wire::session::Retry::within(Duration::from_millis(remote.timeout_ms));
+    let total = Duration::from_millis(remote.timeout_ms);
+    let retry =
+        wire::session::Retry { attempt: total.min(Duration::from_millis(remote.attempt_ms.max(1))), total };
     let reply = wire::session::request_until_answered(&session, &remote.prefix, request, retry).await;
     let _ = session.close().await;
     Ok(reply?)

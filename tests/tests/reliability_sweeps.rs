@@ -6,7 +6,7 @@
 //! ```
 //!
 //! Each point is `SWEEP_REPS` missions (default 3) of `SWEEP_DURATION_S` (default 25 s) with
-//! netem on the leader's link, next to the offline runner's value for the same run length;
+//! the leader's link delayed (`link-delay`) or, where the kernel has netem, lossy, next to the offline runner's value for the same run length;
 //! writes `docs/figures/sweeps-realtime.json`, `delay-realtime.svg` and `loss-realtime.svg`.
 
 use std::fmt::Write as _;
@@ -31,32 +31,39 @@ fn realtime_delay_and_loss_sweeps() {
     let reps: u64 = env_or("SWEEP_REPS", 3);
     let duration_s: f64 = env_or("SWEEP_DURATION_S", 25.0);
     let fleet = FleetLab::new("rel-sweep", 1);
+    // Loss needs `tc netem`; the delay goes through `link-delay` either way.
+    let netem_ok = fleet::netem_unavailable().is_none();
     let setup = Setup { duration_s: Some(duration_s), ..Setup::default() };
     let mut json = Vec::new();
     let mut md = String::new();
-    let _ = writeln!(md, "| controller | netem on the leader | realtime p50 [cm] | realtime p99 [cm] | offline p50 [cm] | runs |\n|---|---|---|---|---|---|");
+    let _ = writeln!(md, "| controller | leader's link | realtime p50 [cm] | realtime p99 [cm] | offline p50 [cm] | runs |\n|---|---|---|---|---|---|");
     let mut delay_lines = Vec::new();
     let mut loss_lines = Vec::new();
     for c in CONTROLLERS {
         let mut realtime_delay = Vec::new();
         let mut offline_delay = Vec::new();
         let mut realtime_loss = Vec::new();
+        // The brief's levels, then around the runtime's leader timeout (500 ms), where a
+        // realtime follower starts to hold.
         let points: Vec<(String, f64, bool, sim::fleet::LinkFaults, u64)> = DELAYS_MS
             .iter()
-            .map(|&d| {
-                let spec = if d == 0 { String::new() } else { format!("delay {d}ms {}ms", d / 5) };
-                (spec, d as f64, true, jitter(0.2, 0), d)
-            })
+            .chain(&[300, 450, 550, 700])
+            .map(|&d| (format!("delay {d} ms +-20 %"), d as f64, true, jitter(0.2, 0), d))
             .chain(
                 LOSSES
                     .iter()
+                    .filter(|_| netem_ok)
                     .map(|&l| (format!("loss {}%", l * 100.0), l * 100.0, false, loss(l, false, 0), 0)),
             )
             .collect();
         for (netem, x, is_delay, faults, delay_ms) in points {
             let mut runs = Vec::new();
             for _ in 0..reps {
-                let (rmse, _) = fleet.fly(&c.to_string(), duration_s, &netem);
+                if !is_delay {
+                    fleet.netem("lead", &netem);
+                }
+                let (rmse, _) = fleet.fly(&c.to_string(), duration_s, if is_delay { x } else { 0.0 });
+                fleet.netem("lead", "");
                 runs.push(rmse.unwrap_or(f64::INFINITY));
                 eprintln!("{c} [{netem}]: {:?}", runs.last());
             }
@@ -70,7 +77,7 @@ fn realtime_delay_and_loss_sweeps() {
             let _ = writeln!(
                 md,
                 "| {c} | {} | {:.2} | {:.2} | {:.2} | {} |",
-                if netem.is_empty() { "none" } else { &netem },
+                netem,
                 rt.p50_m * 100.0,
                 rt.p99_m * 100.0,
                 off.p50_m * 100.0,

@@ -245,7 +245,12 @@ pub async fn request(
             .decode::<MissionReply>(&key.to_string(), &sample.payload().to_bytes())
             .ok_or(SessionError::BadReply),
         Err(error) => {
-            Err(SessionError::ReplyError(String::from_utf8_lossy(&error.payload().to_bytes()).into_owned()))
+            let text = String::from_utf8_lossy(&error.payload().to_bytes()).into_owned();
+            // zenoh answers a query whose timeout ran out with the error "Timeout": no reply.
+            if text == "Timeout" {
+                return Err(SessionError::NoReply { key: key.to_string(), timeout_ms: timeout.as_millis() });
+            }
+            Err(SessionError::ReplyError(text))
         }
     }
 }

@@ -3,11 +3,13 @@
 //!
 //! The coordinator (the router) runs on the hub; the leader (`lead`, agent 1) and each follower
 //! (`f1`.., agents 2..) in their own namespace, and `ops` holds `swarm watch` (every state,
-//! printed) and the `swarm mission` commands. Faults go on a host's link with `tc netem` on its
-//! `eth0`, which shapes what the host *sends*: on `lead` that delays or loses the leader's states
-//! on their way to the followers, while assignments and the `Running` event still reach it at
-//! once, so the followers' and the leader's mission clocks start together and the delay a
-//! follower sees is the netem delay, as the offline runner's `delay_steps` is.
+//! printed) and the `swarm mission` commands. The leader reaches the router through
+//! `link-delay` (`tests/src/bin/link-delay.rs`) in its own namespace, which delays what the
+//! leader *sends* (`delay +- 20 %`, changed on the fly): the leader's states reach the followers
+//! late, while assignments and the `Running` event reach the leader at once, so the followers'
+//! and the leader's mission clocks start together and the delay a follower sees is the link's,
+//! as the offline runner's `delay_steps` is. (A relay because this kernel has no `sch_netem`;
+//! [`FleetLab::netem`] is for kernels that have it, e.g. for loss.)
 //!
 //! The formation error is computed as the offline metrics compute it (MODEL.md section 8): a
 //! follower's state at step `k` against the spot that the leader's state of the same step puts
@@ -123,6 +125,17 @@ pub struct FleetLab {
     pub prefix: String,
     pub followers: usize,
     pub watch: Lines,
+    /// `link-delay`'s control files: `DELAY_MS JITTER_MS` of the leader's link, and of the
+    /// operator's link for the commands that [`FleetLab::swarm_delayed`] sends.
+    delay_file: std::path::PathBuf,
+    ops_delay_file: std::path::PathBuf,
+}
+
+impl Drop for FleetLab {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.delay_file);
+        let _ = std::fs::remove_file(&self.ops_delay_file);
+    }
 }
 
 /// Polls `f` every 100 ms until it returns `Some`, for at most `timeout`.
@@ -158,13 +171,28 @@ impl FleetLab {
             &strings(&["--prefix", &prefix, "--listen", &router]),
             &quiet,
         );
+        let delay_file = std::env::temp_dir().join(format!("swarm-link-delay-{prefix}"));
+        let ops_delay_file = std::env::temp_dir().join(format!("swarm-link-delay-ops-{prefix}"));
+        let relay = format!("{}:7447", netns::HUB_ADDR);
+        for (file, host) in [(&delay_file, "lead"), (&ops_delay_file, "ops")] {
+            std::fs::write(file, "0 0").expect("delay control file");
+            let control = file.display().to_string();
+            lab.spawn(
+                &format!("link-delay-{host}"),
+                host,
+                &binary("link-delay"),
+                &strings(&["--listen", "127.0.0.1:7447", "--connect", &relay, "--control", &control]),
+                &quiet,
+            );
+        }
         for (i, host) in hosts.iter().skip(1).enumerate() {
             let id = (LEADER as usize + i).to_string();
+            let via = if i == 0 { "tcp/127.0.0.1:7447" } else { router.as_str() };
             lab.spawn(
                 host,
                 host,
                 &binary("agent"),
-                &strings(&["--id", &id, "--connect", &router, "--prefix", &prefix]),
+                &strings(&["--id", &id, "--connect", via, "--prefix", &prefix]),
                 &quiet,
             );
         }
@@ -175,7 +203,7 @@ impl FleetLab {
             &strings(&["watch", "--connect", &router, "--prefix", &prefix, "--every", "1"]),
             &quiet,
         );
-        let fleet = Self { lab, router, prefix, followers, watch };
+        let fleet = Self { lab, router, prefix, followers, watch, delay_file, ops_delay_file };
         wait_for(Duration::from_secs(40), "every agent in the roster", || {
             let out = fleet.swarm(&["mission", "status"], Duration::from_secs(10));
             let n = String::from_utf8_lossy(&out.stdout)
@@ -192,6 +220,26 @@ impl FleetLab {
         let mut all = strings(args);
         all.extend(strings(&["--connect", &self.router, "--prefix", &self.prefix]));
         self.lab.run("ops", &binary("swarm"), &all, timeout)
+    }
+
+    /// Runs `swarm ARGS` on `ops` through its `link-delay`: what it sends arrives
+    /// `delay_ms +- jitter_ms` late (the replies come back at once).
+    pub fn swarm_delayed(
+        &self,
+        args: &[&str],
+        delay_ms: f64,
+        jitter_ms: f64,
+        timeout: Duration,
+    ) -> std::process::Output {
+        std::fs::write(&self.ops_delay_file, format!("{delay_ms} {jitter_ms}")).expect("delay control file");
+        let mut all = strings(args);
+        all.extend(strings(&["--connect", "tcp/127.0.0.1:7447", "--prefix", &self.prefix]));
+        self.lab.run("ops", &binary("swarm"), &all, timeout)
+    }
+
+    /// Delays what the leader sends by `delay_ms +- jitter_ms` (uniform) from now on.
+    pub fn leader_delay(&self, delay_ms: f64, jitter_ms: f64) {
+        std::fs::write(&self.delay_file, format!("{delay_ms} {jitter_ms}")).expect("delay control file");
     }
 
     /// Replaces the netem qdisc on `host`'s `eth0` (`spec` as `tc` takes it, e.g.
@@ -270,25 +318,39 @@ impl FleetLab {
         }
     }
 
-    /// One realtime mission under `netem` on the leader's link: the after-transient formation
-    /// RMSE (offline's definition), and the flight.
-    pub fn fly(&self, controller: &str, duration_s: f64, leader_netem: &str) -> (Option<f64>, Flight) {
-        self.netem("lead", leader_netem);
+    /// One realtime mission with the leader's link delayed by `delay_ms +- 20 %`: the
+    /// after-transient formation RMSE (offline's definition), and the flight.
+    pub fn fly(&self, controller: &str, duration_s: f64, delay_ms: f64) -> (Option<f64>, Flight) {
+        self.leader_delay(delay_ms, 0.2 * delay_ms);
         let mission = self.start(controller, duration_s);
         let flight = self.finish(mission, Duration::from_secs_f64(duration_s + 40.0));
-        self.netem("lead", "");
+        self.leader_delay(0.0, 0.0);
         let rmse =
             formation_rmse_after(&flight.seen, &path1_geometries(self.followers), sim::metrics::TRANSIENT_S);
         (rmse, flight)
     }
 }
 
-/// The realtime tests need root and `tc`; `None` when they can run.
+/// The realtime delay tests need root (network namespaces); `None` when they can run.
 pub fn unavailable() -> Option<String> {
-    netns::unavailable().or_else(|| match Command::new("tc").arg("-V").output() {
+    netns::unavailable()
+}
+
+/// Why `tc netem` cannot run here (no `tc`, or a kernel without `sch_netem`, as this one);
+/// `None` when it can. Tried on a scratch namespace's loopback.
+pub fn netem_unavailable() -> Option<String> {
+    let ns = format!("swnetem{}", std::process::id());
+    let ip = |args: &[&str]| Command::new("ip").args(args).output();
+    if !ip(&["netns", "add", &ns]).is_ok_and(|o| o.status.success()) {
+        return Some("cannot add a network namespace".into());
+    }
+    let out = ip(&["netns", "exec", &ns, "tc", "qdisc", "add", "dev", "lo", "root", "netem", "delay", "1ms"]);
+    let _ = ip(&["netns", "del", &ns]);
+    match out {
         Ok(o) if o.status.success() => None,
-        _ => Some("`tc` not found (iproute2)".into()),
-    })
+        Ok(o) => Some(format!("tc netem: {}", String::from_utf8_lossy(&o.stderr).trim())),
+        Err(e) => Some(format!("tc: {e}")),
+    }
 }
 
 /// The directory of this crate, for writing sweep results next to the docs.
