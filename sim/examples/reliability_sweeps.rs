@@ -201,7 +201,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     cm(p.p50_m),
                     cm(p.p99_m)
                 );
-                loss_json.push(serde_json::json!({"controller": c.to_string(), "loss": rate, "kind": kind, "p50_m": p.p50_m, "p99_m": p.p99_m, "n": p.n}));
+                loss_json.push(serde_json::json!({"controller": c.to_string(), "loss": rate, "kind": kind,
+                    "p50_m": p.p50_m, "p99_m": p.p99_m, "n": p.n}));
                 points.push((rate * 100.0, p));
             }
             lines.push(Line { name: format!("{c} {kind}"), points });

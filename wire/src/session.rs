@@ -485,7 +485,7 @@ mod tests {
         let router = open(router_config(std::slice::from_ref(&endpoint), &[]).expect("router"))
             .await
             .expect("router session");
-        let prefix = Prefix::new(&format!("retry-{}", std::process::id())).expect("prefix");
+        let prefix = Prefix::new(format!("retry-{}", std::process::id())).expect("prefix");
         let seen = Arc::new(AtomicU32::new(0));
         let counter = seen.clone();
         let _queryable = router

@@ -66,10 +66,8 @@ impl SeqLoss {
     fn push(&mut self, lost: bool) {
         self.window.push_back(lost);
         self.lost_in_window += usize::from(lost);
-        if self.window.len() > LOSS_WINDOW {
-            if self.window.pop_front() == Some(true) {
-                self.lost_in_window -= 1;
-            }
+        if self.window.len() > LOSS_WINDOW && self.window.pop_front() == Some(true) {
+            self.lost_in_window -= 1;
         }
     }
 
