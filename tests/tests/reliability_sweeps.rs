@@ -7,7 +7,7 @@
 //!
 //! Each point is `SWEEP_REPS` missions (default 3) of `SWEEP_DURATION_S` (default 25 s) with
 //! the leader's link delayed (`link-delay`) or, where the kernel has netem, lossy, next to the offline runner's value for the same run length;
-//! writes `docs/figures/sweeps-realtime.json`, `delay-realtime.svg` and `loss-realtime.svg`.
+//! writes `docs/figures/sweeps-realtime.json`, `delay-realtime.svg` and (with netem) `loss-realtime.svg`.
 
 use std::fmt::Write as _;
 
@@ -109,10 +109,12 @@ fn realtime_delay_and_loss_sweeps() {
         sweep::plot(&title, "delay [ms]", &delay_lines, sweep::MARGIN_RMSE_M),
     )
     .expect("write");
-    let title = format!(
-        "Formation error against leader-link loss, realtime over netns ({reps} runs of {duration_s} s)"
-    );
-    std::fs::write(out.join("loss-realtime.svg"), sweep::plot(&title, "loss [%]", &loss_lines, 0.10))
-        .expect("write");
+    if netem_ok {
+        let title = format!(
+            "Formation error against leader-link loss, realtime over netns ({reps} runs of {duration_s} s)"
+        );
+        std::fs::write(out.join("loss-realtime.svg"), sweep::plot(&title, "loss [%]", &loss_lines, 0.10))
+            .expect("write");
+    }
     print!("{md}");
 }
