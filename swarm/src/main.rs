@@ -9,6 +9,7 @@
 //! - `swarm acl`: the secure router's configuration (TLS, certificates, access control).
 //! - `swarm record`: everything under a prefix into an MCAP file (raw and decoded for Foxglove).
 //! - `swarm replay`: a recording's states and events back into zenoh.
+//! - `swarm router`: a plain zenoh router, e.g. the second router of a routed mesh.
 //!
 //! Bad configuration exits with code 2 before anything is written; run-time failures exit 1.
 
@@ -18,6 +19,7 @@ mod offline;
 mod record;
 mod remote;
 mod replay;
+mod router;
 mod watch;
 
 use clap::{Parser, Subcommand};
@@ -60,6 +62,9 @@ enum Command {
     /// Publish a recording's states and events again (under --prefix), at the recorded pace or
     /// --speed times faster.
     Replay(replay::ReplayArgs),
+    /// A plain zenoh router (no coordinator): listen, and connect to other routers, so agents
+    /// and clients can be split across a routed mesh.
+    Router(router::RouterArgs),
 }
 
 fn main() -> ExitCode {
@@ -74,6 +79,7 @@ fn main() -> ExitCode {
         Command::Acl(args) => acl::acl(args),
         Command::Record(args) => record::record(args),
         Command::Replay(args) => replay::replay(args),
+        Command::Router(args) => router::router(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,8 +7,11 @@
 //! - [`faults`]: faults of a lab: netem impairments, cut and healed links, signals, restarts.
 //! - [`record`], [`invariants`]: the run recorder's JSON lines and the checks and timings on them.
 //! - [`scenarios`]: the fault scenarios of RELIABILITY.md in a lab with the whole system.
+//! - [`fleet`]: a realtime fleet in a lab, faults on a link with netem, and the formation error
+//!   as the offline metrics define it (the delay and loss sweeps of issue 12).
 
 pub mod faults;
+pub mod fleet;
 pub mod invariants;
 pub mod netns;
 pub mod record;
