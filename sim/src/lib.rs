@@ -13,9 +13,11 @@
 //! - [`figures`]: SVG figures (3-D path, yaw, distance).
 //! - [`output`]: one run written to a directory (log, metrics, figures), atomically.
 //! - [`config`]: the TOML run configuration, validated into a [`RunSpec`].
+//! - [`campaign`]: robustness campaigns over sampled worlds (`swarm campaign`).
 //! - [`study`]: `swarm reproduce`, the whole matrix in parallel, and REPORT.md.
 //! - [`targets`]: REPORT.md's verdict on hinf-i and the L2-gain certificate lines.
 
+pub mod campaign;
 pub mod config;
 pub mod figures;
 pub mod fleet;

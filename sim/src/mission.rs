@@ -6,7 +6,8 @@ use crate::scenario::{Circumstance, Scenario};
 use control::{
     AttitudeGains, Controller, HinfDesign, HinfGains, HinfIDesign, HinfIGains, IbsGains, Law, NominalModel,
 };
-use plant::{State, Vehicle, VehicleParams};
+use nalgebra::Vector3;
+use plant::{DisturbanceModel, State, Vehicle, VehicleParams};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -82,6 +83,27 @@ pub struct RunSpec {
     pub exchange_every_steps: u64,
     /// Nominal parameters: the controllers' model, and the plant's before the circumstance.
     pub params: VehicleParams,
+    /// A world that replaces the circumstance's vehicle conditions (campaigns sample one per
+    /// run); `None` flies the circumstance.
+    pub world: Option<World>,
+}
+
+/// One vehicle's true parameters, disturbances and start offset, chosen outside the named
+/// circumstances (a campaign's sampled world).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleWorld {
+    pub truth: VehicleParams,
+    pub disturbance: DisturbanceModel,
+    /// Added to the scenario's start position of this vehicle.
+    pub start_offset_m: Vector3<f64>,
+}
+
+/// Every vehicle's [`VehicleWorld`], leader first. The force pulses that the metrics track are
+/// the leader's, as with the circumstances, so a world pulses its leader whenever it pulses
+/// anyone.
+#[derive(Debug, Clone, PartialEq)]
+pub struct World {
+    pub vehicles: Vec<VehicleWorld>,
 }
 
 impl RunSpec {
@@ -111,12 +133,16 @@ impl RunSpec {
             delay_steps: 0,
             exchange_every_steps: 1,
             params,
+            world: None,
         })
     }
 
     /// The force pulses of this run (the leader's: every pulsed circumstance pulses the
     /// leader), empty when there are none.
     pub fn pulses(&self) -> Vec<plant::ForcePulse> {
+        if let Some(leader) = self.world.as_ref().and_then(|w| w.vehicles.first()) {
+            return leader.disturbance.pulses.clone();
+        }
         self.circumstance.for_vehicle(&self.scenario, true).disturbance.pulses
     }
 
@@ -155,9 +181,19 @@ impl RunSpec {
         starts
             .into_iter()
             .zip(&self.controllers)
-            .map(|((role, start), kind)| {
-                let cond = self.circumstance.for_vehicle(&self.scenario, role == Role::Leader);
-                let truth = self.params.scaled(cond.body_factor).with_mass_factor(cond.mass_factor);
+            .enumerate()
+            .map(|(i, ((role, start), kind))| {
+                let (truth, disturbance, start) = match self.world.as_ref().and_then(|w| w.vehicles.get(i)) {
+                    Some(w) => (w.truth, w.disturbance.clone(), start + w.start_offset_m),
+                    None => {
+                        let cond = self.circumstance.for_vehicle(&self.scenario, role == Role::Leader);
+                        (
+                            self.params.scaled(cond.body_factor).with_mass_factor(cond.mass_factor),
+                            cond.disturbance,
+                            start,
+                        )
+                    }
+                };
                 Agent {
                     vehicle: Vehicle::new(truth, State::at_rest(start, 0.0)),
                     controller: Controller::new(
@@ -166,7 +202,7 @@ impl RunSpec {
                         NominalModel::from(&self.params),
                         self.dt_s,
                     ),
-                    disturbance: if disturbed { cond.disturbance } else { Default::default() },
+                    disturbance: if disturbed { disturbance } else { Default::default() },
                     role,
                 }
             })

@@ -2,6 +2,7 @@
 //!
 //! - `swarm sim`: one offline run (log, metrics, figures) from a TOML file and/or flags.
 //! - `swarm reproduce`: the paper's whole study and REPORT.md.
+//! - `swarm campaign`: a robustness campaign over sampled worlds and CAMPAIGN.md.
 //! - `swarm mission start|stop|status`: drive a running coordinator over Zenoh.
 //! - `swarm estop`: land (or cut) every agent of a prefix, or some, straight over Zenoh.
 //! - `swarm watch`: live decoded telemetry of a deployment.
@@ -11,6 +12,7 @@
 //! Bad configuration exits with code 2 before anything is written; run-time failures exit 1.
 
 mod acl;
+mod campaign;
 mod demo;
 mod offline;
 mod remote;
@@ -36,6 +38,9 @@ enum Command {
     Sim(offline::SimArgs),
     /// Run the paper's whole study (both controllers, every case) and write REPORT.md.
     Reproduce(offline::ReproduceArgs),
+    /// Fly every controller through thousands of sampled worlds (campaign.toml) and write
+    /// samples.csv, CAMPAIGN.md and SVG figures.
+    Campaign(campaign::CampaignArgs),
     /// Start, stop or query a mission on a running coordinator (exit 2 when refused).
     Mission(remote::MissionArgs),
     /// Emergency stop: every agent of the prefix (or --ids) lands at once, or drops with --cut;
@@ -56,6 +61,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Sim(args) => offline::sim(args),
         Command::Reproduce(args) => offline::reproduce(args),
+        Command::Campaign(args) => campaign::campaign(args),
         Command::Mission(args) => remote::mission(args),
         Command::Estop(args) => remote::estop(args),
         Command::Watch(args) => watch::watch(args),

@@ -136,3 +136,52 @@ fn demo_says_when_the_dashboard_address_is_taken_before_starting_anything() {
     assert!(stderr.contains(&format!("{addr} is not free")) && stderr.contains("--web-listen"), "{stderr}");
     assert!(!String::from_utf8_lossy(&out.stdout).contains("started"), "nothing may start");
 }
+
+#[test]
+fn campaign_writes_its_files_and_refuses_bad_files_with_exit_2() {
+    let dir = scratch("campaign");
+    std::fs::create_dir_all(&dir).expect("mkdir");
+    let cfg = dir.join("small.toml");
+    std::fs::write(
+        &cfg,
+        "controllers = [\"hinf\", \"ibs\"]\n[mission]\nscenario = \"path1\"\nduration_s = 12.0\ndt_s = 0.002\n[params]\nmass_factor = { uniform = [0.9, 1.1] }\n",
+    )
+    .expect("write");
+    let out = dir.join("out");
+    let o = swarm()
+        .args(["campaign", "--samples", "3", "--seed", "5", "--threads", "2", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("runs");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(stderr.contains("3/3 samples") && stderr.contains("ETA"), "progress: {stderr}");
+    let csv = std::fs::read_to_string(out.join("samples.csv")).expect("csv");
+    assert_eq!(csv.lines().count(), 4, "{csv}");
+    let md = std::fs::read_to_string(out.join("CAMPAIGN.md")).expect("md");
+    assert!(md.contains("3 sampled worlds") && md.contains("seed = 5"), "{md}");
+    for f in ["cdf.svg", "sensitivity.svg", "vs_mass_factor.svg"] {
+        assert!(std::fs::read_to_string(out.join(f)).expect(f).starts_with("<svg"), "{f}");
+    }
+    for (toml, expect) in [
+        ("[params]\nmass_factor = { uniform = [0.1, 1.0] }\n", "outside the allowed"),
+        ("samles = 3\n", "samles"),
+    ] {
+        std::fs::write(&cfg, toml).expect("write");
+        let bad_out = dir.join("bad");
+        let o = swarm()
+            .args(["campaign", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&bad_out)
+            .output()
+            .expect("runs");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{toml}: {stderr}");
+        assert!(stderr.contains(expect), "{stderr}");
+        assert!(!bad_out.exists());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
