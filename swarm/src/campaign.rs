@@ -26,6 +26,15 @@ pub struct CampaignArgs {
     /// Worker threads on this machine (default: every core).
     #[arg(long)]
     threads: Option<usize>,
+    /// Farm the samples to `swarm worker`s through this Zenoh endpoint (a router) instead.
+    #[arg(long)]
+    connect: Vec<String>,
+    /// Deployment prefix of the workers (with --connect).
+    #[arg(long, default_value = "campaign")]
+    prefix: wire::Prefix,
+    /// Samples per task sent to a worker (with --connect; 1 to 4096).
+    #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u32).range(1..=4096))]
+    task_samples: u32,
 }
 
 /// Reads, overrides and validates the campaign: any failure is a usage error (exit 2).
@@ -56,8 +65,12 @@ pub fn campaign(args: CampaignArgs) -> Result<(), Failure> {
     let c = load(&args.config, args.samples, args.seed)?;
     let threads = threads(args.threads);
     let title = args.config.file_stem().map_or("campaign".into(), |s| s.to_string_lossy().into_owned());
-    let summary = run_local(&c, &args.out, &title, threads, &mut progress)
-        .with_context(|| format!("running the campaign into {}", args.out.display()))?;
+    let summary = if args.connect.is_empty() {
+        run_local(&c, &args.out, &title, threads, &mut progress)
+            .with_context(|| format!("running the campaign into {}", args.out.display()))?
+    } else {
+        crate::farm::farmed(&c, &args.connect, &args.prefix, args.task_samples, &args.out, &title)?
+    };
     report(&summary, &args.out);
     Ok(())
 }

@@ -3,6 +3,7 @@
 //! - `swarm sim`: one offline run (log, metrics, figures) from a TOML file and/or flags.
 //! - `swarm reproduce`: the paper's whole study and REPORT.md.
 //! - `swarm campaign`: a robustness campaign over sampled worlds and CAMPAIGN.md.
+//! - `swarm worker`: flies campaign sample ranges for `swarm campaign --connect`.
 //! - `swarm mission start|stop|status`: drive a running coordinator over Zenoh.
 //! - `swarm estop`: land (or cut) every agent of a prefix, or some, straight over Zenoh.
 //! - `swarm watch`: live decoded telemetry of a deployment.
@@ -14,6 +15,7 @@
 mod acl;
 mod campaign;
 mod demo;
+mod farm;
 mod offline;
 mod remote;
 mod watch;
@@ -41,6 +43,8 @@ enum Command {
     /// Fly every controller through thousands of sampled worlds (campaign.toml) and write
     /// samples.csv, CAMPAIGN.md and SVG figures.
     Campaign(campaign::CampaignArgs),
+    /// Serve campaign sample ranges over Zenoh to `swarm campaign --connect`.
+    Worker(farm::WorkerArgs),
     /// Start, stop or query a mission on a running coordinator (exit 2 when refused).
     Mission(remote::MissionArgs),
     /// Emergency stop: every agent of the prefix (or --ids) lands at once, or drops with --cut;
@@ -62,6 +66,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => offline::sim(args),
         Command::Reproduce(args) => offline::reproduce(args),
         Command::Campaign(args) => campaign::campaign(args),
+        Command::Worker(args) => farm::worker(args),
         Command::Mission(args) => remote::mission(args),
         Command::Estop(args) => remote::estop(args),
         Command::Watch(args) => watch::watch(args),

@@ -25,6 +25,8 @@
 //!   - [`client_to_agent`]: [`EStop`] (with [`EStopAction`]), straight to the agents.
 //!   - [`client_to_coordinator`]: [`MissionRequest`] / [`MissionReply`] on the command
 //!     queryable.
+//! - [`campaign`]: campaign farming, its keys and [`campaign::CampaignTask`] /
+//!   [`campaign::CampaignResult`] on each worker's queryable.
 //!
 //! Without the default feature `session` the crate has no zenoh dependency (keys are text
 //! only): what the fuzz targets build.
@@ -45,6 +47,7 @@
 pub mod acl;
 pub mod agent_to_all;
 pub mod bounds;
+pub mod campaign;
 pub mod client_to_agent;
 pub mod client_to_coordinator;
 pub mod codec;
