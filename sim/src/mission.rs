@@ -7,7 +7,7 @@ use control::{
     AttitudeGains, Controller, HinfDesign, HinfGains, HinfIDesign, HinfIGains, IbsGains, Law, NominalModel,
 };
 use nalgebra::Vector3;
-use plant::{DisturbanceModel, State, Vehicle, VehicleParams};
+use plant::{DisturbanceModel, Gusts, State, Vehicle, VehicleParams, Wind};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -83,6 +83,10 @@ pub struct RunSpec {
     pub exchange_every_steps: u64,
     /// Nominal parameters: the controllers' model, and the plant's before the circumstance.
     pub params: VehicleParams,
+    /// Wind on every vehicle, on top of the circumstance (MODEL.md section 7); none by default.
+    pub wind: Option<Wind>,
+    /// Gusts on every vehicle, each with its own stream ([`Gusts::for_vehicle`]); none by default.
+    pub gusts: Option<Gusts>,
     /// A world that replaces the circumstance's vehicle conditions (campaigns sample one per
     /// run); `None` flies the circumstance.
     pub world: Option<World>,
@@ -133,8 +137,16 @@ impl RunSpec {
             delay_steps: 0,
             exchange_every_steps: 1,
             params,
+            wind: None,
+            gusts: None,
             world: None,
         })
+    }
+
+    /// Whether the run has disturbance signals (the circumstance's, wind or gusts): then the
+    /// undisturbed twin runs alongside for the empirical L2 gain.
+    pub fn has_disturbance_signal(&self) -> bool {
+        self.circumstance.has_disturbance_signal() || self.wind.is_some() || self.gusts.is_some()
     }
 
     /// The force pulses of this run (the leader's: every pulsed circumstance pulses the
@@ -183,17 +195,24 @@ impl RunSpec {
             .zip(&self.controllers)
             .enumerate()
             .map(|(i, ((role, start), kind))| {
-                let (truth, disturbance, start) = match self.world.as_ref().and_then(|w| w.vehicles.get(i)) {
-                    Some(w) => (w.truth, w.disturbance.clone(), start + w.start_offset_m),
-                    None => {
-                        let cond = self.circumstance.for_vehicle(&self.scenario, role == Role::Leader);
-                        (
-                            self.params.scaled(cond.body_factor).with_mass_factor(cond.mass_factor),
-                            cond.disturbance,
-                            start,
-                        )
-                    }
-                };
+                let (truth, mut disturbance, start) =
+                    match self.world.as_ref().and_then(|w| w.vehicles.get(i)) {
+                        Some(w) => (w.truth, w.disturbance.clone(), start + w.start_offset_m),
+                        None => {
+                            let cond = self.circumstance.for_vehicle(&self.scenario, role == Role::Leader);
+                            (
+                                self.params.scaled(cond.body_factor).with_mass_factor(cond.mass_factor),
+                                cond.disturbance,
+                                start,
+                            )
+                        }
+                    };
+                if self.wind.is_some() {
+                    disturbance.wind.clone_from(&self.wind);
+                }
+                if let Some(g) = self.gusts {
+                    disturbance.gusts = Some(g.for_vehicle(i));
+                }
                 Agent {
                     vehicle: Vehicle::new(truth, State::at_rest(start, 0.0)),
                     controller: Controller::new(

@@ -92,3 +92,18 @@ fn one_and_two_threads_write_the_same_bytes() {
     assert!(row.contains(&format!(",{},", direct[0].rmse_m)), "{row} vs {direct:?}");
     let _ = fs::remove_dir_all(&base);
 }
+
+/// The batched core and the scalar runner give the same flights, to the bit: every sampled
+/// parameter kind (body, pulses, wind, gusts, attitude, offsets, delay, gains) and more worlds
+/// than one block holds.
+#[test]
+fn the_batched_evaluation_equals_the_scalar_reference() {
+    let c = campaign(
+        "samples = 10\nseed = 3\ncontrollers = [\"hinf\", \"ibs\", \"hinf-i\"]\n[mission]\nscenario = \"path1\"\nduration_s = 13.0\ndt_s = 0.002\n[params]\nmass_factor = { uniform = [0.7, 1.3] }\ninertia_z_factor = { uniform = [0.7, 1.3] }\nkf_factor = { uniform = [0.9, 1.1] }\npulse_z_force_n = { uniform = [-2.0, 2.0] }\npulse_z_start_s = { uniform = [10.5, 11.5] }\nwind_x_n = { uniform = [-0.2, 0.2] }\ngust_y_n = { uniform = [0.0, 0.3] }\nattitude_scale = { uniform = [0.0, 1.0] }\noffset_y_m = { uniform = [-0.3, 0.3] }\ndelay_steps = { choice = [0, 5, 20] }\ngamma = { uniform = [1.6, 3.0] }\n",
+    );
+    let specs: Vec<RunSpec> = (0..c.samples).flat_map(|s| c.sample(s).expect("sample")).collect();
+    let batched = evaluate(&specs, 2);
+    let scalar = sim::campaign::eval::evaluate_scalar(&specs, 2);
+    assert_eq!(format!("{batched:?}"), format!("{scalar:?}"));
+    assert!(batched.iter().all(|f| f.finite && !f.recovery_s.is_nan()), "every world pulsed: {batched:?}");
+}

@@ -289,6 +289,7 @@ impl Campaign {
                 *slot = w.map(all).or(*slot);
             }
         }
+        let gusts = rng::bits(self.seed, sample, rng::key("gusts"), 0);
         self.controllers
             .iter()
             .map(|&controller| {
@@ -299,8 +300,13 @@ impl Campaign {
                     spec.scenario.geometry = g;
                 }
                 let vehicles = spec.followers() + 1;
-                spec.world =
-                    Some(values.world(&spec.params, vehicles, spec.scenario.pulse_times_s, self.pulses_on));
+                spec.world = Some(values.world(
+                    &spec.params,
+                    vehicles,
+                    spec.scenario.pulse_times_s,
+                    self.pulses_on,
+                    gusts,
+                ));
                 Ok(spec)
             })
             .collect()

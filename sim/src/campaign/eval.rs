@@ -1,11 +1,17 @@
-//! Flying a campaign's samples: one function turns runs into metrics ([`evaluate`], the one
-//! place the scalar runner is called), and [`outcomes`] turns a range of samples into
+//! Flying a campaign's samples: [`evaluate`] turns runs into metrics on the batched core
+//! (`sim::batch`, eight worlds a block), [`evaluate_scalar`] is the same on the scalar runner
+//! (the reference: equal to the bit, tested), and [`outcomes`] turns a range of samples into
 //! [`SampleOutcome`]s, the unit that threads and workers hand back.
+//!
+//! The minimum separation is taken every [`SEPARATION_EVERY`] steps (10 ms at 1 kHz, in which
+//! two vehicles close by at most a few centimetres), on both paths alike.
 
 use super::config::{Campaign, CampaignError};
+use crate::batch::{Block, LANES};
 use crate::metrics::RunMetrics;
-use crate::mission::RunSpec;
+use crate::mission::{ControllerKind, RunSpec};
 use crate::runner::{Frame, Observer};
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -53,23 +59,100 @@ pub struct SampleOutcome {
     pub flights: Vec<FlightMetrics>,
 }
 
-/// The smallest distance between any two vehicles, every step.
+/// Steps between two looks at the minimum separation.
+pub const SEPARATION_EVERY: u64 = 10;
+
+/// The smallest distance between any two of `positions`.
+fn closest(positions: &[Vector3<f64>]) -> f64 {
+    let mut d = f64::INFINITY;
+    for i in 0..positions.len() {
+        for j in i + 1..positions.len() {
+            d = d.min((positions[i] - positions[j]).norm());
+        }
+    }
+    d
+}
+
+/// The smallest distance between any two vehicles, every [`SEPARATION_EVERY`] steps.
 struct MinSeparation(f64);
 
 impl Observer for MinSeparation {
     fn observe(&mut self, frame: &Frame<'_>) {
-        let o = frame.outcomes;
-        for i in 0..o.len() {
-            for j in i + 1..o.len() {
-                self.0 = self.0.min((o[i].state.p - o[j].state.p).norm());
-            }
+        if frame.k.is_multiple_of(SEPARATION_EVERY) {
+            let p: Vec<Vector3<f64>> = frame.outcomes.iter().map(|o| o.state.p).collect();
+            self.0 = self.0.min(closest(&p));
         }
     }
 }
 
-/// Flies every run on `threads` threads; results in the order of `specs`, whatever the
-/// thread count (each run is independent and deterministic).
+/// One block of the batched core: up to [`LANES`] runs of one shape.
+fn fly_block(worlds: &[&RunSpec]) -> Option<Vec<FlightMetrics>> {
+    let mut block = Block::new(worlds)?;
+    let vehicles = worlds[0].followers() + 1;
+    let mut sep = vec![f64::INFINITY; worlds.len()];
+    let mut p = Vec::with_capacity(vehicles);
+    for k in 0..worlds[0].steps() {
+        block.step(k);
+        if k.is_multiple_of(SEPARATION_EVERY) {
+            for (i, s) in sep.iter_mut().enumerate() {
+                p.clear();
+                p.extend((0..vehicles).map(|v| block.outcome(0, v, i).state.p));
+                *s = s.min(closest(&p));
+            }
+        }
+    }
+    Some(block.finish().iter().zip(sep).map(|(m, s)| FlightMetrics::from_run(m, s)).collect())
+}
+
+/// Flies every run on the batched core on `threads` threads; results in the order of `specs`,
+/// whatever the thread count. Runs of one controller line (same laws, steps and twins) share
+/// blocks; a block the batch cannot take flies on the scalar runner.
 pub fn evaluate(specs: &[RunSpec], threads: usize) -> Vec<FlightMetrics> {
+    let mut groups: Vec<(Vec<ControllerKind>, bool, Vec<usize>)> = Vec::new();
+    for (i, s) in specs.iter().enumerate() {
+        let key = (s.controllers.clone(), s.pulses().is_empty());
+        match groups.iter_mut().find(|g| g.0 == key.0 && g.1 == key.1) {
+            Some(g) => g.2.push(i),
+            None => groups.push((key.0, key.1, vec![i])),
+        }
+    }
+    let blocks: Vec<Vec<usize>> =
+        groups.iter().flat_map(|g| g.2.chunks(LANES).map(<[usize]>::to_vec)).collect();
+    let next = AtomicUsize::new(0);
+    let parts: Vec<Vec<(usize, FlightMetrics)>> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads.clamp(1, blocks.len().max(1)))
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut mine = Vec::new();
+                    while let Some(members) = blocks.get(next.fetch_add(1, Ordering::Relaxed)) {
+                        let worlds: Vec<&RunSpec> = members.iter().map(|&i| &specs[i]).collect();
+                        let flown =
+                            fly_block(&worlds).unwrap_or_else(|| evaluate_scalar(&specs_of(&worlds), 1));
+                        mine.extend(members.iter().copied().zip(flown));
+                    }
+                    mine
+                })
+            })
+            .collect();
+        workers.into_iter().filter_map(|w| w.join().ok()).collect()
+    });
+    let mut slots: Vec<Option<FlightMetrics>> = vec![None; specs.len()];
+    for (i, m) in parts.into_iter().flatten() {
+        slots[i] = Some(m);
+    }
+    slots
+        .into_iter()
+        .zip(specs)
+        .map(|(m, s)| m.unwrap_or_else(|| evaluate_scalar(std::slice::from_ref(s), 1)[0]))
+        .collect()
+}
+
+fn specs_of(worlds: &[&RunSpec]) -> Vec<RunSpec> {
+    worlds.iter().map(|w| (*w).clone()).collect()
+}
+
+/// [`evaluate`] on the scalar runner, run by run: the reference the batched path equals.
+pub fn evaluate_scalar(specs: &[RunSpec], threads: usize) -> Vec<FlightMetrics> {
     let next = AtomicUsize::new(0);
     let mut slots: Vec<Option<FlightMetrics>> = vec![None; specs.len()];
     let chunks = std::thread::scope(|scope| {

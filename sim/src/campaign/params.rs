@@ -4,7 +4,7 @@
 
 use crate::mission::{VehicleWorld, World};
 use nalgebra::Vector3;
-use plant::{Axis, DisturbanceModel, ForcePulse, Sinusoid, VehicleParams, Wind};
+use plant::{Axis, DisturbanceModel, ForcePulse, Gusts, Sinusoid, VehicleParams, Wind};
 
 pub struct ParamInfo {
     pub name: &'static str,
@@ -21,7 +21,7 @@ const fn p(name: &'static str, min: f64, max: f64, doc: &'static str) -> ParamIn
 
 /// Every sampleable parameter. Body factors scale the *true* vehicle (shared by every vehicle:
 /// one airframe type, mis-modelled); the controllers keep Table I.
-pub const PARAMS: [ParamInfo; 30] = [
+pub const PARAMS: [ParamInfo; 31] = [
     p("mass_factor", 0.2, 5.0, "true mass / nominal"),
     p("inertia_x_factor", 0.2, 5.0, "true Jx / nominal"),
     p("inertia_y_factor", 0.2, 5.0, "true Jy / nominal"),
@@ -38,9 +38,10 @@ pub const PARAMS: [ParamInfo; 30] = [
     p("wind_x_n", -5.0, 5.0, "constant wind force on x [N], every vehicle"),
     p("wind_y_n", -5.0, 5.0, "constant wind force on y [N]"),
     p("wind_z_n", -5.0, 5.0, "constant wind force on z [N]"),
-    p("gust_x_n", 0.0, 5.0, "gust amplitude on x [N]: wind + gust sin(omega t)"),
-    p("gust_y_n", 0.0, 5.0, "gust amplitude on y [N]"),
-    p("gust_omega_rad_s", 0.0, 100.0, "gust angular frequency [rad/s] (default 1)"),
+    p("gust_x_n", 0.0, 5.0, "largest gust force on x [N] (plant::Gusts, every vehicle its own stream)"),
+    p("gust_y_n", 0.0, 5.0, "largest gust force on y [N]"),
+    p("gust_z_n", 0.0, 5.0, "largest gust force on z [N]"),
+    p("gust_period_s", 0.01, 60.0, "time between independent gust knots [s] (default 1)"),
     p("attitude_scale", 0.0, 10.0, "factor on the paper's attitude sinusoid (default 0: off)"),
     p("offset_x_m", -5.0, 5.0, "every follower's start offset on x [m]"),
     p("offset_y_m", -5.0, 5.0, "every follower's start offset on y [m]"),
@@ -78,14 +79,15 @@ impl Values {
         self.get(name).unwrap_or(default)
     }
 
-    /// The world of these values: `starts_z_m` are the scenario's start heights (an offset may
-    /// only lift a vehicle), `pulse_times_s` the scenario's x, z, y pulse onsets.
+    /// The world of these values: `pulse_times_s` are the scenario's x, z, y pulse onsets,
+    /// `gust_seed` the sample's own gust stream (each vehicle derives its own from it).
     pub fn world(
         &self,
         nominal: &VehicleParams,
         vehicles: usize,
         pulse_times_s: [f64; 3],
         on: PulsesOn,
+        gust_seed: u64,
     ) -> World {
         let truth = VehicleParams {
             mass_kg: nominal.mass_kg * self.or("mass_factor", 1.0),
@@ -109,15 +111,14 @@ impl Values {
                 Some(ForcePulse { axis, start_s, duration_s, force_n })
             })
             .collect();
-        let mean_n = [self.or("wind_x_n", 0.0), self.or("wind_y_n", 0.0), self.or("wind_z_n", 0.0)];
-        let amplitude_n = [self.or("gust_x_n", 0.0), self.or("gust_y_n", 0.0), 0.0];
-        let wind = if amplitude_n.iter().any(|a| *a != 0.0) {
-            Some(Wind::Gust { mean_n, amplitude_n, omega_rad_s: self.or("gust_omega_rad_s", 1.0) })
-        } else if mean_n.iter().any(|a| *a != 0.0) {
-            Some(Wind::Constant { force_n: mean_n })
-        } else {
-            None
-        };
+        let force_n = [self.or("wind_x_n", 0.0), self.or("wind_y_n", 0.0), self.or("wind_z_n", 0.0)];
+        let wind = force_n.iter().any(|a| *a != 0.0).then_some(Wind::Constant { force_n });
+        let amplitude_n = [self.or("gust_x_n", 0.0), self.or("gust_y_n", 0.0), self.or("gust_z_n", 0.0)];
+        let gusts = amplitude_n.iter().any(|a| *a != 0.0).then_some(Gusts {
+            amplitude_n,
+            period_s: self.or("gust_period_s", 1.0),
+            seed: gust_seed,
+        });
         let scale = self.or("attitude_scale", 0.0);
         let attitude = (scale != 0.0).then(|| {
             let s = Sinusoid::paper_attitude();
@@ -136,6 +137,7 @@ impl Values {
                         pulses: if i == 0 || on == PulsesOn::All { pulses.clone() } else { Vec::new() },
                         attitude: attitude.clone(),
                         wind: wind.clone(),
+                        gusts: gusts.map(|g| g.for_vehicle(i)),
                     },
                     start_offset_m: if i == 0 { Vector3::zeros() } else { offset },
                 })
@@ -159,7 +161,7 @@ mod tests {
     #[test]
     fn unsampled_values_fly_the_nominal_world() {
         let none = Values([None; PARAMS.len()]);
-        let w = none.world(&VehicleParams::TABLE_I, 2, [10.0, 20.0, 30.0], PulsesOn::All);
+        let w = none.world(&VehicleParams::TABLE_I, 2, [10.0, 20.0, 30.0], PulsesOn::All, 0);
         assert_eq!(w.vehicles.len(), 2);
         for v in &w.vehicles {
             assert_eq!(v.truth, VehicleParams::TABLE_I);
@@ -176,17 +178,16 @@ mod tests {
         {
             v.0[index(name).expect("known")] = Some(x);
         }
-        let w = v.world(&VehicleParams::TABLE_I, 3, [10.0, 20.0, 30.0], PulsesOn::Leader);
+        let w = v.world(&VehicleParams::TABLE_I, 3, [10.0, 20.0, 30.0], PulsesOn::Leader, 7);
         assert_eq!(w.vehicles[0].truth.mass_kg, 0.5 * 1.3);
         assert_eq!(
             w.vehicles[0].disturbance.pulses,
             vec![ForcePulse { axis: Axis::Z, start_s: 20.0, duration_s: 0.25, force_n: 2.0 }]
         );
         assert!(w.vehicles[2].disturbance.pulses.is_empty(), "pulses on the leader only");
-        assert!(matches!(
-            w.vehicles[1].disturbance.wind,
-            Some(Wind::Gust { amplitude_n: [0.0, 0.5, 0.0], .. })
-        ));
+        let gusts = |v: usize| w.vehicles[v].disturbance.gusts.expect("gusts");
+        assert_eq!(gusts(1).amplitude_n, [0.0, 0.5, 0.0]);
+        assert_ne!(gusts(1).seed, gusts(2).seed, "every vehicle its own gusts");
         assert_eq!(w.vehicles[0].start_offset_m, Vector3::zeros());
         assert_eq!(w.vehicles[2].start_offset_m, Vector3::new(0.0, 0.0, 0.2));
     }
