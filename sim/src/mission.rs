@@ -6,7 +6,8 @@ use crate::scenario::{Circumstance, Scenario};
 use control::{
     AttitudeGains, Controller, HinfDesign, HinfGains, HinfIDesign, HinfIGains, IbsGains, Law, NominalModel,
 };
-use plant::{Gusts, State, Vehicle, VehicleParams, Wind};
+use nalgebra::Vector3;
+use plant::{DisturbanceModel, Gusts, State, Vehicle, VehicleParams, Wind};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -88,6 +89,27 @@ pub struct RunSpec {
     pub wind: Option<Wind>,
     /// Gusts on every vehicle, each with its own stream ([`Gusts::for_vehicle`]); none by default.
     pub gusts: Option<Gusts>,
+    /// A world that replaces the circumstance's vehicle conditions (campaigns sample one per
+    /// run); `None` flies the circumstance.
+    pub world: Option<World>,
+}
+
+/// One vehicle's true parameters, disturbances and start offset, chosen outside the named
+/// circumstances (a campaign's sampled world).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleWorld {
+    pub truth: VehicleParams,
+    pub disturbance: DisturbanceModel,
+    /// Added to the scenario's start position of this vehicle.
+    pub start_offset_m: Vector3<f64>,
+}
+
+/// Every vehicle's [`VehicleWorld`], leader first. The force pulses that the metrics track are
+/// the leader's, as with the circumstances, so a world pulses its leader whenever it pulses
+/// anyone.
+#[derive(Debug, Clone, PartialEq)]
+pub struct World {
+    pub vehicles: Vec<VehicleWorld>,
 }
 
 impl RunSpec {
@@ -120,6 +142,7 @@ impl RunSpec {
             params,
             wind: None,
             gusts: None,
+            world: None,
         })
     }
 
@@ -132,6 +155,9 @@ impl RunSpec {
     /// The force pulses of this run (the leader's: every pulsed circumstance pulses the
     /// leader), empty when there are none.
     pub fn pulses(&self) -> Vec<plant::ForcePulse> {
+        if let Some(leader) = self.world.as_ref().and_then(|w| w.vehicles.first()) {
+            return leader.disturbance.pulses.clone();
+        }
         self.circumstance.for_vehicle(&self.scenario, true).disturbance.pulses
     }
 
@@ -172,12 +198,24 @@ impl RunSpec {
             .zip(&self.controllers)
             .enumerate()
             .map(|(i, ((role, start), kind))| {
-                let mut cond = self.circumstance.for_vehicle(&self.scenario, role == Role::Leader);
+                let (truth, mut disturbance, start) =
+                    match self.world.as_ref().and_then(|w| w.vehicles.get(i)) {
+                        Some(w) => (w.truth, w.disturbance.clone(), start + w.start_offset_m),
+                        None => {
+                            let cond = self.circumstance.for_vehicle(&self.scenario, role == Role::Leader);
+                            (
+                                self.params.scaled(cond.body_factor).with_mass_factor(cond.mass_factor),
+                                cond.disturbance,
+                                start,
+                            )
+                        }
+                    };
                 if self.wind.is_some() {
-                    cond.disturbance.wind.clone_from(&self.wind);
+                    disturbance.wind.clone_from(&self.wind);
                 }
-                cond.disturbance.gusts = self.gusts.map(|g| g.for_vehicle(i));
-                let truth = self.params.scaled(cond.body_factor).with_mass_factor(cond.mass_factor);
+                if let Some(g) = self.gusts {
+                    disturbance.gusts = Some(g.for_vehicle(i));
+                }
                 Agent {
                     vehicle: Vehicle::new(truth, State::at_rest(start, 0.0)),
                     controller: Controller::new(
@@ -186,7 +224,7 @@ impl RunSpec {
                         NominalModel::from(&self.params),
                         self.dt_s,
                     ),
-                    disturbance: if disturbed { cond.disturbance } else { Default::default() },
+                    disturbance: if disturbed { disturbance } else { Default::default() },
                     role,
                 }
             })
