@@ -1,4 +1,4 @@
-//! The offline delay and loss sweeps of `docs/reliability-sweeps.md` (issue 12), every point
+//! The offline delay and loss sweeps of `RELIABILITY.md` (issue 12), every point
 //! from seeded repetitions, and each controller's delay margin:
 //!
 //! ```text

@@ -1,4 +1,4 @@
-//! The offline delay and loss sweeps of issue 12 (`docs/reliability-sweeps.md`): the
+//! The offline delay and loss sweeps of issue 12 (`RELIABILITY.md`): the
 //! after-transient formation RMSE of one run per (controller, delay, loss, seed), the delay
 //! margin, percentiles over seeds, and the SVG plots.
 //!

@@ -1,7 +1,7 @@
 //! One point each of the delay and the loss sweep of issue 12, realtime across network
 //! namespaces (`integration_tests::deploy::fleet`; root needed, as CI has; skipped with a
 //! message otherwise, a failure under CI). The full sweeps are in `reliability_sweeps.rs`
-//! (ignored: a long run) and `docs/reliability-sweeps.md`.
+//! (ignored: a long run) and `RELIABILITY.md`.
 //!
 //! - Delay: the leader's link delayed 50 ms +-20 % (`link-delay`: this kernel has no netem).
 //!   The realtime formation error lies between 0.8 x the offline runner's at 50 ms and 1.2 x

@@ -22,7 +22,7 @@ fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
 const CONTROLLERS: [ControllerKind; 2] = [ControllerKind::Hinf, ControllerKind::Ibs];
 
 #[test]
-#[ignore = "a long run: the realtime sweeps of docs/reliability-sweeps.md"]
+#[ignore = "a long run: the realtime sweeps of RELIABILITY.md"]
 fn realtime_delay_and_loss_sweeps() {
     if let Some(why) = fleet::unavailable() {
         integration_tests::skip(&format!("the realtime sweeps: {why}"));

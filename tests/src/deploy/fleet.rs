@@ -1,5 +1,5 @@
 //! A realtime fleet in a [`Lab`], for the delay and loss sweeps of issue 12 (figures 4 and 5,
-//! `tests/tests/reliability_netns.rs`, `docs/reliability-sweeps.md`).
+//! `tests/tests/reliability_netns.rs`, `RELIABILITY.md`).
 //!
 //! The coordinator (the router) runs on the hub; the leader (`lead`, agent 1) and each follower
 //! (`f1`.., agents 2..) in their own namespace, and `ops` holds `swarm watch` (every state,
