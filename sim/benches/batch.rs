@@ -8,7 +8,8 @@
 //!   make it), and the ratios.
 //!
 //! `BATCH_WORLDS` (default 512) and `BATCH_SECONDS` (flight length, default 20) size the
-//! batch; `BATCH_ONLY=nominal` (or `disturbed`) flies one case, `SCALAR=0` skips the scalar runner, `PEERS=0` the peers, `PEER_WORLDS=10000,100000` sets crazyflow's world counts.
+//! batch; `BATCH_ONLY=nominal` (or `disturbed`) flies one case, `SCALAR=0` skips the scalar
+//! runner, `PEERS=0` the peers, `PEER_WORLDS=10000,100000` sets crazyflow's world counts.
 
 use sim::metrics::RunMetrics;
 use sim::{Circumstance, ControllerKind, RunSpec, Scenario};
@@ -122,7 +123,8 @@ fn main() {
             .zip(&reference)
             .all(|(a, b)| serde_json::to_string(a).ok() == serde_json::to_string(b).ok());
         println!(
-            "{name}: {n} worlds x 2 vehicles x {seconds} s at 1 kHz, {threads} threads: batch {wall:.2} s, scalar {scalar_wall:.2} s, metrics identical: {same}"
+            "{name}: {n} worlds x 2 vehicles x {seconds} s at 1 kHz, {threads} threads: batch \
+                {wall:.2} s, scalar {scalar_wall:.2} s, metrics identical: {same}"
         );
         rows.push(Row {
             what: format!("sim::batch, {name}, {n} worlds, with metrics"),

@@ -402,7 +402,9 @@ mod tests {
             bad("[gusts]\namplitude_n = [1, 0, 0]\nperiod_s = 1e-5\nseed = 1").starts_with("gusts.period_s")
         );
         let (spec, _) = RunConfig::from_toml(
-            "followers = 2\nwind = { constant = { force_n = [0.1, 0.0, 0.0] } }\n[gusts]\namplitude_n = [0.2, 0.2, 0.0]\nperiod_s = 1.0\nseed = 3",
+            "followers = 2\nwind = \
+                { constant = { force_n = [0.1, 0.0, 0.0] } }\n[gusts]\namplitude_n = [0.2, 0.2, \
+                0.0]\nperiod_s = 1.0\nseed = 3",
         )
         .expect("parses")
         .resolve()

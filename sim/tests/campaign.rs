@@ -19,10 +19,14 @@ fn campaign(text: &str) -> sim::campaign::Campaign {
 fn a_world_of_fixed_values_flies_the_named_circumstance() {
     let head = "samples = 1\ncontrollers = [\"hinf\", \"ibs\"]\n[mission]\nscenario = \"path1\"\nduration_s = 36.0\n";
     let disturbed = campaign(&format!(
-        "{head}[params]\npulse_x_force_n = {{ fixed = -2.0 }}\npulse_z_force_n = {{ fixed = 2.0 }}\npulse_y_force_n = {{ fixed = 2.0 }}\nattitude_scale = {{ fixed = 1.0 }}\n"
+        "{head}[params]\npulse_x_force_n = {{ fixed = -2.0 }}\npulse_z_force_n = \
+            {{ fixed = 2.0 }}\npulse_y_force_n = {{ fixed = 2.0 }}\nattitude_scale = \
+            {{ fixed = 1.0 }}\n"
     ));
     let heavy = campaign(&format!(
-        "{head}[params]\nmass_factor = {{ fixed = 1.3 }}\ninertia_x_factor = {{ fixed = 1.3 }}\ninertia_y_factor = {{ fixed = 1.3 }}\ninertia_z_factor = {{ fixed = 1.3 }}\n"
+        "{head}[params]\nmass_factor = {{ fixed = 1.3 }}\ninertia_x_factor = \
+            {{ fixed = 1.3 }}\ninertia_y_factor = {{ fixed = 1.3 }}\ninertia_z_factor = \
+            {{ fixed = 1.3 }}\n"
     ));
     for (c, circumstance) in [(disturbed, Circumstance::Disturbed), (heavy, Circumstance::Plus30)] {
         let sampled = c.sample(0).expect("sample");
@@ -48,7 +52,11 @@ fn a_world_of_fixed_values_flies_the_named_circumstance() {
 #[test]
 fn one_and_two_threads_write_the_same_bytes() {
     let c = campaign(
-        "samples = 6\nseed = 42\ncontrollers = [\"hinf\", \"ibs\"]\n[mission]\nscenario = \"path1\"\nduration_s = 14.0\ndt_s = 0.002\n[params]\nmass_factor = { uniform = [0.7, 1.3] }\npulse_y_force_n = { choice = [-2.0, 2.0] }\npulse_y_start_s = { uniform = [10.5, 12.0] }\ndelay_steps = { uniform = [0, 25] }\ngust_x_n = { uniform = [0.0, 0.3] }\n",
+        "samples = 6\nseed = 42\ncontrollers = [\"hinf\", \"ibs\"]\n[mission]\nscenario = \
+            \"path1\"\nduration_s = 14.0\ndt_s = 0.002\n[params]\nmass_factor = \
+            { uniform = [0.7, 1.3] }\npulse_y_force_n = { choice = [-2.0, 2.0] }\npulse_y_start_s = \
+            { uniform = [10.5, 12.0] }\ndelay_steps = { uniform = [0, 25] }\ngust_x_n = \
+            { uniform = [0.0, 0.3] }\n",
     );
     let base = std::env::temp_dir().join(format!("campaign-threads-{}", std::process::id()));
     let mut files = Vec::new();
@@ -99,7 +107,14 @@ fn one_and_two_threads_write_the_same_bytes() {
 #[test]
 fn the_batched_evaluation_equals_the_scalar_reference() {
     let c = campaign(
-        "samples = 10\nseed = 3\ncontrollers = [\"hinf\", \"ibs\", \"hinf-i\"]\n[mission]\nscenario = \"path1\"\nduration_s = 13.0\ndt_s = 0.002\n[params]\nmass_factor = { uniform = [0.7, 1.3] }\ninertia_z_factor = { uniform = [0.7, 1.3] }\nkf_factor = { uniform = [0.9, 1.1] }\npulse_z_force_n = { uniform = [-2.0, 2.0] }\npulse_z_start_s = { uniform = [10.5, 11.5] }\nwind_x_n = { uniform = [-0.2, 0.2] }\ngust_y_n = { uniform = [0.0, 0.3] }\nattitude_scale = { uniform = [0.0, 1.0] }\noffset_y_m = { uniform = [-0.3, 0.3] }\ndelay_steps = { choice = [0, 5, 20] }\ngamma = { uniform = [1.6, 3.0] }\n",
+        "samples = 10\nseed = 3\ncontrollers = [\"hinf\", \"ibs\", \
+            \"hinf-i\"]\n[mission]\nscenario = \"path1\"\nduration_s = 13.0\ndt_s = \
+            0.002\n[params]\nmass_factor = { uniform = [0.7, 1.3] }\ninertia_z_factor = \
+            { uniform = [0.7, 1.3] }\nkf_factor = { uniform = [0.9, 1.1] }\npulse_z_force_n = \
+            { uniform = [-2.0, 2.0] }\npulse_z_start_s = { uniform = [10.5, 11.5] }\nwind_x_n = \
+            { uniform = [-0.2, 0.2] }\ngust_y_n = { uniform = [0.0, 0.3] }\nattitude_scale = \
+            { uniform = [0.0, 1.0] }\noffset_y_m = { uniform = [-0.3, 0.3] }\ndelay_steps = \
+            { choice = [0, 5, 20] }\ngamma = { uniform = [1.6, 3.0] }\n",
     );
     let specs: Vec<RunSpec> = (0..c.samples).flat_map(|s| c.sample(s).expect("sample")).collect();
     let batched = evaluate(&specs, 2);

@@ -144,7 +144,8 @@ fn campaign_writes_its_files_and_refuses_bad_files_with_exit_2() {
     let cfg = dir.join("small.toml");
     std::fs::write(
         &cfg,
-        "controllers = [\"hinf\", \"ibs\"]\n[mission]\nscenario = \"path1\"\nduration_s = 12.0\ndt_s = 0.002\n[params]\nmass_factor = { uniform = [0.9, 1.1] }\n",
+        "controllers = [\"hinf\", \"ibs\"]\n[mission]\nscenario = \"path1\"\nduration_s = \
+            12.0\ndt_s = 0.002\n[params]\nmass_factor = { uniform = [0.9, 1.1] }\n",
     )
     .expect("write");
     let out = dir.join("out");

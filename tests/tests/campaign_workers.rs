@@ -62,7 +62,10 @@ fn a_killed_workers_range_is_flown_again_and_the_result_equals_a_local_run() {
     let cfg = dir.0.join("c.toml");
     std::fs::write(
         &cfg,
-        "samples = 40\nseed = 9\ncontrollers = [\"hinf\", \"ibs\"]\n[mission]\nscenario = \"path1\"\nduration_s = 30.0\n[params]\nmass_factor = { uniform = [0.8, 1.2] }\npulse_x_force_n = { uniform = [-2.0, 2.0] }\npulse_x_start_s = { uniform = [11.0, 20.0] }\ndelay_steps = { choice = [0, 10, 20] }\n",
+        "samples = 40\nseed = 9\ncontrollers = [\"hinf\", \"ibs\"]\n[mission]\nscenario = \
+            \"path1\"\nduration_s = 30.0\n[params]\nmass_factor = \
+            { uniform = [0.8, 1.2] }\npulse_x_force_n = { uniform = [-2.0, 2.0] }\npulse_x_start_s \
+            = { uniform = [11.0, 20.0] }\ndelay_steps = { choice = [0, 10, 20] }\n",
     )
     .expect("write");
     let arg = |s: &str| s.to_string();

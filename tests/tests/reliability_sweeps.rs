@@ -6,8 +6,9 @@
 //! ```
 //!
 //! Each point is `SWEEP_REPS` missions (default 3) of `SWEEP_DURATION_S` (default 25 s) with
-//! the leader's link delayed (`link-delay`) or, where the kernel has netem, lossy, next to the offline runner's value for the same run length;
-//! writes `docs/figures/sweeps-realtime.json`, `delay-realtime.svg` and (with netem) `loss-realtime.svg`.
+//! the leader's link delayed (`link-delay`) or, where the kernel has netem, lossy, next to the
+//! offline runner's value for the same run length; writes `docs/figures/sweeps-realtime.json`,
+//! `delay-realtime.svg` and (with netem) `loss-realtime.svg`.
 
 use std::fmt::Write as _;
 
@@ -36,7 +37,11 @@ fn realtime_delay_and_loss_sweeps() {
     let setup = Setup { duration_s: Some(duration_s), ..Setup::default() };
     let mut json = Vec::new();
     let mut md = String::new();
-    let _ = writeln!(md, "| controller | leader's link | realtime p50 [cm] | realtime p99 [cm] | offline p50 [cm] | runs |\n|---|---|---|---|---|---|");
+    let _ = writeln!(
+        md,
+        "| controller | leader's link | realtime p50 [cm] | realtime p99 [cm] | offline p50 [cm] \
+        | runs |\n|---|---|---|---|---|---|"
+    );
     let mut delay_lines = Vec::new();
     let mut loss_lines = Vec::new();
     for c in CONTROLLERS {

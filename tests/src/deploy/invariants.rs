@@ -58,8 +58,9 @@ pub fn one_leader_per_epoch(log: &[Record]) -> Vec<Violation> {
 pub fn never_two_leading(log: &[Record], superseded_max_us: u64) -> Vec<Violation> {
     // mission -> agent -> (arrival, epoch) of its newest state, if it led.
     let mut leading: BTreeMap<u64, BTreeMap<AgentId, (u64, u64)>> = BTreeMap::new();
-    let mut newest_epoch: BTreeMap<u64, (u64, u64)> = BTreeMap::new(); // mission -> (epoch, since)
-                                                                       // (mission, agent) -> first arrival of its current run of superseded leading.
+    // mission -> (epoch, since)
+    let mut newest_epoch: BTreeMap<u64, (u64, u64)> = BTreeMap::new();
+    // (mission, agent) -> first arrival of its current run of superseded leading.
     let mut superseded_since: BTreeMap<(u64, AgentId), u64> = BTreeMap::new();
     let mut reported: BTreeSet<(u64, AgentId, u64)> = BTreeSet::new();
     let mut out = Vec::new();
