@@ -96,7 +96,7 @@ cargo +nightly fuzz build --sanitizer none
 for target in $(cargo +nightly fuzz list); do
   log "fuzz $target"
   mkdir -p "corpus/$target" "seeds/$target"
-  # seeds/: inputs that once crashed a target (regressions), run first.
+  # seeds/: inputs that once crashed a target (regressions) and valid starting points, run first.
   if ! cargo +nightly fuzz run --sanitizer none "$target" "corpus/$target" "seeds/$target" -- \
     -max_total_time="$FUZZ_SECONDS" -rss_limit_mb=2048 -malloc_limit_mb=512 -timeout=10 \
     -print_final_stats=1 >"$work/fuzz-$target.log" 2>&1; then

@@ -160,8 +160,11 @@ impl<R: Read> McapReader<R> {
         if length > MAX_RECORD_BYTES {
             return Err(McapError::TooLong { offset: self.offset, length, max: MAX_RECORD_BYTES });
         }
-        let mut body = vec![0u8; length as usize];
-        if read_full(&mut self.input, &mut body)? != body.len() {
+        // Grown as bytes arrive, not sized from the header: a 9-byte file claiming 256 MiB
+        // must not allocate them.
+        let mut body = Vec::with_capacity(preallocation(length));
+        (&mut self.input).take(length).read_to_end(&mut body)?;
+        if body.len() as u64 != length {
             return Err(McapError::Truncated { what: "record", offset: self.offset });
         }
         self.offset += 9 + length;
@@ -181,6 +184,12 @@ impl<R: Read> Iterator for McapReader<R> {
             }
         }
     }
+}
+
+/// What to reserve for `claimed` bytes a file announces: at most 1 MiB up front, the rest as
+/// it really arrives.
+fn preallocation(claimed: u64) -> usize {
+    usize::try_from(claimed.min(1 << 20)).unwrap_or(1 << 20)
 }
 
 /// Reads until `buf` is full or the input ends; how many bytes were read.
@@ -220,13 +229,13 @@ fn decompress_chunk(body: &[u8]) -> Result<Vec<u8>, String> {
     let records = match compression.as_str() {
         "" => data.to_vec(),
         "zstd" => {
-            let mut out = Vec::with_capacity(size as usize);
+            let mut out = Vec::with_capacity(preallocation(size));
             let decoder = ruzstd::decoding::StreamingDecoder::new(data).map_err(|e| format!("zstd: {e}"))?;
             decoder.take(size + 1).read_to_end(&mut out).map_err(|e| format!("zstd: {e}"))?;
             out
         }
         "lz4" => {
-            let mut out = Vec::with_capacity(size as usize);
+            let mut out = Vec::with_capacity(preallocation(size));
             let decoder = lz4_flex::frame::FrameDecoder::new(data);
             decoder.take(size + 1).read_to_end(&mut out).map_err(|e| format!("lz4: {e}"))?;
             out

@@ -103,3 +103,24 @@ fn a_chunk_whose_crc_does_not_match_is_refused() {
     let error = McapReader::new(&file[..]).expect("magic").find_map(Result::err).expect("an error");
     assert!(error.to_string().contains("CRC"), "{error}");
 }
+
+/// A Read that counts what it was asked to fill: the reader must not size buffers from a
+/// header's claim.
+struct Claims<'a>(&'a [u8]);
+
+impl std::io::Read for Claims<'_> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        assert!(buf.len() <= 2 << 20, "asked for {} bytes at once", buf.len());
+        self.0.read(buf)
+    }
+}
+
+#[test]
+fn a_record_that_claims_more_bytes_than_follow_is_truncated_without_allocating_them() {
+    let mut file = MAGIC.to_vec();
+    file.push(op::HEADER);
+    file.extend_from_slice(&(read::MAX_RECORD_BYTES).to_le_bytes());
+    file.extend_from_slice(b"short");
+    let error = McapReader::new(Claims(&file)).expect("magic").find_map(Result::err).expect("an error");
+    assert!(matches!(error, McapError::Truncated { what: "record", .. }), "{error}");
+}
