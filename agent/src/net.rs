@@ -277,7 +277,8 @@ impl Link {
             state_lockstep: declare(Key::state(prefix, id), CongestionControl::Block, false).await?,
             ack: declare(Key::ack(prefix, id), CongestionControl::Block, true).await?,
             // Events are rare and also visible in the states' mode: never worth a stall.
-            event: declare(Key::event(prefix), CongestionControl::Drop, true).await?,
+            // Its own event key: under the ACL an agent can speak only for itself.
+            event: declare(Key::agent_event(prefix, id), CongestionControl::Drop, true).await?,
             leader: None,
             failures: 0,
         })

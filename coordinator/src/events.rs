@@ -119,11 +119,11 @@ pub async fn declare(
             .await
             .map_err(z)?,
     );
-    // The event key carries the coordinator's own events too: only an agent's breach is news.
+    // Agents' own events: only a breach is news here (its key names the agent: `accept` checks).
     let (s, d) = (sink.clone(), decode.clone());
     subscribers.push(
         session
-            .declare_subscriber(Key::event(prefix).to_keyexpr()?)
+            .declare_subscriber(Pattern::AgentEvents { prefix: prefix.clone() }.to_keyexpr()?)
             .callback(move |sample| {
                 let event = d.accept::<wire::Event>(sample.key_expr().as_str(), &sample.payload().to_bytes());
                 if let Some(wire::Event {

@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use clap::Args;
-use wire::keys::{Key, Pattern};
+use wire::keys::Pattern;
 use wire::{AgentState, DecodeStats, Event, EventKind, MissionReply, MissionRequest, Prefix};
 
 use crate::offline::Failure;
@@ -178,7 +178,7 @@ async fn demo_async(args: DemoArgs) -> anyhow::Result<()> {
     let (tx, mut events) = tokio::sync::mpsc::unbounded_channel();
     let st = stats.clone();
     let _events = session
-        .declare_subscriber(Key::event(&remote.prefix).to_keyexpr()?)
+        .declare_subscriber(Pattern::Events { prefix: remote.prefix.clone() }.to_keyexpr()?)
         .callback(move |s| {
             if let Some(e) = st.decode::<Event>(s.key_expr().as_str(), &s.payload().to_bytes()) {
                 let _ = tx.send(e);

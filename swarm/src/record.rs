@@ -97,7 +97,7 @@ fn mission_of(key: &Key, payload: &[u8]) -> Option<u64> {
         Key::Assignment { .. } => wire::decode::<wire::Assignment>(payload).ok().map(|a| a.mission),
         Key::Ack { .. } => wire::decode::<wire::TickAck>(payload).ok().map(|a| a.mission),
         Key::Clock { .. } => wire::decode::<wire::ClockTick>(payload).ok().map(|t| t.mission),
-        Key::Event { .. } => wire::decode::<Event>(payload).ok().map(|e| e.mission),
+        Key::Event { .. } | Key::AgentEvent { .. } => wire::decode::<Event>(payload).ok().map(|e| e.mission),
         _ => None,
     }
 }

@@ -48,6 +48,7 @@ fn replayed_key(topic: &str, prefix: &Prefix) -> Option<Key> {
     match topic.parse::<Key>().ok()? {
         Key::State { agent, .. } => Some(Key::state(prefix, agent)),
         Key::Event { .. } => Some(Key::event(prefix)),
+        Key::AgentEvent { agent, .. } => Some(Key::agent_event(prefix, agent)),
         _ => None,
     }
 }

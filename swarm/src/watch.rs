@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 
 use anyhow::Context;
 use clap::Args;
-use wire::keys::{Key, Pattern};
+use wire::keys::Pattern;
 use wire::{AgentState, DecodeStats, Event, EventKind, Prefix};
 
 use crate::offline::Failure;
@@ -97,7 +97,7 @@ async fn watch_async(args: WatchArgs) -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("subscribe: {e}"))?;
     let st = stats.clone();
     let _events = session
-        .declare_subscriber(Key::event(&args.prefix).to_keyexpr()?)
+        .declare_subscriber(Pattern::Events { prefix: args.prefix.clone() }.to_keyexpr()?)
         .callback(move |sample| {
             if let Some(e) = st.decode::<Event>(sample.key_expr().as_str(), &sample.payload().to_bytes()) {
                 println!("{}", event_line(&e));

@@ -22,7 +22,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, Instant};
 
-use wire::keys::{Key, Pattern};
+use wire::keys::Pattern;
 use wire::{
     AgentState, ClockMode, DecodeStats, Event, EventKind, FormationSpec, Lifecycle, MissionReply,
     MissionRequest, MissionSpec, Prefix,
@@ -278,7 +278,7 @@ impl Probe {
             .expect("subscribe states");
         let e = events.clone();
         let events_sub = session
-            .declare_subscriber(Key::event(prefix).to_keyexpr().expect("key"))
+            .declare_subscriber(Pattern::Events { prefix: prefix.clone() }.to_keyexpr().expect("key"))
             .callback(move |x| {
                 if let Some(event) = stats.decode::<Event>(x.key_expr().as_str(), &x.payload().to_bytes()) {
                     lock(&e).push((Instant::now(), event));

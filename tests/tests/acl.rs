@@ -27,8 +27,8 @@ use integration_tests::{bin, block_on, free_port, serial, spec, unique_prefix, w
 use wire::keys::Key;
 use wire::session::SessionError;
 use wire::{
-    AgentId, AgentState, Assignment, ClockMode, ClockTick, Lifecycle, MissionReply, MissionRequest, Prefix,
-    TickAck,
+    AgentId, AgentState, Assignment, ClockMode, ClockTick, Event, EventKind, Lifecycle, MissionReply,
+    MissionRequest, Prefix, TickAck,
 };
 use zenoh::{Config, Session};
 
@@ -186,6 +186,10 @@ impl Witness {
 }
 
 /// `Stop` from `session`, which must get no reply; how long the attempt took.
+fn event(mission: u64, kind: EventKind) -> Vec<u8> {
+    wire::encode(&Event { mission, epoch: 1, time_s: 1.0, kind })
+}
+
 async fn stop_unanswered(session: &Session, prefix: &Prefix, mission: u64, who: &str) -> Duration {
     let asked = Instant::now();
     let stop =
@@ -254,13 +258,20 @@ fn only_who_may_command_commands() {
             (s.key(Key::assignment, 3), wire::encode(&forged_assignment)),
             (Key::clock(&s.prefix).to_string(), tick.clone()),
             (format!("swarm/{}/estop", s.prefix), b"forged e-stop".to_vec()),
+            // Another agent's event and a coordinator's event (agents speak only for themselves).
+            (s.key(Key::agent_event, 3), event(mission, EventKind::Hold(AgentId(3)))),
+            (Key::event(&s.prefix).to_string(), event(mission, EventKind::MissionState(Lifecycle::Aborted))),
         ];
         for (key, payload) in &forged {
             agent2.put(key, payload.clone()).await.expect("a put is sent; the router drops it");
         }
         let control = wire::encode(&TickAck { mission: 1, agent: AgentId(2), step: u64::MAX });
         agent2.put(s.key(Key::ack, 2), control.clone()).await.expect("put");
+        // Its own event key is its to write (mission 1: no mission of this test).
+        let own_event = event(1, EventKind::Resumed(AgentId(2)));
+        agent2.put(s.key(Key::agent_event, 2), own_event.clone()).await.expect("put");
         witness.wait_for(&s.key(Key::ack, 2), &control).await;
+        witness.wait_for(&s.key(Key::agent_event, 2), &own_event).await;
         for (key, payload) in &forged {
             assert!(!witness.saw(key, payload), "agent 2's credential published on {key}");
         }

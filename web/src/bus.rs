@@ -107,7 +107,7 @@ mod zenoh_side {
         stats: Arc<DecodeStats>,
     ) -> Result<(), zenoh::Error> {
         let states_ke = Pattern::States { prefix: prefix.clone() }.to_keyexpr()?;
-        let event_ke = Key::event(&prefix).to_keyexpr()?;
+        let event_ke = Pattern::Events { prefix: prefix.clone() }.to_keyexpr()?;
         let presence_ke = Pattern::AgentPresence { prefix: prefix.clone() }.to_keyexpr()?;
         let states = session.declare_subscriber(states_ke).await?;
         let events = session.declare_subscriber(event_ke).await?;

@@ -146,7 +146,7 @@ const COORDINATOR: &[Grant] = &[
     g(Publish, "estop"),
     g(Subscribe, "agent/*/state"),
     g(Subscribe, "agent/*/ack"),
-    g(Subscribe, "event"),
+    g(Subscribe, "agent/*/event"),
     g(Subscribe, "estop"),
     g(Query, "command"),
     g(Serve, "command"),
@@ -154,12 +154,12 @@ const COORDINATOR: &[Grant] = &[
     g(WatchPresence, "presence/agent/*"),
 ];
 
-// An agent publishes its Hold and Resumed events on the shared event key (WIRE.md, Event):
-// until they move under agent/{id}/, an agent's credential can also publish other events.
+// An agent publishes only under its own agent/{id}/: its events about itself included, so it
+// can forge neither another agent's nor the coordinator's.
 const AGENT: &[Grant] = &[
     g(Publish, "agent/{id}/state"),
     g(Publish, "agent/{id}/ack"),
-    g(Publish, "event"),
+    g(Publish, "agent/{id}/event"),
     g(Subscribe, "agent/{id}/assignment"),
     g(Subscribe, "clock"),
     g(Subscribe, "event"),
@@ -178,7 +178,7 @@ const OPERATOR: &[Grant] = &[
     g(WatchPresence, "presence/**"),
 ];
 
-const WATCHER: &[Grant] = &[g(Subscribe, "agent/*/state"), g(Subscribe, "event")];
+const WATCHER: &[Grant] = &[g(Subscribe, "agent/*/state"), g(Subscribe, "**/event")];
 
 /// What `principal` may do: the role table.
 #[must_use]

@@ -405,6 +405,10 @@ pub trait Bounded {
     fn agent_id(&self) -> Option<AgentId> {
         None
     }
+    /// Whether the payload may arrive on `key` at all, beyond [`key_agent`].
+    fn check_key(&self, _key: &str) -> Result<(), BoundError> {
+        Ok(())
+    }
 }
 
 impl Bounded for AgentState {
@@ -444,6 +448,12 @@ impl Bounded for Event {
     fn check_bounds(&self) -> Result<(), BoundError> {
         event(self)
     }
+    fn agent_id(&self) -> Option<AgentId> {
+        self.kind.origin()
+    }
+    fn check_key(&self, key: &str) -> Result<(), BoundError> {
+        event_key(self, key)
+    }
 }
 
 impl Bounded for MissionRequest {
@@ -477,6 +487,23 @@ pub fn key_agent(key: &str, payload: Option<AgentId>) -> Result<(), BoundError> 
     match (from_key, payload) {
         (Some(k), Some(p)) if k != p => {
             Err(fail("agent", format!("the payload names agent {p}, its key {key:?} agent {k}")))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// An agent's own kinds only on its own `agent/{id}/event` key, the coordinator's only on the
+/// shared `event` key ([`EventKind::origin`]): one agent's credential cannot speak for another
+/// or for the coordinator. (Which agent: [`key_agent`].) Other keys pass: the subscription
+/// chose them.
+pub fn event_key(e: &Event, key: &str) -> Result<(), BoundError> {
+    match (key.parse::<Key>(), e.kind.origin()) {
+        (Ok(Key::Event { .. }), Some(agent)) => Err(fail(
+            "kind",
+            format!("agent {agent}'s own event on the coordinator's key {key:?} (agents publish on agent/{{id}}/event)"),
+        )),
+        (Ok(Key::AgentEvent { .. }), None) => {
+            Err(fail("kind", format!("a coordinator event on the agent key {key:?}")))
         }
         _ => Ok(()),
     }

@@ -1,5 +1,6 @@
-//! Published by the coordinator for everyone (agents, web layer, monitors) on
-//! `swarm/{prefix}/event`.
+//! Events for everyone (agents, web layer, monitors): the coordinator's on
+//! `swarm/{prefix}/event`, each agent's about itself on `swarm/{prefix}/agent/{id}/event`
+//! ([`EventKind::origin`] says which kind goes where).
 
 use serde::{Deserialize, Serialize};
 
@@ -47,6 +48,28 @@ pub enum EventKind {
     Landing { agent: AgentId, reason: LandReason },
     /// 11: an agent is on the ground (published by that agent).
     Landed(AgentId),
+}
+
+impl EventKind {
+    /// The agent that publishes this kind about itself (on its own `agent/{id}/event` key), or
+    /// `None` for the coordinator's kinds (on the shared `event` key).
+    #[must_use]
+    pub fn origin(&self) -> Option<AgentId> {
+        match self {
+            Self::Hold(agent)
+            | Self::Resumed(agent)
+            | Self::Landed(agent)
+            | Self::GeofenceBreach { agent, .. }
+            | Self::SeparationViolation { agent, .. }
+            | Self::Landing { agent, .. } => Some(*agent),
+            Self::MissionState(_)
+            | Self::LeaderChanged { .. }
+            | Self::AgentJoined(_)
+            | Self::AgentLost(_)
+            | Self::Completed { .. }
+            | Self::FormationChanged { .. } => None,
+        }
+    }
 }
 
 /// Why an agent lands. Variants are encoded by position: only append.

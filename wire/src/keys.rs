@@ -6,8 +6,9 @@
 //! | `swarm/{prefix}/agent/{id}/state` | `AgentState` | agent publishes |
 //! | `swarm/{prefix}/agent/{id}/assignment` | `Assignment` | coordinator publishes |
 //! | `swarm/{prefix}/agent/{id}/ack` | `TickAck` | agent publishes |
+//! | `swarm/{prefix}/agent/{id}/event` | `Event` (that agent's own kinds) | agent publishes |
 //! | `swarm/{prefix}/clock` | `ClockTick` | coordinator publishes |
-//! | `swarm/{prefix}/event` | `Event` | coordinator publishes |
+//! | `swarm/{prefix}/event` | `Event` (the coordinator's kinds) | coordinator publishes |
 //! | `swarm/{prefix}/command` | `MissionRequest` -> `MissionReply` | coordinator queryable |
 //! | `swarm/{prefix}/estop` | `EStop` | any client publishes, every agent subscribes |
 //! | `swarm/{prefix}/presence/agent/{id}` | none (liveliness token) | agent |
@@ -61,8 +62,13 @@ pub enum Key {
     History { prefix: Prefix, agent: AgentId },
     /// `swarm/{prefix}/clock`: `ClockTick`, published by the coordinator in lockstep mode.
     Clock { prefix: Prefix },
-    /// `swarm/{prefix}/event`: `Event`, published by the coordinator.
+    /// `swarm/{prefix}/event`: `Event`, published by the coordinator (mission lifecycle,
+    /// roster, leader and formation changes).
     Event { prefix: Prefix },
+    /// `swarm/{prefix}/agent/{id}/event`: `Event`, published by the agent about itself (hold,
+    /// landing, geofence, separation), so that an agent's credential can say nothing for
+    /// another agent or for the coordinator.
+    AgentEvent { prefix: Prefix, agent: AgentId },
     /// `swarm/{prefix}/command`: the coordinator's queryable, `MissionRequest` -> `MissionReply`.
     Command { prefix: Prefix },
     /// `swarm/{prefix}/presence/agent/{id}`: the agent's liveliness token.
@@ -99,6 +105,10 @@ impl Key {
         Self::Event { prefix: prefix.clone() }
     }
     #[must_use]
+    pub fn agent_event(prefix: &Prefix, agent: AgentId) -> Self {
+        Self::AgentEvent { prefix: prefix.clone(), agent }
+    }
+    #[must_use]
     pub fn command(prefix: &Prefix) -> Self {
         Self::Command { prefix: prefix.clone() }
     }
@@ -123,6 +133,7 @@ impl Key {
             | Self::Assignment { prefix, .. }
             | Self::Ack { prefix, .. }
             | Self::History { prefix, .. }
+            | Self::AgentEvent { prefix, .. }
             | Self::Clock { prefix }
             | Self::Event { prefix }
             | Self::Command { prefix }
@@ -140,6 +151,7 @@ impl Key {
             | Self::Assignment { agent, .. }
             | Self::Ack { agent, .. }
             | Self::History { agent, .. }
+            | Self::AgentEvent { agent, .. }
             | Self::AgentPresence { agent, .. } => Some(*agent),
             Self::Clock { .. }
             | Self::Event { .. }
@@ -165,6 +177,7 @@ impl fmt::Display for Key {
             Self::Assignment { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/assignment"),
             Self::Ack { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/ack"),
             Self::History { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/history"),
+            Self::AgentEvent { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/event"),
             Self::Clock { .. } => write!(f, "{ROOT}/{p}/clock"),
             Self::Event { .. } => write!(f, "{ROOT}/{p}/event"),
             Self::Command { .. } => write!(f, "{ROOT}/{p}/command"),
@@ -196,6 +209,7 @@ impl FromStr for Key {
             ["agent", id, "assignment"] => Self::Assignment { prefix, agent: agent(id)? },
             ["agent", id, "ack"] => Self::Ack { prefix, agent: agent(id)? },
             ["agent", id, "history"] => Self::History { prefix, agent: agent(id)? },
+            ["agent", id, "event"] => Self::AgentEvent { prefix, agent: agent(id)? },
             ["clock"] => Self::Clock { prefix },
             ["event"] => Self::Event { prefix },
             ["command"] => Self::Command { prefix },
@@ -225,6 +239,11 @@ pub enum Pattern {
     /// `swarm/{prefix}/agent/*/assignment`: every agent's assignment under one prefix (a run
     /// recorder, `tests/src/bin/lab-recorder.rs`).
     Assignments { prefix: Prefix },
+    /// `swarm/{prefix}/agent/*/event`: every agent's own events under one prefix.
+    AgentEvents { prefix: Prefix },
+    /// `swarm/{prefix}/**/event`: every event of the prefix, the coordinator's
+    /// ([`Key::Event`]) and the agents' ([`Key::AgentEvent`]).
+    Events { prefix: Prefix },
     /// `swarm/{prefix}/presence/agent/*`: every agent's liveliness token under one prefix.
     AgentPresence { prefix: Prefix },
     /// `swarm/{prefix}/presence/**`: agents' and the coordinator's liveliness tokens.
@@ -244,6 +263,9 @@ impl Pattern {
             (Self::States { prefix }, Key::State { prefix: p, .. })
             | (Self::Acks { prefix }, Key::Ack { prefix: p, .. })
             | (Self::Assignments { prefix }, Key::Assignment { prefix: p, .. })
+            | (Self::AgentEvents { prefix }, Key::AgentEvent { prefix: p, .. })
+            | (Self::Events { prefix }, Key::AgentEvent { prefix: p, .. })
+            | (Self::Events { prefix }, Key::Event { prefix: p })
             | (Self::AgentPresence { prefix }, Key::AgentPresence { prefix: p, .. })
             | (Self::AllPresence { prefix }, Key::AgentPresence { prefix: p, .. })
             | (Self::AllPresence { prefix }, Key::CoordinatorPresence { prefix: p }) => p == prefix,
@@ -266,6 +288,8 @@ impl fmt::Display for Pattern {
             Self::States { prefix } => write!(f, "{ROOT}/{prefix}/agent/*/state"),
             Self::Acks { prefix } => write!(f, "{ROOT}/{prefix}/agent/*/ack"),
             Self::Assignments { prefix } => write!(f, "{ROOT}/{prefix}/agent/*/assignment"),
+            Self::AgentEvents { prefix } => write!(f, "{ROOT}/{prefix}/agent/*/event"),
+            Self::Events { prefix } => write!(f, "{ROOT}/{prefix}/**/event"),
             Self::AgentPresence { prefix } => write!(f, "{ROOT}/{prefix}/presence/agent/*"),
             Self::AllPresence { prefix } => write!(f, "{ROOT}/{prefix}/presence/**"),
             Self::StatesEverywhere => write!(f, "{ROOT}/*/agent/*/state"),

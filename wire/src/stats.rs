@@ -96,11 +96,16 @@ impl DecodeStats {
         tracing::warn!(key, message, %error, "rejected message");
     }
 
-    /// [`Self::decode`], then the message's bound check and, for messages naming an agent, the
-    /// check that it is the agent of `key`; a failure is counted as `rejected` and logged.
+    /// [`Self::decode`], then the message's bound check, for messages naming an agent the
+    /// check that it is the agent of `key`, and the message's own key rule
+    /// ([`Bounded::check_key`]); a failure is counted as `rejected` and logged.
     pub fn accept<T: WireMessage + Bounded>(&self, key: &str, payload: &[u8]) -> Option<T> {
         let msg = self.decode::<T>(key, payload)?;
-        match msg.check_bounds().and_then(|()| key_agent(key, msg.agent_id())) {
+        match msg
+            .check_bounds()
+            .and_then(|()| key_agent(key, msg.agent_id()))
+            .and_then(|()| msg.check_key(key))
+        {
             Ok(()) => Some(msg),
             Err(error) => {
                 self.reject(key, T::NAME, &error);

@@ -79,7 +79,7 @@ fn raw_kind(key: &Key) -> Option<RawKind> {
         Key::Ack { .. } => RawKind::TickAck,
         Key::Assignment { .. } => RawKind::Assignment,
         Key::Clock { .. } => RawKind::ClockTick,
-        Key::Event { .. } => RawKind::Event,
+        Key::Event { .. } | Key::AgentEvent { .. } => RawKind::Event,
         Key::EStop { .. } => RawKind::EStop,
         Key::History { .. }
         | Key::Command { .. }

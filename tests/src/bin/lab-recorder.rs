@@ -9,7 +9,7 @@ use std::io::Write;
 use anyhow::{bail, Context, Result};
 use integration_tests::deploy::faults::wall_us;
 use integration_tests::deploy::record::{Payload, Record};
-use wire::keys::{Key, Pattern};
+use wire::keys::Pattern;
 use wire::{AgentState, Assignment, DecodeStats, Event, Prefix};
 
 fn print(what: Payload) {
@@ -52,7 +52,7 @@ async fn main() -> Result<()> {
         .await
         .map_err(|e| anyhow::anyhow!("subscribe assignments: {e}"))?;
     let _events = session
-        .declare_subscriber(Key::event(&prefix).to_keyexpr()?)
+        .declare_subscriber(Pattern::Events { prefix: prefix.clone() }.to_keyexpr()?)
         .callback(move |x| {
             if let Some(e) = stats.decode::<Event>(x.key_expr().as_str(), &x.payload().to_bytes()) {
                 print(Payload::Event(e));

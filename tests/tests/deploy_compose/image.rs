@@ -231,6 +231,16 @@ pub(crate) fn check_zenoh_config(path: &Path, mode: &str) -> zenoh::Config {
         );
     }
     assert_eq!(config.get_json("mode").expect("mode"), format!("\"{mode}\""), "{}: mode", path.display());
+    // A router announces the swarm's lease itself (clients get it from wire::session).
+    if mode == "router" {
+        let lease = [
+            ("transport/link/tx/lease", wire::session::LINK_LEASE_MS.to_string()),
+            ("transport/link/tx/keep_alive", wire::session::LINK_KEEP_ALIVE.to_string()),
+        ];
+        for (key, want) in lease {
+            assert_eq!(config.get_json(key).expect("key"), want, "{}: {key}", path.display());
+        }
+    }
     config
 }
 

@@ -27,7 +27,7 @@ pub fn belongs(sample: &RawSample) -> Belongs {
         Key::Assignment { .. } => decode::<Assignment>(p).map(|a| a.mission).ok(),
         Key::Ack { .. } => decode::<TickAck>(p).map(|a| a.mission).ok(),
         Key::Clock { .. } => decode::<ClockTick>(p).map(|c| c.mission).ok(),
-        Key::Event { .. } => {
+        Key::Event { .. } | Key::AgentEvent { .. } => {
             let Ok(e) = decode::<Event>(p) else { return Belongs::None };
             let over = matches!(
                 e.kind,

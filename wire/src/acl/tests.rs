@@ -44,13 +44,14 @@ fn each_key_is_written_only_by_its_owner() {
         Key::agent_presence(&p, two),
         Key::coordinator_presence(&p),
         Key::estop(&p),
+        Key::agent_event(&p, two),
     ] {
         let (access, owners) = match &key {
-            Key::State { .. } | Key::Ack { .. } => (Access::Publish, vec![Agent(two)]),
-            Key::Assignment { .. } | Key::Clock { .. } => (Access::Publish, vec![Coordinator]),
-            // Hold and Resumed come from the agents themselves (see AGENT).
-            Key::Event { .. } => {
-                (Access::Publish, vec![Coordinator, Agent(AgentId(1)), Agent(two), Agent(three)])
+            Key::State { .. } | Key::Ack { .. } | Key::AgentEvent { .. } => {
+                (Access::Publish, vec![Agent(two)])
+            }
+            Key::Assignment { .. } | Key::Clock { .. } | Key::Event { .. } => {
+                (Access::Publish, vec![Coordinator])
             }
             Key::History { .. } => (Access::Serve, vec![Agent(two)]),
             Key::Command { .. } => (Access::Serve, vec![Coordinator]),
@@ -79,6 +80,8 @@ fn a_watcher_reads_states_and_events_and_nothing_else() {
     let w = Principal::Watcher;
     assert!(allows(&p, w, Access::Subscribe, &Pattern::States { prefix: p.clone() }.to_string()));
     assert!(allows(&p, w, Access::Subscribe, &Key::event(&p).to_string()));
+    assert!(allows(&p, w, Access::Subscribe, &Pattern::Events { prefix: p.clone() }.to_string()));
+    assert!(allows(&p, w, Access::Subscribe, &Key::agent_event(&p, AgentId(9)).to_string()));
     assert!(allows(&p, w, Access::Subscribe, &Key::state(&p, AgentId(9)).to_string()));
     for denied in ["swarm/fleet/**", "swarm/fleet/agent/1/assignment", "swarm/other/agent/1/state", "**"] {
         assert!(!allows(&p, w, Access::Subscribe, denied), "{denied}");
@@ -116,6 +119,6 @@ fn the_generated_section_is_a_valid_zenoh_access_control() {
         .expect("agent-3 may put");
     assert_eq!(
         puts["key_exprs"],
-        json!(["swarm/fleet/agent/3/state", "swarm/fleet/agent/3/ack", "swarm/fleet/event"])
+        json!(["swarm/fleet/agent/3/state", "swarm/fleet/agent/3/ack", "swarm/fleet/agent/3/event"])
     );
 }

@@ -152,6 +152,27 @@ fn key_agent_only_compares_keys_that_name_an_agent() {
     assert_eq!(key_agent("swarm/p/agent/3/state", None), Ok(()));
 }
 
+#[test]
+fn an_event_arrives_only_on_the_key_of_whoever_may_say_it() {
+    use crate::common::Lifecycle;
+    let stats = DecodeStats::new();
+    let event = |kind| encode(&Event { mission: 1, epoch: 1, time_s: 2.0, kind });
+    let (hold, running) =
+        (event(EventKind::Hold(AgentId(3))), event(EventKind::MissionState(Lifecycle::Running)));
+    assert!(stats.accept::<Event>("swarm/p/agent/3/event", &hold).is_some(), "its own hold on its key");
+    assert!(
+        stats.accept::<Event>("swarm/p/event", &running).is_some(),
+        "the coordinator's on the shared key"
+    );
+    assert!(
+        stats.accept::<Event>("swarm/p/agent/4/event", &hold).is_none(),
+        "agent 3's hold on agent 4's key"
+    );
+    assert!(stats.accept::<Event>("swarm/p/event", &hold).is_none(), "an agent's kind on the shared key");
+    assert!(stats.accept::<Event>("swarm/p/agent/3/event", &running).is_none(), "a lifecycle from an agent");
+    assert_eq!(stats.snapshot().rejected, 3);
+}
+
 mod properties {
     use proptest::prelude::*;
 

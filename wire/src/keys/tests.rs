@@ -18,6 +18,7 @@ fn all_keys(p: &Prefix, agent: AgentId) -> Vec<Key> {
         Key::agent_presence(p, agent),
         Key::coordinator_presence(p),
         Key::estop(p),
+        Key::agent_event(p, agent),
     ]
 }
 
@@ -26,6 +27,8 @@ fn all_patterns(p: &Prefix) -> Vec<Pattern> {
         Pattern::States { prefix: p.clone() },
         Pattern::Acks { prefix: p.clone() },
         Pattern::Assignments { prefix: p.clone() },
+        Pattern::AgentEvents { prefix: p.clone() },
+        Pattern::Events { prefix: p.clone() },
         Pattern::AgentPresence { prefix: p.clone() },
         Pattern::AllPresence { prefix: p.clone() },
         Pattern::StatesEverywhere,
@@ -50,6 +53,7 @@ fn every_key_has_the_documented_spelling() {
             "swarm/t1/presence/agent/5",
             "swarm/t1/presence/coordinator",
             "swarm/t1/estop",
+            "swarm/t1/agent/5/event",
         ]
     );
 }
@@ -108,6 +112,8 @@ fn patterns_have_the_documented_spelling() {
             "swarm/t1/agent/*/state",
             "swarm/t1/agent/*/ack",
             "swarm/t1/agent/*/assignment",
+            "swarm/t1/agent/*/event",
+            "swarm/t1/**/event",
             "swarm/t1/presence/agent/*",
             "swarm/t1/presence/**",
             "swarm/*/agent/*/state",
