@@ -70,11 +70,7 @@ impl Plan {
     /// The sim role of this assignment.
     pub fn role(&self) -> SimRole {
         match self.assignment.geometry {
-            Some(g) if self.assignment.role == Role::Follower => SimRole::Follower(control::Geometry {
-                d_m: g.d_m,
-                rho_rad: g.rho_rad,
-                sigma_rad: g.sigma_rad,
-            }),
+            Some(g) if self.assignment.role == Role::Follower => SimRole::Follower(g.into()),
             _ => SimRole::Leader,
         }
     }

@@ -64,14 +64,6 @@ impl MissionPlan {
     }
 }
 
-fn to_wire(g: &control::Geometry) -> Geometry {
-    Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad }
-}
-
-fn to_control(g: &Geometry) -> control::Geometry {
-    control::Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad }
-}
-
 /// The controller and its final gains. H-infinity: the design of Theorem 2 for `gamma` and the
 /// weights (the defaults of MODEL.md section 5 for what is not given), or the explicit gains checked against every
 /// condition of it; a refusal names the violated condition. IBS: the explicit or default
@@ -163,7 +155,7 @@ pub fn geometries_for(
             return Err(format!("the formation lists {} geometries for {n} followers", list.len()));
         }
         FormationSpec::Explicit(list) => {
-            let geometries: Vec<control::Geometry> = list.iter().take(n).map(to_control).collect();
+            let geometries: Vec<control::Geometry> = list.iter().take(n).map(|&g| g.into()).collect();
             for (i, g) in geometries.iter().enumerate() {
                 g.validate().map_err(|e| format!("geometry {i}: {e}"))?;
             }
@@ -171,7 +163,7 @@ pub fn geometries_for(
         }
     };
     check_separation(&geometries, MIN_SEPARATION_M).map_err(|e| format!("formation refused: {e}"))?;
-    Ok(geometries.iter().map(to_wire).collect())
+    Ok(geometries.into_iter().map(Geometry::from).collect())
 }
 
 /// Geometries and start positions of the mission's followers.
@@ -193,7 +185,7 @@ fn formation(
         _ => geometries
             .iter()
             .map(|g| {
-                let spot: Vector3<f64> = scenario.leader_start + to_control(g).offset();
+                let spot: Vector3<f64> = scenario.leader_start + control::Geometry::from(*g).offset();
                 [spot[0], spot[1], scenario.follower_start[2]]
             })
             .collect(),

@@ -70,10 +70,6 @@ impl Transition {
     }
 }
 
-fn to_control(g: &Geometry) -> control::Geometry {
-    control::Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad }
-}
-
 /// Formation-frame positions of the current members: the leader at the origin, follower `i`
 /// on the slot of geometry `i`.
 pub fn slots(
@@ -82,7 +78,7 @@ pub fn slots(
     geometries: &[Geometry],
 ) -> BTreeMap<AgentId, Vector3<f64>> {
     std::iter::once((leader, Vector3::zeros()))
-        .chain(followers.iter().zip(geometries).map(|(f, g)| (*f, to_control(g).offset())))
+        .chain(followers.iter().zip(geometries).map(|(f, g)| (*f, control::Geometry::from(*g).offset())))
         .collect()
 }
 
@@ -96,7 +92,7 @@ pub fn plan(
     speed_mps: f64,
 ) -> Transition {
     let others: Vec<AgentId> = current.keys().copied().filter(|id| *id != leader).collect();
-    let goals: Vec<Vector3<f64>> = geometries.iter().map(|g| to_control(g).offset()).collect();
+    let goals: Vec<Vector3<f64>> = geometries.iter().map(|&g| control::Geometry::from(g).offset()).collect();
     debug_assert_eq!(others.len(), goals.len(), "one slot per follower");
     let cost: Vec<Vec<f64>> =
         others.iter().map(|id| goals.iter().map(|g| (current[id] - g).norm_squared()).collect()).collect();
@@ -263,8 +259,8 @@ mod tests {
     fn shape(name: &str, n: usize, spacing_m: f64) -> Vec<Geometry> {
         control::formation::shape(name, n, spacing_m)
             .expect("shape")
-            .iter()
-            .map(|g| Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad })
+            .into_iter()
+            .map(Geometry::from)
             .collect()
     }
 
@@ -300,7 +296,8 @@ mod tests {
         members.sort_unstable();
         assert_eq!(members, ids(&[1, 2, 4]));
         // Optimal among all orders of the followers over the slots.
-        let goals: Vec<Vector3<f64>> = t.geometries.iter().map(|g| to_control(g).offset()).collect();
+        let goals: Vec<Vector3<f64>> =
+            t.geometries.iter().map(|&g| control::Geometry::from(g).offset()).collect();
         let sum = |order: &[AgentId]| -> f64 {
             order.iter().zip(&goals).map(|(id, g)| (current[id] - g).norm_squared()).sum()
         };

@@ -49,9 +49,7 @@ impl<W: Write> OfflineRecorder<W> {
         let mut decoder = Decoder::new(prefix, config);
         for (i, role) in roles.iter().enumerate() {
             let geometry = match role {
-                SimRole::Follower(g) => {
-                    Some(wire::Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad })
-                }
+                SimRole::Follower(g) => Some(wire::Geometry::from(*g)),
                 SimRole::Leader => None,
             };
             decoder.set_member(0, agent_id(i), agent_id(0), geometry);

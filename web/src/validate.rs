@@ -161,10 +161,8 @@ pub fn formation(
                     format!("needs one geometry per follower: {n}, got {}", list.len()),
                 ));
             }
-            let gs: Vec<Geometry> = list
-                .iter()
-                .map(|g: &GeometryBody| Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad })
-                .collect();
+            let gs: Vec<Geometry> =
+                list.iter().map(|&g: &GeometryBody| wire::Geometry::from(g).into()).collect();
             for (i, g) in gs.iter().enumerate() {
                 g.validate().map_err(|e| geometry_error(e, &format!("formation.geometry[{i}]")))?;
             }
@@ -183,11 +181,7 @@ pub fn formation(
 }
 
 fn explicit(gs: &[Geometry]) -> FormationSpec {
-    FormationSpec::Explicit(
-        gs.iter()
-            .map(|g| wire::Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad })
-            .collect(),
-    )
+    FormationSpec::Explicit(gs.iter().map(|&g| g.into()).collect())
 }
 
 /// An unknown leader is a conflict with the swarm's current state (409), not a bad value: the
@@ -228,8 +222,7 @@ fn formation_bounds(f: &FormationBody) -> Result<(), AppError> {
     if let Some(list) = &f.geometry {
         bounds::count("formation.geometry", list.len(), 1, bounds::MAX_FOLLOWERS as usize).map_err(bound)?;
         for (i, g) in list.iter().enumerate() {
-            let g = wire::Geometry { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad };
-            bounds::geometry(&format!("formation.geometry[{i}]"), &g).map_err(bound)?;
+            bounds::geometry(&format!("formation.geometry[{i}]"), &(*g).into()).map_err(bound)?;
         }
     }
     Ok(())

@@ -66,6 +66,20 @@ pub struct Geometry {
     pub sigma_rad: f64,
 }
 
+#[cfg(feature = "control")]
+impl From<Geometry> for control::Geometry {
+    fn from(g: Geometry) -> Self {
+        Self { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad }
+    }
+}
+
+#[cfg(feature = "control")]
+impl From<control::Geometry> for Geometry {
+    fn from(g: control::Geometry) -> Self {
+        Self { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad }
+    }
+}
+
 /// A leader reference through waypoints (instead of a named scenario): a rest of 2 s on the
 /// first point, then one minimum-jerk straight segment per pair of points, peaking at
 /// `cruise_mps` (`sim::Reference::through_waypoints`, heading 0).

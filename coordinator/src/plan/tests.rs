@@ -33,7 +33,7 @@ fn the_scenario_formation_matches_the_offline_runner() {
     assert_eq!(plan.leader, AgentId(1));
     assert_eq!(plan.followers, ids(4)[1..].to_vec());
     for (i, (g, p)) in offline.iter().enumerate() {
-        assert_eq!(plan.geometries[i], to_wire(g));
+        assert_eq!(plan.geometries[i], Geometry::from(*g));
         assert_eq!(plan.starts[i + 1], <[f64; 3]>::from(*p));
     }
 }
@@ -227,7 +227,7 @@ fn replanning_keeps_the_shape_for_fewer_followers() {
     let line = FormationSpec::Shape { name: "line".into(), spacing_m: 1.0 };
     assert_eq!(geometries_for(&line, &scenario, 2).expect("line").len(), 2);
     let two = geometries_for(&spec().formation, &scenario, 2).expect("spread");
-    assert_eq!(two, spread(&scenario.geometry, 2).iter().map(to_wire).collect::<Vec<_>>());
+    assert_eq!(two, spread(&scenario.geometry, 2).into_iter().map(Geometry::from).collect::<Vec<_>>());
 }
 
 #[test]

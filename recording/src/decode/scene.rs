@@ -39,8 +39,7 @@ pub(super) fn follower_target(geometry: &wire::Geometry, l: &AgentState) -> [f64
         psi_rate_rad_s: l.yaw_rate_rad_s,
         psi_acc_rad_s2: l.yaw_accel_rad_s2,
     };
-    let g = control::Geometry { d_m: geometry.d_m, rho_rad: geometry.rho_rad, sigma_rad: geometry.sigma_rad };
-    control::follower_target(&g, &sample).p.into()
+    control::follower_target(&(*geometry).into(), &sample).p.into()
 }
 
 /// The reference of an assignment's scenario (named, or its waypoints) over its duration.

@@ -103,6 +103,12 @@ pub struct GeometryBody {
     pub sigma_rad: f64,
 }
 
+impl From<GeometryBody> for wire::Geometry {
+    fn from(g: GeometryBody) -> Self {
+        Self { d_m: g.d_m, rho_rad: g.rho_rad, sigma_rad: g.sigma_rad }
+    }
+}
+
 /// Either a named shape with a spacing, or one geometry per follower.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
