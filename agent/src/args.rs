@@ -129,4 +129,15 @@ mod tests {
         let missing = Args::parse_from(["agent", "--id", "3"]);
         assert!(missing.settings().is_err());
     }
+
+    #[test]
+    fn the_shared_launch_line_parses() {
+        let prefix: Prefix = "launch".parse().expect("prefix");
+        let line = wire::launch::agent_args(AgentId(7), &prefix, "tcp/127.0.0.1:9");
+        let s = Args::try_parse_from(std::iter::once("agent".to_owned()).chain(line))
+            .expect("agent takes wire::launch::agent_args")
+            .settings()
+            .expect("settings");
+        assert_eq!((s.id, s.prefix, s.connect), (AgentId(7), prefix, vec!["tcp/127.0.0.1:9".to_owned()]));
+    }
 }

@@ -252,24 +252,13 @@ struct Deployment {
 async fn deploy(dir: &Path, tag: &str, agents: u32) -> Res<Deployment> {
     let endpoint = format!("tcp/127.0.0.1:{}", wire::session::free_port()?);
     let prefix: Prefix = format!("bench-{tag}-{}", std::process::id()).parse()?;
-    let mut args = vec!["--prefix".into(), prefix.to_string(), "--listen".into(), endpoint.clone()];
+    let mut args = wire::launch::coordinator_args(&prefix, &endpoint);
     if let Ok(w) = std::env::var("LOCKSTEP_WINDOW_STEPS") {
         args.extend(["--lockstep-window-steps".into(), w]);
     }
     let mut procs = Procs(vec![spawn(dir, "coordinator", &args)?]);
     for id in 1..=agents {
-        procs.0.push(spawn(
-            dir,
-            "agent",
-            &[
-                "--id".into(),
-                id.to_string(),
-                "--prefix".into(),
-                prefix.to_string(),
-                "--connect".into(),
-                endpoint.clone(),
-            ],
-        )?);
+        procs.0.push(spawn(dir, "agent", &wire::launch::agent_args(wire::AgentId(id), &prefix, &endpoint))?);
     }
     let probe = client(&endpoint).await?;
     let (tx, events) = mpsc::channel();

@@ -118,3 +118,19 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<(), C
     tracing::info!(decode_errors = decode.snapshot().total(), "coordinator stopped");
     Ok(())
 }
+
+#[cfg(test)]
+mod args_tests {
+    use clap::Parser;
+
+    use super::Args;
+
+    #[test]
+    fn the_shared_launch_line_parses() {
+        let prefix: wire::Prefix = "launch".parse().expect("prefix");
+        let line = wire::launch::coordinator_args(&prefix, "tcp/127.0.0.1:9");
+        let args = Args::try_parse_from(std::iter::once("coordinator".to_owned()).chain(line))
+            .expect("the coordinator takes wire::launch::coordinator_args");
+        assert_eq!((args.prefix, args.listen.as_deref()), (prefix, Some("tcp/127.0.0.1:9")));
+    }
+}

@@ -20,7 +20,9 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context};
 use clap::Args;
 use wire::keys::Pattern;
-use wire::{AgentState, DecodeStats, Event, EventKind, MissionReply, MissionRequest, Prefix};
+use wire::{
+    launch, AgentId, AgentState, DecodeStats, Event, EventKind, MissionReply, MissionRequest, Prefix,
+};
 
 use crate::offline::Failure;
 use crate::remote::{Remote, SpecArgs};
@@ -67,31 +69,17 @@ impl Deployment {
         let mut services = vec![Service {
             name: "coordinator".into(),
             binary: "coordinator",
-            args: vec!["--prefix".into(), prefix.to_string(), "--listen".into(), endpoint.into()],
+            args: launch::coordinator_args(prefix, endpoint),
         }];
         services.extend((1..=agents).map(|id| Service {
             name: format!("agent {id}"),
             binary: "agent",
-            args: vec![
-                "--id".into(),
-                id.to_string(),
-                "--prefix".into(),
-                prefix.to_string(),
-                "--connect".into(),
-                endpoint.into(),
-            ],
+            args: launch::agent_args(AgentId(id), prefix, endpoint),
         }));
         services.push(Service {
             name: "web".into(),
             binary: "web",
-            args: vec![
-                "--connect".into(),
-                endpoint.into(),
-                "--prefix".into(),
-                prefix.to_string(),
-                "--listen".into(),
-                web_listen.to_string(),
-            ],
+            args: launch::web_args(prefix, endpoint, &web_listen.to_string()),
         });
         services
     }

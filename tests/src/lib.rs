@@ -201,8 +201,7 @@ impl Swarm {
 
     /// The coordinator with extra flags, e.g. `["--lockstep-window-steps", "7"]`.
     pub fn start_coordinator_with(&mut self, extra: &[&str]) {
-        let mut args =
-            vec!["--prefix".into(), self.prefix.to_string(), "--listen".into(), self.endpoint.clone()];
+        let mut args = wire::launch::coordinator_args(&self.prefix, &self.endpoint);
         args.extend(extra.iter().map(|a| (*a).to_owned()));
         self.coordinator = Some(Proc::spawn("coordinator", &args));
     }
@@ -213,14 +212,7 @@ impl Swarm {
 
     /// An agent with extra flags, e.g. `["--exit-after-step", "20005"]`.
     pub fn start_agent_with(&mut self, id: u32, extra: &[&str]) {
-        let mut args = vec![
-            "--id".into(),
-            id.to_string(),
-            "--prefix".into(),
-            self.prefix.to_string(),
-            "--connect".into(),
-            self.endpoint.clone(),
-        ];
+        let mut args = wire::launch::agent_args(wire::AgentId(id), &self.prefix, &self.endpoint);
         args.extend(extra.iter().map(|a| (*a).to_owned()));
         self.agents.insert(id, Proc::spawn("agent", &args));
     }

@@ -40,7 +40,7 @@ impl WebProcess {
     /// "listening on" line.
     pub async fn start(endpoint: &str, prefix: &Prefix, extra: &[&str]) -> Self {
         let mut child = Command::new(binary("web", "web"))
-            .args(["--connect", endpoint, "--prefix", prefix.as_str(), "--listen", "127.0.0.1:0"])
+            .args(wire::launch::web_args(prefix, endpoint, "127.0.0.1:0"))
             .args(extra)
             .stdout(Stdio::piped())
             .kill_on_drop(true)

@@ -136,10 +136,7 @@ fn lockstep_equals_offline_across_a_mesh_of_two_routers() {
         );
         for id in 1..=4u32 {
             let router = if id % 2 == 1 { swarm.endpoint.clone() } else { second.clone() };
-            let prefix = swarm.prefix.to_string();
-            let id_text = id.to_string();
-            let args = ["--id", id_text.as_str(), "--prefix", prefix.as_str(), "--connect", router.as_str()]
-                .map(String::from);
+            let args = wire::launch::agent_args(wire::AgentId(id), &swarm.prefix, &router);
             swarm.agents.insert(id, Proc::spawn("agent", &args));
         }
         let config = wire::session::client_config(std::slice::from_ref(&second)).expect("client config");

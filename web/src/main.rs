@@ -193,3 +193,20 @@ async fn main() -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shared_launch_line_parses() {
+        let prefix: Prefix = "launch".parse().expect("prefix");
+        let line = wire::launch::web_args(&prefix, "tcp/127.0.0.1:9", "127.0.0.1:0");
+        let args = Args::try_parse_from(std::iter::once("web".to_owned()).chain(line))
+            .expect("web takes wire::launch::web_args");
+        assert_eq!(
+            (args.prefix, args.connect, args.listen.port()),
+            (prefix, vec!["tcp/127.0.0.1:9".into()], 0)
+        );
+    }
+}

@@ -1,5 +1,6 @@
 //! The wire protocol of the swarm: every Zenoh key expression and every message, typed, with
-//! one encode/decode entry point. Depends on no other workspace crate (plain `f64` arrays), so
+//! one encode/decode entry point. Depends on no other workspace crate (plain `f64` arrays; the
+//! optional feature `control` adds `From` between [`Geometry`] and the flight core's), so
 //! outside clients can follow it from `WIRE.md` alone.
 //!
 //! # Layout
@@ -25,6 +26,8 @@
 //!   - [`client_to_agent`]: [`EStop`] (with [`EStopAction`]), straight to the agents.
 //!   - [`client_to_coordinator`]: [`MissionRequest`] / [`MissionReply`] on the command
 //!     queryable.
+//! - [`launch`]: the command lines that put `coordinator`, `agent` and `web` on a prefix and
+//!   an endpoint (the demo's and the tests').
 //! - [`campaign`]: campaign farming, its keys and [`campaign::CampaignTask`] /
 //!   [`campaign::CampaignResult`] on each worker's queryable.
 //!
@@ -56,6 +59,7 @@ pub mod coordinator_to_agent;
 pub mod coordinator_to_all;
 pub mod ids;
 pub mod keys;
+pub mod launch;
 #[cfg(feature = "session")]
 pub mod session;
 pub mod stats;

@@ -139,45 +139,27 @@ async fn main() -> anyhow::Result<()> {
         bail!("--hz must divide 1000 (the control rate), got {}", args.hz);
     }
     let endpoint = format!("tcp/127.0.0.1:{}", wire::session::free_port()?);
-    let prefix = format!("bench-{}", std::process::id());
-    let _coordinator =
-        spawn("coordinator", &["--prefix".into(), prefix.clone(), "--listen".into(), endpoint.clone()])?;
+    let prefix: wire::Prefix = format!("bench-{}", std::process::id()).parse()?;
+    let _coordinator = spawn("coordinator", &wire::launch::coordinator_args(&prefix, &endpoint))?;
     tokio::time::sleep(Duration::from_millis(500)).await;
     let agents = args.followers + 1;
     let mut _agents = Vec::new();
     for id in 1..=agents {
-        _agents.push(spawn(
-            "agent",
-            &[
-                "--id".into(),
-                id.to_string(),
-                "--prefix".into(),
-                prefix.clone(),
-                "--connect".into(),
-                endpoint.clone(),
-            ],
-        )?);
+        _agents.push(spawn("agent", &wire::launch::agent_args(wire::AgentId(id), &prefix, &endpoint))?);
     }
     let mut web = spawn(
         "web",
-        &[
-            "--connect".into(),
-            endpoint.clone(),
-            "--prefix".into(),
-            prefix.clone(),
-            "--listen".into(),
-            "127.0.0.1:0".into(),
-        ]
-        .into_iter()
-        // A free port for the Foxglove server, unless it is turned off.
-        .chain(
-            (!args.web_arg.iter().any(|a| a == "--no-foxglove"))
-                .then(|| ["--foxglove".to_string(), "127.0.0.1:0".to_string()])
-                .into_iter()
-                .flatten(),
-        )
-        .chain(args.web_arg.iter().cloned())
-        .collect::<Vec<String>>(),
+        &wire::launch::web_args(&prefix, &endpoint, "127.0.0.1:0")
+            .into_iter()
+            // A free port for the Foxglove server, unless it is turned off.
+            .chain(
+                (!args.web_arg.iter().any(|a| a == "--no-foxglove"))
+                    .then(|| ["--foxglove".to_string(), "127.0.0.1:0".to_string()])
+                    .into_iter()
+                    .flatten(),
+            )
+            .chain(args.web_arg.iter().cloned())
+            .collect::<Vec<String>>(),
     )?;
     let web_pid = web.id().context("web pid")?;
     let mut lines = BufReader::new(web.stdout.take().context("web stdout")?).lines();
