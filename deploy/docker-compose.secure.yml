@@ -11,7 +11,8 @@
 # not apply. For other ids: SWARM_AGENTS="1 2 3 4 5" deploy/gen-certs.sh, `swarm acl --prefix
 # fleet --agents 1-5 --out deploy/zenohd-secure.json5`, and one more agent service below.
 # Commands for the operator (e.g. `swarm mission start`) need certs/operator.host.json5; a
-# watcher's credential only reads states and events.
+# watcher's credential only reads states and events. The coordinator tags every command with
+# certs/command.key and the agents refuse commands without that tag (WIRE.md, "Command tags").
 
 x-secure-agent: &secure-agent
   image: swarm-formation:latest
@@ -39,8 +40,10 @@ services:
   coordinator:
     environment:
       ZENOH_CONFIG: /etc/swarm/certs/coordinator.json5
+      SWARM_COMMAND_KEY_FILE: /etc/swarm/certs/command.key
     volumes:
       - ./certs/ca.pem:/etc/swarm/certs/ca.pem:ro
+      - ./certs/command.key:/etc/swarm/certs/command.key:ro
       - ./certs/coordinator.json5:/etc/swarm/certs/coordinator.json5:ro
       - ./certs/coordinator.pem:/etc/swarm/certs/coordinator.pem:ro
       - ./certs/coordinator-key.pem:/etc/swarm/certs/coordinator-key.pem:ro
@@ -64,8 +67,10 @@ services:
     environment:
       AGENT_ID: "1"
       ZENOH_CONFIG: /etc/swarm/certs/agent-1.json5
+      SWARM_COMMAND_KEY_FILE: /etc/swarm/certs/command.key
     volumes:
       - ./certs/ca.pem:/etc/swarm/certs/ca.pem:ro
+      - ./certs/command.key:/etc/swarm/certs/command.key:ro
       - ./certs/agent-1.json5:/etc/swarm/certs/agent-1.json5:ro
       - ./certs/agent-1.pem:/etc/swarm/certs/agent-1.pem:ro
       - ./certs/agent-1-key.pem:/etc/swarm/certs/agent-1-key.pem:ro
@@ -77,8 +82,10 @@ services:
       AGENT_ID: "2"
       RUST_LOG: info,zenoh=warn
       ZENOH_CONFIG: /etc/swarm/certs/agent-2.json5
+      SWARM_COMMAND_KEY_FILE: /etc/swarm/certs/command.key
     volumes:
       - ./certs/ca.pem:/etc/swarm/certs/ca.pem:ro
+      - ./certs/command.key:/etc/swarm/certs/command.key:ro
       - ./certs/agent-2.json5:/etc/swarm/certs/agent-2.json5:ro
       - ./certs/agent-2.pem:/etc/swarm/certs/agent-2.pem:ro
       - ./certs/agent-2-key.pem:/etc/swarm/certs/agent-2-key.pem:ro
@@ -89,8 +96,10 @@ services:
       AGENT_ID: "3"
       RUST_LOG: info,zenoh=warn
       ZENOH_CONFIG: /etc/swarm/certs/agent-3.json5
+      SWARM_COMMAND_KEY_FILE: /etc/swarm/certs/command.key
     volumes:
       - ./certs/ca.pem:/etc/swarm/certs/ca.pem:ro
+      - ./certs/command.key:/etc/swarm/certs/command.key:ro
       - ./certs/agent-3.json5:/etc/swarm/certs/agent-3.json5:ro
       - ./certs/agent-3.pem:/etc/swarm/certs/agent-3.pem:ro
       - ./certs/agent-3-key.pem:/etc/swarm/certs/agent-3-key.pem:ro
@@ -101,8 +110,10 @@ services:
       AGENT_ID: "4"
       RUST_LOG: info,zenoh=warn
       ZENOH_CONFIG: /etc/swarm/certs/agent-4.json5
+      SWARM_COMMAND_KEY_FILE: /etc/swarm/certs/command.key
     volumes:
       - ./certs/ca.pem:/etc/swarm/certs/ca.pem:ro
+      - ./certs/command.key:/etc/swarm/certs/command.key:ro
       - ./certs/agent-4.json5:/etc/swarm/certs/agent-4.json5:ro
       - ./certs/agent-4.pem:/etc/swarm/certs/agent-4.pem:ro
       - ./certs/agent-4-key.pem:/etc/swarm/certs/agent-4-key.pem:ro

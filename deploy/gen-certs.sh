@@ -116,6 +116,12 @@ for name in $principals; do
     done
 done
 
+# The coordinator's command key (wire::auth): agents that hold it refuse untagged commands.
+if [ ! -f command.key ]; then
+    openssl rand -hex 32 > command.key
+    chmod 644 command.key
+    echo "gen-certs.sh: wrote $out/command.key"
+fi
 if [ ! -f web-token ]; then
     openssl rand -hex 16 > web-token
     chmod 644 web-token

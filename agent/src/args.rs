@@ -10,9 +10,11 @@
 //! ```
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Duration;
 
 use serde::Deserialize;
+use wire::auth::CommandKey;
 use wire::{AgentId, Prefix};
 
 use crate::stepper::Timing;
@@ -37,6 +39,10 @@ pub struct Args {
     /// link, but after everything computed went out) once control step N of a mission is done.
     #[arg(long, value_name = "N")]
     pub exit_after_step: Option<u64>,
+    /// Hex key file shared with the coordinator: refuse assignments, ticks and lifecycle events
+    /// without its tag (wire::auth; or set SWARM_COMMAND_KEY_FILE).
+    #[arg(long)]
+    pub command_key_file: Option<PathBuf>,
 }
 
 /// The configuration file, as written.
@@ -70,6 +76,8 @@ pub struct Settings {
     pub connect: Vec<String>,
     pub prefix: Prefix,
     pub timing: Timing,
+    /// The coordinator's command key, when commands must carry its tag.
+    pub command_key: Option<Arc<CommandKey>>,
 }
 
 impl Args {
@@ -95,10 +103,14 @@ impl Args {
                 ))
             }
         };
+        let command_key = CommandKey::load(self.command_key_file.as_deref())
+            .map_err(|e| AgentError::Usage(e.to_string()))?
+            .map(Arc::new);
         Ok(Settings {
             id: self.id,
             connect,
             prefix,
+            command_key,
             timing: Timing {
                 heartbeat: Duration::from_millis(file.heartbeat_ms.max(10)),
                 lockstep_wait: Duration::from_millis(file.lockstep_wait_ms),

@@ -69,7 +69,9 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> Resu
     let sink = net::Link::declare(&session, &prefix, id, &inputs).await?;
     // Subscriptions before the token: once the coordinator sees the token, the assignment
     // subscription already exists at the router (same link, in order).
-    let subs = net::command_subscribers(&session, &prefix, id, &commands, &inputs).await?;
+    let subs =
+        net::command_subscribers(&session, &prefix, id, &commands, &inputs, settings.command_key.clone())
+            .await?;
     let token = session
         .liveliness()
         .declare_token(Key::agent_presence(&prefix, id).to_keyexpr()?)

@@ -24,11 +24,15 @@ use std::sync::mpsc::{SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use wire::auth::CommandKey;
 use wire::keys::{Key, Pattern};
-use wire::{AgentId, AgentState, Assignment, ClockTick, DecodeStats, EStop, Event, EventKind, Prefix};
+use wire::{
+    AgentId, AgentState, Assignment, BoundError, ClockTick, DecodeStats, EStop, Event, EventKind, Prefix,
+};
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::query::{ConsolidationMode, Queryable};
+use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
 use crate::link::{Following, InputCounters, LeaderSlot, Outgoing, Sink};
@@ -82,26 +86,52 @@ fn plausible_mission(stats: &DecodeStats, key: &str, message: &str, mission: u64
     }
 }
 
+/// Whether a sample only the coordinator may send carries its tag (`wire::auth`); always, when
+/// this agent holds no command key. Counted as rejected when not.
+fn from_coordinator(
+    stats: &DecodeStats,
+    key: Option<&CommandKey>,
+    s: &Sample,
+    payload: &[u8],
+    message: &str,
+) -> bool {
+    let Some(k) = key else { return true };
+    let on = s.key_expr().as_str();
+    let tag = s.attachment().map(|a| a.to_bytes());
+    match k.verify(on, payload, tag.as_deref()) {
+        Ok(()) => true,
+        Err(e) => {
+            stats.reject(on, message, &BoundError { field: "attachment".into(), reason: e.to_string() });
+            false
+        }
+    }
+}
+
 /// Declares the subscribers that feed `commands`, the e-stop latch and the neighbours. They
-/// live as long as the returned handles.
+/// live as long as the returned handles. With `command_key`, assignments, ticks and lifecycle
+/// events must carry the coordinator's tag.
 pub async fn command_subscribers(
     session: &Session,
     prefix: &Prefix,
     id: AgentId,
     commands: &SyncSender<Command>,
     inputs: &Inputs,
+    command_key: Option<Arc<CommandKey>>,
 ) -> Result<Vec<Subscriber<()>>, AgentError> {
     let decode = &inputs.decode;
     let mailbox =
         Mailbox { tx: commands.clone(), slot: inputs.slot.clone(), counters: inputs.counters.clone() };
     let mut subs = Vec::new();
-    let (mb, stats) = (mailbox.clone(), decode.clone());
+    let (mb, stats, auth) = (mailbox.clone(), decode.clone(), command_key.clone());
     subs.push(
         session
             .declare_subscriber(Key::assignment(prefix, id).to_keyexpr()?)
             .callback(move |s| {
-                let key = s.key_expr().as_str();
-                if let Some(a) = stats.accept::<Assignment>(key, &s.payload().to_bytes()) {
+                let (key, payload) = (s.key_expr().as_str(), s.payload().to_bytes());
+                if !from_coordinator(&stats, auth.as_deref(), &s, &payload, "Assignment") {
+                    return;
+                }
+                if let Some(a) = stats.accept::<Assignment>(key, &payload) {
                     if plausible_mission(&stats, key, "Assignment", a.mission) {
                         mb.post(Command::Assign(Box::new(a)));
                     }
@@ -142,13 +172,16 @@ pub async fn command_subscribers(
             .await
             .map_err(z)?,
     );
-    let (mb, stats) = (mailbox.clone(), decode.clone());
+    let (mb, stats, auth) = (mailbox.clone(), decode.clone(), command_key.clone());
     subs.push(
         session
             .declare_subscriber(Key::clock(prefix).to_keyexpr()?)
             .callback(move |s| {
-                let key = s.key_expr().as_str();
-                if let Some(t) = stats.decode::<ClockTick>(key, &s.payload().to_bytes()) {
+                let (key, payload) = (s.key_expr().as_str(), s.payload().to_bytes());
+                if !from_coordinator(&stats, auth.as_deref(), &s, &payload, "ClockTick") {
+                    return;
+                }
+                if let Some(t) = stats.decode::<ClockTick>(key, &payload) {
                     if plausible_mission(&stats, key, "ClockTick", t.mission) {
                         mb.post(Command::Tick(t));
                     }
@@ -157,14 +190,17 @@ pub async fn command_subscribers(
             .await
             .map_err(z)?,
     );
-    let (mb, stats) = (mailbox, decode.clone());
+    let (mb, stats, auth) = (mailbox, decode.clone(), command_key);
     subs.push(
         session
             .declare_subscriber(Key::event(prefix).to_keyexpr()?)
             .callback(move |s| {
-                let key = s.key_expr().as_str();
+                let (key, payload) = (s.key_expr().as_str(), s.payload().to_bytes());
+                if !from_coordinator(&stats, auth.as_deref(), &s, &payload, "Event") {
+                    return;
+                }
                 if let Some(Event { mission, kind: EventKind::MissionState(state), .. }) =
-                    stats.decode::<Event>(key, &s.payload().to_bytes())
+                    stats.decode::<Event>(key, &payload)
                 {
                     if plausible_mission(&stats, key, "Event", mission) {
                         mb.post(Command::Lifecycle { mission, state });

@@ -6,6 +6,7 @@
 use std::collections::BTreeMap;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
+use wire::auth::CommandKey;
 use wire::bounds::MAX_AGENTS;
 use wire::keys::Key;
 use wire::{BoundError, Bounded, DecodeStats, MissionRequest, Prefix};
@@ -30,6 +31,8 @@ pub struct Coordinator {
     decode: DecodeStats,
     /// Events whose handling panicked (bugs), see [`guarded`].
     panics: u64,
+    /// Tags what agents take only from the coordinator (assignments, ticks, events).
+    command_key: Option<CommandKey>,
 }
 
 /// Runs one `handle_*` of the core. A panic there is a bug; it is logged and counted rather
@@ -58,7 +61,12 @@ fn z(e: zenoh::Error) -> CoordinatorError {
 }
 
 impl Coordinator {
-    pub async fn new(session: Session, prefix: Prefix, config: Config) -> Result<Self, CoordinatorError> {
+    pub async fn new(
+        session: Session,
+        prefix: Prefix,
+        config: Config,
+        command_key: Option<CommandKey>,
+    ) -> Result<Self, CoordinatorError> {
         let clock = session
             .declare_publisher(Key::clock(&prefix).to_keyexpr()?)
             .congestion_control(CongestionControl::Block)
@@ -81,7 +89,14 @@ impl Coordinator {
             next_request: 0,
             decode: DecodeStats::new(),
             panics: 0,
+            command_key,
         })
+    }
+
+    /// `payload` for `key` and its tag, when there is a command key.
+    fn tagged(&self, key: &Key, payload: Vec<u8>) -> (Vec<u8>, Option<Vec<u8>>) {
+        let tag = self.command_key.as_ref().map(|k| k.tag(&key.to_string(), &payload));
+        (payload, tag)
     }
 
     pub async fn handle(&mut self, event: Event) {
@@ -160,15 +175,23 @@ impl Coordinator {
     async fn perform(&mut self, action: Action) -> Result<(), CoordinatorError> {
         match action {
             Action::Assign(a) => {
-                let key = Key::assignment(&self.prefix, a.agent).to_keyexpr()?;
+                let key = Key::assignment(&self.prefix, a.agent);
+                let (payload, tag) = self.tagged(&key, wire::encode(&*a));
                 self.session
-                    .put(key, wire::encode(&*a))
+                    .put(key.to_keyexpr()?, payload)
+                    .attachment(tag)
                     .congestion_control(CongestionControl::Block)
                     .await
                     .map_err(z)
             }
-            Action::Tick(tick) => self.clock.put(wire::encode(&tick)).await.map_err(z),
-            Action::Event(event) => self.events.put(wire::encode(&event)).await.map_err(z),
+            Action::Tick(tick) => {
+                let (payload, tag) = self.tagged(&Key::clock(&self.prefix), wire::encode(&tick));
+                self.clock.put(payload).attachment(tag).await.map_err(z)
+            }
+            Action::Event(event) => {
+                let (payload, tag) = self.tagged(&Key::event(&self.prefix), wire::encode(&event));
+                self.events.put(payload).attachment(tag).await.map_err(z)
+            }
             Action::EStop(estop) => {
                 let key = Key::estop(&self.prefix).to_keyexpr()?;
                 self.session

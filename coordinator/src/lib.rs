@@ -40,6 +40,8 @@ pub enum CoordinatorError {
     Key(#[from] wire::KeyError),
     #[error("zenoh: {0}")]
     Zenoh(String),
+    #[error(transparent)]
+    CommandKey(#[from] wire::auth::KeyFileError),
 }
 
 #[derive(Debug, Clone, clap::Parser)]
@@ -64,6 +66,10 @@ pub struct Args {
     /// Peak speed of a formation transition (reform, re-election), m/s; 0 jumps at once.
     #[arg(long, default_value_t = transition::TRANSITION_SPEED_MPS, value_parser = parse_speed)]
     pub transition_speed_mps: f64,
+    /// Hex key file: tag every assignment, tick and event with it (wire::auth; or set
+    /// SWARM_COMMAND_KEY_FILE). Agents that hold the key refuse untagged commands.
+    #[arg(long)]
+    pub command_key_file: Option<std::path::PathBuf>,
 }
 
 /// A transition speed: finite, in [0, 10] m/s (faster than any formation flies).
@@ -92,15 +98,17 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<(), C
         }
         None => wire::session::client_config(&args.connect)?,
     };
+    let command_key = wire::auth::CommandKey::load(args.command_key_file.as_deref())?;
     let session = wire::session::open(config).await?;
-    tracing::info!(prefix = %args.prefix, listen = ?args.listen, "coordinator up");
+    tracing::info!(prefix = %args.prefix, listen = ?args.listen, tagged = command_key.is_some(), "coordinator up");
     let decode = Arc::new(DecodeStats::new());
     let (sink, mut events) = events::EventSink::new(EVENT_QUEUE);
     let config = core::Config {
         window_steps: args.lockstep_window_steps,
         transition_speed_mps: args.transition_speed_mps,
     };
-    let mut coordinator = handlers::Coordinator::new(session.clone(), args.prefix.clone(), config).await?;
+    let mut coordinator =
+        handlers::Coordinator::new(session.clone(), args.prefix.clone(), config, command_key).await?;
     let sources = events::declare(&session, &args.prefix, &sink, &decode).await?;
     let mut timer = tokio::time::interval(TIMER);
     timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);

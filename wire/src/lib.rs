@@ -15,6 +15,8 @@
 //! - `strategies` (feature `strategies`): proptest strategies over the wire types.
 //! - [`session`] (feature `session`, default): zenoh configurations (client, router; multicast scouting and gossip off)
 //!   and the command round trip [`session::request`].
+//! - [`auth`] (feature `session`): [`auth::CommandKey`], the HMAC tag in the attachment of the
+//!   coordinator's commands, which agents holding the key require.
 //! - [`acl`] (feature `session`): the roles of a secure deployment, what each may do per key, and the zenoh
 //!   `access_control` section generated from that one table.
 //! - [`common`]: types shared by several directions ([`Role`], [`ClockMode`], [`Lifecycle`],
@@ -49,6 +51,8 @@
 #[cfg(feature = "session")]
 pub mod acl;
 pub mod agent_to_all;
+#[cfg(feature = "session")]
+pub mod auth;
 pub mod bounds;
 pub mod campaign;
 pub mod client_to_agent;
