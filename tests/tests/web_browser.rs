@@ -57,6 +57,41 @@ async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
             .await,
         "mission time does not advance on the page"
     );
+    // Someone who joins late: the reloaded page follows the running mission, and its plots start
+    // at the mission's start (from the recorded history), then continue live without a gap or a
+    // duplicate.
+    let id = b.eval("Number(document.getElementById('mission-id').textContent)").await;
+    let history = web.call("GET", &format!("/api/missions/{id}/history?max_points=2"), "").await;
+    assert_eq!(history.status, 200, "{}", history.body);
+    let start_s = history.json()["agents"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|a| a["samples"][0]["t_s"].as_f64())
+        .fold(f64::INFINITY, f64::min);
+    assert!(start_s < 1.0, "the history starts at the mission's start, not at {start_s} s");
+    b.goto(&format!("http://{}/", web.addr)).await;
+    assert!(
+        b.wait_for(&format!("ui.historyLoaded === {id}"), Duration::from_secs(20)).await,
+        "the reloaded page did not load mission {id}'s history"
+    );
+    let joined_s = b.eval("Number(document.getElementById('sim-time').textContent)").await;
+    assert!(joined_s.as_f64().unwrap_or(0.0) > 3.0, "joined at {joined_s} s: not late");
+    assert_eq!(
+        b.eval("plotStartS()").await.as_f64(),
+        Some(start_s),
+        "the plots start at the mission's start"
+    );
+    let seamless =
+        "(() => { let n = 0; for (const m of [ui.trails, ui.dist, ui.err]) for (const a of m.values()) \
+        for (let i = 1; i < a.length; i++, n++) { const d = a[i][0] - a[i - 1][0]; if (!(d > 0) || d > 0.5) \
+        return `gap or duplicate of ${d} s at ${a[i][0]} s`; } return n; })()";
+    assert!(
+        b.wait_for(&format!("typeof {seamless} === 'number' && {seamless} > 300"), Duration::from_secs(20))
+            .await,
+        "the plots are not one seamless series: {}",
+        b.eval(seamless).await
+    );
     assert!(
         b.wait_for("document.getElementById('agent-count').textContent === '4'", Duration::from_secs(10))
             .await,

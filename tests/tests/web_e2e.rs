@@ -137,6 +137,7 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
             "/api/missions",
             "/api/missions/{id}",
             "/api/missions/{id}/formation",
+            "/api/missions/{id}/history",
             "/api/missions/{id}/recording.mcap",
             "/api/missions/{id}/report",
             "/api/missions/{id}/stop",

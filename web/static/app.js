@@ -3,8 +3,9 @@
 "use strict";
 
 const COLORS = ["#4cc2ff", "#ff5c7a", "#3ddc97", "#ffb347", "#b48cff", "#ff8ad8", "#5ce1e6", "#d4e157", "#ff7043", "#90a4ae"];
-const TRAIL = 900;        // points kept per agent trail
-const WINDOW_S = 60;      // seconds shown in the time plots
+// Points kept per agent and plot: the whole mission, thinned to every second point beyond it
+// (as the service thins its history); also what the history request asks for.
+const MAX_POINTS = 2000;
 const $ = (id) => document.getElementById(id);
 const WAYPOINTS = "waypoints"; // the scenario select's entry for a custom path
 
@@ -14,7 +15,7 @@ const ui = {
   missionRef: null,       // its waypoint path, when it was started here with one
   leaderOptions: "",      // member ids offered in the reform leader select
   agents: new Map(),      // id -> latest agent frame
-  trails: new Map(),      // id -> [[x, y, z]]
+  trails: new Map(),      // id -> [[t, x, y, z]]
   dist: new Map(),        // id -> [[t, d]]
   err: new Map(),         // id -> [[t, e]]
   frames: 0,
@@ -166,7 +167,8 @@ function follow(id) {
   $("recording-link").hidden = false;
   $("events").innerHTML = "";
   ui.dirty = true;
-  // Joined during the mission: the header comes from the API now, not from the next event.
+  // Joined during the mission: the header comes from the API now, not from the next event,
+  // and the plots from the mission's recorded history, not from the moment the page connected.
   api("GET", `/api/missions/${id}`).then((r) => {
     if (!r.ok || ui.mission !== id) return;
     const d = r.data, c = d.coordinator;
@@ -174,6 +176,29 @@ function follow(id) {
     if (d.lifecycle) ui.lifecycle = d.lifecycle;
     ui.dirty = true;
   });
+  loadHistory(id);
+}
+
+// The recorded samples go before the live ones already drawn: those older than an agent's first
+// live point, so there is neither a gap (the socket was streaming before the request) nor a
+// duplicate.
+async function loadHistory(id) {
+  const r = await api("GET", `/api/missions/${id}/history?max_points=${MAX_POINTS}`);
+  if (!r.ok || ui.mission !== id) return;
+  const before = (map, aid, points) => {
+    const live = map.get(aid) || [];
+    const t0 = live.length ? live[0][0] : Infinity;
+    map.set(aid, thin(points.filter((p) => p[0] < t0).concat(live)));
+  };
+  const dist = (s) => s.leader_distance_m !== null && s.leader_distance_m !== undefined;
+  const err = (s) => s.formation_error_m !== null && s.formation_error_m !== undefined;
+  for (const a of r.data.agents) {
+    before(ui.trails, a.id, a.samples.map((s) => [s.t_s, ...s.p_m]));
+    before(ui.dist, a.id, a.samples.filter(dist).map((s) => [s.t_s, s.leader_distance_m]));
+    before(ui.err, a.id, a.samples.filter(err).map((s) => [s.t_s, s.formation_error_m]));
+  }
+  ui.historyLoaded = id;
+  ui.dirty = true;
 }
 
 async function stopMission() {
@@ -222,11 +247,27 @@ function message(text) {
 
 // ---------- telemetry ----------
 
-function push(map, id, point, keep) {
+// Every second point beyond MAX_POINTS, the newest always kept.
+function thin(a) {
+  if (a.length <= MAX_POINTS) return a;
+  return a.filter((_, i) => i % 2 === 0 || i === a.length - 1);
+}
+
+// Points are [t, ...]: one whose time is not after the newest one's is already drawn.
+function push(map, id, point) {
   let a = map.get(id);
   if (!a) { a = []; map.set(id, a); }
+  const last = a[a.length - 1];
+  if (last && last[0] >= point[0]) return;
   a.push(point);
-  if (keep(a)) a.shift();
+  if (a.length > MAX_POINTS) map.set(id, thin(a));
+}
+
+// The earliest mission time any plot of the followed mission shows (the browser test reads it).
+function plotStartS() {
+  let t = Infinity;
+  for (const m of [ui.trails, ui.dist, ui.err]) for (const a of m.values()) if (a.length) t = Math.min(t, a[0][0]);
+  return Number.isFinite(t) ? t : null;
 }
 
 function onFrame(frame) {
@@ -239,10 +280,9 @@ function onFrame(frame) {
   for (const a of frame.agents) {
     ui.agents.set(a.id, a);
     if (a.mission !== ui.mission) continue;
-    push(ui.trails, a.id, a.p_m, (arr) => arr.length > TRAIL);
-    const old = (arr) => arr.length > 2 && arr[arr.length - 1][0] - arr[0][0] > WINDOW_S;
-    if (a.leader_distance_m !== null && a.leader_distance_m !== undefined) push(ui.dist, a.id, [a.time_s, a.leader_distance_m], old);
-    if (a.formation_error_m !== null && a.formation_error_m !== undefined) push(ui.err, a.id, [a.time_s, a.formation_error_m], old);
+    push(ui.trails, a.id, [a.time_s, ...a.p_m]);
+    if (a.leader_distance_m !== null && a.leader_distance_m !== undefined) push(ui.dist, a.id, [a.time_s, a.leader_distance_m]);
+    if (a.formation_error_m !== null && a.formation_error_m !== undefined) push(ui.err, a.id, [a.time_s, a.formation_error_m]);
   }
   for (const e of frame.events) onEvent(e);
   ui.dirty = true;
@@ -352,14 +392,15 @@ function drawView(id, ix, iy, xl, yl) {
   const c = $(id), ctx = c.getContext("2d"), w = c.width, h = c.height;
   const ref = reference().map((p) => [p[ix], p[iy]]);
   const all = ref.slice();
-  for (const t of ui.trails.values()) for (const p of t) all.push([p[ix], p[iy]]);
+  // Trail points are [t, x, y, z].
+  for (const t of ui.trails.values()) for (const p of t) all.push([p[ix + 1], p[iy + 1]]);
   const s = axes(ctx, bounds(all, true, w, h), w, h, xl, yl);
   line(ctx, ref, s, "#6b7899", 1.5, [6, 5]);
-  for (const [aid, t] of ui.trails) line(ctx, t.map((p) => [p[ix], p[iy]]), s, color(aid), 2);
+  for (const [aid, t] of ui.trails) line(ctx, t.map((p) => [p[ix + 1], p[iy + 1]]), s, color(aid), 2);
   for (const [aid, t] of ui.trails) {
     const p = t[t.length - 1], a = ui.agents.get(aid);
     if (!p) continue;
-    const x = s.sx(p[ix]), y = s.sy(p[iy]);
+    const x = s.sx(p[ix + 1]), y = s.sy(p[iy + 1]);
     ctx.fillStyle = color(aid); ctx.beginPath();
     ctx.arc(x, y, a && a.role === "leader" ? 7 : 5, 0, Math.PI * 2); ctx.fill();
     ctx.strokeStyle = "#0b101a"; ctx.lineWidth = 2; ctx.stroke();

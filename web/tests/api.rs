@@ -269,9 +269,14 @@ async fn every_api_route_but_the_schema_needs_the_token_when_configured() {
         }
         r.body(Body::empty()).unwrap()
     };
-    for path in
-        ["/api/missions", "/api/agents", "/api/scenarios", "/api/missions/1", "/api/missions/1/report"]
-    {
+    for path in [
+        "/api/missions",
+        "/api/agents",
+        "/api/scenarios",
+        "/api/missions/1",
+        "/api/missions/1/report",
+        "/api/missions/1/history",
+    ] {
         assert_eq!(call(&t.app, read(path, None)).await.0, StatusCode::UNAUTHORIZED, "{path}");
         assert_ne!(
             call(&t.app, read(path, Some("Bearer s3cret"))).await.0,
@@ -325,6 +330,7 @@ async fn the_openapi_document_matches_the_routes() {
         ("POST", "/api/missions"),
         ("GET", "/api/missions/{id}"),
         ("POST", "/api/missions/{id}/formation"),
+        ("GET", "/api/missions/{id}/history"),
         ("GET", "/api/missions/{id}/recording.mcap"),
         ("GET", "/api/missions/{id}/report"),
         ("POST", "/api/missions/{id}/stop"),

@@ -4,6 +4,7 @@
 pub mod body;
 pub mod catalog;
 pub mod estop;
+pub mod history;
 pub mod missions;
 pub mod recording;
 pub mod schema;
@@ -144,6 +145,7 @@ pub fn api_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .routes(routes!(missions::stop))
         .routes(routes!(missions::change_formation))
         .routes(routes!(missions::report))
+        .routes(routes!(history::history))
         .routes(routes!(recording::recording))
         .routes(routes!(catalog::agents))
         .routes(routes!(estop::estop))

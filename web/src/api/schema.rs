@@ -17,6 +17,7 @@ use wire::bounds::{
     MAX_OBSERVER_RAD_S, MAX_PUBLISH_EVERY_STEPS, MAX_SPACING_M, MAX_WAYPOINTS, MIN_CRUISE_MPS, MIN_GAMMA,
 };
 
+use super::history::{MAX_HISTORY_POINTS, MIN_HISTORY_POINTS};
 use super::MAX_BODY_BYTES;
 use crate::validate::{MIN_DURATION_S, SHAPES};
 use crate::ws::{MAX_HZ, MIN_HZ};
@@ -192,6 +193,9 @@ pub fn annotate(doc: &mut Value) -> Vec<String> {
             if let Some(hz) = parameter(op, "hz") {
                 merge(hz, &json!({ "minimum": MIN_HZ, "maximum": MAX_HZ }));
             }
+            if let Some(points) = parameter(op, "max_points") {
+                merge(points, &json!({ "minimum": MIN_HISTORY_POINTS, "maximum": MAX_HISTORY_POINTS }));
+            }
             if let Some(key) = parameter(op, "Idempotency-Key") {
                 merge(key, &json!({ "minLength": 1, "maxLength": 255, "pattern": "^[!-~]([ -~]*[!-~])?$" }));
             }
@@ -235,6 +239,12 @@ mod tests {
         for status in ["201", "400", "401", "409", "413", "422", "500", "503"] {
             assert!(create.get(status).is_some(), "POST /api/missions documents {status}");
         }
+        let history = at("/paths/~1api~1missions~1{id}~1history/get/parameters");
+        let points = history.as_array().into_iter().flatten().find(|p| p["name"] == "max_points");
+        assert_eq!(
+            points.map(|p| (p["schema"]["minimum"].clone(), p["schema"]["maximum"].clone())),
+            Some((json!(MIN_HISTORY_POINTS), json!(MAX_HISTORY_POINTS)))
+        );
         let telemetry = at("/paths/~1api~1telemetry/get");
         assert!(telemetry["responses"].get("101").is_some());
         let headers: Vec<&str> = telemetry["parameters"]
