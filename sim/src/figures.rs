@@ -1,24 +1,17 @@
-//! SVG figures in the manner of the paper's figures 2-17 and 22: the 3-D path of every vehicle
-//! with its reference, the yaw of each vehicle, and each leader-follower distance against `d`.
-//! Written by hand (a few hundred bytes of SVG per series) to keep the build small.
+//! SVG figures in the manner of the paper's figures 2-17 and 22: the path of every vehicle with
+//! its reference (in three projections), the yaw of each vehicle, and each leader-follower
+//! distance against `d`; and [`chart`], the line chart every other figure of the workspace is.
+//! Drawn with the shared [`crate::svg`] helper.
 
 use crate::fleet::Role;
 use crate::runner::{Frame, Observer};
+use crate::svg::{self, Panel};
 use control::follower_target;
-use std::fmt::Write as _;
+
+pub use crate::svg::Series;
 
 const COLORS: [&str; 8] =
     ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf"];
-const W: f64 = 720.0;
-const H: f64 = 440.0;
-const MARGIN: (f64, f64, f64, f64) = (64.0, 24.0, 40.0, 48.0); // left, right, top, bottom
-
-pub struct Series {
-    pub name: String,
-    pub color: &'static str,
-    pub dashed: bool,
-    pub points: Vec<(f64, f64)>,
-}
 
 /// Samples the run for figures every `every_steps` steps.
 pub struct FigureSampler {
@@ -52,18 +45,8 @@ impl FigureSampler {
         let mut paths = Vec::new();
         for i in 0..self.roles.len() {
             let c = COLORS[i % COLORS.len()];
-            paths.push(Series {
-                name: format!("{} reference", name(i)),
-                color: c,
-                dashed: true,
-                points: self.reference[i].iter().map(|p| project(*p)).collect(),
-            });
-            paths.push(Series {
-                name: name(i),
-                color: c,
-                dashed: false,
-                points: self.pos[i].iter().map(|p| project(*p)).collect(),
-            });
+            paths.push((format!("{} reference", name(i)), c, true, self.reference[i].as_slice()));
+            paths.push((name(i), c, false, self.pos[i].as_slice()));
         }
         let mut yaw = Vec::new();
         for i in 0..self.roles.len() {
@@ -95,14 +78,11 @@ impl FigureSampler {
             }
         }
         vec![
-            (
-                "path3d.svg".into(),
-                chart(&format!("{title}: 3-D path (isometric view)"), "", "", &paths, false),
-            ),
-            ("yaw.svg".into(), chart(&format!("{title}: yaw"), "t [s]", "psi [rad]", &yaw, true)),
+            ("path3d.svg".into(), path_figure(&format!("{title}: path (top, front and side views)"), &paths)),
+            ("yaw.svg".into(), chart(&format!("{title}: yaw"), "t [s]", "psi [rad]", &yaw)),
             (
                 "distance.svg".into(),
-                chart(&format!("{title}: leader-follower distance"), "t [s]", "distance [m]", &dist, true),
+                chart(&format!("{title}: leader-follower distance"), "t [s]", "distance [m]", &dist),
             ),
         ]
     }
@@ -129,167 +109,131 @@ impl Observer for FigureSampler {
     }
 }
 
-/// Isometric projection: x to the lower right, y to the lower left, z up.
-fn project(p: [f64; 3]) -> (f64, f64) {
-    let (s, c) = 30f64.to_radians().sin_cos();
-    ((p[0] - p[1]) * c, p[2] - (p[0] + p[1]) * s)
+/// Size of a [`chart`]: the plot, then the legend column to its right.
+const W: f64 = 860.0;
+const H: f64 = 440.0;
+const PLOT: Panel =
+    Panel { left: 72.0, top: 36.0, width: 560.0, height: 340.0, x: (0.0, 1.0), y: (0.0, 1.0) };
+/// One projection of the path figure (px, square) and the gap between two (room for the
+/// next one's tick labels and axis label).
+const VIEW: f64 = 300.0;
+const VIEW_GAP: f64 = 84.0;
+
+/// A figure's height: the plot's, or the legend's when it is longer.
+fn height(plot_bottom: f64, top: f64, entries: usize) -> f64 {
+    (plot_bottom + 56.0).max(top + 16.0 + svg::LEGEND_ROW * entries as f64)
 }
 
-fn nice_step(span: f64) -> f64 {
-    let raw = span / 6.0;
-    let mag = 10f64.powf(raw.log10().floor());
-    let norm = raw / mag;
-    mag * if norm < 1.5 {
-        1.0
-    } else if norm < 3.5 {
-        2.0
-    } else if norm < 7.5 {
-        5.0
-    } else {
-        10.0
+/// The path of every vehicle and its reference in three projections (x-y, x-z, y-z), each
+/// with its own axes in metres; x-y at one scale on both axes, as a map.
+fn path_figure(title: &str, paths: &[(String, &'static str, bool, &[[f64; 3]])]) -> String {
+    let views =
+        [(0, 1, "x [m]", "y [m]", true), (0, 2, "x [m]", "z [m]", false), (1, 2, "y [m]", "z [m]", false)];
+    let left = PLOT.left;
+    let legend_x = left + 3.0 * VIEW + 2.0 * VIEW_GAP + 24.0;
+    let width = legend_x + 200.0;
+    let h = height(PLOT.top + VIEW, PLOT.top, paths.len());
+    let mut out = svg::open(width, h, title);
+    for (k, (a, b, xl, yl, equal)) in views.into_iter().enumerate() {
+        let series: Vec<Series> = paths
+            .iter()
+            .map(|(name, color, dashed, p)| Series {
+                name: name.clone(),
+                color,
+                dashed: *dashed,
+                points: p.iter().map(|q| (q[a], q[b])).collect(),
+            })
+            .collect();
+        let panel = Panel::fit(left + k as f64 * (VIEW + VIEW_GAP), PLOT.top, VIEW, VIEW, &series, equal);
+        panel.axes(&mut out, xl, yl);
+        for s in &series {
+            panel.draw(&mut out, s);
+        }
     }
+    let entries: Vec<Series> = paths
+        .iter()
+        .map(|(name, color, dashed, _)| Series {
+            name: name.clone(),
+            color,
+            dashed: *dashed,
+            points: Vec::new(),
+        })
+        .collect();
+    svg::legend(&mut out, legend_x, PLOT.top, &entries);
+    svg::close(&mut out);
+    out
 }
 
-/// A line chart with axes, ticks (when `ticks`), and a legend.
-pub fn chart(title: &str, x_label: &str, y_label: &str, series: &[Series], ticks: bool) -> String {
-    let pts = series.iter().flat_map(|s| s.points.iter()).filter(|(x, y)| x.is_finite() && y.is_finite());
-    let (mut x0, mut x1, mut y0, mut y1) =
-        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for &(x, y) in pts {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
-    }
-    if !x0.is_finite() {
-        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
-    }
-    let pad = |a: f64, b: f64| {
-        if (b - a).abs() < 1e-9 {
-            (a - 0.5, b + 0.5)
-        } else {
-            (a - 0.04 * (b - a), b + 0.04 * (b - a))
-        }
-    };
-    (x0, x1) = pad(x0, x1);
-    (y0, y1) = pad(y0, y1);
-    let (l, r, t, b) = MARGIN;
-    let (pw, ph) = (W - l - r, H - t - b);
-    let sx = |x: f64| l + (x - x0) / (x1 - x0) * pw;
-    let sy = |y: f64| t + ph - (y - y0) / (y1 - y0) * ph;
-    let mut svg = String::new();
-    let _ = write!(svg, r##"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" "##);
-    let _ = write!(svg, r##"viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="12">"##);
-    let _ = write!(svg, r##"<rect width="100%" height="100%" fill="white"/>"##);
-    let _ = write!(
-        svg,
-        r##"<text x="{}" y="20" text-anchor="middle" font-size="14">{}</text>"##,
-        W / 2.0,
-        escape(title)
-    );
-    let _ = write!(svg, r##"<rect x="{l}" y="{t}" width="{pw}" height="{ph}" fill="none" stroke="#888"/>"##);
-    if ticks {
-        let step = nice_step(x1 - x0);
-        let mut x = (x0 / step).ceil() * step;
-        while x <= x1 {
-            let _ = write!(
-                svg,
-                concat!(
-                    r##"<line x1="{0:.1}" y1="{1}" x2="{0:.1}" y2="{2}" stroke="#eee"/>"##,
-                    r##"<text x="{0:.1}" y="{3}" text-anchor="middle">{4}</text>"##,
-                ),
-                sx(x),
-                t,
-                t + ph,
-                t + ph + 16.0,
-                trim(x)
-            );
-            x += step;
-        }
-        let step = nice_step(y1 - y0);
-        let mut y = (y0 / step).ceil() * step;
-        while y <= y1 {
-            let _ = write!(
-                svg,
-                r##"<line x1="{0}" y1="{1:.1}" x2="{2}" y2="{1:.1}" stroke="#eee"/><text x="{3}" y="{4:.1}" text-anchor="end">{5}</text>"##,
-                l,
-                sy(y),
-                l + pw,
-                l - 6.0,
-                sy(y) + 4.0,
-                trim(y)
-            );
-            y += step;
-        }
-        let _ = write!(
-            svg,
-            r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
-            l + pw / 2.0,
-            H - 10.0,
-            escape(x_label)
-        );
-        let _ = write!(
-            svg,
-            r#"<text x="16" y="{}" text-anchor="middle" transform="rotate(-90 16 {})">{}</text>"#,
-            t + ph / 2.0,
-            t + ph / 2.0,
-            escape(y_label)
-        );
-    }
+/// A line chart: labelled axes with units and ticks, the legend in a column beside the plot.
+#[must_use]
+pub fn chart(title: &str, x_label: &str, y_label: &str, series: &[Series]) -> String {
+    drawn(title, x_label, y_label, series, false)
+}
+
+/// [`chart`] with one scale on both axes: a map view of positions.
+#[must_use]
+pub fn map(title: &str, x_label: &str, y_label: &str, series: &[Series]) -> String {
+    drawn(title, x_label, y_label, series, true)
+}
+
+fn drawn(title: &str, x_label: &str, y_label: &str, series: &[Series], equal: bool) -> String {
+    let panel = Panel::fit(PLOT.left, PLOT.top, PLOT.width, PLOT.height, series, equal);
+    let legend_x = PLOT.left + PLOT.width + 24.0;
+    let mut out = svg::open(W, height(PLOT.top + PLOT.height, PLOT.top, series.len()).max(H), title);
+    panel.axes(&mut out, x_label, y_label);
     for s in series {
-        let mut d = String::new();
-        for (i, &(x, y)) in s.points.iter().filter(|(x, y)| x.is_finite() && y.is_finite()).enumerate() {
-            let _ = write!(d, "{}{:.1},{:.1}", if i == 0 { "M" } else { " L" }, sx(x), sy(y));
-        }
-        let dash = if s.dashed { r#" stroke-dasharray="6 4""# } else { "" };
-        let _ = write!(svg, r#"<path d="{d}" fill="none" stroke="{}" stroke-width="1.5"{dash}/>"#, s.color);
+        panel.draw(&mut out, s);
     }
-    for (i, s) in series.iter().enumerate() {
-        let y = t + 14.0 + 16.0 * i as f64;
-        let dash = if s.dashed { r#" stroke-dasharray="6 4""# } else { "" };
-        let _ = write!(
-            svg,
-            r#"<line x1="{}" y1="{y}" x2="{}" y2="{y}" stroke="{}" stroke-width="2"{dash}/><text x="{}" y="{}">{}</text>"#,
-            l + pw - 170.0,
-            l + pw - 146.0,
-            s.color,
-            l + pw - 140.0,
-            y + 4.0,
-            escape(&s.name)
-        );
-    }
-    svg.push_str("</svg>\n");
-    svg
-}
-
-fn trim(x: f64) -> String {
-    let s = format!("{x:.3}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s == "-0" {
-        "0".into()
-    } else {
-        s.into()
-    }
-}
-
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    svg::legend(&mut out, legend_x, PLOT.top, series);
+    svg::close(&mut out);
+    out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// The x of every `<text>` whose content is `label`.
+    fn text_x(svg: &str, label: &str) -> Vec<f64> {
+        svg.split("<text x=\"")
+            .skip(1)
+            .filter(|t| {
+                t.split_once('>').is_some_and(|(_, rest)| rest.starts_with(&format!("{label}</text>")))
+            })
+            .filter_map(|t| t.split('"').next()?.parse().ok())
+            .collect()
+    }
+
     #[test]
-    fn chart_is_well_formed_svg() {
+    fn chart_is_well_formed_with_labelled_ticked_axes_and_the_legend_off_the_data() {
         let s = Series {
             name: "a<b".into(),
             color: "#000",
             dashed: true,
-            points: vec![(0.0, 1.0), (1.0, 2.0), (f64::NAN, 0.0)],
+            points: vec![(0.0, 1.0), (10.0, 2.0), (f64::NAN, 0.0)],
         };
-        let svg = chart("t", "x", "y", &[s], true);
+        let svg = chart("t", "t [s]", "z [m]", &[s]);
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
-        assert!(svg.contains("a&lt;b") && !svg.contains("NaN"));
+        assert!(!svg.contains("NaN"));
+        assert!(!text_x(&svg, "t [s]").is_empty() && svg.contains(">z [m]</text>"), "axis labels");
+        for tick in ["0", "2", "4", "6", "8", "10", "1.2", "1.8"] {
+            assert!(!text_x(&svg, tick).is_empty(), "tick {tick}");
+        }
+        let legend = text_x(&svg, "a&lt;b");
+        assert_eq!(legend.len(), 1);
+        assert!(legend[0] > PLOT.left + PLOT.width, "the legend is right of the plot: {legend:?}");
+    }
+
+    #[test]
+    fn the_path_is_three_projections_with_metre_axes() {
+        let helix: Vec<[f64; 3]> =
+            (0..100).map(|i| f64::from(i) * 0.1).map(|t| [t.cos(), t.sin(), t]).collect();
+        let svg = path_figure("p", &[("leader".into(), "#000", false, &helix)]);
+        assert_eq!(text_x(&svg, "x [m]").len(), 2, "x-y and x-z");
+        assert_eq!(text_x(&svg, "y [m]").len(), 2, "x-y's vertical label and y-z's horizontal one");
+        assert_eq!(svg.matches(">z [m]</text>").count(), 2, "x-z and y-z");
+        assert_eq!(svg.matches("<path ").count(), 3);
+        let legend = text_x(&svg, "leader");
+        assert!(legend.len() == 1 && legend[0] > PLOT.left + 3.0 * VIEW + 2.0 * VIEW_GAP, "{legend:?}");
     }
 }

@@ -12,7 +12,8 @@
 //!   what [`runner`] flies; what campaigns and `swarm reproduce` use for metrics.
 //! - [`metrics`]: streaming metrics of MODEL.md section 8.
 //! - [`log`]: the CSV log, decimated to a chosen rate.
-//! - [`figures`]: SVG figures (3-D path, yaw, distance).
+//! - [`figures`]: SVG figures (the path in three projections, yaw, distance) and [`figures::chart`].
+//! - [`svg`]: the one axis, tick and legend helper every SVG figure uses.
 //! - [`output`]: one run written to a directory (log, metrics, figures), atomically.
 //! - [`config`]: the TOML run configuration, validated into a [`RunSpec`].
 //! - [`campaign`]: robustness campaigns over sampled worlds (`swarm campaign`).
@@ -33,6 +34,7 @@ pub mod reference;
 pub mod runner;
 pub mod scenario;
 pub mod study;
+pub mod svg;
 pub mod sweep;
 pub mod targets;
 

@@ -248,7 +248,7 @@ pub fn plot(title: &str, x_label: &str, lines: &[Line], bound_m: f64) -> String 
             points: vec![(x0, bound_m * 100.0), (x1, bound_m * 100.0)],
         });
     }
-    chart(title, x_label, "formation RMSE after transient [cm]", &series, true)
+    chart(title, x_label, "formation RMSE after transient [cm]", &series)
 }
 
 #[cfg(test)]

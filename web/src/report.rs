@@ -1,8 +1,9 @@
 //! The report of a finished mission: the coordinator's final metrics, the live metrics, and
 //! SVG figures drawn with [`sim::figures::chart`] from the telemetry this service recorded.
 
-use sim::figures::{chart, Series};
+use sim::figures::{chart, map, Series};
 use sim::scenario::Scenario;
+use sim::svg::length_unit;
 use wire::Role;
 
 use crate::api::body::{Figure, Report};
@@ -71,29 +72,30 @@ pub fn build(history: &MissionHistory, scenario: Option<&Scenario>) -> Report {
             error.push(Series { name: label, color, dashed: false, points: e });
         }
     }
+    // Millimetres when every error is under 10 cm, so that the ticks do not all read 0.
+    let largest = error.iter().flat_map(|s| &s.points).map(|p| p.1.abs()).fold(0.0, f64::max);
+    let (k, unit) = length_unit(largest);
+    for s in &mut error {
+        s.points.iter_mut().for_each(|p| p.1 *= k);
+    }
+    let error_label = format!("error [{unit}]");
     let m = history.snapshot.id;
     let figures = vec![
         Figure {
             name: "top.svg".into(),
-            svg: chart(&format!("mission {m}: top view"), "x [m]", "y [m]", &top, true),
+            svg: map(&format!("mission {m}: top view"), "x [m]", "y [m]", &top),
         },
         Figure {
             name: "altitude.svg".into(),
-            svg: chart(&format!("mission {m}: altitude"), "t [s]", "z [m]", &side, true),
+            svg: chart(&format!("mission {m}: altitude"), "t [s]", "z [m]", &side),
         },
         Figure {
             name: "distance.svg".into(),
-            svg: chart(
-                &format!("mission {m}: leader-follower distance"),
-                "t [s]",
-                "distance [m]",
-                &distance,
-                true,
-            ),
+            svg: chart(&format!("mission {m}: leader-follower distance"), "t [s]", "distance [m]", &distance),
         },
         Figure {
             name: "formation_error.svg".into(),
-            svg: chart(&format!("mission {m}: formation error"), "t [s]", "error [m]", &error, true),
+            svg: chart(&format!("mission {m}: formation error"), "t [s]", &error_label, &error),
         },
     ];
     Report {

@@ -2,8 +2,10 @@
 //! the error against each sampled parameter (binned median and p90), and the sensitivity
 //! ranking as bars.
 
+use super::params::PARAMS;
 use super::summary::{stats, Stats, Summary};
 use crate::figures::{chart, Series};
+use crate::svg;
 use std::fmt::Write as _;
 
 const COLORS: [&str; 8] =
@@ -58,7 +60,7 @@ pub fn figures(s: &Summary) -> Vec<(String, String)> {
         .collect();
     out.push((
         "cdf.svg".into(),
-        chart("Formation RMSE after the transient: CDF", "RMSE [mm]", "fraction of samples", &cdf, true),
+        chart("Formation RMSE after the transient: CDF", "RMSE [mm]", "fraction of samples [-]", &cdf),
     ));
     for (p, name) in s.param_names.iter().enumerate() {
         let (lo, hi) = s.param_bounds[p];
@@ -90,28 +92,43 @@ pub fn figures(s: &Summary) -> Vec<(String, String)> {
         }
         out.push((
             format!("vs_{name}.svg"),
-            chart(&format!("Formation RMSE against {name}"), name, "RMSE [mm]", &series, true),
+            chart(&format!("Formation RMSE against {name}"), &axis_label(name), "RMSE [mm]", &series),
         ));
     }
     out.push(("sensitivity.svg".into(), bars(s)));
     out
 }
 
-/// |Spearman rho| of each parameter, largest first, one bar per controller.
+/// A parameter's axis label: its name and the unit its documentation gives in brackets
+/// (`[-]` for a ratio or a weight).
+fn axis_label(name: &str) -> String {
+    let doc = PARAMS.iter().find(|p| p.name == name).map_or("", |p| p.doc);
+    let unit = doc.split_once('[').and_then(|(_, rest)| rest.split_once(']')).map_or("-", |(u, _)| u);
+    format!("{name} [{unit}]")
+}
+
+/// |Spearman rho| of each parameter, largest first, one bar per controller, on a ticked axis
+/// from 0 to 1; the legend below the axis.
 fn bars(s: &Summary) -> String {
     let rho: Vec<Vec<f64>> = (0..s.controllers.len()).map(|c| s.sensitivity(c)).collect();
     let order = ranking(s, &rho);
     let (row, left, width) = (22.0, 170.0, 420.0);
     let per = row / s.controllers.len() as f64;
-    let h = 60.0 + row * order.len() as f64 + 20.0 * s.controllers.len() as f64;
-    let mut svg = format!(
-        r##"<svg xmlns="http://www.w3.org/2000/svg" width="720" height="{h}" viewBox="0 0 720 {h}" "##
-    );
-    svg.push_str(
-        r##"font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/>"##,
-    );
-    svg.push_str(r##"<text x="360" y="20" text-anchor="middle" font-size="14">"##);
-    svg.push_str("Sensitivity: |Spearman rho| of each parameter against formation RMSE</text>");
+    let axis_y = 40.0 + row * order.len() as f64;
+    let h = axis_y + 60.0 + 20.0 * s.controllers.len() as f64;
+    let mut svg = svg::open(720.0, h, "Sensitivity: |Spearman rho| of each parameter against formation RMSE");
+    // The grid first: the bars go over it.
+    let step = 0.2;
+    for v in svg::ticks(0.0, 1.0, step) {
+        let x = left + v * width;
+        let _ = write!(
+            svg,
+            r##"<line x1="{x:.1}" y1="40" x2="{x:.1}" y2="{axis_y}" stroke="#eee"/><line x1="{x:.1}" y1="{axis_y}" x2="{x:.1}" y2="{}" stroke="#444"/><text x="{x:.1}" y="{}" text-anchor="middle">{}</text>"##,
+            axis_y + 5.0,
+            axis_y + 18.0,
+            svg::tick_label(v, step)
+        );
+    }
     for (r, &p) in order.iter().enumerate() {
         let y = 40.0 + row * r as f64;
         let _ = write!(
@@ -136,8 +153,15 @@ fn bars(s: &Summary) -> String {
             );
         }
     }
+    let _ = write!(
+        svg,
+        r##"<line x1="{left}" y1="{axis_y}" x2="{}" y2="{axis_y}" stroke="#444"/><text x="{}" y="{}" text-anchor="middle">|Spearman rho| [-]</text>"##,
+        left + width,
+        left + width / 2.0,
+        axis_y + 34.0
+    );
     for (c, k) in s.controllers.iter().enumerate() {
-        let y = 50.0 + row * order.len() as f64 + 20.0 * c as f64;
+        let y = axis_y + 60.0 + 20.0 * c as f64;
         let _ = write!(
             svg,
             r#"<rect x="{left}" y="{}" width="14" height="10" fill="{}"/><text x="{}" y="{}">{k}</text>"#,
@@ -147,7 +171,7 @@ fn bars(s: &Summary) -> String {
             y
         );
     }
-    svg.push_str("</svg>\n");
+    svg::close(&mut svg);
     svg
 }
 
@@ -307,4 +331,16 @@ pub fn markdown(s: &Summary, title: &str, wall_s: f64, config_toml: &str) -> Str
     );
     let _ = writeln!(r, "## Configuration\n\n```toml\n{}```", config_toml);
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parameter_axes_carry_the_documented_unit() {
+        assert_eq!(axis_label("pulse_x_force_n"), "pulse_x_force_n [N]");
+        assert_eq!(axis_label("delay_steps"), "delay_steps [steps]");
+        assert_eq!(axis_label("mass_factor"), "mass_factor [-]");
+    }
 }
