@@ -72,7 +72,11 @@ async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
     assert!(start_s < 1.0, "the history starts at the mission's start, not at {start_s} s");
     b.goto(&format!("http://{}/", web.addr)).await;
     assert!(
-        b.wait_for(&format!("ui.historyLoaded === {id}"), Duration::from_secs(20)).await,
+        b.wait_for(
+            &format!("typeof ui !== 'undefined' && ui.historyLoaded === {id}"),
+            Duration::from_secs(20)
+        )
+        .await,
         "the reloaded page did not load mission {id}'s history"
     );
     let joined_s = b.eval("Number(document.getElementById('sim-time').textContent)").await;
@@ -165,7 +169,8 @@ async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
     b.eval("document.getElementById('estop').click(), true").await;
     assert!(
         b.wait_for(
-            "document.getElementById('control-msg').textContent.includes('e-stop sent (land)')",
+            "document.getElementById('control-msg').textContent.includes('e-stop sent (land) to every agent: \
+            acknowledged by all')",
             Duration::from_secs(10)
         )
         .await,

@@ -196,4 +196,23 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
         .await;
     assert_eq!(detail["scenario"], "waypoints", "{detail}");
     assert_eq!(detail["final_metrics"]["scenario"], "waypoints", "{detail}");
+
+    // The e-stop is re-published until its agents show they no longer fly: every present agent
+    // does (200); an id no agent has is named once the command timeout has passed (202).
+    let all = web.call("POST", "/api/estop", "{}").await;
+    assert_eq!(
+        (all.status, all.json()["unacknowledged"].clone()),
+        (200, serde_json::json!([])),
+        "{}",
+        all.body
+    );
+    let started = Instant::now();
+    let ghost = web.call("POST", "/api/estop", r#"{"agents": [1, 4000]}"#).await;
+    assert_eq!(ghost.status, 202, "{}", ghost.body);
+    assert_eq!(ghost.json()["unacknowledged"], serde_json::json!([4000]), "{}", ghost.body);
+    assert!(
+        started.elapsed() >= Duration::from_millis(1500),
+        "answered before the timeout: {:?}",
+        started.elapsed()
+    );
 }

@@ -8,7 +8,7 @@ use std::future::Future;
 use std::pin::Pin;
 use std::time::Duration;
 
-use wire::{EStop, MissionReply, MissionRequest};
+use wire::{AgentId, EStop, MissionReply, MissionRequest};
 #[cfg(feature = "session")]
 pub use zenoh_side::{pump, ZenohLink};
 
@@ -26,16 +26,19 @@ pub enum LinkError {
 /// A future answering one command.
 pub type ReplyFuture<'a> = Pin<Box<dyn Future<Output = Result<MissionReply, LinkError>> + Send + 'a>>;
 
-/// A future publishing one e-stop.
-pub type PublishFuture<'a> = Pin<Box<dyn Future<Output = Result<(), LinkError>> + Send + 'a>>;
+/// A future publishing one e-stop until it is acknowledged: the agents that did not acknowledge
+/// it in time (none: every agent did).
+pub type EStopFuture<'a> = Pin<Box<dyn Future<Output = Result<Vec<AgentId>, LinkError>> + Send + 'a>>;
 
 /// Sends a [`MissionRequest`] to the coordinator and waits for its [`MissionReply`]; publishes
 /// e-stops straight to the agents.
 pub trait CommandLink: Send + Sync + 'static {
     fn request(&self, request: MissionRequest) -> ReplyFuture<'_>;
 
-    /// Publishes on `swarm/{prefix}/estop`. A link that cannot (a test fake) says so.
-    fn estop(&self, estop: EStop) -> PublishFuture<'_> {
+    /// Publishes on `swarm/{prefix}/estop`, again and again until every agent it is for shows
+    /// in its state that it no longer flies, or the link's timeout has passed (the CLI's
+    /// `wire::session::estop_until_acknowledged`). A link that cannot (a test fake) says so.
+    fn estop(&self, estop: EStop) -> EStopFuture<'_> {
         drop(estop);
         Box::pin(async { Err(LinkError::Zenoh("this link cannot publish e-stops".into())) })
     }
@@ -55,14 +58,15 @@ mod zenoh_side {
     use zenoh::sample::SampleKind;
     use zenoh::Session;
 
-    use super::{CommandLink, LinkError, PublishFuture, ReplyFuture};
+    use super::{CommandLink, EStopFuture, LinkError, ReplyFuture};
     use crate::telemetry::Input;
 
     /// The command link over a zenoh session.
     pub struct ZenohLink {
         session: Session,
         prefix: Prefix,
-        /// How long to wait for the coordinator's reply, retrying unanswered attempts.
+        /// How long to wait for the coordinator's reply, retrying unanswered attempts; and for
+        /// the agents to acknowledge an e-stop, re-publishing it.
         timeout: Duration,
     }
 
@@ -87,9 +91,9 @@ mod zenoh_side {
             })
         }
 
-        fn estop(&self, estop: EStop) -> PublishFuture<'_> {
+        fn estop(&self, estop: EStop) -> EStopFuture<'_> {
             Box::pin(async move {
-                wire::session::estop(&self.session, &self.prefix, &estop)
+                wire::session::estop_until_acknowledged(&self.session, &self.prefix, &estop, self.timeout)
                     .await
                     .map_err(|e| LinkError::Zenoh(e.to_string()))
             })

@@ -207,12 +207,16 @@ async function stopMission() {
   message(r.ok ? `mission ${ui.mission} stopped` : problemText(r));
 }
 
-// E-stop: published straight to the agents by the web service; the roster's mode column shows
-// each agent landing, landed (or, before that, holding).
+// E-stop: published straight to the agents by the web service, again until each shows it no
+// longer flies (200) or the service's timeout passed (202, naming those that did not); the
+// roster's mode column shows each agent landing, landed (or, before that, holding).
 async function estop() {
   const body = $("estop-cut").checked ? { cut: true } : {};
   const r = await api("POST", "/api/estop", body);
-  message(r.ok ? `e-stop sent (${r.data.action}) to every agent` : problemText(r));
+  if (!r.ok) { message(problemText(r)); return; }
+  const missing = r.data.unacknowledged || [];
+  message(`e-stop sent (${r.data.action}) to every agent: ` +
+    (missing.length ? `not acknowledged by agent ${missing.join(", ")}` : "acknowledged by all"));
 }
 
 async function reform() {

@@ -1,5 +1,8 @@
 //! `POST /api/estop`: the emergency stop, published straight to the agents on
 //! `swarm/{prefix}/estop` (they subscribe themselves), so it works with the coordinator dead.
+//! An e-stop has no reply: it is re-published every 250 ms until each agent it is for shows in
+//! its state that it no longer flies, within the service's command timeout
+//! (`--command-timeout-ms`), as `swarm estop` does; the answer says who did not.
 
 use axum::body::Bytes;
 use axum::extract::State;
@@ -25,13 +28,18 @@ pub struct EStopBody {
     pub cut: bool,
 }
 
-/// What was published.
+/// What was published, and who acknowledged it.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct EStopSent {
     /// `"land"` or `"cut"`.
     pub action: &'static str,
-    /// The agents concerned; `null` for every agent of the prefix.
+    /// The agents concerned; `null` for every agent of the prefix (those present when sent).
     pub agents: Option<Vec<u32>>,
+    /// Every agent it is for showed a mode that no longer flies (landing, landed, done, idle).
+    pub acknowledged: bool,
+    /// The agents that did not within the command timeout (re-published until then); empty
+    /// when `acknowledged`. Agents latch an e-stop, so sending it again is harmless.
+    pub unacknowledged: Vec<u32>,
 }
 
 /// The wire message of a body, bounded: at most [`EStop::MAX_AGENTS`] ids.
@@ -48,7 +56,10 @@ pub fn to_wire(body: &EStopBody) -> Result<EStop, AppError> {
 /// Emergency stop: every agent (or the listed ones) lands at once, or drops with `cut`.
 #[utoipa::path(post, path = "/api/estop", tag = "agents", request_body = EStopBody,
     responses(
-        (status = 202, description = "Published to the agents (their modes show it took effect)", body = EStopSent),
+        (status = 200, description = "Published, and acknowledged by every agent it is for (its mode no longer \
+            flies)", body = EStopSent),
+        (status = 202, description = "Published again and again within the command timeout, but not every agent \
+            acknowledged it: `unacknowledged` lists them (absent, unreachable, or not yet landing)", body = EStopSent),
         (status = 400, description = "Malformed body or unknown field", body = Problem, content_type = "application/problem+json"),
         (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Too many ids", body = Problem, content_type = "application/problem+json"),
@@ -69,9 +80,12 @@ pub async fn estop(
     }
     let request: EStopBody = validate::parse(&body)?;
     let message = to_wire(&request)?;
-    app.link.estop(message).await.map_err(|e| AppError::Unavailable(e.to_string()))?;
+    let missing = app.link.estop(message).await.map_err(|e| AppError::Unavailable(e.to_string()))?;
     let action = if request.cut { "cut" } else { "land" };
-    Ok((StatusCode::ACCEPTED, Json(EStopSent { action, agents: request.agents })))
+    let status = if missing.is_empty() { StatusCode::OK } else { StatusCode::ACCEPTED };
+    let unacknowledged = missing.into_iter().map(|a| a.0).collect();
+    let acknowledged = status == StatusCode::OK;
+    Ok((status, Json(EStopSent { action, agents: request.agents, acknowledged, unacknowledged })))
 }
 
 #[cfg(test)]

@@ -14,10 +14,10 @@ use axum::Router;
 use http_body_util::BodyExt;
 use tokio::sync::mpsc;
 use tower::ServiceExt;
-use web::bus::{CommandLink, ReplyFuture};
+use web::bus::{CommandLink, EStopFuture, ReplyFuture};
 use web::telemetry::{self, Input};
 use wire::{
-    AgentId, AgentState, AgentStatus, Health, Lifecycle, MissionReply, MissionRequest, Mode, Role,
+    AgentId, AgentState, AgentStatus, EStop, Health, Lifecycle, MissionReply, MissionRequest, Mode, Role,
     StatusReport,
 };
 
@@ -28,6 +28,10 @@ pub struct FakeLink {
     next: AtomicU64,
     /// When set, a `Reform` is refused with this reason.
     pub refuse_reform: Mutex<Option<String>>,
+    /// Every e-stop published.
+    pub estops: Mutex<Vec<EStop>>,
+    /// The agents that do not acknowledge an e-stop (as if absent).
+    pub estop_deaf: Mutex<Vec<AgentId>>,
 }
 
 impl FakeLink {
@@ -71,6 +75,16 @@ impl CommandLink for FakeLink {
             }
         };
         Box::pin(async move { Ok(reply) })
+    }
+
+    /// Acknowledged by every agent but the deaf ones it is for (an e-stop for every agent is for
+    /// the deaf ones too).
+    fn estop(&self, estop: EStop) -> EStopFuture<'_> {
+        let deaf = self.estop_deaf.lock().unwrap().clone();
+        let missing =
+            deaf.into_iter().filter(|a| estop.agents.as_ref().is_none_or(|ids| ids.contains(a))).collect();
+        self.estops.lock().unwrap().push(estop);
+        Box::pin(async move { Ok(missing) })
     }
 }
 
