@@ -18,6 +18,8 @@
 //! - [`EStopLatch`]: a received e-stop, outside the bounded command queue so that a full queue
 //!   can never lose it.
 //! - [`InputCounters`]: payloads refused and commands dropped, for the published `Health`.
+//! - [`CurrentAssignment`]: the assignment being flown, encoded, for the queryable a restarted
+//!   coordinator asks (`wire::keys::Key::Current`).
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
@@ -319,6 +321,26 @@ impl EStopLatch {
             1 => Some(EStopAction::Land),
             _ => Some(EStopAction::Cut),
         }
+    }
+}
+
+/// The encoded assignment the stepping thread flies, written when it accepts one and read by
+/// the `current` queryable's callback.
+#[derive(Debug, Default)]
+pub struct CurrentAssignment(Mutex<Option<Vec<u8>>>);
+
+impl CurrentAssignment {
+    pub fn set(&self, encoded: Vec<u8>) {
+        *self.lock() = Some(encoded);
+    }
+
+    pub fn get(&self) -> Option<Vec<u8>> {
+        self.lock().clone()
+    }
+
+    fn lock(&self) -> MutexGuard<'_, Option<Vec<u8>>> {
+        // Replaced whole: a panic elsewhere cannot leave it half-written.
+        self.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 }
 

@@ -31,7 +31,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::query::{ConsolidationMode, Queryable};
 use zenoh::{Session, Wait};
 
-use crate::link::{Following, InputCounters, LeaderSlot, Outgoing, Sink};
+use crate::link::{CurrentAssignment, Following, InputCounters, LeaderSlot, Outgoing, Sink};
 use crate::stepper::{Command, Inputs};
 use crate::AgentError;
 
@@ -236,6 +236,27 @@ async fn declare_history(
         .map_err(z)
 }
 
+/// The queryable a restarted coordinator asks for the assignment this agent flies (WIRE.md
+/// section 1): one reply, none while idle.
+async fn declare_current(
+    session: &Session,
+    prefix: &Prefix,
+    id: AgentId,
+    current: &Arc<CurrentAssignment>,
+) -> Result<Queryable<()>, AgentError> {
+    let current = current.clone();
+    session
+        .declare_queryable(Key::current(prefix, id).to_keyexpr()?)
+        .callback(move |query| {
+            let Some(encoded) = current.get() else { return };
+            if let Err(error) = query.reply(query.key_expr().clone(), encoded).wait() {
+                tracing::warn!(%error, "current assignment reply failed");
+            }
+        })
+        .await
+        .map_err(z)
+}
+
 /// The agent's publishers and its leader subscription, used from the stepping thread.
 pub struct Link {
     session: Session,
@@ -248,6 +269,7 @@ pub struct Link {
     leader: Option<Subscriber<()>>,
     history: History,
     _history_queryable: Queryable<()>,
+    _current_queryable: Queryable<()>,
     failures: u64,
 }
 
@@ -269,6 +291,7 @@ impl Link {
         let history: History = Arc::new(Mutex::new(VecDeque::with_capacity(HISTORY_STATES)));
         Ok(Self {
             _history_queryable: declare_history(session, prefix, id, &history).await?,
+            _current_queryable: declare_current(session, prefix, id, &inputs.current).await?,
             history,
             session: session.clone(),
             prefix: prefix.clone(),

@@ -37,8 +37,8 @@ use wire::{
 
 use crate::flight::Plan;
 use crate::link::{
-    EStopLatch, Following, InputCounters, LeaderSlot, Neighbours, Outgoing, Received, Sink, Waited,
-    LOCKSTEP_KEEP, REALTIME_KEEP,
+    CurrentAssignment, EStopLatch, Following, InputCounters, LeaderSlot, Neighbours, Outgoing, Received,
+    Sink, Waited, LOCKSTEP_KEEP, REALTIME_KEEP,
 };
 use crate::mode::{Guidance, ModeMachine};
 use crate::telemetry::{self, Header};
@@ -74,6 +74,7 @@ pub struct Inputs {
     pub estop: Arc<EStopLatch>,
     pub decode: Arc<DecodeStats>,
     pub counters: Arc<InputCounters>,
+    pub current: Arc<CurrentAssignment>,
 }
 
 impl Inputs {
@@ -85,6 +86,7 @@ impl Inputs {
             estop: Arc::default(),
             decode: Arc::new(DecodeStats::new()),
             counters: Arc::default(),
+            current: Arc::default(),
         }
     }
 }
@@ -124,6 +126,9 @@ struct Flight {
     /// (a re-sent assignment every 500 ms) do not restart the wait's timeout.
     waiting: Option<(u64, Instant)>,
     last: Option<StepOutcome>,
+    /// The newest state published on an exchange step: a lockstep flight waiting for its next
+    /// tick repeats it as its heartbeat.
+    last_state: Option<wire::AgentState>,
     /// A reform's move into this epoch's slot, from the step the assignment was taken.
     transition: Option<transition::Active>,
 }
@@ -162,6 +167,7 @@ pub struct Stepper<S: Sink> {
     neighbours: Arc<Neighbours>,
     estop: Arc<EStopLatch>,
     counters: Arc<InputCounters>,
+    current: Arc<CurrentAssignment>,
     sink: S,
     /// Whose samples the slot accepts (followers).
     following: Option<Following>,
@@ -191,6 +197,7 @@ impl<S: Sink> Stepper<S> {
             neighbours: inputs.neighbours,
             estop: inputs.estop,
             counters: inputs.counters,
+            current: inputs.current,
             sink,
             following: None,
             decode: inputs.decode,
@@ -370,6 +377,7 @@ impl<S: Sink> Stepper<S> {
                         horizon: None,
                         waiting: None,
                         last: None,
+                        last_state: None,
                         transition: None,
                     }
                 }
@@ -381,6 +389,7 @@ impl<S: Sink> Stepper<S> {
         };
         tracing::info!(mission = a.mission, epoch = a.epoch, role = ?a.role, leader = %a.leader, "assignment");
         self.refollow(&a, same_mission);
+        self.current.set(wire::encode(&a));
         self.flight = Some(flight);
         self.last_heartbeat = None;
         self.heartbeat(now);
@@ -501,10 +510,9 @@ impl<S: Sink> Stepper<S> {
         if exchange {
             let h = self.header(Some(f));
             let reliable = f.plan.assignment.clock == ClockMode::Lockstep;
-            self.sink.send(Outgoing::State {
-                state: Box::new(telemetry::from_outcome(&h, k, dt, &outcome)),
-                reliable,
-            });
+            let state = Box::new(telemetry::from_outcome(&h, k, dt, &outcome));
+            f.last_state = Some((*state).clone());
+            self.sink.send(Outgoing::State { state, reliable });
         }
         f.last = Some(outcome);
         if f.next_k >= f.plan.steps && !f.machine.is_down() {
@@ -515,10 +523,28 @@ impl<S: Sink> Stepper<S> {
         }
     }
 
-    /// Heartbeat state while not stepping, so the coordinator sees the agent and its epoch.
+    /// Heartbeat state while not stepping, so the coordinator sees the agent and its epoch. A
+    /// lockstep flight waiting for its next tick (the coordinator may be gone) repeats its last
+    /// exchange state instead, unchanged but for `seq`: the step it reports tells a restarted
+    /// coordinator where the clock stands, and a follower that receives it again either holds
+    /// that step already or gets the very same sample, so the flight stays deterministic.
     fn heartbeat(&mut self, now: Instant) {
-        let stepping = self.flight.as_ref().is_some_and(|f| f.machine.is_stepping());
-        if stepping || self.last_heartbeat.is_some_and(|t| now < t + self.timing.heartbeat) {
+        let Some(f) = self.flight.as_ref().filter(|f| f.machine.is_stepping()) else {
+            return self.idle_heartbeat(now);
+        };
+        let waiting_for_tick = !f.wall_clock() && f.horizon.is_none();
+        if !waiting_for_tick || self.last_heartbeat.is_some_and(|t| now < t + self.timing.heartbeat) {
+            return;
+        }
+        let Some(mut state) = f.last_state.clone() else { return };
+        self.last_heartbeat = Some(now);
+        self.seq += 1;
+        state.seq = self.seq;
+        self.sink.send(Outgoing::State { state: Box::new(state), reliable: false });
+    }
+
+    fn idle_heartbeat(&mut self, now: Instant) {
+        if self.last_heartbeat.is_some_and(|t| now < t + self.timing.heartbeat) {
             return;
         }
         self.last_heartbeat = Some(now);

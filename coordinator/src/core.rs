@@ -10,10 +10,14 @@
 //! dropped: the others keep flying unchanged.
 //!
 //! Return rule: a lost member that is back in the roster and reports a state of the running
-//! (realtime) mission under an older epoch, e.g. a leader that hung or was cut off for longer
-//! than the lease and was replaced, is readmitted as the last follower under a new epoch (an
-//! `Assignment` to every member and a `FormationChanged` event), so that it stops leading the
-//! superseded epoch and one epoch is in force again.
+//! (realtime) mission under the current or an older epoch, e.g. a leader that hung or was cut
+//! off for longer than the lease and was replaced, or a follower that was dropped, is
+//! readmitted as the last follower under a new epoch (an `Assignment` to every member and a
+//! `FormationChanged` event), so that it stops leading a superseded epoch and one epoch is in
+//! force again. It takes the slot of the mission's formation (laid out for one follower more)
+//! that no member holds, usually its own, so nobody else moves; when the formation laid out
+//! again does not contain every member's current slot (a ring re-laid for fewer), every
+//! follower takes the slot of its place in the order.
 //!
 //! Reform rule (`MissionRequest::Reform`, [`crate::plan::reform`]): only the members of an
 //! active mission take part. A requested leader must be a live member. The new formation (or
@@ -36,8 +40,12 @@
 //!
 //! Restart: a coordinator that finds agents flying a mission it does not know (it was
 //! restarted) adopts it from their states ([`ADOPT_SETTLE`]): the mission number, epoch, leader
-//! and followers as reported, realtime, `Running`. An adopted mission answers status, stops and
-//! completes; it has no spec, so it cannot be reformed and a leader loss aborts it. Start
+//! and followers as reported, `Running`; it asks every member for the assignment it flies
+//! ([`Action::Ask`]) and rebuilds the plan from them (`plan::from_assignments`), so that an
+//! adopted mission is reformed, re-elected and completed like any other; a lockstep mission's
+//! clock resumes from the newest step a member reported (lockstep agents repeat their last
+//! state while they wait for a tick). Members that do not answer within [`ADOPT_ASK_TIMEOUT`]
+//! leave the mission adopted without a plan: realtime, status, stop and completion only. Start
 //! requests wait [`STARTUP`] after the start (and while a mission is being adopted), so that a
 //! client's retry of a start the old coordinator accepted finds that mission, not a second one.
 
@@ -74,6 +82,9 @@ pub const STARTUP: Duration = Duration::from_secs(1);
 pub const ADOPT_SETTLE: Duration = Duration::from_millis(300);
 /// An unknown mission whose leader never reports in this time is not adopted.
 pub const ADOPT_GIVE_UP: Duration = Duration::from_secs(2);
+/// The members of a mission being adopted answer [`Action::Ask`] within this, or it is adopted
+/// without a plan (one round trip each; generous for a loaded machine).
+pub const ADOPT_ASK_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// Names a request whose reply the shell keeps (the zenoh query) until [`Action::Reply`].
 pub type RequestId = u64;
@@ -91,6 +102,9 @@ pub enum Action {
     Reply { request: RequestId, reply: MissionReply },
     /// Put on the e-stop key: the members of an aborted mission land.
     EStop(EStop),
+    /// Ask the agent for the assignment it flies (`Key::Current`); the answer comes back
+    /// through [`Core::handle_current`].
+    Ask(AgentId),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -246,7 +260,7 @@ impl Core {
         m.observe(s);
         let returning = m.lifecycle == Lifecycle::Running
             && in_roster
-            && s.epoch < m.epoch
+            && s.epoch <= m.epoch
             && m.role_of(s.agent) == Role::Unassigned
             && matches!(s.mode, Mode::Flying | Mode::Hold);
         if returning {

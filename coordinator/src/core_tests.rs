@@ -396,15 +396,18 @@ fn a_restarted_coordinator_adopts_the_running_mission_and_a_retried_start_finds_
     let at = now + ADOPT_SETTLE;
     flying(&mut core, at, 8300);
     let actions: Vec<Action> = std::iter::from_fn(|| core.poll_action()).collect();
-    assert!(actions.iter().all(|a| !matches!(a, Action::Reply { .. })), "still in the startup window");
+    assert!(actions.iter().all(|a| !matches!(a, Action::Reply { .. })), "still learning");
+    assert!(core.mission().is_none(), "the members are asked for their assignments first");
+    // Nobody answers (agents of an older version): adopted as reported, without a plan.
+    let later = at + ADOPT_ASK_TIMEOUT;
+    core.handle_timeout(later);
+    let actions: Vec<Action> = std::iter::from_fn(|| core.poll_action()).collect();
     assert!(events(&actions).contains(&EventKind::MissionState(Lifecycle::Running)));
     let m = core.mission().expect("adopted");
     assert_eq!(
         (m.id, m.epoch, m.leader, m.followers.clone()),
         (mission, 5, AgentId(1), vec![AgentId(2), AgentId(3)])
     );
-    core.handle_timeout(now + STARTUP);
-    let actions: Vec<Action> = std::iter::from_fn(|| core.poll_action()).collect();
     assert!(
         matches!(
             Harness::reply(&actions, 1),
@@ -412,7 +415,6 @@ fn a_restarted_coordinator_adopts_the_running_mission_and_a_retried_start_finds_
         ),
         "no second mission: {actions:?}"
     );
-    let later = now + STARTUP;
     core.handle_request(later, 2, Ok(MissionRequest::Status { mission: None }));
     core.handle_request(
         later,
@@ -450,9 +452,11 @@ fn an_adopted_mission_completes_when_its_members_are_done() {
     core.handle_state(now, &state(1, 42, 3, Mode::Flying, Role::Leader, 100));
     core.handle_state(now, &state(2, 42, 3, Mode::Flying, Role::Follower, 100));
     core.handle_timeout(now + ADOPT_SETTLE);
+    core.handle_timeout(now + ADOPT_SETTLE + ADOPT_ASK_TIMEOUT);
     assert_eq!(core.mission().map(|m| (m.id, m.lifecycle)), Some((42, Lifecycle::Running)));
-    core.handle_state(now + STARTUP, &state(1, 42, 3, Mode::Done, Role::Leader, 3000));
-    core.handle_state(now + STARTUP, &state(2, 42, 3, Mode::Done, Role::Follower, 3000));
+    let done = now + ADOPT_SETTLE + ADOPT_ASK_TIMEOUT;
+    core.handle_state(done, &state(1, 42, 3, Mode::Done, Role::Leader, 3000));
+    core.handle_state(done, &state(2, 42, 3, Mode::Done, Role::Follower, 3000));
     assert_eq!(core.mission().map(|m| m.lifecycle), Some(Lifecycle::Completed));
     // An unknown mission without a leader is not adopted.
     let mut core = Core::new(config(), now, T0_MS);
@@ -555,3 +559,6 @@ fn a_replaced_leader_that_comes_back_is_readmitted_as_a_follower_under_a_new_epo
     h.core.handle_state(h.now, &state(1, mission, 1, Mode::Flying, Role::Leader, 9000));
     assert!(assignments(&h.actions()).is_empty());
 }
+
+#[path = "core_adopt_tests.rs"]
+mod adopt;

@@ -9,7 +9,7 @@ use std::sync::Arc;
 
 use tokio::sync::mpsc;
 use wire::keys::{Key, Pattern};
-use wire::{AgentId, AgentState, BreachAction, DecodeStats, EventKind, Prefix, TickAck};
+use wire::{AgentId, AgentState, Assignment, BreachAction, DecodeStats, EventKind, Prefix, TickAck};
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::Subscriber;
 use zenoh::query::{Query, Queryable};
@@ -36,6 +36,8 @@ pub enum Event {
         agent: AgentId,
         action: BreachAction,
     },
+    /// An agent's answer to the coordinator's `Key::Current` query.
+    Current(Box<Assignment>),
     /// Periodic housekeeping: timeouts, re-sends, realtime completion.
     Timer,
 }

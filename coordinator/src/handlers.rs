@@ -4,18 +4,19 @@
 //! reform, transitions, adoption after a restart) are documented in [`crate::core`].
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use wire::bounds::MAX_AGENTS;
 use wire::keys::Key;
-use wire::{BoundError, Bounded, DecodeStats, MissionRequest, Prefix};
+use wire::{Assignment, BoundError, Bounded, DecodeStats, MissionRequest, Prefix};
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
 use zenoh::query::Query;
 use zenoh::Session;
 
 use crate::core::{Action, Config, Core, RequestId};
-use crate::events::Event;
+use crate::events::{Event, EventSink};
 use crate::CoordinatorError;
 
 pub struct Coordinator {
@@ -27,9 +28,11 @@ pub struct Coordinator {
     /// Queries waiting for their [`Action::Reply`].
     queries: BTreeMap<RequestId, Query>,
     next_request: RequestId,
-    decode: DecodeStats,
+    decode: Arc<DecodeStats>,
     /// Events whose handling panicked (bugs), see [`guarded`].
     panics: u64,
+    /// Where the answers to [`Action::Ask`] go: they come back as events.
+    sink: EventSink,
 }
 
 /// Runs one `handle_*` of the core. A panic there is a bug; it is logged and counted rather
@@ -58,7 +61,12 @@ fn z(e: zenoh::Error) -> CoordinatorError {
 }
 
 impl Coordinator {
-    pub async fn new(session: Session, prefix: Prefix, config: Config) -> Result<Self, CoordinatorError> {
+    pub async fn new(
+        session: Session,
+        prefix: Prefix,
+        config: Config,
+        sink: EventSink,
+    ) -> Result<Self, CoordinatorError> {
         let clock = session
             .declare_publisher(Key::clock(&prefix).to_keyexpr()?)
             .congestion_control(CongestionControl::Block)
@@ -79,8 +87,9 @@ impl Coordinator {
             core: Core::new(config, Instant::now(), unix_ms),
             queries: BTreeMap::new(),
             next_request: 0,
-            decode: DecodeStats::new(),
+            decode: Arc::new(DecodeStats::new()),
             panics: 0,
+            sink,
         })
     }
 
@@ -121,6 +130,9 @@ impl Coordinator {
             }
             Event::Breach { mission, agent, action } => {
                 guarded("breach", panics, || core.handle_breach(now, mission, agent, action));
+            }
+            Event::Current(assignment) => {
+                guarded("current", panics, || core.handle_current(now, *assignment));
             }
             Event::Timer => {
                 guarded("timer", panics, || core.handle_timeout(now));
@@ -174,6 +186,23 @@ impl Coordinator {
                 self.session
                     .put(key, wire::encode(&estop))
                     .congestion_control(CongestionControl::Block)
+                    .await
+                    .map_err(z)
+            }
+            Action::Ask(agent) => {
+                // The answer is an event like any other: the task never waits for an agent.
+                let key = Key::current(&self.prefix, agent).to_keyexpr()?;
+                let (sink, decode) = (self.sink.clone(), self.decode.clone());
+                self.session
+                    .get(key)
+                    .timeout(crate::core::ADOPT_ASK_TIMEOUT)
+                    .callback(move |reply| {
+                        let Ok(sample) = reply.result() else { return };
+                        let key = sample.key_expr().as_str();
+                        if let Some(a) = decode.accept::<Assignment>(key, &sample.payload().to_bytes()) {
+                            sink.push(Event::Current(Box::new(a)));
+                        }
+                    })
                     .await
                     .map_err(z)
             }

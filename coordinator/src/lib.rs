@@ -100,7 +100,8 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<(), C
         window_steps: args.lockstep_window_steps,
         transition_speed_mps: args.transition_speed_mps,
     };
-    let mut coordinator = handlers::Coordinator::new(session.clone(), args.prefix.clone(), config).await?;
+    let mut coordinator =
+        handlers::Coordinator::new(session.clone(), args.prefix.clone(), config, sink.clone()).await?;
     let sources = events::declare(&session, &args.prefix, &sink, &decode).await?;
     let mut timer = tokio::time::interval(TIMER);
     timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);

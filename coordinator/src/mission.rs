@@ -1,7 +1,8 @@
 //! One mission as the coordinator runs it: lifecycle, epoch, current leader and followers,
 //! the lockstep clock, the transition of the current epoch, and the formation metrics
-//! accumulated from the agents' states. A mission adopted after a coordinator restart has no
-//! plan (its members, epoch and clock come from the agents' states): it can be reported,
+//! accumulated from the agents' states. A mission adopted after a coordinator restart has the
+//! plan its members' assignments make (`plan::from_assignments`); one whose members did not
+//! tell them has none (members, epoch and clock from the agents' states): it can be reported,
 //! stopped and completed, not re-planned.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -31,7 +32,7 @@ pub const TRANSIENT_S: f64 = sim::metrics::TRANSIENT_S;
 #[derive(Debug, Clone)]
 pub struct Mission {
     pub id: u64,
-    /// `None` for an adopted mission.
+    /// `None` for a mission adopted without its members' assignments.
     pub plan: Option<MissionPlan>,
     pub clock: ClockMode,
     pub lifecycle: Lifecycle,

@@ -382,6 +382,9 @@ pub fn reform(
     Ok(Reformed { leader: new, followers, geometries, formation })
 }
 
+mod adopted;
+pub use adopted::from_assignments;
+
 #[cfg(test)]
 mod bounds_tests;
 

@@ -163,6 +163,12 @@ impl Proc {
         self.child.id()
     }
 
+    /// Sends a signal with `kill`, e.g. `"-STOP"` (a hung process) or `"-CONT"`.
+    pub fn signal(&self, sig: &str) {
+        let status = Command::new("kill").args([sig, &self.pid().to_string()]).status();
+        assert!(status.is_ok_and(|s| s.success()), "kill {sig} {}", self.name);
+    }
+
     /// Kills the process (as a crash would) and reaps it.
     pub fn kill(&mut self) {
         let _ = self.child.kill();

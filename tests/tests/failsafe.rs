@@ -138,11 +138,6 @@ fn estop_with_the_coordinator_dead_lands_every_agent() {
     });
 }
 
-fn signal(proc: &Proc, sig: &str) {
-    let status = std::process::Command::new("kill").args([sig, &proc.pid().to_string()]).status();
-    assert!(status.is_ok_and(|s| s.success()), "kill {sig}");
-}
-
 #[test]
 fn followers_of_a_frozen_leader_hold_then_land() {
     let _serial = serial();
@@ -172,7 +167,7 @@ fn followers_of_a_frozen_leader_hold_then_land() {
             .await;
         probe.until_mission_time(mission, 11.0).await;
         let leader = swarm.agents.get(&1).expect("leader process");
-        signal(leader, "-STOP");
+        leader.signal("-STOP");
         for id in [2, 3] {
             let agent = AgentId(id);
             let (_, hold) = probe
@@ -188,7 +183,7 @@ fn followers_of_a_frozen_leader_hold_then_land() {
             assert!((0.999..1.1).contains(&held_s), "follower {id} held {held_s} s");
         }
         until_all_in(&probe, mission, &[2, 3], Mode::Landed, Duration::from_secs(30)).await;
-        signal(leader, "-CONT");
+        leader.signal("-CONT");
     });
 }
 

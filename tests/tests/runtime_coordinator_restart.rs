@@ -1,13 +1,14 @@
 //! Coordinator loss mid-mission (realtime, real processes): the coordinator runs as a client
 //! of a separate router (as with zenohd in `deploy/`), is SIGKILLed while 1 + 2 agents fly, and
 //! restarted. The agents keep flying meanwhile; the new coordinator rebuilds its roster from
-//! liveliness, adopts the mission from the agents' states (status answers with it), refuses a
-//! client's retried start instead of flying a second mission, and the mission completes.
+//! liveliness, adopts the mission from the agents' states and assignments (status answers with
+//! it), refuses a client's retried start instead of flying a second mission, reforms it (a new
+//! leader), and the mission completes.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use integration_tests::{block_on, serial, spec, Probe, Proc, Swarm};
-use wire::{AgentId, ClockMode, Lifecycle, MissionReply, MissionRequest, Mode};
+use integration_tests::{block_on, serial, spec, within, Probe, Proc, Swarm};
+use wire::{AgentId, ClockMode, Lifecycle, MissionReply, MissionRequest, Mode, Role};
 
 fn coordinator(swarm: &Swarm) -> Proc {
     let args = ["--prefix", swarm.prefix.as_str(), "--connect", swarm.endpoint.as_str()];
@@ -60,9 +61,36 @@ fn a_restarted_coordinator_adopts_the_running_mission_and_it_completes() {
             (mission, Lifecycle::Running, Some(AgentId(1))),
             "the running mission, adopted"
         );
+        // The adopted mission has its plan back (from the agents' assignments): it reforms.
+        let reform = MissionRequest::Reform { mission, formation: None, leader: Some(AgentId(2)) };
+        let MissionReply::Reformed { epoch, leader, .. } = probe.request(&reform).await else {
+            panic!("the adopted mission was not reformed")
+        };
+        assert_eq!(leader, AgentId(2));
+        let reformed_at = Instant::now();
+        within(Duration::from_secs(10), "every member flies the reform's epoch", async {
+            loop {
+                let states = probe.states();
+                let role_of = |id: u32| {
+                    states
+                        .iter()
+                        .filter(|(t, s)| *t > reformed_at && s.agent == AgentId(id) && s.epoch == epoch)
+                        .map(|(_, s)| s.role)
+                        .last()
+                };
+                if role_of(2) == Some(Role::Leader)
+                    && [1, 3].iter().all(|id| role_of(*id) == Some(Role::Follower))
+                {
+                    return;
+                }
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        })
+        .await;
         probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(40)).await;
         println!(
-            "mission {mission} adopted after a coordinator restart at t = {killed_at:.1} s and completed"
+            "mission {mission} adopted after a coordinator restart at t = {killed_at:.1} s, reformed \
+             (epoch {epoch}, leader 2) and completed"
         );
     });
 }

@@ -1,6 +1,7 @@
 //! Realtime failures: (c) killing the leader process mid-flight elects a new leader within
 //! 500 ms and every remaining follower is back under 10 cm of its new geometry within 15 s;
-//! (d) killing a follower leaves the others unaffected.
+//! (d) killing a follower leaves the others unaffected; (d') a frozen follower that continues
+//! is readmitted.
 
 use std::time::{Duration, Instant};
 
@@ -93,5 +94,38 @@ fn killing_a_follower_leaves_the_others_unaffected() {
             assert!(mine.iter().all(|s| s.epoch == mine[0].epoch), "follower {id} kept its assignment");
             assert!(mine.iter().any(|s| s.mode == Mode::Done), "follower {id} flew to the end");
         }
+    });
+}
+
+/// (d') Issue 12: a follower that hangs (SIGSTOP) for longer than the link lease is dropped;
+/// when it continues it is readmitted as the last follower under a new epoch, in its own slot
+/// (nobody else moves), and flies that epoch in formation.
+#[test]
+fn a_frozen_follower_that_continues_is_readmitted_in_its_slot() {
+    let _serial = serial();
+    block_on(async {
+        let swarm = Swarm::start("follower-back", 4);
+        let probe = Probe::connect(&swarm).await;
+        probe.wait_roster(4, Duration::from_secs(20)).await;
+        let mission = probe.start(spec(3, ClockMode::Realtime, 40.0, 10)).await;
+        probe.until_mission_time(mission, 11.0).await;
+        let follower = swarm.agents.get(&3).expect("follower 3");
+        follower.signal("-STOP");
+        probe
+            .wait_event(Duration::from_secs(10), "the frozen follower is reported lost", |e| {
+                e.kind == EventKind::AgentLost(AgentId(3))
+            })
+            .await;
+        follower.signal("-CONT");
+        let (_, back) = probe
+            .wait_event(Duration::from_secs(15), "the follower is readmitted", |e| {
+                e.mission == mission && matches!(&e.kind, EventKind::FormationChanged { followers, .. } if followers.contains(&AgentId(3)))
+            })
+            .await;
+        let EventKind::FormationChanged { leader, followers } = &back.kind else { unreachable!() };
+        assert_eq!((*leader, followers.clone()), (AgentId(1), vec![AgentId(2), AgentId(4), AgentId(3)]));
+        probe.until_in_formation(&[AgentId(2), AgentId(3), AgentId(4)], back.epoch).await;
+        probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(40)).await;
+        println!("follower 3 readmitted under epoch {}", back.epoch);
     });
 }

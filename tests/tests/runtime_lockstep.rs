@@ -63,8 +63,14 @@ fn check(probe: &Probe, mission: u64, expected: &[Track]) {
     for (_, s) in probe.states().iter().filter(|(_, s)| s.mission == mission && s.mode == Mode::Flying) {
         // Agents 1..=4 join in order: agent 1 leads, followers 2, 3, 4 take geometries 0, 1, 2.
         let index = (s.agent.get() - 1) as usize;
+        // An agent waiting for a tick repeats its last state as its heartbeat: the same bits.
         let again = published[index].insert(s.step, s.state);
-        assert!(again.is_none(), "agent {} published step {} twice", s.agent, s.step);
+        assert!(
+            again.is_none_or(|a| a == s.state),
+            "agent {} published step {} twice, differently",
+            s.agent,
+            s.step
+        );
     }
     for (index, (got, want)) in published.iter().zip(expected).enumerate() {
         let agent = index + 1;
@@ -318,5 +324,66 @@ fn a_lockstep_reform_takes_effect_between_windows() {
             assert!(worst < 0.1, "follower {id}: {worst} m at the end");
         }
         println!("reform took effect at step {}", firsts[0]);
+    });
+}
+
+/// (b'''') Coordinator loss mid-lockstep (issue 11): the coordinator runs as a client of a
+/// separate router, is SIGKILLed mid-mission and restarted. The agents wait for the next tick
+/// and repeat their last state meanwhile; the new coordinator adopts the mission from those
+/// states and the assignments the agents tell it, resumes the clock where they stand, and the
+/// mission completes: every exchange step published (repeats only of identical states) and
+/// bit for bit the offline run.
+#[test]
+fn a_restarted_coordinator_resumes_a_lockstep_mission_and_it_still_equals_offline() {
+    let _serial = serial();
+    block_on(async {
+        let mut swarm = Swarm::new("lockstep-restart");
+        let _router =
+            Proc::spawn("swarm", &["router", "--listen", swarm.endpoint.as_str()].map(String::from));
+        let coordinator = |swarm: &Swarm| {
+            let args = ["--prefix", swarm.prefix.as_str(), "--connect", swarm.endpoint.as_str()];
+            Proc::spawn("coordinator", &args.map(String::from))
+        };
+        swarm.coordinator = Some(coordinator(&swarm));
+        for id in 1..=4 {
+            swarm.start_agent(id);
+        }
+        let probe = Probe::connect(&swarm).await;
+        probe.wait_roster(4, Duration::from_secs(30)).await;
+        let (duration_s, every) = (60.0, 10);
+        let mission = probe.start(spec(3, ClockMode::Lockstep, duration_s, every)).await;
+        probe.until_mission_time(mission, 10.0).await;
+        if let Some(mut c) = swarm.coordinator.take() {
+            c.kill();
+        }
+        let killed_at_s = probe.states().iter().map(|(_, s)| s.time_s).fold(0.0, f64::max);
+        assert!(killed_at_s < duration_s - 5.0, "killed mid-mission (t = {killed_at_s} s)");
+        // The agents wait for a tick and say where they stand: repeated states, no progress.
+        let waiting = Instant::now();
+        loop {
+            let states = probe.states();
+            let repeated = |id: u32| {
+                let mine: Vec<_> =
+                    states.iter().filter(|(t, s)| *t > waiting && s.agent == AgentId(id)).collect();
+                let [.., (t0, a), (t1, b)] = mine.as_slice() else { return false };
+                (a.mission, a.step, a.state) == (b.mission, b.step, b.state)
+                    && *t1 > *t0 + Duration::from_millis(100)
+            };
+            if (1..=4).all(repeated) {
+                break;
+            }
+            assert!(waiting.elapsed() < Duration::from_secs(10), "waiting agents repeat their last state");
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        swarm.coordinator = Some(coordinator(&swarm));
+        probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(90)).await;
+        probe.until_published(mission, &[1, 2, 3, 4], last_published_step(duration_s, every)).await;
+        let MissionReply::Status(report) = probe.request(&MissionRequest::Status { mission: None }).await
+        else {
+            panic!("no status")
+        };
+        assert_eq!((report.mission, report.lifecycle), (mission, Lifecycle::Completed));
+        check(&probe, mission, &offline(HINF_NOMINAL, 3, duration_s, u64::from(every)));
+        println!("lockstep mission {mission}: coordinator killed at t = {killed_at_s:.1} s, adopted, equal to offline");
     });
 }

@@ -149,6 +149,7 @@ const COORDINATOR: &[Grant] = &[
     g(Subscribe, "event"),
     g(Subscribe, "estop"),
     g(Query, "command"),
+    g(Query, "agent/*/current"),
     g(Serve, "command"),
     g(Token, "presence/coordinator"),
     g(WatchPresence, "presence/agent/*"),
@@ -167,6 +168,7 @@ const AGENT: &[Grant] = &[
     g(Subscribe, "agent/*/state"),
     g(Query, "agent/*/history"),
     g(Serve, "agent/{id}/history"),
+    g(Serve, "agent/{id}/current"),
     g(Token, "presence/agent/{id}"),
 ];
 

@@ -6,6 +6,7 @@
 //! | `swarm/{prefix}/agent/{id}/state` | `AgentState` | agent publishes |
 //! | `swarm/{prefix}/agent/{id}/assignment` | `Assignment` | coordinator publishes |
 //! | `swarm/{prefix}/agent/{id}/ack` | `TickAck` | agent publishes |
+//! | `swarm/{prefix}/agent/{id}/current` | -> `Assignment` | agent queryable |
 //! | `swarm/{prefix}/clock` | `ClockTick` | coordinator publishes |
 //! | `swarm/{prefix}/event` | `Event` | coordinator publishes |
 //! | `swarm/{prefix}/command` | `MissionRequest` -> `MissionReply` | coordinator queryable |
@@ -59,6 +60,9 @@ pub enum Key {
     /// `swarm/{prefix}/agent/{id}/history`: the agent's queryable, one reply (`AgentState`) per
     /// lockstep state it published recently, oldest first.
     History { prefix: Prefix, agent: AgentId },
+    /// `swarm/{prefix}/agent/{id}/current`: the agent's queryable, one reply (`Assignment`): the
+    /// assignment it flies, so that a restarted coordinator can take over a running mission.
+    Current { prefix: Prefix, agent: AgentId },
     /// `swarm/{prefix}/clock`: `ClockTick`, published by the coordinator in lockstep mode.
     Clock { prefix: Prefix },
     /// `swarm/{prefix}/event`: `Event`, published by the coordinator.
@@ -89,6 +93,10 @@ impl Key {
     #[must_use]
     pub fn history(prefix: &Prefix, agent: AgentId) -> Self {
         Self::History { prefix: prefix.clone(), agent }
+    }
+    #[must_use]
+    pub fn current(prefix: &Prefix, agent: AgentId) -> Self {
+        Self::Current { prefix: prefix.clone(), agent }
     }
     #[must_use]
     pub fn clock(prefix: &Prefix) -> Self {
@@ -123,6 +131,7 @@ impl Key {
             | Self::Assignment { prefix, .. }
             | Self::Ack { prefix, .. }
             | Self::History { prefix, .. }
+            | Self::Current { prefix, .. }
             | Self::Clock { prefix }
             | Self::Event { prefix }
             | Self::Command { prefix }
@@ -140,6 +149,7 @@ impl Key {
             | Self::Assignment { agent, .. }
             | Self::Ack { agent, .. }
             | Self::History { agent, .. }
+            | Self::Current { agent, .. }
             | Self::AgentPresence { agent, .. } => Some(*agent),
             Self::Clock { .. }
             | Self::Event { .. }
@@ -165,6 +175,7 @@ impl fmt::Display for Key {
             Self::Assignment { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/assignment"),
             Self::Ack { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/ack"),
             Self::History { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/history"),
+            Self::Current { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/current"),
             Self::Clock { .. } => write!(f, "{ROOT}/{p}/clock"),
             Self::Event { .. } => write!(f, "{ROOT}/{p}/event"),
             Self::Command { .. } => write!(f, "{ROOT}/{p}/command"),
@@ -196,6 +207,7 @@ impl FromStr for Key {
             ["agent", id, "assignment"] => Self::Assignment { prefix, agent: agent(id)? },
             ["agent", id, "ack"] => Self::Ack { prefix, agent: agent(id)? },
             ["agent", id, "history"] => Self::History { prefix, agent: agent(id)? },
+            ["agent", id, "current"] => Self::Current { prefix, agent: agent(id)? },
             ["clock"] => Self::Clock { prefix },
             ["event"] => Self::Event { prefix },
             ["command"] => Self::Command { prefix },

@@ -52,6 +52,8 @@ impl<S: Sink> Stepper<S> {
             }
             if !interrupted && !f.own_clock {
                 f.horizon = None;
+                // The wait for the next tick starts: its heartbeat comes a period from now.
+                self.last_heartbeat = Some(Instant::now());
                 let mission = f.plan.assignment.mission;
                 self.sink.send(Outgoing::Ack(TickAck { mission, agent: self.id, step: horizon }));
             }

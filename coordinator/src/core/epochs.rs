@@ -40,17 +40,18 @@ impl Core {
 
     /// A member that was lost (its liveliness went: a hung process, a cut link) and is back
     /// still flies the epoch it was lost in; a returning leader would go on leading it. It is
-    /// readmitted as the last follower under a new epoch, so that one epoch is in force again.
-    /// Its slot is new and it is far from it (a leader was flying the reference), so this
+    /// readmitted as the last follower under a new epoch, so that one epoch is in force again,
+    /// into the free slot ([`free_slot`]; the rule is in the module docs of [`super`]). Its
+    /// slot is new to it or it is far from it (a leader was flying the reference), so this
     /// epoch flies without a transition. Realtime missions with a known formation only: a
-    /// lockstep member's clock went on without it, an adopted mission cannot be re-planned.
+    /// lockstep member's clock went on without it.
     pub(super) fn readmit(&mut self, now: Instant, agent: AgentId) {
         let Some(m) = self.mission.as_ref().filter(|m| m.clock() == ClockMode::Realtime) else { return };
         let Some(plan) = &m.plan else { return };
         let mut others = m.followers.clone();
         others.push(agent);
         let geometries = match geometries_for(&plan.spec.formation, &plan.scenario, others.len()) {
-            Ok(g) => g,
+            Ok(g) => free_slot(&m.geometries, g),
             Err(reason) => {
                 tracing::warn!(%agent, %reason, "a returning member cannot be readmitted");
                 return;
@@ -89,8 +90,8 @@ impl Core {
         }
         let Some(plan) = &m.plan else {
             let reason = format!(
-                "mission {mission} was adopted after a coordinator restart: its formation is unknown, \
-                 it cannot be reformed (stop it and start a new one)"
+                "mission {mission} was adopted after a coordinator restart without its members' \
+                 assignments: its formation is unknown, it cannot be reformed (stop it and start a new one)"
             );
             return MissionReply::Refused { reason };
         };
@@ -163,5 +164,24 @@ impl Core {
             m.separation.begin_transition(m.epoch, start_s, t.duration_s, t.min_separation_m);
         }
         m.transition = t;
+    }
+}
+
+/// The followers' geometries after a readmission: the current ones (`held`, in follower order)
+/// and, for the returning member, the slot of the formation laid out again (`full`, one more)
+/// that no member holds; `full` itself when it does not contain every held slot.
+pub(super) fn free_slot(held: &[Geometry], full: Vec<Geometry>) -> Vec<Geometry> {
+    let mut free = full.clone();
+    for g in held {
+        match free.iter().position(|f| f == g) {
+            Some(i) => {
+                free.remove(i);
+            }
+            None => return full,
+        }
+    }
+    match free.as_slice() {
+        [slot] => held.iter().copied().chain([*slot]).collect(),
+        _ => full,
     }
 }

@@ -82,6 +82,7 @@ fn raw_kind(key: &Key) -> Option<RawKind> {
         Key::Event { .. } => RawKind::Event,
         Key::EStop { .. } => RawKind::EStop,
         Key::History { .. }
+        | Key::Current { .. }
         | Key::Command { .. }
         | Key::AgentPresence { .. }
         | Key::CoordinatorPresence { .. } => return None,

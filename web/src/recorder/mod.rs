@@ -38,6 +38,7 @@ pub fn belongs(sample: &RawSample) -> Belongs {
         }
         Key::EStop { .. } => return Belongs::All,
         Key::History { .. }
+        | Key::Current { .. }
         | Key::Command { .. }
         | Key::AgentPresence { .. }
         | Key::CoordinatorPresence { .. } => None,

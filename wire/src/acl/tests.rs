@@ -38,6 +38,7 @@ fn each_key_is_written_only_by_its_owner() {
         Key::assignment(&p, two),
         Key::ack(&p, two),
         Key::history(&p, two),
+        Key::current(&p, two),
         Key::clock(&p),
         Key::event(&p),
         Key::command(&p),
@@ -52,7 +53,7 @@ fn each_key_is_written_only_by_its_owner() {
             Key::Event { .. } => {
                 (Access::Publish, vec![Coordinator, Agent(AgentId(1)), Agent(two), Agent(three)])
             }
-            Key::History { .. } => (Access::Serve, vec![Agent(two)]),
+            Key::History { .. } | Key::Current { .. } => (Access::Serve, vec![Agent(two)]),
             Key::Command { .. } => (Access::Serve, vec![Coordinator]),
             Key::AgentPresence { .. } => (Access::Token, vec![Agent(two)]),
             Key::CoordinatorPresence { .. } => (Access::Token, vec![Coordinator]),
@@ -60,6 +61,8 @@ fn each_key_is_written_only_by_its_owner() {
         };
         assert_eq!(who(access, &key), owners, "{access:?} on {key}");
     }
+    // Only the coordinator asks an agent for its assignment (adopting a mission).
+    assert_eq!(who(Access::Query, &Key::current(&p, two)), [Coordinator]);
     // The coordinator may ask itself (its health check does).
     assert_eq!(who(Access::Query, &Key::command(&p)), [Coordinator, Operator, Web], "only operators command");
     assert_eq!(
