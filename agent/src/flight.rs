@@ -143,7 +143,7 @@ pub fn law_of(spec: &ControllerSpec) -> (Law, AttitudeGains) {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use wire::{AgentId, ClockMode, Geometry};
 

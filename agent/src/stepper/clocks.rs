@@ -213,3 +213,7 @@ mod tests {
         assert_eq!(sample_age(ms(2), f64::NAN, 10.0), ms(2));
     }
 }
+
+#[cfg(test)]
+#[path = "lockstep_tests.rs"]
+mod lockstep_tests;
