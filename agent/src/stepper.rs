@@ -9,6 +9,9 @@
 //!   `LeaderLink::new(1, publish_every)`) and waits for it (bounded by `lockstep_wait`), which
 //!   makes the run deterministic however far ahead the leader is. A command arriving during
 //!   that wait interrupts it; the window resumes after the command is handled.
+//!   Between windows the agent waits for the next tick; waiting longer than a heartbeat (the
+//!   coordinator is slow or gone) it repeats its last exchange state every heartbeat, so that
+//!   a restarted coordinator sees where the mission stands and adopts it.
 //! - **Realtime**: steps run on the wall clock from the moment the mission's `Running` event
 //!   arrives. The thread wakes once per exchange period (`publish_every_steps` control steps)
 //!   and catches up every control step that is due, holding the newest leader sample over the

@@ -18,6 +18,8 @@
 //!   validated, with the H-infinity attitude gains.
 //! - Reform ([`reform`]): a new leader and/or formation for the running members; the rule is
 //!   in the `handlers` module docs.
+//! - Adoption ([`from_assignments`]): the plan of a running mission rebuilt from the
+//!   assignments its members fly, after a coordinator restart.
 
 use control::formation::{check_separation, shape, spread};
 use control::{HinfDesign, HinfGains, HinfIDesign, IbsGains};
