@@ -76,7 +76,7 @@ fn a_restarted_coordinator_adopts_the_running_mission_and_it_completes() {
                         .iter()
                         .filter(|(t, s)| *t > reformed_at && s.agent == AgentId(id) && s.epoch == epoch)
                         .map(|(_, s)| s.role)
-                        .last()
+                        .next_back()
                 };
                 if role_of(2) == Some(Role::Leader)
                     && [1, 3].iter().all(|id| role_of(*id) == Some(Role::Follower))
