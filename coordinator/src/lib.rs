@@ -108,7 +108,8 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<(), C
         transition_speed_mps: args.transition_speed_mps,
     };
     let mut coordinator =
-        handlers::Coordinator::new(session.clone(), args.prefix.clone(), config, command_key).await?;
+        handlers::Coordinator::new(session.clone(), args.prefix.clone(), config, command_key, sink.clone())
+            .await?;
     let sources = events::declare(&session, &args.prefix, &sink, &decode).await?;
     let mut timer = tokio::time::interval(TIMER);
     timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
