@@ -33,8 +33,11 @@ COPY . .
 RUN cargo build --release --locked --bin agent --bin coordinator --bin web --bin swarm
 
 FROM debian:${DEBIAN}-slim AS runtime
+# The web service's recordings (the compose files mount a volume there; a new volume takes
+# this directory's owner, so the unprivileged user can write it).
 RUN groupadd --system --gid 10001 swarm \
-    && useradd --system --uid 10001 --gid swarm --no-create-home --shell /usr/sbin/nologin swarm
+    && useradd --system --uid 10001 --gid swarm --no-create-home --shell /usr/sbin/nologin swarm \
+    && install -d -o swarm -g swarm -m 0750 /var/lib/swarm/recordings
 COPY --from=builder /src/target/release/agent /src/target/release/coordinator /src/target/release/web /src/target/release/swarm /usr/local/bin/
 COPY deploy/entrypoint.sh /usr/local/bin/swarm-entrypoint
 COPY deploy/http-ok.sh /usr/local/bin/http-ok

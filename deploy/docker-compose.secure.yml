@@ -58,7 +58,7 @@ services:
       - ./certs/web.pem:/etc/swarm/certs/web.pem:ro
       - ./certs/web-key.pem:/etc/swarm/certs/web-key.pem:ro
       - ./certs/web-token:/etc/swarm/certs/web-token:ro
-    command: ["web", "--connect", "tls/zenoh:7447", "--prefix", "fleet", "--listen", "0.0.0.0:8080", "--token-file", "/etc/swarm/certs/web-token"]
+    command: ["web", "--connect", "tls/zenoh:7447", "--prefix", "fleet", "--listen", "0.0.0.0:8080", "--token-file", "/etc/swarm/certs/web-token", "--record-dir", "/var/lib/swarm/recordings"]
 
   agent:
     environment:

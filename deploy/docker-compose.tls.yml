@@ -31,7 +31,7 @@ services:
 
   web:
     <<: *tls-client
-    command: ["web", "--connect", "tls/zenoh:7447", "--prefix", "fleet", "--listen", "0.0.0.0:8080", "--insecure-open"]
+    command: ["web", "--connect", "tls/zenoh:7447", "--prefix", "fleet", "--listen", "0.0.0.0:8080", "--insecure-open", "--record-dir", "/var/lib/swarm/recordings"]
 
   agent:
     <<: *tls-client

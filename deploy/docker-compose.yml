@@ -56,7 +56,12 @@ services:
   web:
     <<: *swarm
     # Open on purpose, like the plain router: docker-compose.secure.yml gives it a token.
-    command: ["web", "--connect", "tcp/zenoh:7447", "--prefix", "fleet", "--listen", "0.0.0.0:8080", "--insecure-open"]
+    command: ["web", "--connect", "tcp/zenoh:7447", "--prefix", "fleet", "--listen", "0.0.0.0:8080", "--insecure-open", "--record-dir", "/var/lib/swarm/recordings"]
+    volumes:
+      # Every mission's MCAP (GET /api/missions/{id}/recording.mcap), kept across restarts
+      # within the web service's budget (--record-max-bytes, 1 GiB by default). The image
+      # creates the directory owned by its user, so the new volume is writable.
+      - recordings:/var/lib/swarm/recordings
     ports:
       - "8080:8080"
     healthcheck:
@@ -70,3 +75,6 @@ services:
     <<: *swarm
     # No --id: the entrypoint derives it from the hostname, so `--scale agent=N` just works.
     command: ["agent", "--connect", "tcp/zenoh:7447", "--prefix", "fleet"]
+
+volumes:
+  recordings:

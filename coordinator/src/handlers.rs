@@ -178,10 +178,29 @@ impl Coordinator {
                     .map_err(z)
             }
             Action::Reply { request, reply } => match self.queries.remove(&request) {
-                Some(query) => query.reply(query.key_expr().clone(), wire::encode(&reply)).await.map_err(z),
+                Some(query) => {
+                    query.reply(query.key_expr().clone(), wire::encode(&reply)).await.map_err(z)?;
+                    self.journal(&query, reply).await
+                }
                 None => Ok(()),
             },
         }
+    }
+
+    /// Publishes the command just answered for recorders (`wire::CommandJournal`: a subscriber
+    /// never sees query traffic); status queries are left out.
+    async fn journal(&self, query: &Query, reply: wire::MissionReply) -> Result<(), CoordinatorError> {
+        let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        let request = wire::decode::<MissionRequest>(&payload).ok();
+        if matches!(request, Some(MissionRequest::Status { .. })) {
+            return Ok(());
+        }
+        let key = Key::journal(&self.prefix).to_keyexpr()?;
+        self.session
+            .put(key, wire::encode(&wire::CommandJournal { request, reply }))
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(z)
     }
 }
 

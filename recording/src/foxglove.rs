@@ -1,8 +1,27 @@
 //! The JSON messages of the decoded channels, field for field as `schemas` describes them.
 //! Every list Foxglove's schema has is written (empty when unused), so readers that expect
 //! them all find them.
+//!
+//! Numbers are rounded to what they mean ([`micro`], [`nano`]): lengths to 1 um, velocities to
+//! 1 um/s, angles to 1 urad, quaternion parts and seconds to 1e-6, forces to 1 uN, torques (a
+//! few mN m) to 1 nN m. A double printed in full has 17 digits, most of them noise that no
+//! compressor shrinks; rounded, it prints with at most 6 (9) decimals. The raw channels keep
+//! every bit.
 
 use serde::Serialize;
+
+/// `x` rounded to 1e-6 (printed with at most 6 decimals: `n / 1e6` is the double nearest that
+/// decimal). Non-finite values stay as they are.
+#[must_use]
+pub fn micro(x: f64) -> f64 {
+    (x * 1e6).round() / 1e6
+}
+
+/// `x` rounded to 1e-9.
+#[must_use]
+pub fn nano(x: f64) -> f64 {
+    (x * 1e9).round() / 1e9
+}
 
 #[derive(Debug, Clone, Copy, Serialize, PartialEq)]
 pub struct Time {
@@ -24,9 +43,18 @@ pub struct Vector3 {
     pub z: f64,
 }
 
+/// A position or velocity: rounded to 1e-6.
 impl From<[f64; 3]> for Vector3 {
     fn from([x, y, z]: [f64; 3]) -> Self {
-        Self { x, y, z }
+        Self { x: micro(x), y: micro(y), z: micro(z) }
+    }
+}
+
+impl Vector3 {
+    /// A torque: rounded to 1e-9.
+    #[must_use]
+    pub fn nano([x, y, z]: [f64; 3]) -> Self {
+        Self { x: nano(x), y: nano(y), z: nano(z) }
     }
 }
 
@@ -45,7 +73,7 @@ impl Quaternion {
     #[must_use]
     pub fn from_zyx_euler(phi_rad: f64, theta_rad: f64, psi_rad: f64) -> Self {
         let q = nalgebra::UnitQuaternion::from_euler_angles(phi_rad, theta_rad, psi_rad);
-        Self { x: q.i, y: q.j, z: q.k, w: q.w }
+        Self { x: micro(q.i), y: micro(q.j), z: micro(q.k), w: micro(q.w) }
     }
 }
 
@@ -192,7 +220,18 @@ mod tests {
             * nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), theta)
             * nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::x_axis(), phi);
         let v = nalgebra::Vector3::new(0.4, -1.0, 2.0);
-        assert_relative_eq!(unit * v, r * v, epsilon = 1e-12);
+        assert_relative_eq!(unit * v, r * v, epsilon = 1e-5);
+    }
+
+    #[test]
+    fn rounded_numbers_print_with_few_decimals() {
+        let text = |v: f64| serde_json::to_string(&v).expect("a number");
+        assert_eq!(text(micro(0.1 + 0.2)), "0.3");
+        assert_eq!(text(micro(-12.345_678_9)), "-12.345679");
+        assert_eq!(text(micro(1.0 / 3.0)), "0.333333");
+        assert_eq!(text(nano(1e-3 / 3.0)), "0.000333333");
+        let v = Vector3::from([std::f64::consts::PI, 1e-9, 2.5]);
+        assert_eq!(serde_json::to_string(&v).expect("json"), r#"{"x":3.141593,"y":0.0,"z":2.5}"#);
     }
 
     #[test]

@@ -39,8 +39,8 @@
 //! without it (`tests/tests/feature_sets.rs`). The `foxglove` SDK further brings `prost` and
 //! a second `tungstenite`. The subset of MCAP a recorder needs (about 400 lines here, checked
 //! by the Python `mcap` reader in `tests/tests/recording.rs`) costs less than that. Chunks
-//! are compressed with `ruzstd` (pure Rust: no C build; its fastest level is about zstd's
-//! level 1); `crc32fast` is the copy zenoh already builds. The Foxglove message schemas are
+//! are compressed with `ruzstd`'s encoder (pure Rust: no C build) driven by this crate's match
+//! finder (`mcap/zstd.rs`); `crc32fast` is the copy zenoh already builds. The Foxglove message schemas are
 //! JSON Schemas with encoding `json`, so Foxglove needs no plugin and no protobuf.
 
 pub mod channels;

@@ -16,11 +16,19 @@ pub enum RawKind {
     ClockTick,
     Event,
     EStop,
+    CommandJournal,
 }
 
 impl RawKind {
-    pub const ALL: [RawKind; 6] =
-        [Self::AgentState, Self::TickAck, Self::Assignment, Self::ClockTick, Self::Event, Self::EStop];
+    pub const ALL: [RawKind; 7] = [
+        Self::AgentState,
+        Self::TickAck,
+        Self::Assignment,
+        Self::ClockTick,
+        Self::Event,
+        Self::EStop,
+        Self::CommandJournal,
+    ];
 
     /// The message's name in WIRE.md and the schema name's last part.
     #[must_use]
@@ -32,6 +40,7 @@ impl RawKind {
             Self::ClockTick => "ClockTick",
             Self::Event => "Event",
             Self::EStop => "EStop",
+            Self::CommandJournal => "CommandJournal",
         }
     }
 

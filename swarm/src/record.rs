@@ -1,5 +1,6 @@
 //! `swarm record`: everything published under a prefix (states, events, assignments, acks,
-//! clock ticks, e-stops) into an MCAP file, raw and decoded (`recording`).
+//! clock ticks, e-stops, the coordinator's command journal) into an MCAP file, raw and decoded
+//! (`recording`).
 //!
 //! Zenoh's callback stamps each sample with its receipt time and hands it over a queue bounded
 //! in bytes ([`MAX_QUEUED_BYTES`]; beyond it a sample is dropped and counted, the subscriber
@@ -13,8 +14,9 @@
 //! and the router forwards one client's messages of one priority in order. Receipt times are
 //! made non-decreasing in queue order (zenoh delivers one link's samples in order; this keeps
 //! log times monotonic per channel whatever a clock step does). Query/reply traffic (`command`, `history`) is point to point in
-//! zenoh and not seen by a subscriber: a mission's requests show in the recording through their
-//! effects (assignments, events).
+//! zenoh and not seen by a subscriber: the commands and their replies come from the
+//! coordinator's journal (`swarm/{prefix}/journal`, `wire::CommandJournal`, one sample per
+//! command answered, recorded as a raw channel; with `--mission`, every journal sample).
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -149,7 +151,8 @@ fn write_loop(
         match items.recv_timeout(wait) {
             Ok(Item::Sample { key, payload, receipt_ns }) => {
                 queued.fetch_sub(queued_bytes(&key, &payload), Ordering::Relaxed);
-                let parsed = key.parse::<Key>().ok();
+                // Parsed only to select a mission (the decoder parses the key itself).
+                let parsed = selected.and_then(|_| key.parse::<Key>().ok());
                 if let (Some(Selected::Next), Some(k)) = (selected, parsed.as_ref()) {
                     selected = created(k, &payload).map(Selected::Number).or(selected);
                 }

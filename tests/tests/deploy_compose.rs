@@ -89,7 +89,8 @@ impl Service<'_> {
         self.def.get(key)
     }
 
-    /// `source -> target` of every bind mount, sources relative to `deploy/`.
+    /// `target -> source` of every mount: bind mounts (sources relative to `deploy/`, always
+    /// read-only) and named volumes (a source without a `/`, writable).
     fn volumes(&self) -> BTreeMap<String, String> {
         let Some(v) = self.get("volumes") else { return BTreeMap::new() };
         strings(v, "volumes")
@@ -98,8 +99,8 @@ impl Service<'_> {
                 let parts: Vec<&str> = m.split(':').collect();
                 assert!(parts.len() >= 2, "{}: volume {m:?} is not SOURCE:TARGET[:ro]", self.name);
                 assert!(
-                    !matches!(parts.get(2), Some(o) if *o != "ro"),
-                    "{}: mount {m:?} should be read-only",
+                    is_named_volume(parts[0]) || !matches!(parts.get(2), Some(o) if *o != "ro"),
+                    "{}: bind mount {m:?} should be read-only",
                     self.name
                 );
                 (parts[1].to_string(), parts[0].to_string())
@@ -125,6 +126,11 @@ impl Service<'_> {
             })
             .collect()
     }
+}
+
+/// A compose volume source naming a volume rather than a path on the host.
+fn is_named_volume(source: &str) -> bool {
+    !source.contains('/') && !source.starts_with('.')
 }
 
 /// Resolves a container path of `service` to the file it comes from: a bind mount (from
@@ -322,6 +328,31 @@ fn check_deployment(label: &str, doc: &Value, image: &Dockerfile, certs: &Path) 
                     );
                     prefixes.extend(probe_flags.get("--prefix").cloned().unwrap_or_default());
                 }
+            }
+            _ => {}
+        }
+        match name.as_str() {
+            "web" => {
+                // The recordings outlive the container: --record-dir is a named volume that the
+                // file declares, whose mount point the image creates for its user.
+                let dir = flags.get("--record-dir").map(|d| d[0].clone());
+                let dir = dir.unwrap_or_else(|| panic!("{what}: --record-dir (else recordings go to /tmp)"));
+                let source = service.volumes().get(&dir).cloned();
+                let source =
+                    source.unwrap_or_else(|| panic!("{what}: no volume mounted at --record-dir {dir}"));
+                assert!(
+                    is_named_volume(&source),
+                    "{what}: {dir} is mounted from {source}, not a named volume"
+                );
+                assert!(
+                    doc.get("volumes").and_then(|v| v.get(source.as_str())).is_some(),
+                    "{what}: volume {source} is not declared under the top-level `volumes`"
+                );
+                assert_eq!(
+                    image.owned_dirs.get(&dir),
+                    image.user.split(':').next().map(str::to_string).as_ref(),
+                    "{what}: the image creates {dir} owned by its user (a new volume takes that owner)"
+                );
             }
             "agent" => {
                 assert!(

@@ -148,6 +148,19 @@ fn a_recorded_lockstep_mission_reads_back_in_python_and_replays_byte_for_byte() 
         assert!(out.status.success(), "check_mcap.py: {}", String::from_utf8_lossy(&out.stderr));
         let report: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
         check_channels(&report);
+        // The Start and its reply, from the coordinator's journal (queries are point to point).
+        let journal_key = wire::Key::journal(&swarm_.prefix).to_string();
+        let journal: Vec<wire::CommandJournal> = McapReader::new(std::fs::File::open(&file).expect("open"))
+            .expect("mcap")
+            .map(|m| m.expect("message"))
+            .filter(|m| m.channel.topic == journal_key)
+            .map(|m| wire::decode(&m.data).expect("a CommandJournal"))
+            .collect();
+        assert!(
+            journal.iter().any(|j| matches!(j.request, Some(wire::MissionRequest::Start(_)))
+                && matches!(j.reply, wire::MissionReply::Accepted { mission: m, .. } if m == mission)),
+            "the recording holds the Start and its reply: {journal:?}"
+        );
         let flown: Vec<(u32, u64, u64)> = probe
             .states()
             .iter()
@@ -172,8 +185,15 @@ fn a_recorded_lockstep_mission_reads_back_in_python_and_replays_byte_for_byte() 
                 assert!(decoded.len() * 5 >= published.len(), "agent {id}: {topic} at 20 Hz of 100");
                 for d in decoded {
                     let at = d[0].as_u64().unwrap_or(0);
+                    // Decoded positions are the raw ones rounded to 1 um (recording::foxglove).
+                    let near = |p: &&Value| {
+                        (0..3).all(|i| {
+                            (p[i].as_f64().unwrap_or(f64::NAN) - d[1][i].as_f64().unwrap_or(0.0)).abs()
+                                <= 5.1e-7
+                        })
+                    };
                     assert!(
-                        positions.get(&at).is_some_and(|ps| ps.contains(&&d[1])),
+                        positions.get(&at).is_some_and(|ps| ps.iter().any(near)),
                         "agent {id}: {topic} at {at} ns {} is no raw state's position",
                         d[1]
                     );
@@ -278,7 +298,10 @@ fn the_offline_mcap_of_path1_equals_its_csv() {
     let (header, rows) = csv(&dir.0.join("run/log.csv"));
     let column =
         |name: &str| header.iter().position(|h| h == name).unwrap_or_else(|| panic!("column {name}"));
-    // Compared as text parsed by `str::parse` (exact; serde_json's float parsing may be an ulp off).
+    // Compared as text parsed by `str::parse` (exact; serde_json's float parsing may be an ulp off)
+    // with the CSV's full-precision values rounded as the decoded channels round them
+    // (`recording::foxglove`: to 1e-6, `round(x 1e6) / 1e6`).
+    let micro = |x: f64| (x * 1e6).round() / 1e6;
     let mut telemetry: BTreeMap<u32, Vec<String>> = BTreeMap::new();
     let mut transforms: BTreeMap<u32, Vec<String>> = BTreeMap::new();
     for m in McapReader::new(std::fs::File::open(&file).expect("open")).expect("mcap") {
@@ -298,13 +321,13 @@ fn the_offline_mcap_of_path1_equals_its_csv() {
         for ((row, m), tf) in rows.iter().zip(messages).zip(&transforms[id]) {
             let at = |f: &str| row[column(&format!("v{vehicle}_{f}"))];
             let t = row[column("t_s")];
-            assert_eq!(num(raw(m, "time_s")), t);
-            let p = [at("x"), at("y"), at("z")];
+            assert_eq!(num(raw(m, "time_s")), micro(t));
+            let p = [at("x"), at("y"), at("z")].map(micro);
             assert_eq!(xyz(raw(m, "position_m"), ["x", "y", "z"]), p, "agent {id} at {t} s");
             assert_eq!(xyz(raw(tf, "translation"), ["x", "y", "z"]), p, "agent {id} at {t} s");
             let angles = xyz(raw(m, "attitude_rad"), ["roll", "pitch", "yaw"]);
-            assert_eq!(angles, [at("phi"), at("theta"), at("psi")], "agent {id} at {t} s");
-            assert_eq!(num(raw(m, "thrust_n")), at("thrust_n"), "agent {id} at {t} s");
+            assert_eq!(angles, [at("phi"), at("theta"), at("psi")].map(micro), "agent {id} at {t} s");
+            assert_eq!(num(raw(m, "thrust_n")), micro(at("thrust_n")), "agent {id} at {t} s");
         }
     }
 }

@@ -143,6 +143,7 @@ const COORDINATOR: &[Grant] = &[
     g(Publish, "agent/*/assignment"),
     g(Publish, "clock"),
     g(Publish, "event"),
+    g(Publish, "journal"),
     g(Publish, "estop"),
     g(Subscribe, "agent/*/state"),
     g(Subscribe, "agent/*/ack"),

@@ -1,10 +1,22 @@
 //! Published by the coordinator for everyone (agents, web layer, monitors) on
-//! `swarm/{prefix}/event`.
+//! `swarm/{prefix}/event`, and for recorders on `swarm/{prefix}/journal`.
 
 use serde::{Deserialize, Serialize};
 
+use crate::client_to_coordinator::{MissionReply, MissionRequest};
 use crate::common::{BreachAction, Lifecycle};
 use crate::ids::AgentId;
+
+/// One command the coordinator answered, published on `swarm/{prefix}/journal` once the reply
+/// is sent: queries and replies are point to point in zenoh, so this is how a recorder (a
+/// subscriber) sees them. `Status` requests are not journaled: they change nothing and
+/// dashboards poll them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CommandJournal {
+    /// The request as it decoded; `None` when it did not (the reply says why).
+    pub request: Option<MissionRequest>,
+    pub reply: MissionReply,
+}
 
 /// Something that happened to a mission.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -64,4 +76,4 @@ pub enum LandReason {
     Fault,
 }
 
-crate::codec::wire_messages!(Event => "Event");
+crate::codec::wire_messages!(Event => "Event", CommandJournal => "CommandJournal");

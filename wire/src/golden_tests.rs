@@ -96,3 +96,21 @@ fn reform_request_and_reply_have_the_documented_encoding() {
         "WIRE.md Reformed example is stale"
     );
 }
+
+/// The CommandJournal example of `WIRE.md` section 5.
+#[test]
+fn a_command_journal_has_the_documented_encoding() {
+    use crate::{CommandJournal, MissionReply, MissionRequest};
+    let journal = CommandJournal {
+        request: Some(MissionRequest::Stop { mission: 7 }),
+        reply: MissionReply::Stopped { mission: 7 },
+    };
+    let documented: String = fenced_block_after(&read(WIRE_MD), "<!-- golden-journal -->")
+        .iter()
+        .map(|line| line.split('|').next().unwrap_or_default())
+        .flat_map(str::split_whitespace)
+        .collect();
+    assert_eq!(hex(&encode(&journal)), "040101070307");
+    assert_eq!(documented, hex(&encode(&journal)), "WIRE.md CommandJournal example is stale");
+    assert_eq!(decode::<CommandJournal>(&encode(&journal)), Ok(journal));
+}

@@ -65,6 +65,9 @@ pub enum Key {
     Event { prefix: Prefix },
     /// `swarm/{prefix}/command`: the coordinator's queryable, `MissionRequest` -> `MissionReply`.
     Command { prefix: Prefix },
+    /// `swarm/{prefix}/journal`: `CommandJournal`, published by the coordinator per command
+    /// answered (for recorders).
+    Journal { prefix: Prefix },
     /// `swarm/{prefix}/presence/agent/{id}`: the agent's liveliness token.
     AgentPresence { prefix: Prefix, agent: AgentId },
     /// `swarm/{prefix}/estop`: `EStop`, published by any client, subscribed by every agent.
@@ -103,6 +106,10 @@ impl Key {
         Self::Command { prefix: prefix.clone() }
     }
     #[must_use]
+    pub fn journal(prefix: &Prefix) -> Self {
+        Self::Journal { prefix: prefix.clone() }
+    }
+    #[must_use]
     pub fn estop(prefix: &Prefix) -> Self {
         Self::EStop { prefix: prefix.clone() }
     }
@@ -126,6 +133,7 @@ impl Key {
             | Self::Clock { prefix }
             | Self::Event { prefix }
             | Self::Command { prefix }
+            | Self::Journal { prefix }
             | Self::AgentPresence { prefix, .. }
             | Self::EStop { prefix }
             | Self::CoordinatorPresence { prefix } => prefix,
@@ -144,6 +152,7 @@ impl Key {
             Self::Clock { .. }
             | Self::Event { .. }
             | Self::Command { .. }
+            | Self::Journal { .. }
             | Self::EStop { .. }
             | Self::CoordinatorPresence { .. } => None,
         }
@@ -168,6 +177,7 @@ impl fmt::Display for Key {
             Self::Clock { .. } => write!(f, "{ROOT}/{p}/clock"),
             Self::Event { .. } => write!(f, "{ROOT}/{p}/event"),
             Self::Command { .. } => write!(f, "{ROOT}/{p}/command"),
+            Self::Journal { .. } => write!(f, "{ROOT}/{p}/journal"),
             Self::AgentPresence { agent, .. } => write!(f, "{ROOT}/{p}/presence/agent/{agent}"),
             Self::EStop { .. } => write!(f, "{ROOT}/{p}/estop"),
             Self::CoordinatorPresence { .. } => write!(f, "{ROOT}/{p}/presence/coordinator"),
@@ -199,6 +209,7 @@ impl FromStr for Key {
             ["clock"] => Self::Clock { prefix },
             ["event"] => Self::Event { prefix },
             ["command"] => Self::Command { prefix },
+            ["journal"] => Self::Journal { prefix },
             ["presence", "agent", id] => Self::AgentPresence { prefix, agent: agent(id)? },
             ["estop"] => Self::EStop { prefix },
             ["presence", "coordinator"] => Self::CoordinatorPresence { prefix },

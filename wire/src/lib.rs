@@ -80,7 +80,7 @@ pub use codec::{decode, encode, DecodeError, WireMessage, SCHEMA_VERSION};
 pub use common::{BreachAction, ClockMode, Failsafe, Geofence, Geometry, Lifecycle, Role, WaypointReference};
 pub use coordinator_to_agent::Transition;
 pub use coordinator_to_agent::{Assignment, ClockTick, ControllerSpec};
-pub use coordinator_to_all::{Event, EventKind, LandReason};
+pub use coordinator_to_all::{CommandJournal, Event, EventKind, LandReason};
 pub use ids::{AgentId, IdError, Prefix, PREFIX_MAX_LEN};
 pub use keys::{Key, KeyError, Pattern};
 pub use stats::{DecodeCounts, DecodeStats};

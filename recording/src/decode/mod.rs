@@ -10,11 +10,15 @@
 //! distance to the leader.
 //!
 //! Rates, in mission time ([`DecoderConfig`]): raw channels carry every sample; `/tf` and the
-//! telemetry channels an agent's states every 0.05 s (20 Hz: a 160 s four-agent mission at
-//! 100 Hz stays under 10 MB; 0 decodes every state); the scene topics are sent when the
+//! telemetry channels an agent's states every 0.05 s (20 Hz; 0 decodes every state), and at
+//! most 1000 decoded states per second of mission time in all (beyond 50 agents each agent's
+//! period grows with their number: 100 agents at 10 Hz each), which bounds what decoding,
+//! JSON and compression cost whatever the swarm's size; the scene topics are sent when the
 //! current mission's time passes a tick (targets every 0.1 s, vehicle markers every 1 s and on
-//! a role change, the reference path every 10 s and on a new mission), so a reader that seeks
-//! finds each within one tick.
+//! a role change, the reference path every 30 s and on a new mission: up to 2000 points that
+//! never change), so a reader that seeks finds each within one tick. Numbers are rounded to
+//! what they mean (`foxglove::micro`: 1 um, 1 urad, 1 us; torques 1 nN m); raw channels keep
+//! every bit.
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
@@ -25,7 +29,7 @@ use wire::{AgentId, AgentState, Assignment, DecodeCounts, DecodeStats, Event, Pr
 
 use crate::channels::{self, Channel, Message, Schema};
 use crate::foxglove::{
-    Color, FrameTransform, FrameTransforms, LinePrimitive, Pose, Quaternion, SceneEntity, SceneUpdate,
+    micro, Color, FrameTransform, FrameTransforms, LinePrimitive, Pose, Quaternion, SceneEntity, SceneUpdate,
     SpherePrimitive, TextPrimitive, Time, Vector3,
 };
 use crate::schemas::{self, RawKind};
@@ -45,6 +49,9 @@ pub const MAX_PATH_POINTS: usize = 2000;
 pub struct DecoderConfig {
     /// `/tf` and telemetry per agent; 0: every state.
     pub decoded_period_s: f64,
+    /// Decoded states per second of mission time, all agents together (0: no bound): each
+    /// agent's period is at least `agents / max_decoded_per_s`.
+    pub max_decoded_per_s: f64,
     pub targets_period_s: f64,
     pub vehicles_period_s: f64,
     pub reference_period_s: f64,
@@ -54,9 +61,10 @@ impl Default for DecoderConfig {
     fn default() -> Self {
         Self {
             decoded_period_s: 0.05,
+            max_decoded_per_s: 1000.0,
             targets_period_s: 0.1,
             vehicles_period_s: 1.0,
-            reference_period_s: 10.0,
+            reference_period_s: 30.0,
         }
     }
 }
@@ -81,6 +89,7 @@ fn raw_kind(key: &Key) -> Option<RawKind> {
         Key::Clock { .. } => RawKind::ClockTick,
         Key::Event { .. } => RawKind::Event,
         Key::EStop { .. } => RawKind::EStop,
+        Key::Journal { .. } => RawKind::CommandJournal,
         Key::History { .. }
         | Key::Command { .. }
         | Key::AgentPresence { .. }
@@ -240,18 +249,15 @@ impl Decoder {
             }
         }
         let schema = self.schemas.raw[&kind].clone();
-        let metadata = BTreeMap::from([("wire_schema_version".to_owned(), wire::SCHEMA_VERSION.to_string())]);
+        // Built for a new channel only: this runs for every sample.
+        let metadata = if self.channels.contains_key(key) {
+            BTreeMap::new()
+        } else {
+            BTreeMap::from([("wire_schema_version".to_owned(), wire::SCHEMA_VERSION.to_string())])
+        };
         let raw_at = out.len();
-        self.push(
-            key,
-            &schema,
-            &channels::raw_encoding(),
-            metadata,
-            receipt_ns,
-            receipt_ns,
-            payload.to_vec(),
-            out,
-        );
+        // A raw channel's message encoding is its schema's (`channels::raw_encoding`).
+        self.push(key, &schema, &schema.encoding, metadata, receipt_ns, receipt_ns, payload.to_vec(), out);
         let mission_time = match kind {
             RawKind::AgentState => self.stats.accept::<AgentState>(key, payload).map(|s| {
                 let t = ns(s.time_s);
@@ -270,6 +276,9 @@ impl Decoder {
             RawKind::TickAck => self.stats.accept::<wire::TickAck>(key, payload).map(|_| receipt_ns),
             RawKind::ClockTick => self.stats.accept::<wire::ClockTick>(key, payload).map(|_| receipt_ns),
             RawKind::EStop => self.stats.decode::<wire::EStop>(key, payload).map(|_| receipt_ns),
+            RawKind::CommandJournal => {
+                self.stats.decode::<wire::CommandJournal>(key, payload).map(|_| receipt_ns)
+            }
         };
         if let (Some(t), Some(raw)) = (mission_time, out.get_mut(raw_at)) {
             raw.publish_time_ns = t;
@@ -285,8 +294,9 @@ impl Decoder {
         if s.role == Role::Leader {
             self.leader = Some(s.agent);
         }
+        let period_s = self.decoded_period_s();
         let member = self.members.entry(s.agent).or_default();
-        let decoded = due(s.time_s, &mut member.next_decoded_s, self.config.decoded_period_s);
+        let decoded = due(s.time_s, &mut member.next_decoded_s, period_s);
         if decoded {
             self.decoded(s, log_ns, out);
         }
@@ -294,6 +304,17 @@ impl Decoder {
         member.last = Some(s.clone());
         let redraw = member.drawn != Some(s.role);
         self.scene(s.time_s, redraw, log_ns, ns(s.time_s), out);
+    }
+
+    /// Each agent's decoding period: the configured one, longer when the agents known would
+    /// exceed [`DecoderConfig::max_decoded_per_s`].
+    fn decoded_period_s(&self) -> f64 {
+        let DecoderConfig { decoded_period_s, max_decoded_per_s, .. } = self.config;
+        if max_decoded_per_s > 0.0 && decoded_period_s > 0.0 {
+            decoded_period_s.max(self.members.len() as f64 / max_decoded_per_s)
+        } else {
+            decoded_period_s
+        }
     }
 
     /// `/tf` and telemetry of a state.
@@ -344,7 +365,7 @@ impl Decoder {
     pub fn event(&mut self, e: &Event, log_ns: u64, out: &mut Vec<Message>) {
         let text = format!("{:?}", e.kind);
         let kind = text.split(|c: char| !c.is_alphanumeric()).next().unwrap_or_default().to_owned();
-        let json = EventJson { mission: e.mission, epoch: e.epoch, time_s: e.time_s, kind, text };
+        let json = EventJson { mission: e.mission, epoch: e.epoch, time_s: micro(e.time_s), kind, text };
         let schema = self.schemas.event.clone();
         self.push_json(channels::EVENTS_TOPIC, &schema, BTreeMap::new(), log_ns, ns(e.time_s), &json, out);
     }

@@ -118,7 +118,8 @@ fn a_follower_gets_its_target_point_and_its_distance_to_the_leader() {
     // delta = (2, 0, 0) in the leader's heading frame (psi = 0.5): p_Fd = p_L - Rz(psi) delta.
     let want = [3.0 - 2.0 * 0.5f64.cos(), 1.0 - 2.0 * 0.5f64.sin(), 2.0];
     for (axis, w) in ["x", "y", "z"].iter().zip(want) {
-        assert!((p[axis].as_f64().expect("number") - w).abs() < 1e-12, "{axis}: {p}");
+        // To the micrometre the decoded channels keep.
+        assert!((p[axis].as_f64().expect("number") - w).abs() <= 5e-7 + 1e-12, "{axis}: {p}");
     }
     assert_eq!(targets["entities"][0]["id"], "target-2");
     assert!(!on(&out, channels::REFERENCE_TOPIC).is_empty(), "path1's reference from the assignment");
@@ -189,4 +190,21 @@ fn transforms_and_telemetry_are_decoded_at_their_rate_raw_at_every_state() {
     assert_eq!(on(&out, "/agent/1/telemetry").len(), 20);
     let times: Vec<u64> = on(&out, channels::TF_TOPIC).iter().map(|m| m.publish_time_ns).collect();
     assert_eq!(times.iter().step_by(2).take(3).copied().collect::<Vec<_>>(), [0, 100_000_000, 200_000_000]);
+}
+
+#[test]
+fn a_large_swarm_is_decoded_within_the_bound_on_decoded_states() {
+    let mut d = Decoder::new(prefix(), DecoderConfig::default());
+    let mut out = Vec::new();
+    // 100 agents at 100 Hz for 1 s of mission time: 1000 decoded states at most, 10 Hz each.
+    for k in 0..100 {
+        for agent in 1..=100 {
+            let s = state(agent, Role::Follower, k as f64 * 0.01, 0.0);
+            d.sample(&format!("swarm/rec/agent/{agent}/state"), &encode(&s), T0 + k, &mut out);
+        }
+    }
+    assert_eq!(out.iter().filter(|m| m.channel.topic.ends_with("/state")).count(), 10_000, "raw: all");
+    assert_eq!(on(&out, "/agent/100/telemetry").len(), 10, "every 0.1 s");
+    let tf = on(&out, channels::TF_TOPIC).len();
+    assert!((1000..=1100).contains(&tf), "{tf} transforms: the first agents joined when the swarm was small");
 }

@@ -8,6 +8,7 @@
 
 pub mod read;
 pub mod write;
+mod zstd;
 
 pub use read::{McapReader, ReadMessage};
 pub use write::{McapWriter, WriterOptions};
@@ -33,7 +34,7 @@ pub(crate) mod op {
 /// Chunk compression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Compression {
-    /// `zstd` (ruzstd's fastest level, about zstd's level 1).
+    /// `zstd` (ruzstd's encoder with this crate's match finder, `zstd.rs`).
     #[default]
     Zstd,
     /// `lz4` (LZ4 frames): several times faster to write, files about a third larger.

@@ -11,6 +11,7 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::sync::Arc;
 
+use super::zstd::ChunkMatcher;
 use super::{op, record, Compression, McapError, MAGIC};
 use crate::channels::{Channel, Message, Schema};
 
@@ -70,6 +71,8 @@ pub struct McapWriter<W: Write> {
     message_counts: BTreeMap<u16, u64>,
     times: Option<(u64, u64)>,
     scratch: Vec<u8>,
+    /// zstd's match finder, its table kept from chunk to chunk.
+    matcher: ChunkMatcher,
 }
 
 impl<W: Write> McapWriter<W> {
@@ -87,6 +90,7 @@ impl<W: Write> McapWriter<W> {
             message_counts: BTreeMap::new(),
             times: None,
             scratch: Vec::new(),
+            matcher: ChunkMatcher::default(),
         };
         let mut head = MAGIC.to_vec();
         let profile = writer.options.profile.clone();
@@ -234,10 +238,7 @@ impl<W: Write> McapWriter<W> {
         let chunk = std::mem::take(&mut self.chunk);
         let uncompressed_crc = crc32fast::hash(&chunk.records);
         let compressed = match self.options.compression {
-            Compression::Zstd => ruzstd::encoding::compress_to_vec(
-                &chunk.records[..],
-                ruzstd::encoding::CompressionLevel::Fastest,
-            ),
+            Compression::Zstd => super::zstd::compress(&mut self.matcher, &chunk.records),
             Compression::Lz4 => {
                 let mut encoder = lz4_flex::frame::FrameEncoder::new(Vec::new());
                 encoder.write_all(&chunk.records)?;

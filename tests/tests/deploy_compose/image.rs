@@ -22,6 +22,8 @@ pub(crate) struct Dockerfile {
     pub(crate) user: String,
     pub(crate) env: BTreeMap<String, String>,
     pub(crate) from: Vec<String>,
+    /// Directory -> owner of every `install -d -o OWNER ... DIR` in a RUN.
+    pub(crate) owned_dirs: BTreeMap<String, String>,
 }
 
 pub(crate) fn dockerfile() -> Dockerfile {
@@ -41,6 +43,7 @@ pub(crate) fn dockerfile() -> Dockerfile {
         user: String::new(),
         env: BTreeMap::new(),
         from: Vec::new(),
+        owned_dirs: BTreeMap::new(),
     };
     for line in joined.lines().map(str::trim).filter(|l| !l.is_empty()) {
         let (instr, rest) = line.split_once(char::is_whitespace).unwrap_or((line, ""));
@@ -66,6 +69,26 @@ pub(crate) fn dockerfile() -> Dockerfile {
             "RUN" if rest.contains("cargo build") => {
                 for pair in words.windows(2).filter(|w| w[0] == "--bin") {
                     d.built.insert(pair[1].to_string());
+                }
+            }
+            "RUN" => {
+                for command in rest.split("&&").map(str::split_whitespace) {
+                    let command: Vec<&str> = command.collect();
+                    if command.get(..2) != Some(&["install", "-d"][..]) {
+                        continue;
+                    }
+                    let (mut owner, mut args) = (String::new(), command[2..].iter());
+                    while let Some(arg) = args.next() {
+                        match *arg {
+                            "-o" => owner = args.next().map(|o| (*o).to_string()).unwrap_or_default(),
+                            "-g" | "-m" => {
+                                args.next();
+                            }
+                            dir => {
+                                d.owned_dirs.insert(dir.to_string(), owner.clone());
+                            }
+                        }
+                    }
                 }
             }
             "ENTRYPOINT" => d.entrypoint = serde_json::from_str(rest).expect("ENTRYPOINT in exec form"),

@@ -37,6 +37,13 @@ pub fn belongs(sample: &RawSample) -> Belongs {
             return if e.mission == 0 { Belongs::None } else { Belongs::Mission(e.mission, over) };
         }
         Key::EStop { .. } => return Belongs::All,
+        // A command's journal goes with the mission its reply names (a Start's `Accepted`).
+        Key::Journal { .. } => decode::<wire::CommandJournal>(p).ok().and_then(|j| match j.reply {
+            wire::MissionReply::Accepted { mission, .. }
+            | wire::MissionReply::Stopped { mission }
+            | wire::MissionReply::Reformed { mission, .. } => Some(mission),
+            wire::MissionReply::Status(_) | wire::MissionReply::Refused { .. } => None,
+        }),
         Key::History { .. }
         | Key::Command { .. }
         | Key::AgentPresence { .. }

@@ -41,13 +41,16 @@ fn each_key_is_written_only_by_its_owner() {
         Key::clock(&p),
         Key::event(&p),
         Key::command(&p),
+        Key::journal(&p),
         Key::agent_presence(&p, two),
         Key::coordinator_presence(&p),
         Key::estop(&p),
     ] {
         let (access, owners) = match &key {
             Key::State { .. } | Key::Ack { .. } => (Access::Publish, vec![Agent(two)]),
-            Key::Assignment { .. } | Key::Clock { .. } => (Access::Publish, vec![Coordinator]),
+            Key::Assignment { .. } | Key::Clock { .. } | Key::Journal { .. } => {
+                (Access::Publish, vec![Coordinator])
+            }
             // Hold and Resumed come from the agents themselves (see AGENT).
             Key::Event { .. } => {
                 (Access::Publish, vec![Coordinator, Agent(AgentId(1)), Agent(two), Agent(three)])
