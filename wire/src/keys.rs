@@ -75,6 +75,9 @@ pub enum Key {
     AgentEvent { prefix: Prefix, agent: AgentId },
     /// `swarm/{prefix}/command`: the coordinator's queryable, `MissionRequest` -> `MissionReply`.
     Command { prefix: Prefix },
+    /// `swarm/{prefix}/journal`: `CommandJournal`, published by the coordinator per command
+    /// answered (for recorders).
+    Journal { prefix: Prefix },
     /// `swarm/{prefix}/presence/agent/{id}`: the agent's liveliness token.
     AgentPresence { prefix: Prefix, agent: AgentId },
     /// `swarm/{prefix}/estop`: `EStop`, published by any client, subscribed by every agent.
@@ -121,6 +124,10 @@ impl Key {
         Self::Command { prefix: prefix.clone() }
     }
     #[must_use]
+    pub fn journal(prefix: &Prefix) -> Self {
+        Self::Journal { prefix: prefix.clone() }
+    }
+    #[must_use]
     pub fn estop(prefix: &Prefix) -> Self {
         Self::EStop { prefix: prefix.clone() }
     }
@@ -146,6 +153,7 @@ impl Key {
             | Self::Clock { prefix }
             | Self::Event { prefix }
             | Self::Command { prefix }
+            | Self::Journal { prefix }
             | Self::AgentPresence { prefix, .. }
             | Self::EStop { prefix }
             | Self::CoordinatorPresence { prefix } => prefix,
@@ -166,6 +174,7 @@ impl Key {
             Self::Clock { .. }
             | Self::Event { .. }
             | Self::Command { .. }
+            | Self::Journal { .. }
             | Self::EStop { .. }
             | Self::CoordinatorPresence { .. } => None,
         }
@@ -192,6 +201,7 @@ impl fmt::Display for Key {
             Self::Clock { .. } => write!(f, "{ROOT}/{p}/clock"),
             Self::Event { .. } => write!(f, "{ROOT}/{p}/event"),
             Self::Command { .. } => write!(f, "{ROOT}/{p}/command"),
+            Self::Journal { .. } => write!(f, "{ROOT}/{p}/journal"),
             Self::AgentPresence { agent, .. } => write!(f, "{ROOT}/{p}/presence/agent/{agent}"),
             Self::EStop { .. } => write!(f, "{ROOT}/{p}/estop"),
             Self::CoordinatorPresence { .. } => write!(f, "{ROOT}/{p}/presence/coordinator"),
@@ -225,6 +235,7 @@ impl FromStr for Key {
             ["clock"] => Self::Clock { prefix },
             ["event"] => Self::Event { prefix },
             ["command"] => Self::Command { prefix },
+            ["journal"] => Self::Journal { prefix },
             ["presence", "agent", id] => Self::AgentPresence { prefix, agent: agent(id)? },
             ["estop"] => Self::EStop { prefix },
             ["presence", "coordinator"] => Self::CoordinatorPresence { prefix },

@@ -42,6 +42,7 @@ fn each_key_is_written_only_by_its_owner() {
         Key::clock(&p),
         Key::event(&p),
         Key::command(&p),
+        Key::journal(&p),
         Key::agent_presence(&p, two),
         Key::coordinator_presence(&p),
         Key::estop(&p),
@@ -51,7 +52,7 @@ fn each_key_is_written_only_by_its_owner() {
             Key::State { .. } | Key::Ack { .. } | Key::AgentEvent { .. } => {
                 (Access::Publish, vec![Agent(two)])
             }
-            Key::Assignment { .. } | Key::Clock { .. } | Key::Event { .. } => {
+            Key::Assignment { .. } | Key::Clock { .. } | Key::Event { .. } | Key::Journal { .. } => {
                 (Access::Publish, vec![Coordinator])
             }
             Key::History { .. } | Key::Current { .. } => (Access::Serve, vec![Agent(two)]),
