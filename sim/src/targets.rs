@@ -103,9 +103,14 @@ pub fn hinf_i_section(results: &[CaseResult], gamma: f64) -> String {
                         && x.case.circumstance == Nominal
                 })
                 .map(|x| error(&x.metrics));
+            // Both errors, so a miss says whether the leader's own tracking of its reference
+            // or the follower's lag behind the leader sets it.
+            let opt = |x: Option<f64>| x.map_or_else(|| "none".to_string(), fmt_m);
+            let parts =
+                format!("leader {}, follower {}", opt(m.leader_rmse_after_m), opt(m.formation_rmse_after_m));
             steady.add(error(m) < STEADY_LIMIT_M, || match nominal {
-                Some(n) => format!("{name} ({}; nominal {})", fmt_m(error(m)), fmt_m(n)),
-                None => format!("{name} ({})", fmt_m(error(m))),
+                Some(n) => format!("{name} ({parts}; nominal {})", fmt_m(n)),
+                None => format!("{name} ({parts})"),
             });
         }
         if let (Some(Some(rh)), Some(ri)) = (worst_recovery(h), worst_recovery(m)) {
