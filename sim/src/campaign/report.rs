@@ -123,10 +123,16 @@ fn bars(s: &Summary) -> String {
         let x = left + v * width;
         let _ = write!(
             svg,
-            r##"<line x1="{x:.1}" y1="40" x2="{x:.1}" y2="{axis_y}" stroke="#eee"/><line x1="{x:.1}" y1="{axis_y}" x2="{x:.1}" y2="{}" stroke="#444"/><text x="{x:.1}" y="{}" text-anchor="middle">{}</text>"##,
+            concat!(
+                r##"<line x1="{x:.1}" y1="40" x2="{x:.1}" y2="{axis_y}" stroke="#eee"/>"##,
+                r##"<line x1="{x:.1}" y1="{axis_y}" x2="{x:.1}" y2="{}" stroke="#444"/>"##,
+                r##"<text x="{x:.1}" y="{}" text-anchor="middle">{}</text>"##,
+            ),
             axis_y + 5.0,
             axis_y + 18.0,
-            svg::tick_label(v, step)
+            svg::tick_label(v, step),
+            x = x,
+            axis_y = axis_y,
         );
     }
     for (r, &p) in order.iter().enumerate() {
@@ -155,10 +161,15 @@ fn bars(s: &Summary) -> String {
     }
     let _ = write!(
         svg,
-        r##"<line x1="{left}" y1="{axis_y}" x2="{}" y2="{axis_y}" stroke="#444"/><text x="{}" y="{}" text-anchor="middle">|Spearman rho| [-]</text>"##,
+        concat!(
+            r##"<line x1="{left}" y1="{axis_y}" x2="{}" y2="{axis_y}" stroke="#444"/>"##,
+            r##"<text x="{}" y="{}" text-anchor="middle">|Spearman rho| [-]</text>"##,
+        ),
         left + width,
         left + width / 2.0,
-        axis_y + 34.0
+        axis_y + 34.0,
+        left = left,
+        axis_y = axis_y,
     );
     for (c, k) in s.controllers.iter().enumerate() {
         let y = axis_y + 60.0 + 20.0 * c as f64;
