@@ -102,16 +102,16 @@ async fn forged_ids_leave_roster_tables_and_memory_bounded_and_the_swarm_serving
     })
     .await;
     let short = r#"{"scenario":"path1","followers":1,"duration_s":2,"clock":"lockstep"}"#;
-    let assignments = probe
-        .session
-        .declare_subscriber(Key::assignment(&swarm.prefix, AgentId(1)).to_keyexpr().expect("key"))
-        .await
-        .expect("subscribe");
     web.fly(short, Duration::from_secs(60)).await;
 
     // A forged assignment (and tick) of mission u64::MAX: the agents refuse it by the
-    // mission-number rule (WIRE.md section 9), so the next real mission still flies.
-    let real = assignments.try_recv().ok().flatten().expect("agent 1 got an assignment");
+    // mission-number rule (WIRE.md section 9), so the next real mission still flies. The real
+    // assignment it is made from is the one agent 1 serves (a subscriber declared just before
+    // the mission could miss it: its declaration races the first assignment to the router).
+    let current = Key::current(&swarm.prefix, AgentId(1)).to_keyexpr().expect("key");
+    let replies = probe.session.get(current).timeout(Duration::from_secs(5)).await.expect("get");
+    let real = replies.recv_async().await.expect("agent 1 serves its assignment");
+    let real = real.result().expect("a sample, not an error");
     let mut forged: Assignment = wire::decode(&real.payload().to_bytes()).expect("an assignment");
     forged.mission = u64::MAX;
     for id in [1, 2] {
