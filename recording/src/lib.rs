@@ -39,8 +39,9 @@
 //! without it (`tests/tests/feature_sets.rs`). The `foxglove` SDK further brings `prost` and
 //! a second `tungstenite`. The subset of MCAP a recorder needs (about 400 lines here, checked
 //! by the Python `mcap` reader in `tests/tests/recording.rs`) costs less than that. Chunks
-//! are compressed with `ruzstd`'s encoder (pure Rust: no C build) driven by this crate's match
-//! finder (`mcap/zstd.rs`); `crc32fast` is the copy zenoh already builds. The Foxglove message schemas are
+//! are written by C zstd (the `zstd` crate: ruzstd's encoder missed the recorder's CPU and size
+//! targets) and read by `ruzstd` (pure Rust, for files from anywhere): `mcap/zstd.rs`;
+//! `crc32fast` is the copy zenoh already builds. The Foxglove message schemas are
 //! JSON Schemas with encoding `json`, so Foxglove needs no plugin and no protobuf.
 
 pub mod channels;

@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::sync::Arc;
 
-use super::zstd::ChunkMatcher;
+use super::zstd::ChunkCompressor;
 use super::{op, record, Compression, McapError, MAGIC};
 use crate::channels::{Channel, Message, Schema};
 
@@ -71,8 +71,8 @@ pub struct McapWriter<W: Write> {
     message_counts: BTreeMap<u16, u64>,
     times: Option<(u64, u64)>,
     scratch: Vec<u8>,
-    /// zstd's match finder, its table kept from chunk to chunk.
-    matcher: ChunkMatcher,
+    /// zstd's context, kept from chunk to chunk (made by the first zstd chunk).
+    zstd: Option<ChunkCompressor>,
 }
 
 impl<W: Write> McapWriter<W> {
@@ -90,7 +90,7 @@ impl<W: Write> McapWriter<W> {
             message_counts: BTreeMap::new(),
             times: None,
             scratch: Vec::new(),
-            matcher: ChunkMatcher::default(),
+            zstd: None,
         };
         let mut head = MAGIC.to_vec();
         let profile = writer.options.profile.clone();
@@ -238,7 +238,13 @@ impl<W: Write> McapWriter<W> {
         let chunk = std::mem::take(&mut self.chunk);
         let uncompressed_crc = crc32fast::hash(&chunk.records);
         let compressed = match self.options.compression {
-            Compression::Zstd => super::zstd::compress(&mut self.matcher, &chunk.records),
+            Compression::Zstd => {
+                let zstd = match &mut self.zstd {
+                    Some(z) => z,
+                    None => self.zstd.insert(ChunkCompressor::new()?),
+                };
+                zstd.compress(&chunk.records)?
+            }
             Compression::Lz4 => {
                 let mut encoder = lz4_flex::frame::FrameEncoder::new(Vec::new());
                 encoder.write_all(&chunk.records)?;

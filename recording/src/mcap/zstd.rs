@@ -1,132 +1,38 @@
-//! zstd chunks: ruzstd's frame and block encoder, driven by a match finder of this crate.
+//! zstd chunks: written by the reference C library (the `zstd` crate), read back by `ruzstd`.
 //!
-//! Why not ruzstd's own matcher (its only level, `Fastest`): it looks back only 128 KiB (one
-//! block), keeps the *oldest* position per hash and, in a dev build, keeps a second copy of
-//! its window for a debug assertion. A chunk is about 1 MiB of similar records (an agent's
-//! previous state lies a few hundred bytes back, a repeated scene message a few hundred KiB),
-//! so [`ChunkMatcher`] keeps the whole chunk as its window, the newest position per hash, and
-//! steps faster through input that does not match (LZ4's acceleration). On a recorded
-//! four-agent mission (BENCHMARKS.md, "Recording") that makes chunks about 10 % smaller and
-//! compression about a third cheaper; the bytes are standard zstd frames either way (read
-//! by ruzstd here, by C zstd in the Python `mcap` reader).
+//! Why C for writing: the recorder's two targets (BENCHMARKS.md, "Recording": under 10 % of a
+//! core at 100 agents x 100 Hz, a 160 s four-agent file under 10 MB) were both missed with
+//! ruzstd 0.9's encoder, whose only level is `Fastest` and whose entropy stage rebuilds its
+//! tables per block, even driven by a match finder of our own (14-15 % of a core, 12.0 MB).
+//! The writer compresses only bytes this process produced. The reader keeps the pure-Rust
+//! decoder: a file may come from anywhere (`swarm replay`, the fuzz target).
 
-use ruzstd::encoding::{CompressionLevel, FrameCompressor, Matcher, Sequence};
+use super::McapError;
 
-/// The shortest match emitted (zstd allows 3; shorter matches cost more than their literals
-/// with ruzstd's encoder, which spends a full offset on each).
-const MIN_MATCH: usize = 4;
-/// Hash table of 2^16 positions (256 KiB, allocated once per writer).
-const HASH_LOG: u32 = 16;
-/// The window the frame header declares: matches reach at most this far back.
-const WINDOW: usize = 4 << 20;
-/// zstd's largest block; the encoder asks for one space of this size at a time.
-const BLOCK: usize = 128 << 10;
+/// The level written: zstd's fast end. Level 1 already finds the repeats that matter (an
+/// agent's previous state a few hundred bytes back); higher levels cost CPU for a few percent.
+pub(crate) const LEVEL: i32 = 1;
 
-/// A greedy match finder over one frame (module docs). `Default` allocates nothing: the
-/// table is sized by the first `reset`.
-#[derive(Default)]
-pub(crate) struct ChunkMatcher {
-    /// Every byte of the frame so far (the current block is its tail).
-    history: Vec<u8>,
-    /// Hash of 4 bytes -> newest position + 1 (0: none).
-    table: Vec<u32>,
-    block_start: usize,
-    spare: Vec<Vec<u8>>,
-}
+/// One compression context, reused for every chunk of a file (its tables are allocated once).
+pub(crate) struct ChunkCompressor(zstd::bulk::Compressor<'static>);
 
-impl ChunkMatcher {
-    #[inline(always)]
-    fn hash(bytes: &[u8]) -> usize {
-        let mut word = [0u8; 8];
-        word[..MIN_MATCH].copy_from_slice(&bytes[..MIN_MATCH]);
-        (u64::from_le_bytes(word).wrapping_mul(0x9E37_79B1_85EB_CA87) >> (64 - HASH_LOG)) as usize
+impl ChunkCompressor {
+    pub(crate) fn new() -> Result<Self, McapError> {
+        // zstd's defaults: the content size in the frame header, no frame checksum (the Chunk
+        // record carries its own CRC of the same bytes).
+        Ok(Self(zstd::bulk::Compressor::new(LEVEL)?))
+    }
+
+    /// `data` as one zstd frame.
+    pub(crate) fn compress(&mut self, data: &[u8]) -> Result<Vec<u8>, McapError> {
+        Ok(self.0.compress(data)?)
     }
 }
 
-impl Matcher for ChunkMatcher {
-    fn get_next_space(&mut self) -> Vec<u8> {
-        let mut space = self.spare.pop().unwrap_or_default();
-        space.resize(BLOCK, 0);
-        space
+impl std::fmt::Debug for ChunkCompressor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "ChunkCompressor(level {LEVEL})")
     }
-
-    fn get_last_space(&mut self) -> &[u8] {
-        &self.history[self.block_start..]
-    }
-
-    fn commit_space(&mut self, space: Vec<u8>) {
-        self.block_start = self.history.len();
-        self.history.extend_from_slice(&space);
-        self.spare.push(space);
-    }
-
-    fn skip_matching(&mut self) {}
-
-    fn start_matching(&mut self, mut handle: impl for<'a> FnMut(Sequence<'a>)) {
-        let h = &self.history;
-        let end = h.len();
-        let mut anchor = self.block_start;
-        // Positions are stored as u32; a frame beyond that (a chunk of 4 GiB) stays literal.
-        if end >= u32::MAX as usize {
-            handle(Sequence::Literals { literals: &h[anchor..] });
-            return;
-        }
-        // The first sequence of a block carries a literal: a block whose literal lengths are
-        // all 0 makes ruzstd 0.9's FSE table builder panic (one symbol only).
-        let mut i = anchor + 1;
-        let mut misses = 0usize;
-        while i + MIN_MATCH <= end {
-            let slot = Self::hash(&h[i..]);
-            let candidate = self.table[slot] as usize;
-            self.table[slot] = (i + 1) as u32;
-            if let Some(c) = candidate.checked_sub(1) {
-                if i - c <= WINDOW && h[c..c + MIN_MATCH] == h[i..i + MIN_MATCH] {
-                    let mut len = MIN_MATCH;
-                    while i + len < end && h[c + len] == h[i + len] {
-                        len += 1;
-                    }
-                    handle(Sequence::Triple { literals: &h[anchor..i], offset: i - c, match_len: len });
-                    // A few positions inside the match, so that the next record finds it too.
-                    let mut j = i + 1;
-                    while j + MIN_MATCH <= (i + len).min(end) {
-                        self.table[Self::hash(&h[j..])] = (j + 1) as u32;
-                        j += 3;
-                    }
-                    i += len;
-                    anchor = i;
-                    misses = 0;
-                    continue;
-                }
-            }
-            misses += 1;
-            i += 1 + (misses >> 5);
-        }
-        if anchor < end {
-            handle(Sequence::Literals { literals: &h[anchor..] });
-        }
-    }
-
-    fn reset(&mut self, _level: CompressionLevel) {
-        self.history.clear();
-        self.table.clear();
-        self.table.resize(1 << HASH_LOG, 0);
-        self.block_start = 0;
-    }
-
-    fn window_size(&self) -> u64 {
-        WINDOW as u64
-    }
-}
-
-/// Compresses `data` into one zstd frame with `matcher` (kept for the next chunk).
-pub(crate) fn compress(matcher: &mut ChunkMatcher, data: &[u8]) -> Vec<u8> {
-    let mut frame = FrameCompressor::new_with_matcher(std::mem::take(matcher), CompressionLevel::Fastest);
-    frame.set_source(data);
-    frame.set_drain(Vec::with_capacity(data.len() / 2));
-    frame.compress();
-    let out = frame.take_drain().unwrap_or_default();
-    *matcher = frame.replace_matcher(ChunkMatcher::default());
-    out
 }
 
 #[cfg(test)]
@@ -134,9 +40,8 @@ mod tests {
     use super::*;
     use std::io::Read;
 
-    fn round_trip(data: &[u8]) -> usize {
-        let mut matcher = ChunkMatcher::default();
-        let frame = compress(&mut matcher, data);
+    fn round_trip(c: &mut ChunkCompressor, data: &[u8]) -> usize {
+        let frame = c.compress(data).expect("compresses");
         let mut back = Vec::new();
         ruzstd::decoding::StreamingDecoder::new(&frame[..])
             .expect("a zstd frame")
@@ -159,18 +64,20 @@ mod tests {
     }
 
     #[test]
-    fn frames_decode_to_their_input_across_block_boundaries() {
-        for n in [0, 1, 3, 4, 5, 100, BLOCK - 1, BLOCK, BLOCK + 1, 3 * BLOCK + 17] {
-            round_trip(&noise(n, 7));
-            round_trip(&vec![0u8; n]);
-            round_trip(&b"abcabcabd".repeat(n / 9 + 1)[..n]);
+    fn frames_of_c_zstd_decode_with_ruzstd_across_block_boundaries() {
+        let block = 128 << 10;
+        let mut c = ChunkCompressor::new().expect("context");
+        for n in [0, 1, 3, 4, 5, 100, block - 1, block, block + 1, 3 * block + 17] {
+            round_trip(&mut c, &noise(n, 7));
+            round_trip(&mut c, &vec![0u8; n]);
+            round_trip(&mut c, &b"abcabcabd".repeat(n / 9 + 1)[..n]);
         }
     }
 
     #[test]
-    fn records_that_repeat_compress_and_matches_reach_back_over_blocks() {
+    fn records_that_repeat_compress_and_one_context_serves_many_frames() {
         // Records of 200 bytes: a constant head, a counter, noise; then the same noise again
-        // 300 KiB later (beyond ruzstd's own 128 KiB window).
+        // 300 KiB later (beyond one 128 KiB block).
         let blob = noise(300 << 10, 3);
         let mut data = Vec::new();
         for i in 0u32..2000 {
@@ -180,28 +87,14 @@ mod tests {
         }
         data.extend_from_slice(&blob);
         data.extend_from_slice(&blob);
-        let size = round_trip(&data);
-        // ruzstd's own matcher stores both copies of the noise (about 650 KB in all).
-        assert!(
-            size < blob.len() + (100 << 10),
-            "the repeated 300 KiB cost little: {size} of {}",
-            data.len()
-        );
-    }
-
-    #[test]
-    fn one_matcher_serves_many_frames() {
-        let mut matcher = ChunkMatcher::default();
-        for seed in 1..5 {
-            let data = [noise(5000, seed), noise(5000, seed)].concat();
-            let frame = compress(&mut matcher, &data);
-            let mut back = Vec::new();
-            ruzstd::decoding::StreamingDecoder::new(&frame[..])
-                .expect("frame")
-                .read_to_end(&mut back)
-                .expect("ok");
-            assert_eq!(back, data);
-            assert!(frame.len() < 6000, "the second half matched the first: {}", frame.len());
+        let mut c = ChunkCompressor::new().expect("context");
+        for _ in 0..3 {
+            let size = round_trip(&mut c, &data);
+            assert!(
+                size < blob.len() + (100 << 10),
+                "the repeated 300 KiB cost little: {size} of {}",
+                data.len()
+            );
         }
     }
 }
