@@ -11,10 +11,18 @@
 
 use crate::cascade::{attitude_error, attitude_torque, thrust_and_tilt};
 use crate::hinf_i::{DisturbanceObserver, HinfIGains};
-use crate::{AttitudeGains, HinfGains, IbsGains};
+use crate::{AttitudeGains, HinfGains, IbsGains, LeaderSample};
 use nalgebra::Vector3;
 use plant::{Command, EulerTrig, State, VehicleParams};
 use serde::{Deserialize, Serialize};
+
+/// The largest leader yaw acceleration a hinf-i follower feeds forward [rad/s^2]. Every leader
+/// reference holds its heading, so the reference asks for none: what the leader's yaw does
+/// beyond that is its answer to disturbances (the attitude sinusoid gives up to 1.7 rad/s^2, a
+/// rotor clipped at zero speed tens). 0.5 rad/s^2 through the study's largest lever arm (3 m)
+/// is 1.5 m/s^2, about 0.15 rad of tilt, a fifth of the 0.7 rad limit
+/// (MODEL-hinf-i.md section 7).
+pub const MAX_LEADER_YAW_ACC_RAD_S2: f64 = 0.5;
 
 /// hinf-i's estimate may lower the vertical specific thrust to this fraction of g, no further.
 pub const MIN_COMPENSATED_THRUST: f64 = 0.3;
@@ -69,6 +77,28 @@ pub enum Law {
     HinfI(HinfIGains),
 }
 
+impl Law {
+    /// The leader sample this law's follower builds its target from. hinf-i bounds the
+    /// leader's yaw acceleration to [`MAX_LEADER_YAW_ACC_RAD_S2`]: the sample carries the
+    /// plant's true `psi_L''`, which a rotor clipped at zero speed spikes to metres per second
+    /// squared of target acceleration through the lever arm (MODEL-hinf-i.md section 7). The
+    /// paper's laws use the sample as it is, so their flights stay the paper's.
+    #[inline]
+    pub fn leader_sample(&self, raw: &LeaderSample) -> LeaderSample {
+        match self {
+            Law::HinfI(_) => hinf_i_leader_sample(raw),
+            Law::Hinf(_) | Law::Ibs(_) | Law::IbsUnprotected(_) => *raw,
+        }
+    }
+}
+
+/// [`Law::leader_sample`] of hinf-i, for the batched core (which knows the law by its kind).
+#[inline]
+pub fn hinf_i_leader_sample(raw: &LeaderSample) -> LeaderSample {
+    let max = MAX_LEADER_YAW_ACC_RAD_S2;
+    LeaderSample { psi_acc_rad_s2: raw.psi_acc_rad_s2.clamp(-max, max), ..*raw }
+}
+
 /// Everything one control update computed, for the plant, the log and the metrics.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControlOutput {
@@ -114,6 +144,11 @@ impl Controller {
     /// The hinf-i disturbance estimate `delta^` in m/s^2 (zero for the other laws).
     pub fn disturbance_estimate(&self) -> Vector3<f64> {
         self.observer.estimate()
+    }
+
+    /// hinf-i's thrust-to-mass estimate `beta^ = m^ / m^est` (1 for the other laws).
+    pub fn thrust_to_mass_estimate(&self) -> f64 {
+        self.observer.thrust_to_mass()
     }
 
     /// Forgets the integral, for instance when the target jumps to a new leader. The observer
@@ -167,7 +202,14 @@ impl Controller {
 
         let (sp, cp) = (trig.sin[2], trig.cos[2]);
         let cos_tilt = trig.cos[0] * trig.cos[1];
-        let tt = thrust_and_tilt(&a, self.model.mass_kg, g, cos_tilt, sp, cp);
+        // hinf-i commands thrust for the mass it estimates (`m^ / beta^`), so a light vehicle
+        // is not asked for `m^ / m` times the thrust and, once the additive estimate lowers the
+        // vertical demand, that much too much tilt.
+        let mass_kg = match &self.law {
+            Law::HinfI(_) => self.model.mass_kg / self.observer.thrust_to_mass(),
+            _ => self.model.mass_kg,
+        };
+        let tt = thrust_and_tilt(&a, mass_kg, g, cos_tilt, sp, cp);
         let zeta_d = Vector3::new(tt.phi_d_rad, tt.theta_d_rad, target.psi_rad);
         let zeta_err = attitude_error(&zeta_d, &x.zeta);
         let torque_nm =
@@ -254,14 +296,16 @@ mod tests {
             let expected = (factor - 1.0) * 9.81 / 4.0;
             assert!((target.p[2] - end.p[2] - expected).abs() < 1e-3, "{factor}: {}", end.p[2]);
             let end = fly(&mut i, factor, target.p, &target, 20.0);
-            assert!((end.p - target.p).norm() < 1e-6, "hinf-i, mass x{factor}: {:?}", end.p);
-            // Hovering takes factor m^ g: the observer sees the missing (1 - factor) g.
-            let mass_error = (1.0 - factor) * 9.81;
+            // The thrust-to-mass estimate learns with a 1 s time constant: 20 s leave 1e-6 m.
+            assert!((end.p - target.p).norm() < 1e-5, "hinf-i, mass x{factor}: {:?}", end.p);
+            // Hovering takes factor m^ g: the thrust-to-mass estimate learns m^ / m = 1 / factor
+            // and leaves the additive estimate only what it has not learnt yet (2e-5 g).
             assert!(
-                (i.disturbance_estimate()[2] - mass_error).abs() < 1e-6,
-                "{:?}",
-                i.disturbance_estimate()
+                (i.thrust_to_mass_estimate() - 1.0 / factor).abs() < 1e-4,
+                "{}",
+                i.thrust_to_mass_estimate()
             );
+            assert!(i.disturbance_estimate().norm() < 1e-3, "{:?}", i.disturbance_estimate());
         }
     }
 
@@ -320,5 +364,24 @@ mod tests {
             Vector3::new(4.0 * 0.2 - 4.0 * 0.1, 0.5, 9.81),
             epsilon = 1e-12
         );
+    }
+    #[test]
+    fn only_hinf_i_bounds_the_leaders_yaw_acceleration() {
+        let raw = LeaderSample {
+            p: Vector3::new(1.0, 2.0, 3.0),
+            v: Vector3::new(0.1, 0.2, 0.3),
+            a: Vector3::new(-4.0, 5.0, 6.0),
+            psi_rad: 0.4,
+            psi_rate_rad_s: 1.5,
+            psi_acc_rad_s2: -30.0,
+        };
+        let [h, ibs, unprotected, i] = controllers();
+        for c in [h, ibs, unprotected] {
+            assert_eq!(c.law.leader_sample(&raw), raw, "the paper's laws take the sample as it is");
+        }
+        let bounded = i.law.leader_sample(&raw);
+        assert_eq!(bounded, LeaderSample { psi_acc_rad_s2: -MAX_LEADER_YAW_ACC_RAD_S2, ..raw });
+        let small = LeaderSample { psi_acc_rad_s2: 0.3, ..raw };
+        assert_eq!(i.law.leader_sample(&small), small, "within the bound: untouched");
     }
 }

@@ -31,6 +31,20 @@ use serde::{Deserialize, Serialize};
 /// and the bound caps what a velocity glitch can do.
 pub const MAX_ESTIMATE_MPS2: f64 = 2.0 * 9.81;
 
+/// The true mass hinf-i is built for, as factors on the nominal mass (condition (D3)): the
+/// projection set of the thrust-to-mass estimate. Half to twice the nominal mass covers the
+/// study's +-30 % and +20 %, the campaign's +-30 % and the 0.6-1.4 closed-loop tests with
+/// margin; a vehicle outside it keeps the estimate at the bound and the additive observer
+/// takes the rest, as before the estimate existed.
+pub const MASS_FACTOR_RANGE: [f64; 2] = [0.5, 2.0];
+
+/// Bandwidth of the thrust-to-mass estimate at hover, `k_beta` in rad/s (condition (D4)): a
+/// 1 s time constant, twenty times slower than the observer (L = 20 rad/s), so a force pulse
+/// of 0.25 s along the thrust moves the estimate by a quarter of its size at most before the
+/// additive estimate takes it over; the campaign's pulses come after 12 s, when a mass error
+/// is learnt to `exp(-12)`.
+pub const THRUST_TO_MASS_RAD_S: f64 = 1.0;
+
 /// The design inputs of hinf-i: Theorem 2's gamma and weights, and the observer bandwidth.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct HinfIDesign {
@@ -102,13 +116,24 @@ impl HinfIDesign {
     }
 }
 
-/// The observer's state: the estimate and what the last update measured and applied.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+/// The observer's state: the additive estimate, the thrust-to-mass estimate, and what the
+/// last update measured and applied.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DisturbanceObserver {
     /// `delta^` (m/s^2, world frame).
     estimate: Vector3<f64>,
-    /// Velocity at the last update and the specific thrust `(f / m^) R e` applied after it.
+    /// `beta^`, the estimated `m^ / m`: the true specific thrust is `beta (f / m^) R e`.
+    thrust_to_mass: f64,
+    /// Velocity at the last update and the nominal specific thrust `phi = (f / m^) R e`
+    /// applied after it.
     last: Option<(Vector3<f64>, Vector3<f64>)>,
+}
+
+impl Default for DisturbanceObserver {
+    /// No disturbance and the nominal mass: the first flight of hinf-i is H-infinity's.
+    fn default() -> Self {
+        Self { estimate: Vector3::zeros(), thrust_to_mass: 1.0, last: None }
+    }
 }
 
 impl DisturbanceObserver {
@@ -116,7 +141,13 @@ impl DisturbanceObserver {
         self.estimate
     }
 
-    /// Folds in the step since the last update (nothing on the first) and returns `delta^`.
+    /// `beta^ = m^ / m^est`: the cascade commands thrust for the mass `m^ / beta^`.
+    pub fn thrust_to_mass(&self) -> f64 {
+        self.thrust_to_mass
+    }
+
+    /// Folds in the step since the last update (nothing on the first) and returns `delta^`;
+    /// then moves `beta^` along the thrust by what `delta^` says (MODEL-hinf-i.md section 4).
     #[inline]
     pub fn update(
         &mut self,
@@ -125,21 +156,41 @@ impl DisturbanceObserver {
         gravity_mps2: f64,
         dt_s: f64,
     ) -> Vector3<f64> {
-        if let Some((v_prev, applied)) = self.last {
-            let measured = (v - v_prev) / dt_s - applied + E3 * gravity_mps2;
+        if let Some((v_prev, phi)) = self.last {
+            let measured = (v - v_prev) / dt_s - phi * self.thrust_to_mass + E3 * gravity_mps2;
             // Exact discretisation of delta^' = L (delta - delta^): stable for every L dt > 0.
             let alpha = observer_rad_s.map(|l| -(-l * dt_s).exp_m1());
             self.estimate += alpha.component_mul(&(measured - self.estimate));
             self.estimate = self.estimate.map(|x| x.clamp(-MAX_ESTIMATE_MPS2, MAX_ESTIMATE_MPS2));
+            self.thrust_to_mass =
+                adapt_thrust_to_mass(self.thrust_to_mass, &phi, &self.estimate, gravity_mps2, dt_s);
         }
         self.estimate
     }
 
-    /// Records the velocity of this update and the specific thrust applied until the next.
+    /// Records the velocity of this update and the nominal specific thrust `(f / m^) R e`
+    /// applied until the next.
     #[inline]
-    pub fn applied(&mut self, v: &Vector3<f64>, specific_thrust: &Vector3<f64>) {
-        self.last = Some((*v, *specific_thrust));
+    pub fn applied(&mut self, v: &Vector3<f64>, nominal_specific_thrust: &Vector3<f64>) {
+        self.last = Some((*v, *nominal_specific_thrust));
     }
+}
+
+/// One forward-Euler step of `beta^' = (k_beta / g^2) phi . delta^` (condition (D4)),
+/// projected to the documented mass range (D3). The dot product is written out so the
+/// batched core can repeat it operation for operation.
+#[inline]
+pub fn adapt_thrust_to_mass(
+    beta: f64,
+    phi: &Vector3<f64>,
+    estimate: &Vector3<f64>,
+    gravity_mps2: f64,
+    dt_s: f64,
+) -> f64 {
+    let along = phi[0] * estimate[0] + phi[1] * estimate[1] + phi[2] * estimate[2];
+    let rate = THRUST_TO_MASS_RAD_S / (gravity_mps2 * gravity_mps2);
+    let [light, heavy] = MASS_FACTOR_RANGE;
+    (beta + dt_s * rate * along).clamp(1.0 / heavy, 1.0 / light)
 }
 
 #[cfg(test)]
@@ -220,16 +271,68 @@ mod tests {
     }
 
     #[test]
-    fn a_constant_disturbance_is_estimated_exactly() {
-        // A vehicle that hovers on thrust that should accelerate it 0.5 m/s^2 upwards: a
-        // constant -0.5 m/s^2 disturbance, integrated at 1 kHz.
+    fn a_constant_disturbance_is_explained_exactly() {
+        // A vehicle that hovers on thrust that should accelerate it 0.5 m/s^2 upwards, pushed
+        // 0.3 m/s^2 sideways: constant disturbances, integrated at 1 kHz. Along the thrust the
+        // disturbance cannot be told from a mass error and goes to the thrust-to-mass estimate;
+        // across it, it stays additive.
         let (dt, l, g) = (1e-3, Vector3::repeat(10.0), 9.81);
         let applied = Vector3::new(0.0, 0.0, g + 0.5);
         let mut obs = DisturbanceObserver::default();
-        for _ in 0..3000 {
-            obs.update(&Vector3::zeros(), &l, g, dt);
-            obs.applied(&Vector3::zeros(), &applied);
+        let mut v = Vector3::zeros();
+        for _ in 0..15_000 {
+            obs.update(&v, &l, g, dt);
+            obs.applied(&v, &applied);
+            v[1] += 0.3 * dt;
         }
-        approx::assert_relative_eq!(obs.estimate(), Vector3::new(0.0, 0.0, -0.5), epsilon = 1e-9);
+        let explained = applied * obs.thrust_to_mass() + obs.estimate() - E3 * g;
+        approx::assert_relative_eq!(explained, Vector3::new(0.0, 0.3, 0.0), epsilon = 1e-9);
+        approx::assert_relative_eq!(obs.thrust_to_mass(), g / (g + 0.5), epsilon = 1e-9);
+    }
+
+    /// Flies the observer alone on a vehicle of `mass_factor` x nominal that applies the
+    /// nominal specific thrust `phi` for `seconds` at 1 kHz; returns it.
+    fn learn(mass_factor: f64, phi: Vector3<f64>, seconds: f64) -> DisturbanceObserver {
+        let (dt, l, g) = (1e-3, Vector3::repeat(20.0), 9.81);
+        let (mut obs, mut v) = (DisturbanceObserver::default(), Vector3::zeros());
+        for _ in 0..(seconds / dt) as usize {
+            obs.update(&v, &l, g, dt);
+            obs.applied(&v, &phi);
+            v += (phi / mass_factor - E3 * g) * dt;
+        }
+        obs
+    }
+
+    #[test]
+    fn a_wrong_mass_is_learnt_as_the_thrust_to_mass_ratio() {
+        // Thrust for 1.1 g, slightly tilted: the vehicle accelerates, the observer only sees
+        // the specific force its model does not explain.
+        let phi = Vector3::new(0.8, -0.5, 1.1 * 9.81);
+        for factor in [0.6, 0.8, 1.0, 1.3, 1.9] {
+            let obs = learn(factor, phi, 15.0);
+            approx::assert_relative_eq!(obs.thrust_to_mass(), 1.0 / factor, epsilon = 1e-6);
+            assert!(obs.estimate().norm() < 1e-6, "x{factor}: {:?}", obs.estimate());
+        }
+    }
+
+    #[test]
+    fn a_mass_outside_the_range_stops_at_its_bound_and_the_rest_stays_additive() {
+        let phi = Vector3::new(0.0, 0.0, 9.81);
+        let [light, heavy] = MASS_FACTOR_RANGE;
+        for (factor, bound) in [(0.3, 1.0 / light), (3.0, 1.0 / heavy)] {
+            let obs = learn(factor, phi, 15.0);
+            assert_eq!(obs.thrust_to_mass(), bound, "x{factor}");
+            // The additive estimate carries what the bound leaves: (1/factor - bound) g.
+            let rest = (1.0 / factor - bound) * 9.81;
+            approx::assert_relative_eq!(obs.estimate(), E3 * rest, epsilon = 1e-6);
+        }
+    }
+
+    #[test]
+    fn the_estimate_learns_at_its_bandwidth_at_hover() {
+        // Linearised: beta~' = -k_beta beta~ at |phi| = g. After 1/k_beta, 1/e of the error is left.
+        let obs = learn(0.8, Vector3::new(0.0, 0.0, 9.81), 1.0 / THRUST_TO_MASS_RAD_S);
+        let left = (1.25 - obs.thrust_to_mass()) / 0.25;
+        assert!((left - (-1.0f64).exp()).abs() < 0.03, "{left}");
     }
 }

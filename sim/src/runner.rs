@@ -59,7 +59,10 @@ impl Fleet {
             let link = &mut self.links[i];
             link.publish(k, sample);
             let target = match agent.role {
-                Role::Follower(g) => Agent::follower_target(&g, link.at(k), &self.holds[i + 1]),
+                Role::Follower(g) => {
+                    let held = link.at(k).map(|l| agent.controller.law.leader_sample(l));
+                    Agent::follower_target(&g, held.as_ref(), &self.holds[i + 1])
+                }
                 Role::Leader => self.holds[i + 1],
             };
             self.outcomes.push(agent.step(k, &target, dt));

@@ -95,6 +95,8 @@ impl<S: Sink> Stepper<S> {
             }
         };
         self.slot.release_before(need);
+        // The law's view of the sample (hinf-i bounds the leader's yaw acceleration), as offline.
+        let got = got.map(|r| Received { sample: f.agent.controller.law.leader_sample(&r.sample), ..r });
         self.leader_age_ms = got.map(|r| ((k - r.step) as f64 * f.dt() * 1e3) as u32);
         let moving =
             got.and_then(|r| transition::follower_target(f.transition.as_ref(), &g, &r.sample, k, f.dt()));
@@ -162,7 +164,8 @@ impl<S: Sink> Stepper<S> {
     /// newest state is stale.
     pub(super) fn realtime_target(&mut self, f: &mut Flight, now: Instant) -> Option<Target> {
         let SimRole::Follower(g) = f.agent.role else { return None };
-        let latest = self.slot.latest();
+        let law = &f.agent.controller.law;
+        let latest = self.slot.latest().map(|r| Received { sample: law.leader_sample(&r.sample), ..r });
         let age = latest.map_or(now.saturating_duration_since(f.since), |r| {
             sample_age(now.saturating_duration_since(r.at), f.now_s(), r.step as f64 * f.dt())
         });

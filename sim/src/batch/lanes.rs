@@ -15,7 +15,7 @@
 use super::LANES;
 use control::cascade::{thrust_and_tilt, Saturation};
 use control::controller::MIN_COMPENSATED_THRUST;
-use control::hinf_i::MAX_ESTIMATE_MPS2;
+use control::hinf_i::{adapt_thrust_to_mass, MAX_ESTIMATE_MPS2};
 use control::Law;
 use nalgebra::Vector3;
 use plant::rotation::wrap_angle;
@@ -311,8 +311,11 @@ pub(crate) struct Ctrl {
     pub hover: L,
     pub integral: L3,
     pub estimate: L3,
+    /// hinf-i's thrust-to-mass estimate `beta^` (1 at the start, as the scalar observer's).
+    pub thrust_to_mass: L,
     pub observed: [bool; LANES],
     pub v_prev: L3,
+    /// hinf-i's nominal specific thrust `(f / m^) R e` applied after `v_prev`.
     pub applied: L3,
 }
 
@@ -448,7 +451,9 @@ impl Slot {
             let (sp, cp) = (out.sin[2][i], out.cos[2][i]);
             let cos_tilt = out.cos[0][i] * out.cos[1][i];
             let demand = Vector3::new(a[0][i], a[1][i], a[2][i]);
-            let tt = thrust_and_tilt(&demand, c.mass[i], c.gravity[i], cos_tilt, sp, cp);
+            // hinf-i's cascade flies the estimated mass, the others the nominal one.
+            let mass = if self.law == LawKind::HinfI { c.mass[i] / c.thrust_to_mass[i] } else { c.mass[i] };
+            let tt = thrust_and_tilt(&demand, mass, c.gravity[i], cos_tilt, sp, cp);
             sat[i] = tt.saturation;
             out.thrust_cmd[i] = tt.thrust_n;
             out.zeta_d[0][i] = tt.phi_d_rad;
@@ -565,9 +570,14 @@ fn observer_update(c: &mut Ctrl, v: &L3) {
         }
         for ax in 0..3 {
             let e3g = if ax == 2 { 1.0 * c.gravity[i] } else { 0.0 * c.gravity[i] };
-            let measured = (v[ax][i] - c.v_prev[ax][i]) / c.dt[i] - c.applied[ax][i] + e3g;
+            let measured =
+                (v[ax][i] - c.v_prev[ax][i]) / c.dt[i] - c.applied[ax][i] * c.thrust_to_mass[i] + e3g;
             let est = c.estimate[ax][i] + c.alpha[ax][i] * (measured - c.estimate[ax][i]);
             c.estimate[ax][i] = est.clamp(-MAX_ESTIMATE_MPS2, MAX_ESTIMATE_MPS2);
         }
+        let lane = |x: &L3| Vector3::new(x[0][i], x[1][i], x[2][i]);
+        let (phi, estimate) = (lane(&c.applied), lane(&c.estimate));
+        c.thrust_to_mass[i] =
+            adapt_thrust_to_mass(c.thrust_to_mass[i], &phi, &estimate, c.gravity[i], c.dt[i]);
     }
 }

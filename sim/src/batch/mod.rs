@@ -23,6 +23,7 @@ use crate::metrics::{MetricsObserver, PerformanceInputs, RunMetrics, Signals};
 use crate::mission::RunSpec;
 use crate::reference::Reference;
 use crate::runner::{Frame, Observer};
+use control::controller::hinf_i_leader_sample;
 use control::formation::follower_target_from;
 use control::{ControlOutput, Controller, Geometry, Law, LeaderSample, Target};
 use lanes::{Ctrl, LawKind, MixerLanes, Outcomes, Plant, Slot, Targets};
@@ -225,6 +226,7 @@ fn slot(agents: &[&Agent]) -> Slot {
         rotor_inertia: lane_fn(|i| model(i).rotor_inertia_kg_m2),
         nominal_mixer: mixer(&|i| model(i).mixer),
         hover: lane_fn(|i| model(i).mass_kg * model(i).gravity_mps2),
+        thrust_to_mass: lane_fn(|_| 1.0),
         ..Ctrl::default()
     };
     let disturbance: Vec<_> = (0..LANES).map(|i| a(i).disturbance.clone()).collect();
@@ -307,11 +309,14 @@ impl Fleet {
         for (f, out) in rest.iter_mut().enumerate() {
             let s = f + 1;
             let t = &mut self.targets[s];
+            let hinf_i = self.slots[s].law == LawKind::HinfI;
             for (i, sample) in samples.iter().enumerate() {
                 let link = &mut self.links[f][i];
                 link.publish(k, *sample);
                 let target = match (&self.geometry[s][i], link.at(k)) {
                     (Some(_), Some(l)) => {
+                        // `control::Law::leader_sample`: hinf-i bounds the yaw acceleration.
+                        let l = &if hinf_i { hinf_i_leader_sample(l) } else { *l };
                         // The held sample is mostly this step's: its heading's trig is known.
                         let trig = if l.psi_rad.to_bits() == sample.psi_rad.to_bits() {
                             self.lead_psi[i]
