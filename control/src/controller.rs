@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 /// (MODEL-hinf-i.md section 7).
 pub const MAX_LEADER_YAW_ACC_RAD_S2: f64 = 0.5;
 
-/// hinf-i's estimate may lower the vertical specific thrust to this fraction of g, no further.
+/// hinf-i's vertical specific thrust demand never goes below this fraction of g.
 pub const MIN_COMPENSATED_THRUST: f64 = 0.3;
 
 /// What a vehicle is asked to track at one instant: position, velocity, acceleration, heading.
@@ -188,13 +188,13 @@ impl Controller {
                     - k.b.component_mul(&k.k).component_mul(&xi)
             }
             Law::HinfI(k) => {
-                let pd = pd(&k.hinf);
-                let mut a = pd - self.observer.update(&x.v, &k.observer_rad_s, g, self.dt_s);
-                // Cancelling a strong upward push would take the thrust to nothing, and with it
-                // the rotors' authority over the attitude: the estimate may lower the vertical
-                // demand to a floor, the feedback alone as far as it asks (as H-infinity).
-                let floor = MIN_COMPENSATED_THRUST * g - g;
-                a[2] = a[2].max(floor.min(pd[2]));
+                let mut a = pd(&k.hinf) - self.observer.update(&x.v, &k.observer_rad_s, g, self.dt_s);
+                // Without thrust the rotors lose their authority over the attitude: cancelling a
+                // strong upward push, or a follower far above its slot asking to fall, would
+                // leave the attitude loop clipping rotors at zero speed, which (their torque
+                // demand making thrust) can hold a light vehicle in a tilt limit cycle. The
+                // vertical demand stays at 0.3 g or more (MODEL-hinf-i.md section 4).
+                a[2] = a[2].max(MIN_COMPENSATED_THRUST * g - g);
                 a
             }
         };

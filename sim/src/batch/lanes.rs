@@ -432,12 +432,10 @@ impl Slot {
             observer_update(c, &self.v);
             for i in 0..LANES {
                 let g = c.gravity[i];
-                let pd_z = a[2][i];
                 for ax in 0..3 {
                     a[ax][i] -= c.estimate[ax][i];
                 }
-                let floor = MIN_COMPENSATED_THRUST * g - g;
-                a[2][i] = a[2][i].max(floor.min(pd_z));
+                a[2][i] = a[2][i].max(MIN_COMPENSATED_THRUST * g - g);
             }
         }
         for i in 0..LANES {
