@@ -5,7 +5,9 @@
 //!   `e2 = v~ + b e1 + k xi`: `a = a_d + (1 - b^2 + k) e1 + (b + c) e2 - b k xi + g e`.
 //!   The protected law integrates an axis only while no limit of the cascade cuts the demand
 //!   the integral would raise (conditional integration); the unprotected law is the paper's.
-//! - hinf-i ([`crate::hinf_i`]): `a = a_d + g e + K_p p~ + K_v v~ - delta^`.
+//! - hinf-i ([`crate::hinf_i`]): `a = a_d + g e + K_p p~ + K_v v~ - delta^`, flown through the
+//!   cascade for the estimated mass `m^ / beta^`; its follower bounds the leader's yaw
+//!   acceleration ([`Law::leader_sample`]).
 //!
 //! All continue through the cascade and attitude law of [`crate::cascade`].
 

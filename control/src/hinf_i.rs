@@ -19,6 +19,11 @@
 //! `V = V_T2 + gamma_T^2 L |eps|^2 / 2` (`eps` the observer's velocity error) bounds the L2 gain
 //! from the disturbance to `z` (with the total command `u_t`) by `sqrt(gamma_T^2 + 1) = gamma`.
 //! Named conditions beyond Theorem 2's: (D1) `gamma > sqrt 2`, (D2) `L > 0`.
+//!
+//! The thrust-to-mass estimate (MODEL-hinf-i.md section 3a): `beta^ ~ m^ / m` moves along the
+//! thrust by what the observer sees, `beta^' = (k_beta / g^2) phi . delta^` with `phi` the
+//! nominal specific thrust, projected to [`MASS_FACTOR_RANGE`] ((D3), (D4)); the cascade
+//! commands thrust for `m^ / beta^`, so a light vehicle is not over-tilted by `m^ / m`.
 
 use crate::gains::{check_positive, GainError, HinfDesign, HinfGains};
 use crate::AttitudeGains;
@@ -39,11 +44,19 @@ pub const MAX_ESTIMATE_MPS2: f64 = 2.0 * 9.81;
 pub const MASS_FACTOR_RANGE: [f64; 2] = [0.5, 2.0];
 
 /// Bandwidth of the thrust-to-mass estimate at hover, `k_beta` in rad/s (condition (D4)): a
-/// 1 s time constant, twenty times slower than the observer (L = 20 rad/s), so a force pulse
-/// of 0.25 s along the thrust moves the estimate by a quarter of its size at most before the
-/// additive estimate takes it over; the campaign's pulses come after 12 s, when a mass error
-/// is learnt to `exp(-12)`.
+/// 1 s time constant, twenty times slower than the observer (L = 20 rad/s), so a 0.25 s force
+/// pulse of `F / m` along the thrust moves the estimate by about `0.25 F / (m g)` only; the
+/// campaign's pulses come after 12 s, when a mass error is learnt to `exp(-12)`.
 pub const THRUST_TO_MASS_RAD_S: f64 = 1.0;
+
+// (D3) and (D4) as far as constants can state them: the range holds the nominal mass and the
+// estimate moves. (That the true mass is inside the range is the vehicle's, not checkable here.)
+const _: () = assert!(
+    THRUST_TO_MASS_RAD_S > 0.0
+        && MASS_FACTOR_RANGE[0] > 0.0
+        && MASS_FACTOR_RANGE[0] <= 1.0
+        && MASS_FACTOR_RANGE[1] >= 1.0
+);
 
 /// The design inputs of hinf-i: Theorem 2's gamma and weights, and the observer bandwidth.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

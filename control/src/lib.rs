@@ -9,7 +9,8 @@
 //! - [`cascade`]: desired specific thrust -> thrust and desired tilt; the attitude law
 //!   (MODEL.md section 4), shared by both controllers.
 //! - [`hinf_i`]: hinf-i, H-infinity with integral action through a disturbance observer:
-//!   its design (Theorem 2 extended, conditions (D1), (D2)) and the observer.
+//!   its design (Theorem 2 extended, conditions (D1), (D2)), the observer and its thrust-to-mass
+//!   estimate (projected to the documented mass range, (D3), (D4)).
 //! - [`controller`]: the H-infinity, IBS (protected against windup or as the paper has it)
 //!   and hinf-i translational laws and the [`Controller`] that runs one of them.
 

@@ -19,7 +19,8 @@ pub enum ControllerKind {
     /// IBS with conditional integration against saturation.
     #[serde(rename = "ibs")]
     Ibs,
-    /// H-infinity with integral action through a disturbance observer (`control::hinf_i`).
+    /// H-infinity with integral action through a disturbance observer and a thrust-to-mass
+    /// estimate (`control::hinf_i`).
     #[serde(rename = "hinf-i")]
     HinfI,
     /// IBS as the paper has it, its integral unprotected against saturation.

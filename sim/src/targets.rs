@@ -143,7 +143,8 @@ pub fn hinf_i_section(results: &[CaseResult], gamma: f64) -> String {
         "hinf-i is H-infinity with integral action through a disturbance observer \
         (`docs/MODEL-hinf-i.md`): the tracking gains are Theorem 2's for gamma_T = sqrt(gamma^2 \
         - 1), the observer low-passes the specific force the vehicle's own applied thrust does \
-        not explain. Ties are within 1 mm.\n\n",
+        not explain, and a thrust-to-mass estimate projected to 0.5-2 x the nominal mass flies \
+        the cascade for the mass it learns. Ties are within 1 mm.\n\n",
     );
     s.push_str(&steady.line(&format!("Steady error under model error below {} mm", STEADY_LIMIT_M * 1e3)));
     s.push_str(&recovery.line("Pulse recovery within 10 % of H-infinity's"));
