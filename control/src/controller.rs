@@ -12,7 +12,7 @@
 //! All continue through the cascade and attitude law of [`crate::cascade`].
 
 use crate::cascade::{attitude_error, attitude_torque, thrust_and_tilt};
-use crate::hinf_i::{DisturbanceObserver, HinfIGains};
+use crate::hinf_i::{torque_within_rotors, DisturbanceObserver, HinfIGains};
 use crate::{AttitudeGains, HinfGains, IbsGains, LeaderSample};
 use nalgebra::Vector3;
 use plant::{Command, EulerTrig, State, VehicleParams};
@@ -178,6 +178,8 @@ impl Controller {
         let v_err = target.v - x.v;
         let g = self.model.gravity_mps2;
         let pd = |k: &HinfGains| target.a + k.k_p.component_mul(&p_err) + k.k_v.component_mul(&v_err);
+        // hinf-i: whether the thrust floor raised the vertical demand at this update.
+        let mut floored = false;
         let mut a = match &self.law {
             Law::Hinf(k) => pd(k),
             Law::Ibs(k) | Law::IbsUnprotected(k) => {
@@ -196,7 +198,9 @@ impl Controller {
                 // leave the attitude loop clipping rotors at zero speed, which (their torque
                 // demand making thrust) can hold a light vehicle in a tilt limit cycle. The
                 // vertical demand stays at 0.3 g or more (MODEL-hinf-i.md section 4).
-                a[2] = a[2].max(MIN_COMPENSATED_THRUST * g - g);
+                let floor = MIN_COMPENSATED_THRUST * g - g;
+                floored = a[2] < floor;
+                a[2] = a[2].max(floor);
                 a
             }
         };
@@ -216,6 +220,18 @@ impl Controller {
         let zeta_err = attitude_error(&zeta_d, &x.zeta);
         let torque_nm =
             attitude_torque(&self.attitude, &zeta_err, &x.eta, omega_r_rad_s, self.model.rotor_inertia_kg_m2);
+        // While the floor holds hinf-i's thrust up, it asks its rotors for no torque they cannot
+        // make at that thrust: a rotor clipped at zero speed would make thrust nobody asked for
+        // and lift a light vehicle away (MODEL-hinf-i.md section 4). Above the floor a brief
+        // clip costs less than the lost attitude authority (the leader-only pulses recover
+        // 0.5 s later with the limit always on), so the command stays as the law asks.
+        let torque_nm = match &self.law {
+            Law::HinfI(_) if floored => {
+                let p = &self.model.mixer;
+                torque_within_rotors(tt.thrust_n, &torque_nm, p.kf_n_s2, p.kd_nm_s2, p.arm_m * p.kf_n_s2)
+            }
+            _ => torque_nm,
+        };
         match &self.law {
             Law::Hinf(_) => {}
             // Forward Euler: xi_{k+1} = xi_k + dt e1_k, used from the next update on. The

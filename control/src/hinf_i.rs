@@ -206,6 +206,27 @@ pub fn adapt_thrust_to_mass(
     (beta + dt_s * rate * along).clamp(1.0 / heavy, 1.0 / light)
 }
 
+/// hinf-i's torque command scaled (direction kept) so that the nominal mixer (`plant::mix`)
+/// gives no rotor less than zero speed at `thrust_n`. A clipped rotor turns an unrealisable
+/// torque demand into thrust nobody asked for: on a light vehicle with its tilt saturated that
+/// thrust lifted it away from its slot (MODEL-hinf-i.md section 7). `kf`, `kd` and `lkf =
+/// arm kf` are the nominal rotor's; a non-finite torque passes unchanged (the fault path).
+#[inline]
+pub fn torque_within_rotors(
+    thrust_n: f64,
+    torque_nm: &Vector3<f64>,
+    kf: f64,
+    kd: f64,
+    lkf: f64,
+) -> Vector3<f64> {
+    let quarter = 0.25 * (thrust_n / kf);
+    let (a, b, c) = (torque_nm[0] / lkf, torque_nm[1] / lkf, torque_nm[2] / kd);
+    // Rotor i's squared speed is `quarter + share[i]` (plant::mix): the torque's share of it.
+    let share = [-0.25 * c - 0.5 * b, 0.25 * c - 0.5 * a, -0.25 * c + 0.5 * b, 0.25 * c + 0.5 * a];
+    let scale = share.iter().filter(|q| **q < 0.0).fold(1.0f64, |k, q| k.min(quarter / -q));
+    torque_nm * scale
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -347,5 +368,23 @@ mod tests {
         let obs = learn(0.8, Vector3::new(0.0, 0.0, 9.81), 1.0 / THRUST_TO_MASS_RAD_S);
         let left = (1.25 - obs.thrust_to_mass()) / 0.25;
         assert!((left - (-1.0f64).exp()).abs() < 0.03, "{left}");
+    }
+    #[test]
+    fn the_torque_is_scaled_to_what_the_rotors_can_make_at_the_thrust() {
+        let p = plant::VehicleParams::TABLE_I;
+        let (kf, kd, lkf) = (p.kf_n_s2, p.kd_nm_s2, p.arm_m * p.kf_n_s2);
+        let small = Vector3::new(0.01, -0.02, 0.001);
+        assert_eq!(torque_within_rotors(4.905, &small, kf, kd, lkf), small, "within authority: as asked");
+        let large = Vector3::new(0.5, -0.3, 0.05);
+        let limited = torque_within_rotors(1.0, &large, kf, kd, lkf);
+        approx::assert_relative_eq!(limited.normalize(), large.normalize(), epsilon = 1e-12);
+        assert!(limited.norm() < large.norm());
+        // The mixer now gives what was asked: thrust and torque, one rotor at zero speed.
+        let got = plant::mix(&plant::Command { thrust_n: 1.0, torque_nm: limited }, &p);
+        approx::assert_relative_eq!(got.thrust_n, 1.0, epsilon = 1e-9);
+        approx::assert_relative_eq!(got.torque_nm, limited, epsilon = 1e-9);
+        assert!(got.rotor_rad_s.iter().any(|w| *w < 1e-3), "{:?}", got.rotor_rad_s);
+        let nan = Vector3::new(f64::NAN, 0.0, 0.0);
+        assert!(torque_within_rotors(1.0, &nan, kf, kd, lkf)[0].is_nan(), "the fault path sees it");
     }
 }

@@ -68,16 +68,15 @@ fn a_light_or_heavy_vehicle_flies_the_paths_without_offset() {
 }
 
 /// Measured (leader / follower RMSE after the transient): path1 17.1 / 19.5 mm at 0.6 down to
-/// 7.4 / 10.8 mm at 1.4; path2 13.6 / 23.6 mm at 0.65 down to 7.4 / 19.5 mm at 1.4. Before the
+/// 7.4 / 10.8 mm at 1.4; path2 15.0 / 25.3 mm at 0.6 down to 7.4 / 19.5 mm at 1.4. Before the
 /// thrust-to-mass estimate and the yaw bound both vehicles diverged at 0.6 on both paths and
-/// the follower at the world's own mass (path1: 3590 m). Path2 at 0.6 is still a miss: its
-/// follower, starting 2 m and 0.52 rad off its slot under this world's attitude disturbance,
-/// saturates its tilt, clips rotors and climbs away (8.0 m RMSE; MODEL-hinf-i.md section 7).
+/// the follower at the world's own mass (path1: 3590 m); before the torque limit at the floor
+/// path2's follower at 0.6, starting 2 m and 0.52 rad off its slot under this world's attitude
+/// disturbance, clipped rotors with its tilt saturated and climbed away (8.0 m RMSE).
 #[test]
 fn the_campaigns_worst_world_stays_within_a_few_centimetres_from_0_6_to_1_4_mass() {
-    for (scenario, lightest) in [("path1", 0.6), ("path2", 0.65)] {
-        let masses = MASSES.into_iter().chain([0.65]).filter(|m| *m >= lightest).map(Some);
-        for m in std::iter::once(None).chain(masses) {
+    for scenario in ["path1", "path2"] {
+        for m in std::iter::once(None).chain(MASSES.into_iter().chain([0.65]).map(Some)) {
             let (leader, follower) = errors(&evaluate(&campaign_world(scenario, WORST_WORLD, m), &mut []));
             assert!(leader < 0.02, "{scenario} x{m:?}: leader {leader} m");
             assert!(follower < 0.03, "{scenario} x{m:?}: follower {follower} m");
@@ -85,8 +84,8 @@ fn the_campaigns_worst_world_stays_within_a_few_centimetres_from_0_6_to_1_4_mass
     }
 }
 
-/// The bounded yaw feedforward, the thrust-to-mass estimate and the thrust floor in the batched
-/// core: world 165 at 0.6 (where path2's follower still fails), 1.0 and 1.4 x nominal mass on
+/// The bounded yaw feedforward, the thrust-to-mass estimate, the thrust floor and the torque
+/// limit at the floor in the batched core: world 165 at 0.6, 1.0 and 1.4 x nominal mass on
 /// path2 in one block, and a clean light path1, equal to the scalar runner to the bit.
 #[test]
 fn the_batched_core_flies_the_light_worlds_as_the_scalar_runner() {

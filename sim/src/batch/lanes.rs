@@ -15,7 +15,7 @@
 use super::LANES;
 use control::cascade::{thrust_and_tilt, Saturation};
 use control::controller::MIN_COMPENSATED_THRUST;
-use control::hinf_i::{adapt_thrust_to_mass, MAX_ESTIMATE_MPS2};
+use control::hinf_i::{adapt_thrust_to_mass, torque_within_rotors, MAX_ESTIMATE_MPS2};
 use control::Law;
 use nalgebra::Vector3;
 use plant::rotation::wrap_angle;
@@ -313,6 +313,8 @@ pub(crate) struct Ctrl {
     pub estimate: L3,
     /// hinf-i's thrust-to-mass estimate `beta^` (1 at the start, as the scalar observer's).
     pub thrust_to_mass: L,
+    /// hinf-i: the thrust floor raised the vertical demand at this step.
+    pub floored: [bool; LANES],
     pub observed: [bool; LANES],
     pub v_prev: L3,
     /// hinf-i's nominal specific thrust `(f / m^) R e` applied after `v_prev`.
@@ -435,7 +437,9 @@ impl Slot {
                 for ax in 0..3 {
                     a[ax][i] -= c.estimate[ax][i];
                 }
-                a[2][i] = a[2][i].max(MIN_COMPENSATED_THRUST * g - g);
+                let floor = MIN_COMPENSATED_THRUST * g - g;
+                c.floored[i] = a[2][i] < floor;
+                a[2][i] = a[2][i].max(floor);
             }
         }
         for i in 0..LANES {
@@ -492,6 +496,15 @@ impl Slot {
                 }
             }
             LawKind::HinfI => {
+                let m = &c.nominal_mixer;
+                for i in (0..LANES).filter(|&i| c.floored[i]) {
+                    let asked =
+                        Vector3::new(out.torque_cmd[0][i], out.torque_cmd[1][i], out.torque_cmd[2][i]);
+                    let t = torque_within_rotors(out.thrust_cmd[i], &asked, m.kf[i], m.kd[i], m.lkf[i]);
+                    for ax in 0..3 {
+                        out.torque_cmd[ax][i] = t[ax];
+                    }
+                }
                 let rotors = mix(&out.thrust_cmd, &out.torque_cmd, &c.nominal_mixer);
                 for i in 0..LANES {
                     let (s, co) = ([out.sin[0][i], out.sin[1][i]], [out.cos[0][i], out.cos[1][i]]);
