@@ -22,7 +22,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
-use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
+use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender, TryRecvError};
 use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -37,6 +37,13 @@ use crate::offline::Failure;
 
 /// Bytes of samples (key, payload and bookkeeping) waiting for the writer at most.
 pub const MAX_QUEUED_BYTES: usize = 64 << 20;
+
+/// Once the queue is empty, the writer lets samples gather this long before it waits on the
+/// queue again: a writer blocked on the queue is woken (a futex call on each side and a
+/// context switch) by every sample, and at 100 agents x 100 Hz those wake-ups cost more CPU
+/// than compressing the file. Receipt times are stamped in the callback, so batching only
+/// delays the write.
+const GATHER: Duration = Duration::from_millis(10);
 
 /// What a queued sample counts against [`MAX_QUEUED_BYTES`].
 fn queued_bytes(key: &str, payload: &[u8]) -> usize {
@@ -145,33 +152,51 @@ fn write_loop(
 ) -> anyhow::Result<Written> {
     let mut stop_at: Option<Instant> = None;
     let mut last_ns = 0u64;
-    loop {
+    'gather: loop {
         let wait =
             stop_at.map_or(Duration::from_millis(200), |t| t.saturating_duration_since(Instant::now()));
-        match items.recv_timeout(wait) {
-            Ok(Item::Sample { key, payload, receipt_ns }) => {
-                queued.fetch_sub(queued_bytes(&key, &payload), Ordering::Relaxed);
-                // Parsed only to select a mission (the decoder parses the key itself).
-                let parsed = selected.and_then(|_| key.parse::<Key>().ok());
-                if let (Some(Selected::Next), Some(k)) = (selected, parsed.as_ref()) {
-                    selected = created(k, &payload).map(Selected::Number).or(selected);
-                }
-                if let (Some(Selected::Number(m)), Some(k)) = (selected, parsed.as_ref()) {
-                    if mission_of(k, &payload).is_some_and(|of| of != m) {
-                        continue;
+        let mut next = items.recv_timeout(wait);
+        let mut handled = false;
+        // Everything queued meanwhile, then a pause (GATHER) before waiting again.
+        loop {
+            match next {
+                Ok(Item::Sample { key, payload, receipt_ns }) => {
+                    handled = true;
+                    queued.fetch_sub(queued_bytes(&key, &payload), Ordering::Relaxed);
+                    // Parsed only to select a mission (the decoder parses the key itself).
+                    let parsed = selected.and_then(|_| key.parse::<Key>().ok());
+                    if let (Some(Selected::Next), Some(k)) = (selected, parsed.as_ref()) {
+                        selected = created(k, &payload).map(Selected::Number).or(selected);
                     }
-                    if stop_at.is_none() && ends(k, &payload, m) {
-                        stop_at = Some(Instant::now() + linger);
+                    let mut keep = true;
+                    if let (Some(Selected::Number(m)), Some(k)) = (selected, parsed.as_ref()) {
+                        keep = !mission_of(k, &payload).is_some_and(|of| of != m);
+                        if keep && stop_at.is_none() && ends(k, &payload, m) {
+                            stop_at = Some(Instant::now() + linger);
+                        }
+                    }
+                    if keep {
+                        last_ns = last_ns.max(receipt_ns);
+                        recorder.sample(&key, &payload, last_ns).context("writing the recording")?;
                     }
                 }
-                last_ns = last_ns.max(receipt_ns);
-                recorder.sample(&key, &payload, last_ns).context("writing the recording")?;
+                Ok(Item::Stop) | Err(RecvTimeoutError::Disconnected) => break 'gather,
+                Err(RecvTimeoutError::Timeout) => break,
             }
-            Ok(Item::Stop) | Err(RecvTimeoutError::Disconnected) => break,
-            Err(RecvTimeoutError::Timeout) => {}
+            if stop_at.is_some_and(|t| Instant::now() >= t) {
+                break 'gather;
+            }
+            match items.try_recv() {
+                Ok(item) => next = Ok(item),
+                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Disconnected) => break 'gather,
+            }
         }
         if stop_at.is_some_and(|t| Instant::now() >= t) {
             break;
+        }
+        if handled {
+            std::thread::sleep(GATHER);
         }
     }
     let counts = recorder.decoder().decode_counts().total();
