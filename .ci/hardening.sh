@@ -68,7 +68,7 @@ echo "web on http://$addr, zenoh on tcp/127.0.0.1:$zport, prefix $prefix"
 log "schemathesis: st run --checks all"
 # schemathesis.toml (repository root) documents the one exception to the default checks.
 status=0
-"$VENV/bin/st" run "http://$addr/api/openapi.json" --checks all --workers 1 --exclude-path-regex '/telemetry$' \
+"$VENV/bin/st" run "http://$addr/api/openapi.json" --checks all --workers 1 --exclude-path-regex '/(telemetry|progress)$' \
   --max-time "$ST_SECONDS" --request-timeout 10 --suppress-health-check all \
   --report junit --report-dir "$work/st-report" || status=$?
 for name in coordinator web; do

@@ -1,7 +1,8 @@
 //! End to end in a real headless browser: real `coordinator` and `agent` processes (the
 //! runtime harness) and the real `web` process; Chromium opens the dashboard, starts a mission
 //! from the form, sees telemetry move on the page, reforms, presses the red E-STOP (every
-//! agent's failsafe mode shows landing) and stops the mission. The screenshot is saved to
+//! agent's failsafe mode shows landing), stops the mission and runs a small campaign from the
+//! campaign panel (its CDF drawn on the page). The screenshot is saved to
 //! `target/artifacts/dashboard.png`. Needs Debian's `chromium` (`.ci/deps-web.sh`).
 
 #[path = "../src/web.rs"]
@@ -204,6 +205,21 @@ async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
         )
         .await,
         "the page did not see the abort"
+    );
+
+    // The campaign panel: its default small campaign runs, and the served CDF is drawn inline
+    // with one table row per controller.
+    b.eval("document.getElementById('campaign-start').click(), true").await;
+    assert!(
+        b.wait_for(
+            "document.body.dataset.campaignShown && document.querySelector('#campaign-cdf svg') !== null \
+            && document.querySelectorAll('#campaign-table tbody tr').length === 2",
+            Duration::from_secs(60)
+        )
+        .await,
+        "the campaign's CDF is not on the page: {} / {}",
+        b.eval("document.getElementById('campaign-state').textContent").await,
+        b.eval("document.getElementById('campaign-msg').textContent").await
     );
     b.close().await;
 }

@@ -133,6 +133,12 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
         paths,
         [
             "/api/agents",
+            "/api/campaigns",
+            "/api/campaigns/{id}",
+            "/api/campaigns/{id}/CAMPAIGN.md",
+            "/api/campaigns/{id}/figures/{name}",
+            "/api/campaigns/{id}/progress",
+            "/api/campaigns/{id}/samples.csv",
             "/api/estop",
             "/api/missions",
             "/api/missions/{id}",

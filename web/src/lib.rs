@@ -17,6 +17,8 @@
 //!   [`telemetry::state`] is its plain-data core, [`telemetry::frame`] the JSON frames.
 //! - [`ws`]: the WebSocket streams (per-client rate, drop counting).
 //! - [`registry`]: missions started here and their `Idempotency-Key`s.
+//! - [`campaigns`]: robustness campaigns started here (`sim::campaign` on a thread of their
+//!   own, [`campaigns::job`]), their progress and results; served by [`api::campaigns`].
 //! - [`report`]: metrics and SVG figures of a finished mission.
 //! - [`dashboard`]: the embedded page (`static/`).
 //! - [`tap`]: every sample under the prefix, raw, into bounded queues (recorder, live feed).
@@ -32,6 +34,7 @@
 pub mod api;
 pub mod auth;
 pub mod bus;
+pub mod campaigns;
 pub mod client;
 pub mod dashboard;
 pub mod error;

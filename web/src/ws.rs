@@ -7,6 +7,10 @@
 //! honour the client's rate are merged (their events are carried by the next frame sent);
 //! frames lost because the client is too slow to take them are counted in `dropped`. A slow
 //! client only ever delays itself.
+//!
+//! `GET /api/campaigns/{id}/progress` streams a campaign's [`CampaignProgress`] instead: the
+//! latest value of its `watch` channel whenever it changes (intermediate values a slow client
+//! missed are skipped, never queued), then the final `done` or `failed` message and a close.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -17,8 +21,11 @@ use axum::extract::{Path, RawQuery, State};
 use axum::http::HeaderMap;
 use axum::response::Response;
 use tokio::sync::broadcast::{self, error::RecvError};
+use tokio::sync::watch;
 use tokio::time::Instant;
 
+use crate::api::campaign_body::{CampaignProgress, CampaignState};
+use crate::api::campaigns::campaign_id;
 use crate::api::missions::mission_id;
 use crate::api::AppState;
 use crate::auth::{TelemetryAuthorized, TELEMETRY_PROTOCOL};
@@ -133,6 +140,18 @@ pub async fn one_mission(
         .on_upgrade(move |socket| client(socket, rx, Some(id), min_interval)))
 }
 
+/// Sends `value` as a JSON text message; false when the client is gone (or, a bug, the value
+/// does not serialise: logged).
+async fn send_json(socket: &mut WebSocket, value: &impl serde::Serialize) -> bool {
+    match serde_json::to_string(value) {
+        Ok(text) => socket.send(Message::Text(text.into())).await.is_ok(),
+        Err(e) => {
+            tracing::error!(error = %e, "a WebSocket message did not serialise");
+            false
+        }
+    }
+}
+
 /// One client's loop; ends when the client goes away or the telemetry stops.
 async fn client(
     mut socket: WebSocket,
@@ -185,20 +204,64 @@ async fn client(
             agents: &frame.agents,
             events: &events,
         };
-        let text = match serde_json::to_string(&out) {
-            Ok(t) => t,
-            Err(e) => {
-                tracing::error!(error = %e, "telemetry frame did not serialise");
-                break;
-            }
-        };
-        if socket.send(Message::Text(text.into())).await.is_err() {
+        if !send_json(&mut socket, &out).await {
             break;
         }
         events.clear();
         pending = None;
         next_send = Instant::now() + min_interval;
     }
+}
+
+/// Progress of one campaign.
+#[utoipa::path(get, path = "/api/campaigns/{id}/progress", tag = "campaigns",
+    params(("id" = u64, Path, description = "Campaign number")),
+    responses(
+        (status = 101, description = "WebSocket of JSON CampaignProgress messages: the current one at once, then the latest \
+        on every change, the last with state done or failed, then a close"),
+        (status = 400, description = "Not a WebSocket upgrade, or not a campaign number",
+            body = crate::error::Problem, content_type = "application/problem+json"),
+        (status = 404, body = crate::error::Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn campaign_progress(
+    _auth: TelemetryAuthorized,
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
+) -> Result<Response, AppError> {
+    let id = campaign_id(&id)?;
+    let ws = upgrade(&headers, ws)?;
+    let rx =
+        app.campaigns.progress(id).ok_or_else(|| AppError::NotFound(format!("campaign {id} not found")))?;
+    Ok(ws.protocols([TELEMETRY_PROTOCOL]).on_upgrade(move |socket| progress_client(socket, rx)))
+}
+
+/// One progress client: ends after the final message, or when the client goes away.
+async fn progress_client(mut socket: WebSocket, mut rx: watch::Receiver<CampaignProgress>) {
+    loop {
+        let progress = rx.borrow_and_update().clone();
+        if !send_json(&mut socket, &progress).await {
+            return;
+        }
+        if progress.state != CampaignState::Running {
+            break;
+        }
+        tokio::select! {
+            changed = rx.changed() => {
+                // The flying thread always sends its final state before it lets go of the
+                // channel: what it left is sent once more, and the stream ends.
+                if changed.is_err() && rx.borrow().state == CampaignState::Running {
+                    break;
+                }
+            }
+            incoming = socket.recv() => match incoming {
+                None | Some(Err(_) | Ok(Message::Close(_))) => return,
+                Some(Ok(_)) => {}
+            },
+        }
+    }
+    let _ = socket.send(Message::Close(None)).await;
 }
 
 #[cfg(test)]

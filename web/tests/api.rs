@@ -325,6 +325,13 @@ async fn the_openapi_document_matches_the_routes() {
     documented.sort();
     let mut expected: Vec<(String, String)> = [
         ("GET", "/api/agents"),
+        ("GET", "/api/campaigns"),
+        ("POST", "/api/campaigns"),
+        ("GET", "/api/campaigns/{id}"),
+        ("GET", "/api/campaigns/{id}/CAMPAIGN.md"),
+        ("GET", "/api/campaigns/{id}/figures/{name}"),
+        ("GET", "/api/campaigns/{id}/progress"),
+        ("GET", "/api/campaigns/{id}/samples.csv"),
         ("POST", "/api/estop"),
         ("GET", "/api/missions"),
         ("POST", "/api/missions"),
@@ -346,12 +353,19 @@ async fn the_openapi_document_matches_the_routes() {
     // Every documented operation is served (none falls through to the 404 fallback or 405).
     call(&t.app, post("/api/missions", "{}")).await;
     for (method, path) in &documented {
-        let uri = path.replace("{id}", "1");
+        let uri = path.replace("{id}", "1").replace("{name}", "cdf.svg");
+        // `{}` would start a default campaign (1000 samples of 160 s flights): one refused
+        // by validation shows the route is served just as well.
+        let body = if (method.as_str(), uri.as_str()) == ("POST", "/api/campaigns") {
+            r#"{"samples":0}"#
+        } else {
+            "{}"
+        };
         let req = Request::builder()
             .method(method.as_str())
             .uri(&uri)
             .header("content-type", "application/json")
-            .body(Body::from("{}"))
+            .body(Body::from(body))
             .unwrap();
         let (s, _, p) = call(&t.app, req).await;
         assert!(

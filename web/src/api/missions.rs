@@ -35,7 +35,7 @@ pub fn mission_id(raw: &str) -> Result<u64, AppError> {
 }
 
 /// The body, or a problem document: 413 beyond [`super::MAX_BODY_BYTES`], else 400.
-fn body_bytes(body: Result<Bytes, BytesRejection>) -> Result<Bytes, AppError> {
+pub(crate) fn body_bytes(body: Result<Bytes, BytesRejection>) -> Result<Bytes, AppError> {
     body.map_err(|r| match r.status() {
         StatusCode::PAYLOAD_TOO_LARGE => AppError::TooLarge(super::MAX_BODY_BYTES),
         _ => AppError::Malformed { field: "body".into(), reason: r.body_text() },

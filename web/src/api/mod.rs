@@ -2,6 +2,9 @@
 //! mutating endpoints, CORS, and the problem-document fallback.
 
 pub mod body;
+pub mod campaign_body;
+pub mod campaign_schema;
+pub mod campaigns;
 pub mod catalog;
 pub mod estop;
 pub mod history;
@@ -48,6 +51,8 @@ pub struct Shared {
     /// Serialises mission creation, so that two retries with one `Idempotency-Key` cannot both
     /// start a mission. A tokio lock, because it is held across the coordinator round trip.
     pub create_lock: tokio::sync::Mutex<()>,
+    /// Robustness campaigns started here, their progress and results.
+    pub campaigns: crate::campaigns::Campaigns,
     pub extras: Extras,
 }
 
@@ -92,6 +97,7 @@ impl AppState {
             token,
             cors_origins,
             create_lock: tokio::sync::Mutex::new(()),
+            campaigns: crate::campaigns::Campaigns::default(),
             extras,
         }))
     }
@@ -131,9 +137,9 @@ impl Modify for SecurityAddon {
 #[derive(OpenApi)]
 #[openapi(
     info(title = "swarm web API", description = "Start and control formation-flight missions, read the roster and reports, stream \
-        telemetry. Errors are application/problem+json documents naming the field."),
+        telemetry, run robustness campaigns. Errors are application/problem+json documents naming the field."),
     modifiers(&SecurityAddon),
-    tags((name = "missions"), (name = "agents"), (name = "telemetry"))
+    tags((name = "missions"), (name = "agents"), (name = "telemetry"), (name = "campaigns"))
 )]
 struct ApiDoc;
 
@@ -152,6 +158,12 @@ pub fn api_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .routes(routes!(catalog::scenarios))
         .routes(routes!(ws::all_missions))
         .routes(routes!(ws::one_mission))
+        .routes(routes!(campaigns::list, campaigns::create))
+        .routes(routes!(campaigns::get_one))
+        .routes(routes!(campaigns::samples_csv))
+        .routes(routes!(campaigns::markdown))
+        .routes(routes!(campaigns::figure))
+        .routes(routes!(ws::campaign_progress))
         .split_for_parts()
 }
 

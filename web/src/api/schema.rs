@@ -158,6 +158,10 @@ pub fn annotate(doc: &mut Value) -> Vec<String> {
         }
         None => missing.push("FormationChangeBody".into()),
     }
+    match doc.pointer_mut("/components/schemas/CampaignBody") {
+        Some(body) => *body = super::campaign_schema::body(),
+        None => missing.push("CampaignBody".into()),
+    }
     match doc.pointer_mut("/components/schemas/AxesBody") {
         Some(axes) => {
             *axes = json!({
@@ -199,7 +203,10 @@ pub fn annotate(doc: &mut Value) -> Vec<String> {
             if let Some(key) = parameter(op, "Idempotency-Key") {
                 merge(key, &json!({ "minLength": 1, "maxLength": 255, "pattern": "^[!-~]([ -~]*[!-~])?$" }));
             }
-            if path.ends_with("/telemetry") {
+            if let Some(name) = parameter(op, "name") {
+                merge(name, &json!({ "pattern": "^(cdf|sensitivity|vs_[a-z0-9_]+)\\.svg$" }));
+            }
+            if path.ends_with("/telemetry") || path.ends_with("/progress") {
                 upgrade_headers(op);
             }
             if op.contains_key("requestBody") {
@@ -239,6 +246,26 @@ mod tests {
         for status in ["201", "400", "401", "409", "413", "422", "500", "503"] {
             assert!(create.get(status).is_some(), "POST /api/missions documents {status}");
         }
+        let campaign = "/components/schemas/CampaignBody/properties";
+        assert_eq!(at(&format!("{campaign}/samples/oneOf/1/maximum")), json!(crate::campaigns::MAX_SAMPLES));
+        assert_eq!(
+            at(&format!("{campaign}/params/properties/mass_factor/oneOf/3/properties/fixed/minimum")),
+            json!(0.2)
+        );
+        assert_eq!(
+            at(&format!("{campaign}/mission/properties/followers/oneOf/1/maximum")),
+            json!(MAX_FOLLOWERS)
+        );
+        let start = at("/paths/~1api~1campaigns/post/responses");
+        for status in ["202", "400", "401", "409", "413", "422", "500"] {
+            assert!(start.get(status).is_some(), "POST /api/campaigns documents {status}");
+        }
+        assert_eq!(start["413"]["description"], "The body is longer than 65536 bytes");
+        let progress = at("/paths/~1api~1campaigns~1{id}~1progress/get/parameters");
+        assert!(
+            progress.as_array().into_iter().flatten().any(|p| p["name"] == "Sec-WebSocket-Key"),
+            "{progress}"
+        );
         let history = at("/paths/~1api~1missions~1{id}~1history/get/parameters");
         let points = history.as_array().into_iter().flatten().find(|p| p["name"] == "max_points");
         assert_eq!(
