@@ -2,8 +2,8 @@
 //! runtime harness) and the real `web` process; Chromium opens the dashboard, starts a mission
 //! from the form, sees telemetry move on the page, reforms, presses the red E-STOP (every
 //! agent's failsafe mode shows landing), stops the mission and runs a small campaign from the
-//! campaign panel (its CDF drawn on the page). The screenshot is saved to
-//! `target/artifacts/dashboard.png`. Needs Debian's `chromium` (`.ci/deps-web.sh`).
+//! campaign panel (its CDF drawn on the page). The screenshots are saved to
+//! `target/artifacts/dashboard.png` and `dashboard-campaign.png`. Needs Debian's `chromium` (`.ci/deps-web.sh`).
 
 #[path = "../src/web.rs"]
 mod web_harness;
@@ -221,5 +221,7 @@ async fn the_dashboard_starts_a_mission_and_shows_it_flying() {
         b.eval("document.getElementById('campaign-state').textContent").await,
         b.eval("document.getElementById('campaign-msg').textContent").await
     );
+    b.eval("document.getElementById('campaign-card').scrollIntoView(), true").await;
+    b.screenshot(&root().join("target/artifacts/dashboard-campaign.png")).await;
     b.close().await;
 }

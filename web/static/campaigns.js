@@ -84,4 +84,19 @@ async function startCampaign(ev) {
   followCampaign(r.data.id);
 }
 
+// With a token the files must carry it: a plain link cannot set Authorization.
+async function downloadWithToken(ev) {
+  if (!$("token").value.trim()) return;
+  ev.preventDefault();
+  const link = ev.currentTarget;
+  const res = await fetch(link.getAttribute("href"), { headers: headers(false) });
+  if (!res.ok) { campaignStatus(`${res.status} ${await res.text()}`, true); return; }
+  const url = URL.createObjectURL(await res.blob());
+  const name = link.getAttribute("href").split("/").pop();
+  Object.assign(document.createElement("a"), { href: url, download: `campaign-${campaign.id}-${name}` }).click();
+  setTimeout(() => URL.revokeObjectURL(url), 10000);
+}
+
 $("campaign-form").addEventListener("submit", startCampaign);
+$("campaign-csv").addEventListener("click", downloadWithToken);
+$("campaign-md").addEventListener("click", downloadWithToken);
