@@ -98,3 +98,30 @@ fn outputs(
         markdown: read("CAMPAIGN.md")?,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sim::campaign::CampaignConfig;
+    use std::cell::RefCell;
+
+    #[test]
+    fn progress_comes_every_few_samples_and_the_pieces_add_up_to_the_cli_file() {
+        let text = "samples = 70\nseed = 3\ncontrollers = [\"hinf\", \"ibs\"]\n[mission]\nduration_s = 0.5\n\
+            [params]\nmass_factor = { uniform = [0.8, 1.2] }\ndelay_steps = { uniform = [0, 5] }\n";
+        let c = CampaignConfig::from_toml(text).expect("parses").validate().expect("valid");
+        let base = std::env::temp_dir().join(format!("web-campaign-job-{}", std::process::id()));
+        let seen = RefCell::new(Vec::new());
+        let results =
+            outputs(&c, &base.join("web"), 1, 2, &|done| seen.borrow_mut().push(done)).expect("flies");
+        assert_eq!(seen.into_inner(), [32, 64, 70]);
+        run::run_local(&c, &base.join("cli"), "cli", 1, &mut |_, _, _| {}).expect("flies");
+        let cli = std::fs::read_to_string(base.join("cli/samples.csv")).expect("written");
+        std::fs::remove_dir_all(&base).expect("removed");
+        assert_eq!(
+            results.csv, cli,
+            "flown in pieces of 32 on two threads, the same bytes as one chunk on one"
+        );
+        assert_eq!(results.summary.samples, 70);
+    }
+}
