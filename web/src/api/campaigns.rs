@@ -111,9 +111,10 @@ pub fn campaign(bytes: &[u8]) -> Result<Campaign, AppError> {
         (status = 409, description = "A campaign is already running (one at a time)", body = Problem,
             content_type = "application/problem+json"),
         (status = 413, description = "The body is longer than 65536 bytes", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "A value out of its documented range, or a rule tying fields together: a distribution \
-            drawing outside its parameter's range (a pulse onset beyond the mission's duration), gains that fail at a \
-            distribution's bound, more than 1e10 agent-steps of work (samples x controllers x vehicles x duration_s / dt_s)",
+        (status = 422, description = "A value out of its documented range, or a rule tying fields together: a uniform's lo \
+            above its hi or a normal's mean outside [min, max], a pulse onset beyond the mission's duration, gusts.period_s \
+            below dt_s, a duration shorter than one step, gains that fail at a distribution's bound, more than 1e10 \
+            agent-steps of work (samples x controllers x vehicles x duration_s / dt_s)",
             body = Problem, content_type = "application/problem+json"),
     ),
     security((), ("bearer" = [])))]

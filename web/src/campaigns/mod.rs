@@ -6,8 +6,9 @@
 //!
 //! Bounded: at most [`MAX_RUNNING`] campaign flies at a time (another is refused with 409),
 //! and the [`MAX_KEPT`] newest are kept (a finished one goes when a new one comes beyond that).
-//! A kept campaign of [`MAX_SAMPLES`] samples holds its CSV (under a kilobyte a sample) and its
-//! figures: at most a few tens of megabytes for all of them.
+//! A kept campaign holds its CSV (about 0.6 kB a sample for the shipped `campaign.toml`, at
+//! most about 1.5 kB with every one of the 31 parameters and 8 controllers: 15 MB for
+//! [`MAX_SAMPLES`]), its figures and summary: at worst about 120 MB for all of them.
 //!
 //! A std `Mutex` is right here (as in [`crate::registry`]): every critical section is a map
 //! lookup or insert, never held across an `.await` or while flying.
