@@ -260,7 +260,8 @@ mod tests {
         for status in ["202", "400", "401", "409", "413", "422", "500"] {
             assert!(start.get(status).is_some(), "POST /api/campaigns documents {status}");
         }
-        assert_eq!(start["413"]["description"], "The body is longer than 65536 bytes");
+        let too_long = format!("The body is longer than {} bytes", sim::campaign::config::MAX_TEXT_BYTES);
+        assert_eq!(start["413"]["description"], too_long.as_str(), "the literal follows sim's bound");
         let progress = at("/paths/~1api~1campaigns~1{id}~1progress/get/parameters");
         assert!(
             progress.as_array().into_iter().flatten().any(|p| p["name"] == "Sec-WebSocket-Key"),
