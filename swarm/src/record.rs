@@ -170,7 +170,7 @@ fn write_loop(
                     }
                     let mut keep = true;
                     if let (Some(Selected::Number(m)), Some(k)) = (selected, parsed.as_ref()) {
-                        keep = !mission_of(k, &payload).is_some_and(|of| of != m);
+                        keep = mission_of(k, &payload).is_none_or(|of| of == m);
                         if keep && stop_at.is_none() && ends(k, &payload, m) {
                             stop_at = Some(Instant::now() + linger);
                         }
