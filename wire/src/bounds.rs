@@ -181,9 +181,20 @@ pub fn name(field: &str, s: &str) -> Result<(), BoundError> {
 
 fn axes(field: &str, v: &[f64; 3], max: f64) -> Result<(), BoundError> {
     for (i, x) in v.iter().enumerate() {
-        magnitude(&format!("{field}[{i}]"), *x, max)?;
+        element(field, i, *x, max)?;
     }
     Ok(())
+}
+
+/// [`magnitude`] of `field[i]`, whose name is spelled out only when the check fails: this runs
+/// for every element of every state a process receives (a `format!` each was most of the
+/// check's cost).
+fn element(field: &str, i: usize, x: f64, max: f64) -> Result<(), BoundError> {
+    if x.is_finite() && (-max..=max).contains(&x) {
+        Ok(())
+    } else {
+        magnitude(&format!("{field}[{i}]"), x, max).map(drop)
+    }
 }
 
 fn text(field: &str, s: &str) -> Result<(), BoundError> {
@@ -363,7 +374,7 @@ pub fn agent_state(s: &AgentState) -> Result<(), BoundError> {
     for (block, (field, max)) in limits.iter().enumerate() {
         for axis in 0..3 {
             let limit = if block == 2 && axis == 2 { MAX_YAW_RAD } else { *max };
-            magnitude(&format!("{field}[{axis}]"), x[3 * block + axis], limit)?;
+            element(field, axis, x[3 * block + axis], limit)?;
         }
     }
     axes("accel_mps2", &s.accel_mps2, MAX_ACCEL_MPS2)?;
@@ -483,7 +494,7 @@ impl Bounded for MissionReply {
 /// The payload's agent id equals the `{id}` of the key it came on (keys without an id, or that
 /// do not parse, name no agent and pass: the subscription pattern already chose them).
 pub fn key_agent(key: &str, payload: Option<AgentId>) -> Result<(), BoundError> {
-    let from_key = key.parse::<Key>().ok().and_then(|k| k.agent());
+    let from_key = Key::agent_of(key);
     match (from_key, payload) {
         (Some(k), Some(p)) if k != p => {
             Err(fail("agent", format!("the payload names agent {p}, its key {key:?} agent {k}")))

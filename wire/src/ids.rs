@@ -84,11 +84,20 @@ impl Prefix {
         if value.len() > PREFIX_MAX_LEN {
             return Err(IdError::PrefixTooLong { len: value.len() });
         }
-        let allowed = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-';
-        if let Some(bad) = value.chars().find(|&c| !allowed(c)) {
+        if let Some(bad) = value.chars().find(|&c| !Self::allowed(c)) {
             return Err(IdError::PrefixCharacter { value, bad });
         }
         Ok(Self(value))
+    }
+
+    /// Whether [`Self::new`] accepts `value` (checked without allocating).
+    #[must_use]
+    pub fn is_valid(value: &str) -> bool {
+        !value.is_empty() && value.len() <= PREFIX_MAX_LEN && value.chars().all(Self::allowed)
+    }
+
+    fn allowed(c: char) -> bool {
+        c.is_ascii_alphanumeric() || c == '_' || c == '-'
     }
 
     /// The validated text.

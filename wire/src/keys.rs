@@ -209,37 +209,116 @@ impl fmt::Display for Key {
     }
 }
 
+/// The segments after `swarm/{prefix}/` of every concrete key, and whether the key names an
+/// agent (its id is the segment `agent/{id}` or `presence/agent/{id}` ends with or holds).
+/// One table for [`Key::from_str`] and [`Key::agent_of`], so that the two never disagree.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Shape {
+    State,
+    Assignment,
+    Ack,
+    History,
+    AgentEvent,
+    Current,
+    Clock,
+    Event,
+    Command,
+    Journal,
+    AgentPresence,
+    EStop,
+    CoordinatorPresence,
+}
+
+/// The most segments a key has (`swarm/{prefix}/agent/{id}/state`).
+const MAX_SEGMENTS: usize = 5;
+
+/// `key` split at `/` into its prefix, shape and agent id text, without allocating (this runs
+/// for every sample received): `Err(None)` without the root and a prefix, `Err(Some(prefix))`
+/// when the segments after the prefix match no key.
+fn classify(key: &str) -> Result<(&str, Shape, Option<&str>), Option<&str>> {
+    let mut segments = [""; MAX_SEGMENTS];
+    let (mut n, mut longer) = (0, false);
+    for segment in key.split('/') {
+        if n == MAX_SEGMENTS {
+            longer = true;
+            break;
+        }
+        segments[n] = segment;
+        n += 1;
+    }
+    let [root, prefix, rest @ ..] = &segments[..n] else {
+        return Err(None);
+    };
+    if *root != ROOT {
+        return Err(None);
+    }
+    if longer {
+        return Err(Some(*prefix));
+    }
+    Ok(match rest {
+        ["agent", id, "state"] => (*prefix, Shape::State, Some(*id)),
+        ["agent", id, "assignment"] => (*prefix, Shape::Assignment, Some(*id)),
+        ["agent", id, "ack"] => (*prefix, Shape::Ack, Some(*id)),
+        ["agent", id, "history"] => (*prefix, Shape::History, Some(*id)),
+        ["agent", id, "event"] => (*prefix, Shape::AgentEvent, Some(*id)),
+        ["agent", id, "current"] => (*prefix, Shape::Current, Some(*id)),
+        ["clock"] => (*prefix, Shape::Clock, None),
+        ["event"] => (*prefix, Shape::Event, None),
+        ["command"] => (*prefix, Shape::Command, None),
+        ["journal"] => (*prefix, Shape::Journal, None),
+        ["presence", "agent", id] => (*prefix, Shape::AgentPresence, Some(*id)),
+        ["estop"] => (*prefix, Shape::EStop, None),
+        ["presence", "coordinator"] => (*prefix, Shape::CoordinatorPresence, None),
+        _ => return Err(Some(*prefix)),
+    })
+}
+
+impl Key {
+    /// The agent `key` names when it is a key of the protocol that names one: exactly
+    /// `key.parse::<Key>().ok().and_then(|k| k.agent())`, without building the key (no
+    /// allocation; receivers check every sample's key against its payload's agent).
+    #[must_use]
+    pub fn agent_of(key: &str) -> Option<AgentId> {
+        let (prefix, _, id) = classify(key).ok()?;
+        Prefix::is_valid(prefix).then_some(())?;
+        id?.parse().ok()
+    }
+}
+
 impl FromStr for Key {
     type Err = KeyError;
 
     /// Parses exactly the strings [`Display`](fmt::Display) writes (what a received sample's
     /// key expression reads as).
     fn from_str(key: &str) -> Result<Self, Self::Err> {
-        let segments: Vec<&str> = key.split('/').collect();
-        let [root, prefix, rest @ ..] = segments.as_slice() else {
-            return Err(KeyError::Unknown { key: key.to_owned() });
-        };
-        if *root != ROOT {
-            return Err(KeyError::Unknown { key: key.to_owned() });
-        }
+        let unknown = || KeyError::Unknown { key: key.to_owned() };
         let id_error = |source| KeyError::Id { key: key.to_owned(), source };
-        let prefix = Prefix::new(*prefix).map_err(id_error)?;
-        let agent = |id: &str| id.parse::<AgentId>().map_err(id_error);
-        Ok(match rest {
-            ["agent", id, "state"] => Self::State { prefix, agent: agent(id)? },
-            ["agent", id, "assignment"] => Self::Assignment { prefix, agent: agent(id)? },
-            ["agent", id, "ack"] => Self::Ack { prefix, agent: agent(id)? },
-            ["agent", id, "history"] => Self::History { prefix, agent: agent(id)? },
-            ["agent", id, "event"] => Self::AgentEvent { prefix, agent: agent(id)? },
-            ["agent", id, "current"] => Self::Current { prefix, agent: agent(id)? },
-            ["clock"] => Self::Clock { prefix },
-            ["event"] => Self::Event { prefix },
-            ["command"] => Self::Command { prefix },
-            ["journal"] => Self::Journal { prefix },
-            ["presence", "agent", id] => Self::AgentPresence { prefix, agent: agent(id)? },
-            ["estop"] => Self::EStop { prefix },
-            ["presence", "coordinator"] => Self::CoordinatorPresence { prefix },
-            _ => return Err(KeyError::Unknown { key: key.to_owned() }),
+        // The prefix is validated before the shape is looked at (a bad prefix is an id error
+        // whatever follows it).
+        let (prefix, shape, id) = match classify(key) {
+            Ok(parts) => parts,
+            Err(Some(prefix)) => {
+                Prefix::new(prefix).map_err(id_error)?;
+                return Err(unknown());
+            }
+            Err(None) => return Err(unknown()),
+        };
+        let prefix = Prefix::new(prefix).map_err(id_error)?;
+        let agent = || id.unwrap_or_default().parse::<AgentId>().map_err(id_error);
+        Ok(match shape {
+            Shape::State => Self::State { prefix, agent: agent()? },
+            Shape::Assignment => Self::Assignment { prefix, agent: agent()? },
+            Shape::Ack => Self::Ack { prefix, agent: agent()? },
+            Shape::History => Self::History { prefix, agent: agent()? },
+            Shape::AgentEvent => Self::AgentEvent { prefix, agent: agent()? },
+            Shape::Current => Self::Current { prefix, agent: agent()? },
+            Shape::Clock => Self::Clock { prefix },
+            Shape::Event => Self::Event { prefix },
+            Shape::Command => Self::Command { prefix },
+            Shape::Journal => Self::Journal { prefix },
+            Shape::AgentPresence => Self::AgentPresence { prefix, agent: agent()? },
+            Shape::EStop => Self::EStop { prefix },
+            Shape::CoordinatorPresence => Self::CoordinatorPresence { prefix },
         })
     }
 }

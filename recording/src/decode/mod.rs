@@ -114,6 +114,8 @@ struct Member {
 struct Open {
     channel: Arc<Channel>,
     next_sequence: u32,
+    /// A raw channel's key, parsed once: its kind and the agent it names.
+    raw: Option<(RawKind, Option<AgentId>)>,
 }
 
 /// The decoded schemas, created once.
@@ -235,8 +237,12 @@ impl Decoder {
     /// then what it decodes to, appended to `out`. Keys outside the prefix or not recorded,
     /// oversized payloads and agents beyond the bound add nothing (counted in [`Self::refused`]).
     pub fn sample(&mut self, key: &str, payload: &[u8], receipt_ns: u64, out: &mut Vec<Message>) {
-        let parsed = key.parse::<Key>().ok().filter(|k| *k.prefix() == self.prefix);
-        let Some((parsed, kind)) = parsed.and_then(|k| raw_kind(&k).map(|kind| (k, kind))) else {
+        // A key seen before is not parsed again (this runs for every sample).
+        let known = self.channels.get(key).and_then(|open| open.raw);
+        let Some((kind, agent)) = known.or_else(|| {
+            let parsed = key.parse::<Key>().ok().filter(|k| *k.prefix() == self.prefix)?;
+            raw_kind(&parsed).map(|kind| (kind, parsed.agent()))
+        }) else {
             self.refused.foreign_keys += 1;
             return;
         };
@@ -244,14 +250,12 @@ impl Decoder {
             self.refused.oversized += 1;
             return;
         }
-        if let Some(agent) = parsed.agent() {
-            if !self.admit(agent) {
-                return;
-            }
+        if agent.is_some_and(|agent| !self.admit(agent)) {
+            return;
         }
         let schema = self.schemas.raw[&kind].clone();
-        // Built for a new channel only: this runs for every sample.
-        let metadata = if self.channels.contains_key(key) {
+        // Built for a new channel only.
+        let metadata = if known.is_some() {
             BTreeMap::new()
         } else {
             BTreeMap::from([("wire_schema_version".to_owned(), wire::SCHEMA_VERSION.to_string())])
@@ -259,6 +263,11 @@ impl Decoder {
         let raw_at = out.len();
         // A raw channel's message encoding is its schema's (`channels::raw_encoding`).
         self.push(key, &schema, &schema.encoding, metadata, receipt_ns, receipt_ns, payload.to_vec(), out);
+        if known.is_none() {
+            if let Some(open) = self.channels.get_mut(key) {
+                open.raw = Some((kind, agent));
+            }
+        }
         let mission_time = match kind {
             RawKind::AgentState => self.stats.accept::<AgentState>(key, payload).map(|s| {
                 let t = ns(s.time_s);
@@ -534,7 +543,8 @@ impl Decoder {
                 schema: schema.clone(),
                 metadata,
             };
-            self.channels.insert(topic.to_owned(), Open { channel: Arc::new(channel), next_sequence: 0 });
+            let open = Open { channel: Arc::new(channel), next_sequence: 0, raw: None };
+            self.channels.insert(topic.to_owned(), open);
         }
         let Some(open) = self.channels.get_mut(topic) else { return };
         let sequence = open.next_sequence;

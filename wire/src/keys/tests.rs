@@ -102,9 +102,41 @@ fn foreign_and_malformed_keys_are_errors() {
     for key in unknown {
         assert!(matches!(key.parse::<Key>(), Err(KeyError::Unknown { .. })), "{key:?}");
     }
-    for key in ["swarm/*/clock", "swarm//clock", "swarm/p/agent/*/state", "swarm/p/agent/01/ack"] {
+    for key in [
+        "swarm/*/clock",
+        "swarm//clock",
+        "swarm/p/agent/*/state",
+        "swarm/p/agent/01/ack",
+        "swarm/*/a/b/c/d/e",
+    ] {
         assert!(matches!(key.parse::<Key>(), Err(KeyError::Id { .. })), "{key:?}");
     }
+}
+
+#[test]
+fn agent_of_is_the_parsed_keys_agent() {
+    // Every key of up to six segments from words that make and break keys.
+    let words = ["swarm", "p", "*", "", "agent", "3", "01", "state", "presence", "coordinator"];
+    let mut keys = vec![String::new()];
+    let mut layer = vec![String::new()];
+    for _ in 0..6 {
+        layer = layer
+            .iter()
+            .flat_map(|k| {
+                words.iter().map(move |w| if k.is_empty() { (*w).to_owned() } else { format!("{k}/{w}") })
+            })
+            .collect();
+        keys.extend(layer.iter().cloned());
+    }
+    for p in ["p", "fleet_1-a"] {
+        keys.extend(all_keys(&prefix(p), AgentId(u32::MAX)).iter().map(ToString::to_string));
+    }
+    keys.push(format!("swarm/{}/agent/1/ack", "x".repeat(crate::PREFIX_MAX_LEN + 1)));
+    keys.push("swarm/p/agent/4294967296/state".into());
+    for key in &keys {
+        assert_eq!(Key::agent_of(key), key.parse::<Key>().ok().and_then(|k| k.agent()), "{key:?}");
+    }
+    assert_eq!(Key::agent_of("swarm/p/presence/agent/7"), Some(AgentId(7)));
 }
 
 #[test]
