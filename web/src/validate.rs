@@ -37,24 +37,56 @@ pub fn parse<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError
         return Err(AppError::Malformed { field: "body".into(), reason: "must be a JSON object".into() });
     }
     let mut de = serde_json::Deserializer::from_slice(bytes);
-    let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
-        let path = e.path().to_string();
-        let reason = e.inner().to_string();
-        let mut field = if path == "." { String::new() } else { path };
-        if let Some(rest) = reason.strip_prefix("unknown field `") {
-            // The path already ends with the unknown name, except at the top level.
-            let name = rest.split('`').next().unwrap_or_default();
-            if field.is_empty() {
-                field = name.to_string();
-            }
-        }
-        if field.is_empty() {
-            field = "body".into();
-        }
-        AppError::Malformed { field, reason }
-    })?;
+    let value = serde_path_to_error::deserialize(&mut de).map_err(malformed)?;
     de.end().map_err(|e| AppError::Malformed { field: "body".into(), reason: e.to_string() })?;
     Ok(value)
+}
+
+/// [`parse`] for a body whose type is not the web's own (`sim`'s campaign file, which has no
+/// per-field `integer` deserializer like [`crate::api::body`]'s): JSON Schema's `integer`
+/// includes `30.0`, so every integral number is handed to serde as an integer first. A float
+/// field takes an integer as readily; `-0.0` and numbers beyond 2^53 stay as they are.
+pub fn parse_integral<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError> {
+    let mut value: serde_json::Value = parse(bytes)?;
+    integral(&mut value);
+    serde_path_to_error::deserialize(value).map_err(malformed)
+}
+
+/// Every integral float in `value` as an integer (see [`parse_integral`]).
+fn integral(value: &mut serde_json::Value) {
+    use serde_json::Value;
+    // 2^53: every integer up to it is exactly a double, and the cast below is exact.
+    const EXACT: f64 = 9_007_199_254_740_992.0;
+    match value {
+        Value::Number(n) if n.is_f64() => {
+            let whole =
+                |x: &f64| x.fract() == 0.0 && x.abs() <= EXACT && !(*x == 0.0 && x.is_sign_negative());
+            if let Some(x) = n.as_f64().filter(whole) {
+                *value = Value::from(x as i64);
+            }
+        }
+        Value::Array(items) => items.iter_mut().for_each(integral),
+        Value::Object(fields) => fields.values_mut().for_each(integral),
+        _ => {}
+    }
+}
+
+/// A deserialisation error as the 400 that names its field.
+fn malformed<E: std::fmt::Display>(e: serde_path_to_error::Error<E>) -> AppError {
+    let path = e.path().to_string();
+    let reason = e.inner().to_string();
+    let mut field = if path == "." { String::new() } else { path };
+    if let Some(rest) = reason.strip_prefix("unknown field `") {
+        // The path already ends with the unknown name, except at the top level.
+        let name = rest.split('`').next().unwrap_or_default();
+        if field.is_empty() {
+            field = name.to_string();
+        }
+    }
+    if field.is_empty() {
+        field = "body".into();
+    }
+    AppError::Malformed { field, reason }
 }
 
 fn config_error(e: ConfigError) -> AppError {

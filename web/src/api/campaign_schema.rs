@@ -27,15 +27,18 @@ fn object(properties: Value) -> Value {
     json!({ "type": "object", "additionalProperties": false, "properties": properties })
 }
 
-/// One number for every axis or `[x, y, z]`, each > 0 and at most `max`.
+/// One number for every axis or `[x, y, z]`, each > 0 and at most `max`; optional (`null`).
 fn axes(max: Option<f64>) -> Value {
+    or_null(required_axes(max))
+}
+
+/// [`axes`] where the field must be given (the explicit gains: `sim::config::HinfGainsConfig`).
+fn required_axes(max: Option<f64>) -> Value {
     let mut one = json!({ "type": "number", "exclusiveMinimum": 0.0 });
     if let Some(max) = max {
         one["maximum"] = json!(max);
     }
-    or_null(
-        json!({ "oneOf": [one.clone(), { "type": "array", "items": one, "minItems": 3, "maxItems": 3 }] }),
-    )
+    json!({ "oneOf": [one.clone(), { "type": "array", "items": one, "minItems": 3, "maxItems": 3 }] })
 }
 
 /// Three forces [N], each within +-`MAX_WIND_N`.
@@ -99,7 +102,10 @@ fn mission() -> Value {
             "gains": or_null(json!({
                 "type": "object", "additionalProperties": false, "required": ["k_p", "k_v", "k_zeta", "k_eta"],
                 "description": "Explicit gains, checked against Theorem 2",
-                "properties": { "k_p": axes(None), "k_v": axes(None), "k_zeta": axes(None), "k_eta": axes(None) },
+                "properties": {
+                    "k_p": required_axes(None), "k_v": required_axes(None),
+                    "k_zeta": required_axes(None), "k_eta": required_axes(None),
+                },
             })),
         }))),
         "ibs": or_null(object(json!({ "b": axes(None), "c": axes(None), "k": axes(None) }))),
@@ -162,4 +168,37 @@ pub fn body() -> Value {
         "A robustness campaign: the content of a campaign TOML file (swarm campaign --config, campaign.toml) as JSON"
     );
     schema
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Whether `schema` admits `null` (a `oneOf` with a `null` branch, or `type: null`).
+    fn admits_null(schema: &Value) -> bool {
+        schema["type"] == "null" || schema["oneOf"].as_array().is_some_and(|b| b.iter().any(admits_null))
+    }
+
+    /// The object branch of an optional object (`or_null(object(...))`).
+    fn object_of(schema: &Value) -> &Value {
+        schema["oneOf"].as_array().and_then(|b| b.iter().find(|s| s["type"] == "object")).unwrap_or(schema)
+    }
+
+    #[test]
+    fn the_explicit_gains_are_not_nullable_because_sim_requires_them() {
+        // Schemathesis found this mismatch: `k_zeta: null` was schema-valid and answered 400.
+        let hinf = object_of(&body()["properties"]["mission"]["properties"]["hinf"]).clone();
+        let gains = object_of(&hinf["properties"]["gains"]).clone();
+        for name in ["k_p", "k_v", "k_zeta", "k_eta"] {
+            assert!(!admits_null(&gains["properties"][name]), "{name} admits null");
+            let mut given = json!({ "k_p": 1.0, "k_v": 1.0, "k_zeta": 1.0, "k_eta": 1.0 });
+            given[name] = Value::Null;
+            assert!(
+                serde_json::from_value::<sim::config::HinfGainsConfig>(given).is_err(),
+                "{name}: null refused"
+            );
+        }
+        assert!(admits_null(&hinf["properties"]["w1"]), "an optional weight may be null");
+        assert!(serde_json::from_value::<sim::config::HinfConfig>(json!({ "w1": null })).is_ok());
+    }
 }

@@ -73,7 +73,7 @@ pub fn campaign(bytes: &[u8]) -> Result<Campaign, AppError> {
     if bytes.len() > MAX_TEXT_BYTES {
         return Err(AppError::TooLarge(MAX_TEXT_BYTES));
     }
-    let config: CampaignConfig = validate::parse(bytes)?;
+    let config: CampaignConfig = validate::parse_integral(bytes)?;
     let samples = config.samples.unwrap_or(DEFAULT_SAMPLES);
     if !(1..=MAX_SAMPLES).contains(&samples) {
         return Err(AppError::invalid(

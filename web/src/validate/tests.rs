@@ -51,6 +51,27 @@ fn parse_names_nested_unknown_fields() {
 }
 
 #[test]
+fn a_campaign_takes_integral_numbers_where_it_counts() {
+    use sim::campaign::CampaignConfig;
+    // Schemathesis found `"samples": 2654.0` (an `integer` to JSON Schema) answered 400.
+    let body = br#"{"samples": 2654.0, "seed": 8217.0, "mission": {"followers": 2.0, "duration_s": 30, "dt_s": 0.001}}"#;
+    let c: CampaignConfig = parse_integral(body).expect("integral numbers");
+    assert_eq!((c.samples, c.seed, c.mission.followers), (Some(2654), Some(8217), Some(2)));
+    assert_eq!((c.mission.duration_s, c.mission.dt_s), (Some(30.0), Some(0.001)), "floats stay floats");
+    let e = parse_integral::<CampaignConfig>(br#"{"samples": 2654.5}"#).unwrap_err();
+    assert!(matches!(e, AppError::Malformed { ref field, .. } if field == "samples"), "{e:?}");
+    for beyond in ["1e300", "-1.0", "9007199254740994.0"] {
+        let body = format!(r#"{{"samples": {beyond}}}"#);
+        assert!(parse_integral::<CampaignConfig>(body.as_bytes()).is_err(), "{beyond}");
+    }
+    let e = parse_integral::<CampaignConfig>(br#"{"sample": 1}"#).unwrap_err();
+    assert!(matches!(e, AppError::Malformed { ref field, .. } if field == "sample"), "{e:?}");
+    let mut zero = serde_json::json!([-0.0, 0.0]);
+    integral(&mut zero);
+    assert!(zero[0].as_f64().is_some_and(|x| x.is_sign_negative()) && zero[1].is_i64(), "{zero}");
+}
+
+#[test]
 fn a_body_must_be_a_json_object() {
     for body in [&b"[]"[..], b"  [1, 2]", b"null", b"3", b""] {
         let e = parse::<MissionBody>(body).unwrap_err();
