@@ -8,7 +8,9 @@
 //! Each point is `SWEEP_REPS` missions (default 3) of `SWEEP_DURATION_S` (default 25 s) with
 //! the leader's link delayed (`link-delay`) or, where the kernel has netem, lossy, next to the
 //! offline runner's value for the same run length; writes `docs/figures/sweeps-realtime.json`,
-//! `delay-realtime.svg` and (with netem) `loss-realtime.svg`.
+//! `delay-realtime.svg` and (with netem) `loss-realtime.svg`. `SWEEP_CONTROLLERS` (comma
+//! separated, default `hinf,ibs`) flies others; for any other list the files are named after
+//! it (`sweeps-realtime-hinf-i.json`, ...), so the default figures stay.
 
 use std::fmt::Write as _;
 
@@ -20,7 +22,8 @@ fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
     std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
 }
 
-const CONTROLLERS: [ControllerKind; 2] = [ControllerKind::Hinf, ControllerKind::Ibs];
+/// The controllers of the default run (RELIABILITY.md's figures).
+const CONTROLLERS: &str = "hinf,ibs";
 
 #[test]
 #[ignore = "a long run: the realtime sweeps of RELIABILITY.md"]
@@ -31,6 +34,14 @@ fn realtime_delay_and_loss_sweeps() {
     }
     let reps: u64 = env_or("SWEEP_REPS", 3);
     let duration_s: f64 = env_or("SWEEP_DURATION_S", 25.0);
+    let names: String = env_or("SWEEP_CONTROLLERS", CONTROLLERS.to_owned());
+    let controllers: Vec<ControllerKind> = names
+        .split(',')
+        .map(|c| {
+            serde_json::from_value(serde_json::json!(c)).unwrap_or_else(|e| panic!("controller {c:?}: {e}"))
+        })
+        .collect();
+    let suffix = if names == CONTROLLERS { String::new() } else { format!("-{}", names.replace(',', "-")) };
     let fleet = FleetLab::new("rel-sweep", 1);
     // Loss needs `tc netem`; the delay goes through `link-delay` either way.
     let netem_ok = fleet::netem_unavailable().is_none();
@@ -44,7 +55,7 @@ fn realtime_delay_and_loss_sweeps() {
     );
     let mut delay_lines = Vec::new();
     let mut loss_lines = Vec::new();
-    for c in CONTROLLERS {
+    for c in controllers {
         let mut realtime_delay = Vec::new();
         let mut offline_delay = Vec::new();
         let mut realtime_loss = Vec::new();
@@ -103,14 +114,17 @@ fn realtime_delay_and_loss_sweeps() {
     }
     let out = docs_figures();
     std::fs::create_dir_all(&out).expect("docs/figures");
-    std::fs::write(out.join("sweeps-realtime.json"), serde_json::to_string_pretty(&json).expect("json"))
-        .expect("write");
-    std::fs::write(out.join("sweeps-realtime.md"), &md).expect("write");
+    std::fs::write(
+        out.join(format!("sweeps-realtime{suffix}.json")),
+        serde_json::to_string_pretty(&json).expect("json"),
+    )
+    .expect("write");
+    std::fs::write(out.join(format!("sweeps-realtime{suffix}.md")), &md).expect("write");
     let title = format!(
         "Formation error against leader-link delay, realtime over netns ({reps} runs of {duration_s} s)"
     );
     std::fs::write(
-        out.join("delay-realtime.svg"),
+        out.join(format!("delay-realtime{suffix}.svg")),
         sweep::plot(&title, "delay [ms]", &delay_lines, sweep::MARGIN_RMSE_M),
     )
     .expect("write");
@@ -118,8 +132,11 @@ fn realtime_delay_and_loss_sweeps() {
         let title = format!(
             "Formation error against leader-link loss, realtime over netns ({reps} runs of {duration_s} s)"
         );
-        std::fs::write(out.join("loss-realtime.svg"), sweep::plot(&title, "loss [%]", &loss_lines, 0.10))
-            .expect("write");
+        std::fs::write(
+            out.join(format!("loss-realtime{suffix}.svg")),
+            sweep::plot(&title, "loss [%]", &loss_lines, 0.10),
+        )
+        .expect("write");
     }
     print!("{md}");
 }
