@@ -133,9 +133,14 @@ pub fn mission_number(field: &str, mission: u64, now_unix_ms: u64) -> Result<(),
     }
 }
 
+/// The rule of [`within`].
+fn inside(x: f64, min: f64, max: f64) -> bool {
+    x.is_finite() && (min..=max).contains(&x)
+}
+
 /// `x` finite and in `[min, max]`.
 pub fn within(field: &str, x: f64, min: f64, max: f64) -> Result<f64, BoundError> {
-    if x.is_finite() && (min..=max).contains(&x) {
+    if inside(x, min, max) {
         Ok(x)
     } else {
         Err(fail(field, format!("must be a finite number in [{min}, {max}], got {}", shown(x))))
@@ -190,7 +195,7 @@ fn axes(field: &str, v: &[f64; 3], max: f64) -> Result<(), BoundError> {
 /// for every element of every state a process receives (a `format!` each was most of the
 /// check's cost).
 fn element(field: &str, i: usize, x: f64, max: f64) -> Result<(), BoundError> {
-    if x.is_finite() && (-max..=max).contains(&x) {
+    if inside(x, -max, max) {
         Ok(())
     } else {
         magnitude(&format!("{field}[{i}]"), x, max).map(drop)

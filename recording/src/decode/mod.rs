@@ -114,9 +114,12 @@ struct Member {
 struct Open {
     channel: Arc<Channel>,
     next_sequence: u32,
-    /// A raw channel's key, parsed once: its kind and the agent it names.
-    raw: Option<(RawKind, Option<AgentId>)>,
+    /// A raw channel's key, parsed once.
+    raw: Option<Route>,
 }
+
+/// What a raw channel's key is: its kind and the agent it names.
+type Route = (RawKind, Option<AgentId>);
 
 /// The decoded schemas, created once.
 struct Schemas {
@@ -262,12 +265,18 @@ impl Decoder {
         };
         let raw_at = out.len();
         // A raw channel's message encoding is its schema's (`channels::raw_encoding`).
-        self.push(key, &schema, &schema.encoding, metadata, receipt_ns, receipt_ns, payload.to_vec(), out);
-        if known.is_none() {
-            if let Some(open) = self.channels.get_mut(key) {
-                open.raw = Some((kind, agent));
-            }
-        }
+        let route = Some((kind, agent));
+        self.push(
+            key,
+            &schema,
+            &schema.encoding,
+            metadata,
+            route,
+            receipt_ns,
+            receipt_ns,
+            payload.to_vec(),
+            out,
+        );
         let mission_time = match kind {
             RawKind::AgentState => self.stats.accept::<AgentState>(key, payload).map(|s| {
                 let t = ns(s.time_s);
@@ -516,9 +525,11 @@ impl Decoder {
         // Serialising these plain structs of finite numbers cannot fail; a non-finite float
         // (bounds keep them out of wire states) would be written as `null`.
         let data = serde_json::to_vec(value).unwrap_or_default();
-        self.push(topic, schema, channels::JSON, metadata, log_ns, publish_ns, data, out);
+        self.push(topic, schema, channels::JSON, metadata, None, log_ns, publish_ns, data, out);
     }
 
+    /// A message on `topic`; a new channel gets `schema`, `encoding`, `metadata` and, for a
+    /// raw one, its key's `route`.
     #[allow(clippy::too_many_arguments)]
     fn push(
         &mut self,
@@ -526,6 +537,7 @@ impl Decoder {
         schema: &Arc<Schema>,
         encoding: &str,
         metadata: BTreeMap<String, String>,
+        route: Option<Route>,
         log_ns: u64,
         publish_ns: u64,
         data: Vec<u8>,
@@ -543,7 +555,7 @@ impl Decoder {
                 schema: schema.clone(),
                 metadata,
             };
-            let open = Open { channel: Arc::new(channel), next_sequence: 0, raw: None };
+            let open = Open { channel: Arc::new(channel), next_sequence: 0, raw: route };
             self.channels.insert(topic.to_owned(), open);
         }
         let Some(open) = self.channels.get_mut(topic) else { return };
