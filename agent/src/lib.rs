@@ -106,9 +106,13 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> Resu
         Ok(Ok(link)) => link.failures(),
         _ => 0,
     };
-    drop(subs);
-    let _ = token.undeclare().await;
+    // Leave in order: closing the session tells the router this agent is gone (its token with
+    // it) only after the states already queued, because zenoh sends the close behind them. An
+    // explicit undeclare would travel at zenoh's control priority and could overtake the last
+    // batched lockstep states, and a coordinator that re-elects on it would hand followers the
+    // new epoch before the old leader's last sample: a leader change no longer deterministic.
     let _ = session.close().await;
+    drop((subs, token));
     tracing::info!(agent = %id, publication_failures = failures, "stopped");
     Ok(())
 }

@@ -390,7 +390,7 @@ impl<S: Sink> Stepper<S> {
                 }
             },
         };
-        tracing::info!(mission = a.mission, epoch = a.epoch, role = ?a.role, leader = %a.leader, "assignment");
+        tracing::info!(mission = a.mission, epoch = a.epoch, role = ?a.role, leader = %a.leader, k = flight.next_k, "assignment");
         self.refollow(&a, same_mission);
         self.current.set(wire::encode(&a));
         self.flight = Some(flight);

@@ -210,9 +210,16 @@ fn killing_the_leader_mid_lockstep_hands_over_without_stalling() {
     });
 }
 
-/// Every follower state of a lockstep run whose leader leaves after step `leave_after`, by
-/// `(agent, step)`, with the new leader's id.
-fn run_with_leader_leaving(leave_after: u64) -> (BTreeMap<(u32, u64), [f64; 12]>, EventKind) {
+/// One lockstep run whose leader leaves: every follower state by `(agent, step)`, the step of
+/// each agent's first state of the new epoch, and the leader change.
+struct Leaving {
+    states: BTreeMap<(u32, u64), [f64; 12]>,
+    took_epoch_at: BTreeMap<u32, u64>,
+    change: EventKind,
+}
+
+/// A lockstep run whose leader leaves after step `leave_after`.
+fn run_with_leader_leaving(leave_after: u64) -> Leaving {
     block_on(async {
         let mut swarm = Swarm::new("lockstep-leave");
         swarm.start_coordinator();
@@ -232,12 +239,22 @@ fn run_with_leader_leaving(leave_after: u64) -> (BTreeMap<(u32, u64), [f64; 12]>
             .await;
         probe.wait_lifecycle(mission, Lifecycle::Completed, Duration::from_secs(60)).await;
         probe.until_published(mission, &[2, 3, 4], last_published_step(duration_s, 10)).await;
-        let states = probe
+        let states: Vec<_> = probe
             .states()
             .into_iter()
             .map(|(_, s)| s)
-            .filter(|s| s.mission == mission && s.mode == Mode::Flying && s.agent != AgentId(1));
-        (states.map(|s| ((s.agent.get(), s.step), s.state)).collect(), change.kind)
+            .filter(|s| s.mission == mission && s.mode == Mode::Flying && s.agent != AgentId(1))
+            .collect();
+        let mut took_epoch_at = BTreeMap::new();
+        for s in states.iter().filter(|s| s.epoch == change.epoch) {
+            let first = took_epoch_at.entry(s.agent.get()).or_insert(s.step);
+            *first = (*first).min(s.step);
+        }
+        Leaving {
+            states: states.iter().map(|s| ((s.agent.get(), s.step), s.state)).collect(),
+            took_epoch_at,
+            change: change.kind,
+        }
     })
 }
 
@@ -247,11 +264,18 @@ fn run_with_leader_leaving(leave_after: u64) -> (BTreeMap<(u32, u64), [f64; 12]>
 #[test]
 fn a_lockstep_leader_change_is_deterministic() {
     let _serial = serial();
-    let (first, change) = run_with_leader_leaving(20_005);
-    let (second, change_again) = run_with_leader_leaving(20_005);
-    assert_eq!(change, EventKind::LeaderChanged { old: Some(AgentId(1)), new: AgentId(2) });
-    assert_eq!(change_again, change);
+    let one = run_with_leader_leaving(20_005);
+    let two = run_with_leader_leaving(20_005);
+    assert_eq!(one.change, EventKind::LeaderChanged { old: Some(AgentId(1)), new: AgentId(2) });
+    assert_eq!(two.change, one.change);
+    // The leader's last sample is of step 20000, so every follower needs the new leader from
+    // step 20011 on and takes the epoch there; its first exchange state in it is of 20020.
+    let at = BTreeMap::from([(2, 20_020), (3, 20_020), (4, 20_020)]);
+    assert_eq!(one.took_epoch_at, at, "the first run's first states of the new epoch");
+    assert_eq!(two.took_epoch_at, at, "the second run's first states of the new epoch");
+    let (first, second) = (&one.states, &two.states);
     assert_eq!(first.len(), 3 * 4000, "three agents published every exchange step of 40 s");
+    assert_eq!(second.len(), first.len(), "both runs published the same steps");
     let differing: Vec<_> =
         first.iter().filter(|(key, state)| second.get(key) != Some(state)).map(|(key, _)| *key).collect();
     assert!(
