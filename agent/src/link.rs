@@ -30,7 +30,7 @@ use control::LeaderSample;
 use nalgebra::Vector3;
 use wire::{AgentId, AgentState, EStopAction, Event, Mode, TickAck};
 
-use crate::mode::Neighbour;
+use crate::mode::{Aloft, Neighbour, SILENT_AFTER_S};
 
 /// Samples a realtime follower keeps: only the newest is ever used.
 pub const REALTIME_KEEP: usize = 4;
@@ -237,6 +237,7 @@ pub const NEIGHBOUR_MAX_SKEW_S: f64 = 0.1;
 struct Seen {
     mission: u64,
     time_s: f64,
+    mode: Mode,
     p: Vector3<f64>,
     v: Vector3<f64>,
     /// When it arrived (an isolated leader hears nobody: [`Neighbours::last_heard`]).
@@ -271,6 +272,7 @@ impl Neighbours {
         let seen = Seen {
             mission: state.mission,
             time_s: state.time_s,
+            mode: state.mode,
             p: Vector3::new(s[0], s[1], s[2]),
             v: Vector3::new(s[3], s[4], s[5]),
             arrived: Instant::now(),
@@ -291,12 +293,23 @@ impl Neighbours {
     }
 
     /// The neighbours flying `mission` near mission time `t_s`, moved to `t_s` at their
-    /// velocity.
-    pub fn at(&self, mission: u64, t_s: f64) -> Vec<Neighbour> {
+    /// velocity; and those whose states stopped coming ([`SILENT_AFTER_S`] behind `t_s`) and
+    /// that may still be in the air (not `Landed`, not longer ago than `aloft` allows), where
+    /// they were last seen.
+    pub fn at(&self, mission: u64, t_s: f64, aloft: &Aloft) -> Vec<Neighbour> {
         self.lock()
             .iter()
-            .filter(|(_, s)| s.mission == mission && (t_s - s.time_s).abs() <= NEIGHBOUR_MAX_SKEW_S)
-            .map(|(agent, s)| Neighbour { agent: *agent, p: s.p + s.v * (t_s - s.time_s), v: s.v })
+            .filter(|(_, s)| s.mission == mission)
+            .filter_map(|(agent, s)| {
+                let lag_s = t_s - s.time_s;
+                if lag_s.abs() <= NEIGHBOUR_MAX_SKEW_S {
+                    Some(Neighbour { agent: *agent, p: s.p + s.v * lag_s, v: s.v, silent: false })
+                } else if lag_s > SILENT_AFTER_S && lag_s <= aloft.bound_s(s.p.z) && s.mode != Mode::Landed {
+                    Some(Neighbour { agent: *agent, p: s.p, v: Vector3::zeros(), silent: true })
+                } else {
+                    None
+                }
+            })
             .collect()
     }
 }
@@ -471,10 +484,41 @@ mod tests {
         n.offer(&AgentState { agent: AgentId(9), ..s.clone() });
         n.offer(&AgentState { agent: AgentId(3), time_s: 0.5, ..s.clone() });
         n.offer(&AgentState { agent: AgentId(4), mission: 2, ..s.clone() });
-        let seen = n.at(1, 1.05);
+        let seen = n.at(1, 1.05, &aloft());
         assert_eq!(seen.len(), 1, "not itself, not too old, not another mission");
         assert_eq!(seen[0].agent, AgentId(1));
         assert!((seen[0].p[0] - 0.1).abs() < 1e-12, "moved on for 50 ms at 2 m/s");
+        assert!(!seen[0].silent);
+    }
+
+    fn aloft() -> Aloft {
+        Aloft::new(&wire::Failsafe::DEFAULT, 500)
+    }
+
+    #[test]
+    fn a_silent_neighbour_stays_where_it_was_last_seen_while_it_may_be_aloft() {
+        let n = Neighbours::new(AgentId(9));
+        let mut s = state(1, 0);
+        s.state = [0.0; 12];
+        (s.state[2], s.state[3], s.time_s, s.mode) = (2.0, 1.0, 10.0, Mode::Flying);
+        n.offer(&s);
+        n.offer(&AgentState { agent: AgentId(2), mode: Mode::Landed, ..s.clone() });
+        // 0.5 s + 5 s of its ladder, 2 m at 0.5 m/s and the margin: aloft until 10 + 10.5 s.
+        let bound_s = aloft().bound_s(2.0);
+        assert!((bound_s - 10.5).abs() < 1e-12, "{bound_s}");
+        assert!(n.at(1, 11.0, &aloft()).is_empty(), "1 s behind: a lockstep window, not silence");
+        for t_s in [10.0 + SILENT_AFTER_S + 0.01, 20.4] {
+            let seen = n.at(1, t_s, &aloft());
+            assert_eq!(seen.len(), 1, "at {t_s} s: only the one that did not land");
+            assert_eq!(seen[0].agent, AgentId(1));
+            assert!(seen[0].silent);
+            assert_eq!(
+                (seen[0].p, seen[0].v),
+                (Vector3::new(0.0, 0.0, 2.0), Vector3::zeros()),
+                "not moved on"
+            );
+        }
+        assert!(n.at(1, 20.6, &aloft()).is_empty(), "longer silent than it can stay in the air");
     }
 
     #[test]
@@ -496,7 +540,7 @@ mod tests {
         for id in 0..(MAX_NEIGHBOURS as u32 + 10) {
             n.offer(&state(id, 0));
         }
-        assert_eq!(n.at(1, 0.0).len(), MAX_NEIGHBOURS);
+        assert_eq!(n.at(1, 0.0, &aloft()).len(), MAX_NEIGHBOURS);
     }
 
     #[test]

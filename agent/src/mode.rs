@@ -7,7 +7,10 @@
 //! - **Hold**: the leader's state is too old (the stepper decides from `leader_timeout_ms`), a
 //!   neighbour is predicted closer than `min_separation_m`, the target would leave the
 //!   geofence (`on_breach = hold`), or the controller's command was not finite. Hover in place
-//!   (at the boundary, for the geofence).
+//!   (at the boundary, for the geofence; backed off from a neighbour nearer than the separation
+//!   hysteresis, so that two holding agents part instead of holding for ever). A neighbour that
+//!   went silent is an obstacle where it was last seen for as long as it may be aloft
+//!   ([`Aloft`]).
 //! - **Land**: after `land_after_ms` in a hold for a stale leader or a fault, on an e-stop (or
 //!   land command), on a breach with `on_breach = land | abort`: descend at `land_speed_mps`
 //!   to the ground, then idle the rotors (`Landed`). An e-stop with `Cut` idles them at once
@@ -64,6 +67,43 @@ pub struct Neighbour {
     pub agent: AgentId,
     pub p: Vector3<f64>,
     pub v: Vector3<f64>,
+    /// Its states stopped coming ([`Aloft`]): it is taken to be anywhere between where it was
+    /// last seen and the ground below, standing still, since its own ladder may be landing it.
+    pub silent: bool,
+}
+
+/// A neighbour's states lagging the agent's mission time by more than this (s) say it went
+/// silent: its process stopped or its link is cut, and it may still be in the air where it was
+/// last seen, invisible to a check of fresh states only. Longer than a lockstep tick window
+/// (1 s of flight), whose agents may be that far apart while all of them are alive.
+pub const SILENT_AFTER_S: f64 = 1.5;
+/// Margin of [`Aloft::bound_s`] over the silent vehicle's own ladder (s).
+pub const ALOFT_MARGIN_S: f64 = 1.0;
+
+/// How long a neighbour that went silent may still be in the air after its last state, if its
+/// own ladder works: it holds once its leader (or, leading, everyone) is `leader_timeout_ms`
+/// stale, lands `land_after_ms` later and descends at `land_speed_mps`. The mission's
+/// parameters are every member's, so the agent knows its neighbours' from its own assignment.
+/// A process that stands still (stopped, not cut off) does not land: it is protected for this
+/// long only.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aloft {
+    hold_s: f64,
+    land_speed_mps: f64,
+}
+
+impl Aloft {
+    #[must_use]
+    pub fn new(params: &Failsafe, leader_timeout_ms: u32) -> Self {
+        let hold_s = (f64::from(leader_timeout_ms) + f64::from(params.land_after_ms)) * 1e-3;
+        Self { hold_s, land_speed_mps: params.land_speed_mps }
+    }
+
+    /// Mission time (s) a vehicle last seen at height `z_m` may stay aloft after that state.
+    #[must_use]
+    pub fn bound_s(&self, z_m: f64) -> f64 {
+        self.hold_s + z_m.max(0.0) / self.land_speed_mps + ALOFT_MARGIN_S
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -93,16 +133,44 @@ fn clamp_into(fence: &Geofence, p: &Vector3<f64>) -> Vector3<f64> {
     Vector3::from_fn(|i, _| p[i].clamp(fence.min_m[i], fence.max_m[i]))
 }
 
+/// The point of the neighbour nearest to `here`: where it is, or for a silent one the nearest
+/// point of the column below where it was last seen.
+fn nearest_point(here: &State, n: &Neighbour) -> Vector3<f64> {
+    let mut at = n.p;
+    if n.silent {
+        at.z = here.p.z.clamp(plant::GROUND_Z_M.min(n.p.z), n.p.z);
+    }
+    at
+}
+
 /// The neighbour's distance and that distance after [`SEPARATION_HORIZON_S`] at the current
-/// closing speed (never more than now).
+/// closing speed (never more than now). A silent neighbour is the column from where it was
+/// last seen down to the ground, so the distance is to its nearest point.
 fn predicted_distance_m(here: &State, n: &Neighbour) -> (f64, f64) {
-    let r = n.p - here.p;
+    let r = nearest_point(here, n) - here.p;
     let d = r.norm();
     if d == 0.0 {
         return (0.0, 0.0);
     }
     let closing_mps = -(r.dot(&(n.v - here.v))) / d;
     (d, d - closing_mps.max(0.0) * SEPARATION_HORIZON_S)
+}
+
+/// Where a separation hold moves to from `here`: away from every neighbour nearer than
+/// `clear_m`, by what it lacks (at most `clear_m` in all); `None` when none is that near.
+fn back_off(here: &State, neighbours: &[Neighbour], clear_m: f64) -> Option<Vector3<f64>> {
+    let mut away = Vector3::zeros();
+    for n in neighbours {
+        let (d, _) = predicted_distance_m(here, n);
+        if d < clear_m {
+            let from = here.p - nearest_point(here, n);
+            // Exactly on it: up, the one way that cannot be into the ground.
+            let unit = if d > 0.0 { from / d } else { Vector3::z() };
+            away += unit * (clear_m - d);
+        }
+    }
+    let norm = away.norm();
+    (norm > 0.0).then(|| if norm > clear_m { away * (clear_m / norm) } else { away })
 }
 
 impl ModeMachine {
@@ -219,10 +287,19 @@ impl ModeMachine {
                     });
                 }
             }
-            Phase::Hold { reason: HoldReason::Separation { .. }, .. } => {
+            Phase::Hold { reason: HoldReason::Separation { neighbour }, since_s, at } => {
                 let clear = min_m * SEPARATION_CLEAR_FACTOR;
                 if neighbours.iter().all(|n| predicted_distance_m(here, n).1 >= clear) {
                     self.resume();
+                } else if let Some(away) = back_off(here, neighbours, clear) {
+                    // Two agents holding closer than `clear` would never clear: both back off.
+                    let mut at = at;
+                    at.p = match &self.params.geofence {
+                        Some(fence) => clamp_into(fence, &(here.p + away)),
+                        None => here.p + away,
+                    };
+                    let reason = HoldReason::Separation { neighbour };
+                    self.phase = Phase::Hold { reason, since_s, at };
                 }
             }
             _ => {}

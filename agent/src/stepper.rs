@@ -16,7 +16,9 @@
 //!   arrives. The thread wakes once per exchange period (`publish_every_steps` control steps)
 //!   and catches up every control step that is due, holding the newest leader sample over the
 //!   wake (sample-and-hold between exchanges, as the offline runner models it). Waking at the
-//!   exchange rate rather than at 1 kHz is what lets 100 agents share two cores.
+//!   exchange rate rather than at 1 kHz is what lets 100 agents share two cores. Behind by more
+//!   than `leader_timeout_ms` (the process stood still: stopped, starved), it skips the missed
+//!   steps instead, and goes on from where it stood: they would be flown blind.
 //! - **Modes and failsafes** are decided by [`ModeMachine`] (`mode`), a pure state machine
 //!   this thread feeds with mission time: the leader's age (realtime followers: older than
 //!   `leader_timeout_ms`, or none that long after the start or the last assignment, is stale;
@@ -43,7 +45,7 @@ use crate::link::{
     CurrentAssignment, EStopLatch, Following, InputCounters, LeaderSlot, Neighbours, Outgoing, Received,
     Sink, Waited, LOCKSTEP_KEEP, REALTIME_KEEP,
 };
-use crate::mode::{Guidance, ModeMachine};
+use crate::mode::{Aloft, Guidance, ModeMachine};
 use crate::telemetry::{self, Header};
 use crate::transition;
 
@@ -494,7 +496,9 @@ impl<S: Sink> Stepper<S> {
         let here = f.agent.vehicle.state;
         let exchange = k.is_multiple_of(f.plan.publish_every);
         if exchange {
-            let neighbours = self.neighbours.at(f.plan.assignment.mission, now_s);
+            let a = &f.plan.assignment;
+            let aloft = Aloft::new(&a.failsafe, a.leader_timeout_ms);
+            let neighbours = self.neighbours.at(a.mission, now_s, &aloft);
             f.machine.handle_neighbours(now_s, &here, &neighbours);
         }
         let outcome = match f.machine.guide(now_s, &here, *track) {

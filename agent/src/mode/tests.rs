@@ -243,7 +243,8 @@ fn no_fence_no_breach() {
 fn approaching_neighbour_holds_before_the_separation_is_violated() {
     let mut m = flying(BreachAction::Hold);
     let here = at(0.0, 0.0, 1.0);
-    let far = Neighbour { agent: AgentId(5), p: Vector3::new(1.0, 0.0, 1.0), v: Vector3::zeros() };
+    let far =
+        Neighbour { agent: AgentId(5), p: Vector3::new(1.0, 0.0, 1.0), v: Vector3::zeros(), silent: false };
     m.handle_neighbours(1.0, &here, &[far]);
     assert_eq!(m.mode(), Mode::Flying, "1 m away and still");
     // 0.6 m away, closing at 1 m/s: 0.1 m in 0.5 s.
@@ -257,11 +258,16 @@ fn approaching_neighbour_holds_before_the_separation_is_violated() {
     assert_eq!(fly_target(m.guide(1.2, &here, target(3.0, 0.0, 1.0))).p, here.p, "stops approaching");
 }
 
+/// Agent 5, still, at `x` on the x axis 1 m up.
+fn still_neighbour_at_x(x: f64) -> Neighbour {
+    Neighbour { agent: AgentId(5), p: Vector3::new(x, 0.0, 1.0), v: Vector3::zeros(), silent: false }
+}
+
 #[test]
 fn separation_hold_resumes_once_clear_by_the_hysteresis() {
     let mut m = flying(BreachAction::Hold);
     let here = at(0.0, 0.0, 1.0);
-    let n = |x: f64| Neighbour { agent: AgentId(5), p: Vector3::new(x, 0.0, 1.0), v: Vector3::zeros() };
+    let n = still_neighbour_at_x;
     m.handle_neighbours(1.0, &here, &[n(0.25)]);
     events(&mut m);
     m.handle_neighbours(1.5, &here, &[n(0.5)]);
@@ -274,9 +280,68 @@ fn separation_hold_resumes_once_clear_by_the_hysteresis() {
 #[test]
 fn receding_neighbour_is_no_violation() {
     let mut m = flying(BreachAction::Hold);
-    let n = Neighbour { agent: AgentId(5), p: Vector3::new(0.35, 0.0, 1.0), v: Vector3::new(2.0, 0.0, 0.0) };
+    let n = Neighbour {
+        agent: AgentId(5),
+        p: Vector3::new(0.35, 0.0, 1.0),
+        v: Vector3::new(2.0, 0.0, 0.0),
+        silent: false,
+    };
     m.handle_neighbours(1.0, &at(0.0, 0.0, 1.0), &[n]);
     assert_eq!(m.mode(), Mode::Flying);
+}
+
+/// The soak's bug: a new leader flew into the place of a stopped (silent) old leader. A silent
+/// neighbour is the column from where it was last seen to the ground.
+#[test]
+fn a_silent_neighbour_is_an_obstacle_down_to_the_ground() {
+    let silent =
+        Neighbour { agent: AgentId(5), p: Vector3::new(0.0, 0.0, 2.0), v: Vector3::zeros(), silent: true };
+    // 1 m below it and 0.2 m to the side: 0.2 m from the column it may be descending along.
+    let mut m = flying(BreachAction::Hold);
+    m.handle_neighbours(1.0, &at(0.2, 0.0, 1.0), &[silent]);
+    assert_eq!(m.hold_reason(), Some(HoldReason::Separation { neighbour: AgentId(5) }));
+    let [EventKind::SeparationViolation { distance_m, .. }] = events(&mut m)[..] else { panic!("one event") };
+    assert!((distance_m - 0.2).abs() < 1e-12, "{distance_m}");
+    // Approaching its top from the side at 1 m/s: held 0.4 m off, before the 0.3 m.
+    let mut m = flying(BreachAction::Hold);
+    let mut here = at(-0.4, 0.0, 2.0);
+    here.v = Vector3::new(1.0, 0.0, 0.0);
+    m.handle_neighbours(1.0, &here, &[silent]);
+    assert_eq!(m.mode(), Mode::Hold);
+    // Above it, clear by 0.7 m: no obstacle (it is not climbing).
+    let mut m = flying(BreachAction::Hold);
+    m.handle_neighbours(1.0, &at(0.0, 0.0, 2.7), &[silent]);
+    assert_eq!(m.mode(), Mode::Flying);
+    // The same neighbour, not silent, is a point: 1 m below it is clear.
+    let mut m = flying(BreachAction::Hold);
+    m.handle_neighbours(1.0, &at(0.2, 0.0, 1.0), &[Neighbour { silent: false, ..silent }]);
+    assert_eq!(m.mode(), Mode::Flying);
+}
+
+/// Two agents holding closer than the hysteresis would hold for ever: each backs off until it
+/// is clear, then resumes.
+#[test]
+fn a_separation_hold_backs_off_from_a_neighbour_too_near_to_clear() {
+    let mut m = flying(BreachAction::Hold);
+    let here = at(0.0, 0.0, 1.0);
+    let n = still_neighbour_at_x;
+    m.handle_neighbours(1.0, &here, &[n(0.18)]);
+    assert_eq!(fly_target(m.guide(1.0, &here, target(3.0, 0.0, 1.0))).p, here.p, "first it stops");
+    m.handle_neighbours(1.01, &here, &[n(0.18)]);
+    let back = fly_target(m.guide(1.01, &here, target(3.0, 0.0, 1.0))).p;
+    assert!((back - Vector3::new(-0.42, 0.0, 1.0)).norm() < 1e-12, "away from it to 2 x 0.3 m: {back}");
+    // Backed off and still: clear, it resumes.
+    m.handle_neighbours(2.0, &at(-0.42, 0.0, 1.0), &[n(0.18)]);
+    assert_eq!(m.mode(), Mode::Flying);
+}
+
+#[test]
+fn a_silent_vehicle_is_aloft_for_its_own_ladder_and_its_descent() {
+    let params = Failsafe { land_after_ms: 5000, land_speed_mps: 0.5, ..Failsafe::DEFAULT };
+    let aloft = Aloft::new(&params, 500);
+    // 0.5 s until it holds, 5 s until it lands, 2 m at 0.5 m/s, and the margin.
+    assert!((aloft.bound_s(2.0) - (0.5 + 5.0 + 4.0 + ALOFT_MARGIN_S)).abs() < 1e-12);
+    assert!((aloft.bound_s(-1.0) - (5.5 + ALOFT_MARGIN_S)).abs() < 1e-12, "on (or below) the ground");
 }
 
 #[test]

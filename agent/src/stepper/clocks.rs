@@ -115,8 +115,19 @@ impl<S: Sink> Stepper<S> {
         let due = ((elapsed / dt).floor() as u64 + 1).min(f.end_k());
         if due > f.next_k {
             let period = f.plan.publish_every as f64 * dt;
-            if elapsed - f.next_k as f64 * dt > 2.0 * period {
+            let behind_s = elapsed - f.next_k as f64 * dt;
+            if behind_s > 2.0 * period {
                 self.missed += 1;
+            }
+            let stall_s = f64::from(f.plan.assignment.leader_timeout_ms) * 1e-3;
+            if behind_s > stall_s.max(2.0 * period) {
+                // The process stood still (stopped, starved of CPU) and its simulated vehicle
+                // with it. Flying the missed steps now would fly them blind, on the leader
+                // sample and neighbours from before the stall, into where the others went
+                // meanwhile: the soak found a leader stopped for 9.5 s replaying the reference
+                // onto the leader elected in its place (0.14 m). It goes on from where it stood.
+                tracing::warn!(behind_ms = (behind_s * 1e3) as u64, "stalled: the missed steps are skipped");
+                f.next_k = due - 1;
             }
             let target = if f.is_follower() {
                 self.realtime_target(&mut f, now)

@@ -122,3 +122,33 @@ fn waiting_for_a_tick_repeats_the_last_exchange_state_every_heartbeat() {
     s.heartbeat(acked + BEAT * 3);
     assert!(s.sink.is_empty());
 }
+
+/// A realtime leader whose process stood still for longer than `leader_timeout_ms` goes on
+/// from where it stood: flying the missed steps at once would fly them blind (the soak's
+/// stopped leader replayed 9.5 s of the reference onto the leader elected in its place).
+#[test]
+fn a_stalled_realtime_agent_skips_the_steps_it_missed() {
+    let (_, rx) = sync_channel(1);
+    let timing = Timing { heartbeat: BEAT, lockstep_wait: WAIT, exit_after_step: None };
+    let mut s = Stepper::new(AgentId(2), rx, Inputs::new(AgentId(2)), Vec::new(), timing);
+    let a = Assignment { clock: ClockMode::Realtime, duration_s: 20.0, ..assignment(Role::Leader) };
+    s.handle(Command::Assign(Box::new(a)));
+    s.handle(Command::Lifecycle { mission: 1, state: Lifecycle::Running });
+    let t0 = s.flight.as_ref().and_then(|f| f.started).expect("started");
+    // 300 ms late (a starved CPU, under the 500 ms timeout): every step is flown.
+    s.realtime(t0 + Duration::from_millis(300));
+    let f = s.flight.as_ref().expect("flying");
+    assert_eq!(f.next_k, 301);
+    let (before, k_before) = (f.agent.vehicle.state, f.next_k);
+    s.sink.clear();
+    // Then 5 s without a wake: one step is flown, at the current time, from where it stood.
+    s.realtime(t0 + Duration::from_millis(5300));
+    let f = s.flight.as_ref().expect("flying");
+    assert_eq!(f.next_k, 5301, "on the wall clock again");
+    assert!(published_steps(&s.sink).iter().all(|k| *k >= 5300), "no state of the missed steps");
+    let moved_m = (f.agent.vehicle.state.p - before.p).norm();
+    let one_step_m = 2.0 * before.v.norm() * 1e-3 + 1e-6;
+    assert!(moved_m < one_step_m, "one control step from where it stood, not 5 s of flight: {moved_m} m");
+    assert!(s.missed >= 1, "the stall is a missed deadline");
+    assert!(k_before < 5300);
+}
