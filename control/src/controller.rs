@@ -6,13 +6,14 @@
 //!   The protected law integrates an axis only while no limit of the cascade cuts the demand
 //!   the integral would raise (conditional integration); the unprotected law is the paper's.
 //! - hinf-i ([`crate::hinf_i`]): `a = a_d + g e + K_p p~ + K_v v~ - delta^`, flown through the
-//!   cascade for the estimated mass `m^ / beta^`; its follower bounds the leader's yaw
+//!   cascade for the estimated mass `m^ / beta^`, with a bounded attitude-rate feedforward
+//!   ([`crate::hinf_i::attitude_rate_feedforward`]); its follower bounds the leader's yaw
 //!   acceleration ([`Law::leader_sample`]).
 //!
 //! All continue through the cascade and attitude law of [`crate::cascade`].
 
 use crate::cascade::{attitude_error, attitude_torque, thrust_and_tilt};
-use crate::hinf_i::{torque_within_rotors, DisturbanceObserver, HinfIGains};
+use crate::hinf_i::{attitude_rate_feedforward, torque_within_rotors, DisturbanceObserver, HinfIGains};
 use crate::{AttitudeGains, HinfGains, IbsGains, LeaderSample};
 use nalgebra::Vector3;
 use plant::{Command, EulerTrig, State, VehicleParams};
@@ -124,6 +125,8 @@ pub struct Controller {
     pub dt_s: f64,
     integral: Vector3<f64>,
     observer: DisturbanceObserver,
+    /// hinf-i: the previous update's `zeta_d`, for the attitude-rate feedforward.
+    zeta_d_prev: Option<Vector3<f64>>,
 }
 
 impl Controller {
@@ -135,6 +138,7 @@ impl Controller {
             dt_s,
             integral: Vector3::zeros(),
             observer: DisturbanceObserver::default(),
+            zeta_d_prev: None,
         }
     }
 
@@ -218,8 +222,16 @@ impl Controller {
         let tt = thrust_and_tilt(&a, mass_kg, g, cos_tilt, sp, cp);
         let zeta_d = Vector3::new(tt.phi_d_rad, tt.theta_d_rad, target.psi_rad);
         let zeta_err = attitude_error(&zeta_d, &x.zeta);
-        let torque_nm =
+        let mut torque_nm =
             attitude_torque(&self.attitude, &zeta_err, &x.eta, omega_r_rad_s, self.model.rotor_inertia_kg_m2);
+        if let Law::HinfI(_) = &self.law {
+            if let Some(prev) = self.zeta_d_prev {
+                torque_nm +=
+                    self.attitude.k_eta.component_mul(&attitude_rate_feedforward(&zeta_d, &prev, self.dt_s));
+            }
+            // A non-finite demand (the fault path flies hover thrust) is not differentiated.
+            self.zeta_d_prev = zeta_d.iter().all(|x| x.is_finite()).then_some(zeta_d);
+        }
         // While the floor holds hinf-i's thrust up, it asks its rotors for no torque they cannot
         // make at that thrust: a rotor clipped at zero speed would make thrust nobody asked for
         // and lift a light vehicle away (MODEL-hinf-i.md section 4). Above the floor a brief

@@ -206,6 +206,28 @@ pub fn adapt_thrust_to_mass(
     (beta + dt_s * rate * along).clamp(1.0 / heavy, 1.0 / light)
 }
 
+/// Bound of hinf-i's attitude-rate feedforward per axis (rad/s). The attitude law tracks
+/// `zeta_d` with `eta_d = 0`, so a tilt demand that ramps is followed `K_eta / K_zeta` (0.1 s)
+/// late: on the figure-eight that lag alone left 15 mm of tracking error, for every controller.
+/// Feeding `eta_d` forward removes it (0.4 mm), but a force pulse makes `zeta_d` jump, and its
+/// unbounded derivative kicked the follower away (path2 leader-only: 1.9 m). The bound lets
+/// through the flight tests' tilt rates (below 0.1 rad/s) and what a pulse's recovery needs
+/// (MODEL-hinf-i.md section 6 measures 0.1, 0.3, 1 and 3 rad/s).
+pub const MAX_ATTITUDE_RATE_FF_RAD_S: f64 = 0.3;
+
+/// hinf-i's attitude-rate feedforward: `eta_d`, the change of `zeta_d` since the previous
+/// control update (`zeta_d_prev`, the yaw wrapped) over `dt_s`, each axis within
+/// [`MAX_ATTITUDE_RATE_FF_RAD_S`]; its torque is `K_eta eta_d`, added to the attitude law's.
+#[inline]
+pub fn attitude_rate_feedforward(
+    zeta_d: &Vector3<f64>,
+    zeta_d_prev: &Vector3<f64>,
+    dt_s: f64,
+) -> Vector3<f64> {
+    let max = MAX_ATTITUDE_RATE_FF_RAD_S;
+    (crate::cascade::attitude_error(zeta_d, zeta_d_prev) / dt_s).map(|r| r.clamp(-max, max))
+}
+
 /// hinf-i's torque command scaled (direction kept) so that the nominal mixer (`plant::mix`)
 /// gives no rotor less than zero speed at `thrust_n`. A clipped rotor turns an unrealisable
 /// torque demand into thrust nobody asked for: on a light vehicle with its tilt saturated that
@@ -233,6 +255,18 @@ mod tests {
     use proptest::prelude::*;
 
     const J: Vector3<f64> = Vector3::new(4.4e-3, 4.4e-3, 8.8e-3);
+
+    #[test]
+    fn the_attitude_rate_feedforward_is_the_change_of_zeta_d_bounded_per_axis() {
+        let dt = 1e-3;
+        let prev = Vector3::new(0.1, -0.2, std::f64::consts::PI - 1e-4);
+        // 0.05 rad/s roll, 5 rad/s pitch (a pulse's jump: clipped), yaw across +-pi: 0.2 rad/s.
+        let now = Vector3::new(0.1 + 0.05 * dt, -0.2 + 5.0 * dt, -std::f64::consts::PI + 1e-4);
+        let eta_d = attitude_rate_feedforward(&now, &prev, dt);
+        assert!((eta_d[0] - 0.05).abs() < 1e-9, "{eta_d}");
+        assert_eq!(eta_d[1], MAX_ATTITUDE_RATE_FF_RAD_S);
+        assert!((eta_d[2] - 0.2).abs() < 1e-6, "the short way round: {eta_d}");
+    }
 
     #[test]
     fn default_design_is_theorem_2_at_gamma_t() {

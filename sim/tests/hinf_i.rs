@@ -40,7 +40,21 @@ fn model_error_leaves_no_steady_offset_on_either_path() {
     }
 }
 
-/// Measured: hinf-i recovers in 2.0 s (path1) and 2.4 s (path2) against H-infinity's 3.4 s,
+/// The paper's flight tests with +20 % mass. Measured: 0.1 mm (square, helix) and 0.4 mm (the
+/// eight; 15.1 mm without the attitude-rate feedforward, the cascade's lag on its tilt ramps).
+#[test]
+fn the_flight_tests_with_a_fifth_more_mass_stay_within_five_millimetres() {
+    for scenario in ["square", "helix", "eight"] {
+        let m = fly(scenario, Circumstance::Mass20, ControllerKind::HinfI);
+        assert!(m.finite);
+        for e in [m.leader_rmse_after_m, m.formation_rmse_after_m] {
+            let e = e.expect("flown after the transient");
+            assert!(e < 5e-3, "{scenario}: {e} m");
+        }
+    }
+}
+
+/// Measured: hinf-i recovers in 2.9 s (path1) and 2.8 s (path2) against H-infinity's 3.4 s,
 /// with the same overshoot and a smaller error.
 #[test]
 fn pulses_are_rejected_at_least_as_fast_as_by_h_infinity_without_more_overshoot() {

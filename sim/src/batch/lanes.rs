@@ -15,7 +15,9 @@
 use super::LANES;
 use control::cascade::{thrust_and_tilt, Saturation};
 use control::controller::MIN_COMPENSATED_THRUST;
-use control::hinf_i::{adapt_thrust_to_mass, torque_within_rotors, MAX_ESTIMATE_MPS2};
+use control::hinf_i::{
+    adapt_thrust_to_mass, attitude_rate_feedforward, torque_within_rotors, MAX_ESTIMATE_MPS2,
+};
 use control::Law;
 use nalgebra::Vector3;
 use plant::rotation::wrap_angle;
@@ -319,6 +321,9 @@ pub(crate) struct Ctrl {
     pub v_prev: L3,
     /// hinf-i's nominal specific thrust `(f / m^) R e` applied after `v_prev`.
     pub applied: L3,
+    /// hinf-i: the previous step's `zeta_d` (for the attitude-rate feedforward), once there is one.
+    pub zeta_d_prev: L3,
+    pub has_zeta_d_prev: [bool; LANES],
 }
 
 /// One vehicle slot of a block: plant, controller, disturbance model of every lane.
@@ -473,6 +478,23 @@ impl Slot {
             for ax in 0..3 {
                 out.torque_cmd[ax][i] =
                     c.k_zeta[ax][i] * out.zeta_err[ax][i] - c.k_eta[ax][i] * e[ax] + gyro[ax];
+            }
+        }
+        if self.law == LawKind::HinfI {
+            // `control::hinf_i::attitude_rate_feedforward`, as the scalar controller adds it.
+            for i in 0..LANES {
+                let zeta_d = Vector3::new(out.zeta_d[0][i], out.zeta_d[1][i], out.zeta_d[2][i]);
+                if c.has_zeta_d_prev[i] {
+                    let prev = Vector3::new(c.zeta_d_prev[0][i], c.zeta_d_prev[1][i], c.zeta_d_prev[2][i]);
+                    let eta_d = attitude_rate_feedforward(&zeta_d, &prev, c.dt[i]);
+                    for ax in 0..3 {
+                        out.torque_cmd[ax][i] += c.k_eta[ax][i] * eta_d[ax];
+                    }
+                }
+                c.has_zeta_d_prev[i] = zeta_d.iter().all(|x| x.is_finite());
+                for ax in 0..3 {
+                    c.zeta_d_prev[ax][i] = zeta_d[ax];
+                }
             }
         }
         match self.law {
