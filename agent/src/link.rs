@@ -314,6 +314,32 @@ impl Neighbours {
     }
 }
 
+/// Which of the agent's states also go out as its beacon (`wire::keys::Key::Beacon`): one per
+/// [`wire::BEACON_PERIOD_S`] of mission time, and at once whenever the mission, epoch or mode
+/// changes or mission time goes back (a new flight), so that neighbours see a hold or a landing
+/// without waiting. A function of the states alone: in lockstep the same states are beacons in
+/// every run.
+#[derive(Debug, Default)]
+pub struct BeaconGate {
+    last: Option<(u64, u64, Mode, f64)>,
+}
+
+impl BeaconGate {
+    /// Whether `state` is a beacon (and, if so, the one the next period counts from).
+    pub fn due(&mut self, state: &AgentState) -> bool {
+        let now = (state.mission, state.epoch, state.mode, state.time_s);
+        let due = self.last.is_none_or(|(mission, epoch, mode, time_s)| {
+            (mission, epoch, mode) != (now.0, now.1, now.2)
+                || state.time_s < time_s
+                || state.time_s - time_s >= wire::BEACON_PERIOD_S - 1e-9
+        });
+        if due {
+            self.last = Some(now);
+        }
+        due
+    }
+}
+
 /// The strongest e-stop received and not yet applied (`Cut` over `Land`).
 #[derive(Debug, Default)]
 pub struct EStopLatch(AtomicU8);
@@ -541,6 +567,20 @@ mod tests {
             n.offer(&state(id, 0));
         }
         assert_eq!(n.at(1, 0.0, &aloft()).len(), MAX_NEIGHBOURS);
+    }
+
+    #[test]
+    fn a_beacon_goes_out_every_fifty_milliseconds_and_on_every_change() {
+        let mut gate = BeaconGate::default();
+        let at = |time_s: f64, mode: Mode| AgentState { time_s, mode, ..state(1, 0) };
+        let beacons: Vec<f64> =
+            (0..=20).map(|k| f64::from(k) * 0.01).filter(|t| gate.due(&at(*t, Mode::Flying))).collect();
+        assert_eq!(beacons.len(), 5, "0, 0.05, 0.10, 0.15, 0.20 s of a 100 Hz exchange: {beacons:?}");
+        assert!(!gate.due(&at(0.21, Mode::Flying)));
+        assert!(gate.due(&at(0.22, Mode::Hold)), "a hold goes out at once");
+        assert!(gate.due(&at(0.0, Mode::Hold)), "a new flight (time went back)");
+        assert!(gate.due(&AgentState { epoch: 9, ..at(0.01, Mode::Hold) }), "a new epoch");
+        assert!(!gate.due(&AgentState { epoch: 9, ..at(0.01, Mode::Hold) }), "a heartbeat repeating it");
     }
 
     #[test]

@@ -35,7 +35,7 @@ use zenoh::query::{ConsolidationMode, Queryable};
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
-use crate::link::{CurrentAssignment, Following, InputCounters, LeaderSlot, Outgoing, Sink};
+use crate::link::{BeaconGate, CurrentAssignment, Following, InputCounters, LeaderSlot, Outgoing, Sink};
 use crate::stepper::{Command, Inputs};
 use crate::AgentError;
 
@@ -163,7 +163,7 @@ pub async fn command_subscribers(
     let (neighbours, stats) = (inputs.neighbours.clone(), decode.clone());
     subs.push(
         session
-            .declare_subscriber(Pattern::States { prefix: prefix.clone() }.to_keyexpr()?)
+            .declare_subscriber(Pattern::Beacons { prefix: prefix.clone() }.to_keyexpr()?)
             .callback(move |s| {
                 if let Some(state) = checked_state(s.key_expr().as_str(), &s.payload().to_bytes(), &stats) {
                     neighbours.offer(&state);
@@ -300,6 +300,8 @@ pub struct Link {
     inputs: Inputs,
     state_realtime: Publisher<'static>,
     state_lockstep: Publisher<'static>,
+    beacon: Publisher<'static>,
+    beacons: BeaconGate,
     ack: Publisher<'static>,
     event: Publisher<'static>,
     leader: Option<Subscriber<()>>,
@@ -334,6 +336,9 @@ impl Link {
             inputs: inputs.clone(),
             state_realtime: declare(Key::state(prefix, id), CongestionControl::Drop, true).await?,
             state_lockstep: declare(Key::state(prefix, id), CongestionControl::Block, false).await?,
+            // A beacon is superseded by the next one 50 ms later: never worth a stall.
+            beacon: declare(Key::beacon(prefix, id), CongestionControl::Drop, true).await?,
+            beacons: BeaconGate::default(),
             ack: declare(Key::ack(prefix, id), CongestionControl::Block, true).await?,
             // Events are rare and also visible in the states' mode: never worth a stall.
             // Its own event key: under the ACL an agent can speak only for itself.
@@ -386,14 +391,13 @@ impl Link {
         Ok(())
     }
 
-    fn publish_lockstep(&mut self, state: &AgentState) -> Result<(), AgentError> {
-        let bytes = wire::encode(state);
+    fn publish_lockstep(&mut self, epoch: u64, bytes: Vec<u8>) -> Result<(), AgentError> {
         {
             let mut history = lock(&self.history);
             if history.len() == HISTORY_STATES {
                 history.pop_front();
             }
-            history.push_back((state.epoch, bytes.clone()));
+            history.push_back((epoch, bytes.clone()));
         }
         self.state_lockstep.put(bytes).wait().map_err(z)
     }
@@ -402,10 +406,19 @@ impl Link {
 impl Sink for Link {
     fn send(&mut self, msg: Outgoing) {
         let result = match msg {
-            Outgoing::State { state, reliable: false } => {
-                self.state_realtime.put(wire::encode(&*state)).wait().map_err(z)
+            Outgoing::State { state, reliable } => {
+                let bytes = wire::encode(&*state);
+                let beacon = self.beacons.due(&state).then(|| bytes.clone());
+                let sent = if reliable {
+                    self.publish_lockstep(state.epoch, bytes)
+                } else {
+                    self.state_realtime.put(bytes).wait().map_err(z)
+                };
+                match beacon {
+                    Some(bytes) => sent.and(self.beacon.put(bytes).wait().map_err(z)),
+                    None => sent,
+                }
             }
-            Outgoing::State { state, reliable: true } => self.publish_lockstep(&state),
             Outgoing::Ack(a) => self.ack.put(wire::encode(&a)).wait().map_err(z),
             Outgoing::Event(e) => self.event.put(wire::encode(&e)).wait().map_err(z),
             Outgoing::Follow(f) => self.refollow(f),

@@ -160,6 +160,7 @@ const COORDINATOR: &[Grant] = &[
 // can forge neither another agent's nor the coordinator's.
 const AGENT: &[Grant] = &[
     g(Publish, "agent/{id}/state"),
+    g(Publish, "agent/{id}/beacon"),
     g(Publish, "agent/{id}/ack"),
     g(Publish, "agent/{id}/event"),
     g(Subscribe, "agent/{id}/assignment"),
@@ -167,6 +168,7 @@ const AGENT: &[Grant] = &[
     g(Subscribe, "event"),
     g(Subscribe, "estop"),
     g(Subscribe, "agent/*/state"),
+    g(Subscribe, "agent/*/beacon"),
     g(Query, "agent/*/history"),
     g(Serve, "agent/{id}/history"),
     g(Serve, "agent/{id}/current"),

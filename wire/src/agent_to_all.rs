@@ -44,6 +44,12 @@ pub struct Health {
     pub dropped_commands: u64,
 }
 
+/// Mission time between two of an agent's beacons (`Key::Beacon`, s): its states thinned for
+/// the other agents' separation check, which looks 0.5 s ahead and compares states at most
+/// 0.1 s apart. 20 Hz keeps a neighbour fresh for it at any exchange rate, where every agent
+/// hearing every state (64 agents at 1 kHz: 4 million deliveries per second of flight) stalled.
+pub const BEACON_PERIOD_S: f64 = 0.05;
+
 /// One sample of an agent's state, published every `publish_every_steps` control steps on
 /// `swarm/{prefix}/agent/{id}/state`. A follower's controller needs exactly this from its
 /// leader (MODEL.md section 3: state, true acceleration, yaw rate and yaw acceleration).

@@ -4,6 +4,7 @@
 //! | key | payload | who declares it |
 //! |---|---|---|
 //! | `swarm/{prefix}/agent/{id}/state` | `AgentState` | agent publishes |
+//! | `swarm/{prefix}/agent/{id}/beacon` | `AgentState` (every 50 ms of mission time) | agent publishes |
 //! | `swarm/{prefix}/agent/{id}/assignment` | `Assignment` | coordinator publishes |
 //! | `swarm/{prefix}/agent/{id}/ack` | `TickAck` | agent publishes |
 //! | `swarm/{prefix}/agent/{id}/event` | `Event` (that agent's own kinds) | agent publishes |
@@ -54,6 +55,11 @@ pub enum KeyError {
 pub enum Key {
     /// `swarm/{prefix}/agent/{id}/state`: `AgentState`, published by the agent.
     State { prefix: Prefix, agent: AgentId },
+    /// `swarm/{prefix}/agent/{id}/beacon`: `AgentState` at a lower rate (the agent's states
+    /// thinned to one per `BEACON_PERIOD_S` of mission time), for the other agents' separation
+    /// check: every agent hears every other, so this fan-out is N^2, and at the state's rate it
+    /// choked the router at 64 agents.
+    Beacon { prefix: Prefix, agent: AgentId },
     /// `swarm/{prefix}/agent/{id}/assignment`: `Assignment`, published by the coordinator.
     Assignment { prefix: Prefix, agent: AgentId },
     /// `swarm/{prefix}/agent/{id}/ack`: `TickAck`, published by the agent in lockstep mode.
@@ -91,6 +97,12 @@ impl Key {
     pub fn state(prefix: &Prefix, agent: AgentId) -> Self {
         Self::State { prefix: prefix.clone(), agent }
     }
+
+    #[must_use]
+    pub fn beacon(prefix: &Prefix, agent: AgentId) -> Self {
+        Self::Beacon { prefix: prefix.clone(), agent }
+    }
+
     #[must_use]
     pub fn assignment(prefix: &Prefix, agent: AgentId) -> Self {
         Self::Assignment { prefix: prefix.clone(), agent }
@@ -145,6 +157,7 @@ impl Key {
     pub fn prefix(&self) -> &Prefix {
         match self {
             Self::State { prefix, .. }
+            | Self::Beacon { prefix, .. }
             | Self::Assignment { prefix, .. }
             | Self::Ack { prefix, .. }
             | Self::History { prefix, .. }
@@ -165,6 +178,7 @@ impl Key {
     pub fn agent(&self) -> Option<AgentId> {
         match self {
             Self::State { agent, .. }
+            | Self::Beacon { agent, .. }
             | Self::Assignment { agent, .. }
             | Self::Ack { agent, .. }
             | Self::History { agent, .. }
@@ -193,6 +207,7 @@ impl fmt::Display for Key {
         let p = self.prefix();
         match self {
             Self::State { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/state"),
+            Self::Beacon { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/beacon"),
             Self::Assignment { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/assignment"),
             Self::Ack { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/ack"),
             Self::History { agent, .. } => write!(f, "{ROOT}/{p}/agent/{agent}/history"),
@@ -215,6 +230,7 @@ impl fmt::Display for Key {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Shape {
     State,
+    Beacon,
     Assignment,
     Ack,
     History,
@@ -257,6 +273,7 @@ fn classify(key: &str) -> Result<(&str, Shape, Option<&str>), Option<&str>> {
     }
     Ok(match rest {
         ["agent", id, "state"] => (*prefix, Shape::State, Some(*id)),
+        ["agent", id, "beacon"] => (*prefix, Shape::Beacon, Some(*id)),
         ["agent", id, "assignment"] => (*prefix, Shape::Assignment, Some(*id)),
         ["agent", id, "ack"] => (*prefix, Shape::Ack, Some(*id)),
         ["agent", id, "history"] => (*prefix, Shape::History, Some(*id)),
@@ -307,6 +324,7 @@ impl FromStr for Key {
         let agent = || id.unwrap_or_default().parse::<AgentId>().map_err(id_error);
         Ok(match shape {
             Shape::State => Self::State { prefix, agent: agent()? },
+            Shape::Beacon => Self::Beacon { prefix, agent: agent()? },
             Shape::Assignment => Self::Assignment { prefix, agent: agent()? },
             Shape::Ack => Self::Ack { prefix, agent: agent()? },
             Shape::History => Self::History { prefix, agent: agent()? },
@@ -336,6 +354,9 @@ impl TryFrom<&Key> for KeyExpr<'static> {
 pub enum Pattern {
     /// `swarm/{prefix}/agent/*/state`: every agent's state under one prefix.
     States { prefix: Prefix },
+    /// `swarm/{prefix}/agent/*/beacon`: every agent's beacon under one prefix (the agents'
+    /// separation check).
+    Beacons { prefix: Prefix },
     /// `swarm/{prefix}/agent/*/ack`: every agent's tick acknowledgement under one prefix.
     Acks { prefix: Prefix },
     /// `swarm/{prefix}/agent/*/assignment`: every agent's assignment under one prefix (a run
@@ -363,6 +384,7 @@ impl Pattern {
     pub fn matches(&self, key: &Key) -> bool {
         match (self, key) {
             (Self::States { prefix }, Key::State { prefix: p, .. })
+            | (Self::Beacons { prefix }, Key::Beacon { prefix: p, .. })
             | (Self::Acks { prefix }, Key::Ack { prefix: p, .. })
             | (Self::Assignments { prefix }, Key::Assignment { prefix: p, .. })
             | (Self::AgentEvents { prefix }, Key::AgentEvent { prefix: p, .. })
@@ -388,6 +410,7 @@ impl fmt::Display for Pattern {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::States { prefix } => write!(f, "{ROOT}/{prefix}/agent/*/state"),
+            Self::Beacons { prefix } => write!(f, "{ROOT}/{prefix}/agent/*/beacon"),
             Self::Acks { prefix } => write!(f, "{ROOT}/{prefix}/agent/*/ack"),
             Self::Assignments { prefix } => write!(f, "{ROOT}/{prefix}/agent/*/assignment"),
             Self::AgentEvents { prefix } => write!(f, "{ROOT}/{prefix}/agent/*/event"),

@@ -77,7 +77,7 @@ mod roundtrip_tests;
 #[cfg(test)]
 mod samples;
 
-pub use agent_to_all::{AgentState, Health, Mode, TickAck};
+pub use agent_to_all::{AgentState, Health, Mode, TickAck, BEACON_PERIOD_S};
 pub use bounds::{BoundError, Bounded};
 pub use client_to_agent::{EStop, EStopAction};
 pub use client_to_coordinator::{

@@ -72,7 +72,7 @@ impl Default for DecoderConfig {
 /// What the decoder refused or could not read, besides what [`DecodeStats`] counts.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Refused {
-    /// Keys outside the prefix or not recorded (presence, command, history).
+    /// Keys outside the prefix or not recorded (presence, command, history, beacons).
     pub foreign_keys: u64,
     /// Payloads over [`MAX_PAYLOAD_BYTES`].
     pub oversized: u64,
@@ -90,7 +90,9 @@ fn raw_kind(key: &Key) -> Option<RawKind> {
         Key::Event { .. } | Key::AgentEvent { .. } => RawKind::Event,
         Key::EStop { .. } => RawKind::EStop,
         Key::Journal { .. } => RawKind::CommandJournal,
-        Key::History { .. }
+        // A beacon is a thinned copy of a state already recorded whole.
+        Key::Beacon { .. }
+        | Key::History { .. }
         | Key::Current { .. }
         | Key::Command { .. }
         | Key::AgentPresence { .. }

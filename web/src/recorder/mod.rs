@@ -44,7 +44,9 @@ pub fn belongs(sample: &RawSample) -> Belongs {
             | wire::MissionReply::Reformed { mission, .. } => Some(mission),
             wire::MissionReply::Status(_) | wire::MissionReply::Refused { .. } => None,
         }),
-        Key::History { .. }
+        // A beacon is a thinned copy of a state the recording has whole.
+        Key::Beacon { .. }
+        | Key::History { .. }
         | Key::Current { .. }
         | Key::Command { .. }
         | Key::AgentPresence { .. }

@@ -47,9 +47,10 @@ fn each_key_is_written_only_by_its_owner() {
         Key::coordinator_presence(&p),
         Key::estop(&p),
         Key::agent_event(&p, two),
+        Key::beacon(&p, two),
     ] {
         let (access, owners) = match &key {
-            Key::State { .. } | Key::Ack { .. } | Key::AgentEvent { .. } => {
+            Key::State { .. } | Key::Beacon { .. } | Key::Ack { .. } | Key::AgentEvent { .. } => {
                 (Access::Publish, vec![Agent(two)])
             }
             Key::Assignment { .. } | Key::Clock { .. } | Key::Event { .. } | Key::Journal { .. } => {
@@ -123,6 +124,11 @@ fn the_generated_section_is_a_valid_zenoh_access_control() {
         .expect("agent-3 may put");
     assert_eq!(
         puts["key_exprs"],
-        json!(["swarm/fleet/agent/3/state", "swarm/fleet/agent/3/ack", "swarm/fleet/agent/3/event"])
+        json!([
+            "swarm/fleet/agent/3/state",
+            "swarm/fleet/agent/3/beacon",
+            "swarm/fleet/agent/3/ack",
+            "swarm/fleet/agent/3/event"
+        ])
     );
 }

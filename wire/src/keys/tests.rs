@@ -21,12 +21,14 @@ fn all_keys(p: &Prefix, agent: AgentId) -> Vec<Key> {
         Key::coordinator_presence(p),
         Key::estop(p),
         Key::agent_event(p, agent),
+        Key::beacon(p, agent),
     ]
 }
 
 fn all_patterns(p: &Prefix) -> Vec<Pattern> {
     vec![
         Pattern::States { prefix: p.clone() },
+        Pattern::Beacons { prefix: p.clone() },
         Pattern::Acks { prefix: p.clone() },
         Pattern::Assignments { prefix: p.clone() },
         Pattern::AgentEvents { prefix: p.clone() },
@@ -58,6 +60,7 @@ fn every_key_has_the_documented_spelling() {
             "swarm/t1/presence/coordinator",
             "swarm/t1/estop",
             "swarm/t1/agent/5/event",
+            "swarm/t1/agent/5/beacon",
         ]
     );
 }
@@ -146,6 +149,7 @@ fn patterns_have_the_documented_spelling() {
         spelled,
         [
             "swarm/t1/agent/*/state",
+            "swarm/t1/agent/*/beacon",
             "swarm/t1/agent/*/ack",
             "swarm/t1/agent/*/assignment",
             "swarm/t1/agent/*/event",
