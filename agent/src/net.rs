@@ -336,8 +336,10 @@ impl Link {
             inputs: inputs.clone(),
             state_realtime: declare(Key::state(prefix, id), CongestionControl::Drop, true).await?,
             state_lockstep: declare(Key::state(prefix, id), CongestionControl::Block, false).await?,
-            // A beacon is superseded by the next one 50 ms later: never worth a stall.
-            beacon: declare(Key::beacon(prefix, id), CongestionControl::Drop, true).await?,
+            // A beacon is superseded by the next one 50 ms later: never worth a stall. Not
+            // express: 64 agents' beacons to 63 listeners each, one write and one wake-up per
+            // delivery, held 64 lockstep agents at 0.4x real time; batched, 1.7-4.0x.
+            beacon: declare(Key::beacon(prefix, id), CongestionControl::Drop, false).await?,
             beacons: BeaconGate::default(),
             ack: declare(Key::ack(prefix, id), CongestionControl::Block, true).await?,
             // Events are rare and also visible in the states' mode: never worth a stall.

@@ -4,8 +4,8 @@
 //!    echo) vs the project's leader -> follower path (`net::Link` put from a stepping-style
 //!    thread, decode into the `LeaderSlot`, answer through the other `Link`), p50 / p99; and
 //!    the same with a stepping-thread wake-up on both sides, as a waiting lockstep follower.
-//! 2. Lockstep control steps/s for 1, 4, 16, 64 agent processes, exchanging every step and at
-//!    100 Hz.
+//! 2. Lockstep control steps/s for 2, 4, 16, 64 agent processes (a mission needs a follower),
+//!    exchanging every step and at 100 Hz.
 //! 3. CPU per agent process in realtime at 100 Hz and 1 kHz exchange (1 + 3 agents, /proc).
 //! 4. 100 agents at 100 Hz in realtime: CPU, missed deadlines, RSS of an agent and of the
 //!    coordinator.
@@ -13,7 +13,8 @@
 //! The processes are the `agent` and `coordinator` binaries of this profile (built on demand).
 //! `RUNTIME_BENCH=rtt,lockstep,realtime` (any subset) runs only those parts,
 //! `LOCKSTEP_AGENTS=4,64` only those lockstep sizes, `LOCKSTEP_WINDOW_STEPS=N` sets the
-//! coordinator's lockstep window.
+//! coordinator's lockstep window. `RUNTIME_BENCH_LOGS=DIR` keeps each process's stderr (at
+//! `RUST_LOG=info`) in `DIR/{n}-{name}.log` instead of discarding it.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -66,12 +67,20 @@ impl Drop for Procs {
 }
 
 fn spawn(dir: &Path, name: &str, args: &[String]) -> Res<Child> {
-    Ok(Command::new(dir.join(name))
-        .args(args)
-        .env("RUST_LOG", "error")
-        .stdin(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()?)
+    let mut cmd = Command::new(dir.join(name));
+    cmd.args(args).stdin(Stdio::null());
+    match std::env::var_os("RUNTIME_BENCH_LOGS") {
+        Some(logs) => {
+            static SEQ: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+            let n = SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let file = std::fs::File::create(Path::new(&logs).join(format!("{n:03}-{name}.log")))?;
+            cmd.env("RUST_LOG", "info").stderr(file);
+        }
+        None => {
+            cmd.env("RUST_LOG", "error").stderr(Stdio::null());
+        }
+    }
+    Ok(cmd.spawn()?)
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
@@ -418,7 +427,7 @@ async fn main() -> Res<()> {
         ));
         let _ = router.close().await;
     }
-    let sizes = std::env::var("LOCKSTEP_AGENTS").unwrap_or_else(|_| "1,4,16,64".into());
+    let sizes = std::env::var("LOCKSTEP_AGENTS").unwrap_or_else(|_| "2,4,16,64".into());
     for n in sizes.split(',').filter_map(|n| n.parse::<u32>().ok()).filter(|_| parts.contains("lockstep")) {
         let d = deploy(&dir, &format!("ls{n}"), n).await?;
         // Longer than the 10 s transient, so the formation error is measured.

@@ -48,6 +48,8 @@ pub struct Health {
 /// the other agents' separation check, which looks 0.5 s ahead and compares states at most
 /// 0.1 s apart. 20 Hz keeps a neighbour fresh for it at any exchange rate, where every agent
 /// hearing every state (64 agents at 1 kHz: 4 million deliveries per second of flight) stalled.
+/// Still N^2 (64 agents: 80,640 deliveries per second of flight, most of a 100 Hz lockstep
+/// run's traffic); BENCHMARKS.md has what it costs.
 pub const BEACON_PERIOD_S: f64 = 0.05;
 
 /// One sample of an agent's state, published every `publish_every_steps` control steps on
