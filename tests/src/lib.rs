@@ -9,10 +9,12 @@
 //!   sends mission requests.
 //! - [`within`]: every wait has a timeout; [`TempDir`]: a directory removed on drop; [`skip`]: a
 //!   test that cannot run here, which fails under CI.
+//! - [`lockstep`]: the offline run a lockstep run must equal, and the bit-for-bit comparison.
 //! - [`deploy`]: helpers of the deployment tests (`tests/tests/deploy_*.rs`): built binaries,
 //!   `deploy/` paths, network namespaces.
 
 pub mod deploy;
+pub mod lockstep;
 
 use std::collections::BTreeMap;
 use std::future::Future;
