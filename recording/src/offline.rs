@@ -45,8 +45,12 @@ impl<W: Write> OfflineRecorder<W> {
         let roles: Vec<SimRole> = spec.agents(false).iter().map(|a| a.role).collect();
         let prefix = OFFLINE_PREFIX.parse().map_err(|e| McapError::Io(io::Error::other(format!("{e}"))))?;
         // Every sampled step decoded: the file follows the CSV row for row.
-        let config =
-            DecoderConfig { decoded_period_s: 0.0, max_decoded_per_s: 0.0, ..DecoderConfig::default() };
+        let config = DecoderConfig {
+            decoded_period_s: 0.0,
+            telemetry_period_s: 0.0,
+            max_decoded_per_s: 0.0,
+            ..DecoderConfig::default()
+        };
         let mut decoder = Decoder::new(prefix, config);
         for (i, role) in roles.iter().enumerate() {
             let geometry = match role {

@@ -180,9 +180,13 @@ fn a_recorded_lockstep_mission_reads_back_in_python_and_replays_byte_for_byte() 
                 m.entry(r[2].as_u64().unwrap_or(0)).or_default().push(&r[3]);
                 m
             });
-            for (topic, decoded) in [("tf", &report["tf"]), ("telemetry", &report["telemetry"])] {
+            for (topic, decoded, every) in [("tf", &report["tf"], 5), ("telemetry", &report["telemetry"], 10)]
+            {
                 let decoded = decoded[id.to_string()].as_array().expect("decoded");
-                assert!(decoded.len() * 5 >= published.len(), "agent {id}: {topic} at 20 Hz of 100");
+                assert!(
+                    decoded.len() * every >= published.len(),
+                    "agent {id}: {topic}, one in {every} of 100 Hz"
+                );
                 for d in decoded {
                     let at = d[0].as_u64().unwrap_or(0);
                     // Decoded positions are the raw ones rounded to 1 um (recording::foxglove).

@@ -9,10 +9,12 @@
 //! the agent computes it; known only when the follower's assignment was seen) and each agent's
 //! distance to the leader.
 //!
-//! Rates, in mission time ([`DecoderConfig`]): raw channels carry every sample; `/tf` and the
-//! telemetry channels an agent's states every 0.05 s (20 Hz; 0 decodes every state), and at
-//! most 1000 decoded states per second of mission time in all (beyond 50 agents each agent's
-//! period grows with their number: 100 agents at 10 Hz each), which bounds what decoding,
+//! Rates, in mission time ([`DecoderConfig`]): raw channels carry every sample; `/tf` an
+//! agent's states every 0.05 s (20 Hz, smooth enough to watch; 0 decodes every state) and its
+//! telemetry channel every 0.1 s (10 Hz, 1600 points of a 160 s plot: at 20 Hz it was a fifth of
+//! a mission file's bytes), and at most 1000 decoded states per second of mission time in all
+//! (beyond 50 agents each agent's period grows with their number: 100 agents at 10 Hz each),
+//! which bounds what decoding,
 //! JSON and compression cost whatever the swarm's size; the scene topics are sent when the
 //! current mission's time passes a tick (targets every 0.1 s, vehicle markers every 1 s and on
 //! a role change, the reference path every 30 s and on a new mission: up to 2000 points that
@@ -47,8 +49,10 @@ pub const MAX_PATH_POINTS: usize = 2000;
 /// Decoded rates, as periods in mission time (module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DecoderConfig {
-    /// `/tf` and telemetry per agent; 0: every state.
+    /// `/tf` per agent; 0: every state.
     pub decoded_period_s: f64,
+    /// Telemetry per agent; 0: every state.
+    pub telemetry_period_s: f64,
     /// Decoded states per second of mission time, all agents together (0: no bound): each
     /// agent's period is at least `agents / max_decoded_per_s`.
     pub max_decoded_per_s: f64,
@@ -61,6 +65,7 @@ impl Default for DecoderConfig {
     fn default() -> Self {
         Self {
             decoded_period_s: 0.05,
+            telemetry_period_s: 0.1,
             max_decoded_per_s: 1000.0,
             targets_period_s: 0.1,
             vehicles_period_s: 1.0,
@@ -108,8 +113,10 @@ struct Member {
     assigned: Option<((u64, u64), AgentId, Option<wire::Geometry>)>,
     /// The role its marker was last drawn with.
     drawn: Option<Role>,
-    /// Mission time from which its next state is decoded.
+    /// Mission time from which its next state is decoded (`/tf`).
     next_decoded_s: f64,
+    /// Mission time from which its next telemetry is decoded.
+    next_telemetry_s: f64,
 }
 
 /// A channel and the sequence number of its next message.
@@ -315,11 +322,15 @@ impl Decoder {
         if s.role == Role::Leader {
             self.leader = Some(s.agent);
         }
-        let period_s = self.decoded_period_s();
+        let (tf_s, telemetry_s) = self.decoded_periods_s();
         let member = self.members.entry(s.agent).or_default();
-        let decoded = due(s.time_s, &mut member.next_decoded_s, period_s);
-        if decoded {
-            self.decoded(s, log_ns, out);
+        let tf = due(s.time_s, &mut member.next_decoded_s, tf_s);
+        let telemetry = due(s.time_s, &mut member.next_telemetry_s, telemetry_s);
+        if tf {
+            self.transform(s, log_ns, out);
+        }
+        if telemetry {
+            self.telemetry(s, log_ns, out);
         }
         let member = self.members.entry(s.agent).or_default();
         member.last = Some(s.clone());
@@ -327,20 +338,22 @@ impl Decoder {
         self.scene(s.time_s, redraw, log_ns, ns(s.time_s), out);
     }
 
-    /// Each agent's decoding period: the configured one, longer when the agents known would
-    /// exceed [`DecoderConfig::max_decoded_per_s`].
-    fn decoded_period_s(&self) -> f64 {
-        let DecoderConfig { decoded_period_s, max_decoded_per_s, .. } = self.config;
-        if max_decoded_per_s > 0.0 && decoded_period_s > 0.0 {
-            decoded_period_s.max(self.members.len() as f64 / max_decoded_per_s)
-        } else {
-            decoded_period_s
-        }
+    /// Each agent's `/tf` and telemetry periods: the configured ones, longer when the agents
+    /// known would exceed [`DecoderConfig::max_decoded_per_s`].
+    fn decoded_periods_s(&self) -> (f64, f64) {
+        let DecoderConfig { decoded_period_s, telemetry_period_s, max_decoded_per_s, .. } = self.config;
+        let bounded = |period_s: f64| {
+            if max_decoded_per_s > 0.0 && period_s > 0.0 {
+                period_s.max(self.members.len() as f64 / max_decoded_per_s)
+            } else {
+                period_s
+            }
+        };
+        (bounded(decoded_period_s), bounded(telemetry_period_s))
     }
 
-    /// `/tf` and telemetry of a state.
-    fn decoded(&mut self, s: &AgentState, log_ns: u64, out: &mut Vec<Message>) {
-        let publish_ns = ns(s.time_s);
+    /// The `/tf` of a state.
+    fn transform(&mut self, s: &AgentState, log_ns: u64, out: &mut Vec<Message>) {
         let p = [s.state[0], s.state[1], s.state[2]];
         let tf = FrameTransforms {
             transforms: vec![FrameTransform {
@@ -352,7 +365,12 @@ impl Decoder {
             }],
         };
         let schema = self.schemas.tf.clone();
-        self.push_json(channels::TF_TOPIC, &schema, BTreeMap::new(), log_ns, publish_ns, &tf, out);
+        self.push_json(channels::TF_TOPIC, &schema, BTreeMap::new(), log_ns, ns(s.time_s), &tf, out);
+    }
+
+    /// The telemetry of a state.
+    fn telemetry(&mut self, s: &AgentState, log_ns: u64, out: &mut Vec<Message>) {
+        let p = [s.state[0], s.state[1], s.state[2]];
         let leader_p = self
             .leader
             .filter(|l| *l != s.agent)
@@ -362,7 +380,7 @@ impl Decoder {
         let schema = self.schemas.telemetry.clone();
         let metadata = BTreeMap::from([("agent".to_owned(), s.agent.to_string())]);
         let topic = channels::telemetry_topic(s.agent);
-        self.push_json(&topic, &schema, metadata, log_ns, publish_ns, &telemetry, out);
+        self.push_json(&topic, &schema, metadata, log_ns, ns(s.time_s), &telemetry, out);
     }
 
     /// An assignment: the agent's leader and geometry, and the mission's reference path.
@@ -442,6 +460,7 @@ impl Decoder {
             member.last = None;
             member.drawn = None;
             member.next_decoded_s = 0.0;
+            member.next_telemetry_s = 0.0;
         }
         if self.reference.as_ref().is_some_and(|(m, _)| *m != mission) {
             self.reference = None;

@@ -187,9 +187,11 @@ fn transforms_and_telemetry_are_decoded_at_their_rate_raw_at_every_state() {
     }
     assert_eq!(on(&out, "swarm/rec/agent/1/state").len(), 100);
     assert_eq!(on(&out, channels::TF_TOPIC).len(), 20, "every 0.05 s");
-    assert_eq!(on(&out, "/agent/1/telemetry").len(), 20);
+    assert_eq!(on(&out, "/agent/1/telemetry").len(), 10, "every 0.1 s");
     let times: Vec<u64> = on(&out, channels::TF_TOPIC).iter().map(|m| m.publish_time_ns).collect();
     assert_eq!(times.iter().step_by(2).take(3).copied().collect::<Vec<_>>(), [0, 100_000_000, 200_000_000]);
+    let telemetry: Vec<u64> = on(&out, "/agent/1/telemetry").iter().map(|m| m.publish_time_ns).collect();
+    assert_eq!(telemetry[..3], [0, 100_000_000, 200_000_000]);
 }
 
 #[test]

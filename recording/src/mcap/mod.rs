@@ -34,7 +34,7 @@ pub(crate) mod op {
 /// Chunk compression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Compression {
-    /// `zstd` (written by C zstd at level 1, read by ruzstd: `zstd.rs`).
+    /// `zstd` (written by C zstd at level 2, read by ruzstd: `zstd.rs`).
     #[default]
     Zstd,
     /// `lz4` (LZ4 frames): several times faster to write, files about a third larger.

@@ -10,8 +10,10 @@
 use super::McapError;
 
 /// The level written: zstd's fast end. Level 1 already finds the repeats that matter (an
-/// agent's previous state a few hundred bytes back); higher levels cost CPU for a few percent.
-pub(crate) const LEVEL: i32 = 1;
+/// agent's previous state a few hundred bytes back); level 2 is 1.5 % smaller on the 160 s
+/// mission file (9.81 MB against 9.96 MB, under the 10 MB target with a margin), level 3 no
+/// smaller than 2 (BENCHMARKS.md, "Recording").
+pub(crate) const LEVEL: i32 = 2;
 
 /// One compression context, reused for every chunk of a file (its tables are allocated once).
 pub(crate) struct ChunkCompressor(zstd::bulk::Compressor<'static>);
