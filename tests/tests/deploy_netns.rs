@@ -26,7 +26,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use integration_tests::deploy::netns::{self, snapshot, Lab, Lines};
-use integration_tests::deploy::{binary, deploy_dir};
+use integration_tests::deploy::{binary, deploy_dir, strings};
 
 const TRANSIENT_S: f64 = 10.0;
 /// Formation error bound after the transient (the runtime's own requirement).
@@ -34,10 +34,6 @@ const FORMATION_M: f64 = 0.1;
 const MISSION_S: f64 = 50.0;
 /// Mission time at which the link is cut: 3 s of formation after the transient.
 const CUT_AT_S: f64 = 13.0;
-
-fn strings(args: &[&str]) -> Vec<String> {
-    args.iter().map(|a| (*a).to_string()).collect()
-}
 
 /// One state line of `swarm watch`.
 #[derive(Debug, Clone)]

@@ -8,11 +8,7 @@ use std::time::{Duration, Instant};
 
 use integration_tests::deploy::faults::{netem_unavailable, wall_us, Direction, FaultKind, Netem, Signal};
 use integration_tests::deploy::netns::{self, Lab};
-use integration_tests::deploy::{binary, scenarios};
-
-fn strings(args: &[&str]) -> Vec<String> {
-    args.iter().map(|a| (*a).to_string()).collect()
-}
+use integration_tests::deploy::{binary, scenarios, strings};
 
 /// The state letter of `/proc/PID/stat` (`S` sleeping, `T` stopped, ...), `None` once gone.
 fn proc_state(pid: u32) -> Option<char> {

@@ -8,17 +8,13 @@
 
 use std::time::Duration;
 
-use integration_tests::deploy::binary;
 use integration_tests::deploy::fleet::wait_for;
 use integration_tests::deploy::netns::{self, snapshot, Lab, Lines};
 use integration_tests::deploy::record::Record;
+use integration_tests::deploy::{binary, strings};
 use integration_tests::last_published_step;
 use integration_tests::lockstep::{assert_equals_offline, offline, HINF_NOMINAL};
 use wire::{AgentId, AgentState, Mode};
-
-fn strings(args: &[&str]) -> Vec<String> {
-    args.iter().map(|a| (*a).to_string()).collect()
-}
 
 /// The 12 state components of a recorder line, read from the line's own text: serde_json's
 /// default float parser may be off by one ulp, `str::parse` is exact (the recorder writes the

@@ -22,8 +22,8 @@ use std::time::{Duration, Instant};
 use control::{follower_target, Geometry, LeaderSample};
 use nalgebra::Vector3;
 
-use super::binary;
 use super::netns::{self, snapshot, Lab, Lines};
+use super::{binary, strings};
 
 /// The leader's agent id.
 pub const LEADER: u32 = 1;
@@ -148,10 +148,6 @@ pub fn wait_for<T>(timeout: Duration, what: &str, mut f: impl FnMut() -> Option<
         assert!(Instant::now() < deadline, "timed out after {timeout:?}: {what}");
         std::thread::sleep(Duration::from_millis(100));
     }
-}
-
-fn strings(args: &[&str]) -> Vec<String> {
-    args.iter().map(|a| (*a).to_string()).collect()
 }
 
 impl FleetLab {

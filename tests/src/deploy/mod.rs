@@ -36,6 +36,11 @@ pub fn binary(name: &str) -> PathBuf {
     crate::bin(name)
 }
 
+/// Owned arguments for a lab process, from literals.
+pub fn strings(args: &[&str]) -> Vec<String> {
+    args.iter().map(|a| (*a).to_string()).collect()
+}
+
 pub use crate::TempDir;
 
 /// Runs `deploy/gen-certs.sh` into `out` and returns its output; panics when it fails.

@@ -14,11 +14,11 @@ use std::time::{Duration, Instant};
 
 use wire::{AgentId, Role};
 
-use super::binary;
 use super::faults::{wall_us, Signal};
 use super::invariants::{self as inv, Command, Violation};
 use super::netns::{snapshot, Lab, Lines, HUB_ADDR};
 use super::record::{parse, Record};
+use super::{binary, strings};
 
 /// Mission time (s) at which a scenario's fault starts by default: after the 10 s transient and
 /// 2 s of formation (the `chaos` binary adds a seeded offset).
@@ -45,10 +45,6 @@ impl Outcome {
 #[allow(clippy::cast_precision_loss)] // microsecond differences far below 2^52
 fn ms(from_us: u64, to_us: u64) -> f64 {
     (to_us as f64 - from_us as f64) / 1000.0
-}
-
-fn strings(args: &[&str]) -> Vec<String> {
-    args.iter().map(|a| (*a).to_string()).collect()
 }
 
 /// The lab with the system running in it.
