@@ -6,7 +6,7 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use integration_tests::deploy::faults::{netem_unavailable, wall_us, Direction, FaultKind, Netem, Signal};
+use integration_tests::deploy::faults::{backend, wall_us, Backend, Direction, FaultKind, Netem, Signal};
 use integration_tests::deploy::netns::{self, Lab};
 use integration_tests::deploy::{binary, scenarios, strings};
 
@@ -70,13 +70,18 @@ fn the_harness_cuts_and_heals_links_impairs_them_and_stops_kills_and_restarts_pr
     assert!(qdisc(&lab.hub.netns, a_hub_end).contains("tbf"));
     assert!(status(&lab), "the router answers through a 512 kbit/s link");
     let delay = Netem::delay(30.0, 5.0);
-    match netem_unavailable() {
-        None => {
+    match backend() {
+        Ok(Backend::Qdisc) => {
             lab.impair("a", Direction::FromHost, &delay).expect("netem delay");
             assert!(qdisc(&a_ns, "eth0").contains("delay 30ms"), "{}", qdisc(&a_ns, "eth0"));
             assert!(status(&lab), "the router answers through a delayed link");
         }
-        Some(why) => {
+        Ok(Backend::Queue) => {
+            // link-netem (what it does to packets is measured in tests/tests/link_netem.rs).
+            lab.impair("a", Direction::Both, &delay).expect("link-netem delay");
+            assert!(status(&lab), "the router answers through a delayed link");
+        }
+        Err(why) => {
             eprintln!("netem not exercised: {why}");
             let error = lab.impair("a", Direction::FromHost, &delay).expect_err("no netem here");
             assert!(error.contains("netem"), "{error}");

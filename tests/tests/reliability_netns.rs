@@ -19,13 +19,15 @@
 use std::time::Duration;
 
 use integration_tests::deploy::fleet::{
-    self, formation_rmse_after, path1_geometries, wait_for, FleetLab, LEADER,
+    self, formation_rmse_settled, leader_changes, path1_slots, wait_for, FleetLab, LEADER,
 };
 use integration_tests::deploy::netns::snapshot;
 use sim::sweep::{jitter, Setup};
 use sim::ControllerKind;
 
 const TRANSIENT_S: f64 = sim::metrics::TRANSIENT_S;
+/// Left out after a leader change: the re-formed swarm's transient.
+const SETTLE_S: f64 = 5.0;
 
 fn skip() -> bool {
     match fleet::unavailable() {
@@ -146,8 +148,13 @@ fn commands_get_through_a_slow_link_once_each_and_the_formation_holds_under_loss
     if netem.is_none() {
         let f = fleet.flight(mission);
         let before: Vec<_> = f.seen.iter().filter(|s| s.time_s <= 16.0).cloned().collect();
-        let rmse = formation_rmse_after(&before, &path1_geometries(1), TRANSIENT_S).expect("pairs");
-        assert!(rmse <= 0.10, "formation RMSE {rmse} m at 10 % loss");
+        // Over TCP a lost packet is a retransmission: a stall that outlasts the lease (1 s) loses
+        // the leader, and the swarm re-elects and re-forms (about 1 run in 7 at 10 % here).
+        // The bound holds for the formation as flown, its re-forming transient left out.
+        let rmse = formation_rmse_settled(&before, &path1_slots(1), TRANSIENT_S, SETTLE_S).expect("pairs");
+        let changes = leader_changes(&before);
+        eprintln!("10 % loss: formation RMSE {rmse} m, {changes} leader change(s); events {:#?}", f.events);
+        assert!(rmse <= 0.10, "formation RMSE {rmse} m at 10 % loss ({changes} leader changes)");
     }
     let m = mission.to_string();
     let reform = slow(&["mission", "reform", "--mission", &m, "--shape", "line", "--spacing", "2"]);

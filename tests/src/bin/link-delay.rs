@@ -19,6 +19,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
+use integration_tests::deploy::impair::SplitMix;
+
 /// The delay and jitter in force, in microseconds, packed as `delay << 32 | jitter`.
 type Setting = Arc<AtomicU64>;
 
@@ -31,18 +33,10 @@ fn read_control(path: &PathBuf) -> u64 {
     us(d) << 32 | us(j)
 }
 
-/// splitmix64, for the jitter draws.
-fn next(seed: &mut u64) -> f64 {
-    *seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *seed;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-}
-
 /// Copies `from` to `to`, each chunk released `delay +- jitter` after it was read, never
 /// before the one read earlier.
-fn delayed(mut from: TcpStream, mut to: TcpStream, setting: Setting, mut seed: u64) {
+fn delayed(mut from: TcpStream, mut to: TcpStream, setting: Setting, seed: u64) {
+    let mut rng = SplitMix::new(seed);
     let (tx, rx) = mpsc::channel::<(Instant, Vec<u8>)>();
     std::thread::spawn(move || {
         for (at, chunk) in rx {
@@ -63,7 +57,7 @@ fn delayed(mut from: TcpStream, mut to: TcpStream, setting: Setting, mut seed: u
         }
         let s = setting.load(Ordering::Relaxed);
         let (delay_us, jitter_us) = ((s >> 32) as f64, (s & 0xFFFF_FFFF) as f64);
-        let us = (delay_us + jitter_us * (2.0 * next(&mut seed) - 1.0)).max(0.0);
+        let us = (delay_us + jitter_us * (2.0 * rng.uniform() - 1.0)).max(0.0);
         last = last.max(Instant::now() + Duration::from_micros(us as u64));
         if tx.send((last, buf[..n].to_vec())).is_err() {
             break;

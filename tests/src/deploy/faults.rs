@@ -11,8 +11,10 @@
 //! Every fault is recorded with its wall-clock time ([`wall_us`], the clock the run recorder
 //! stamps arrivals with, shared by all namespaces of the machine): [`Lab::faults`].
 //!
-//! `netem` needs `sch_netem` in the kernel ([`netem_unavailable`] says whether it is there); an
-//! impairment that is only a rate limit uses `tbf`, which kernels without netem often have.
+//! Impairments use the kernel's `netem` qdisc where the kernel has `sch_netem`, and otherwise
+//! `link-netem` in user space behind NFQUEUE ([`super::queue_netem`], as on this machine);
+//! [`backend`] says which, [`netem_unavailable`] whether either can. A rate limit always uses
+//! `tbf`, which kernels without netem often have.
 
 use std::process::Command;
 use std::sync::{OnceLock, PoisonError};
@@ -123,6 +125,22 @@ impl Netem {
     /// or `tbf ...` for a pure rate limit. Panics on a value out of range (a test's mistake).
     #[must_use]
     pub fn tc_args(&self) -> Vec<String> {
+        let words = self.netem_words();
+        if words.is_empty() {
+            if let Some(rate) = self.rate_kbit {
+                return tbf(rate);
+            }
+        }
+        let mut args = vec!["netem".to_string()];
+        args.extend(words);
+        if let Some(rate) = self.rate_kbit {
+            args.extend(["rate".into(), format!("{rate}kbit")]);
+        }
+        args
+    }
+
+    /// The impairments besides the rate limit, in netem's words (empty: none).
+    fn netem_words(&self) -> Vec<String> {
         let pct = |what: &str, v: f64| {
             assert!((0.0..=100.0).contains(&v), "{what} {v} % is not a percentage");
             format!("{v}%")
@@ -131,20 +149,7 @@ impl Netem {
             assert!(v.is_finite() && v >= 0.0, "{what} {v} ms");
             format!("{v}ms")
         };
-        let netem_needed = self.delay_ms > 0.0
-            || self.jitter_ms > 0.0
-            || self.loss.is_some()
-            || self.duplicate_pct > 0.0
-            || self.reorder_pct > 0.0;
-        if !netem_needed {
-            if let Some(rate) = self.rate_kbit {
-                // A burst of two full-size batches, and a queue of at most 100 ms at the rate.
-                return ["tbf", "rate", &format!("{rate}kbit"), "burst", "16kb", "latency", "100ms"]
-                    .map(String::from)
-                    .to_vec();
-            }
-        }
-        let mut args = vec!["netem".to_string()];
+        let mut args = Vec::new();
         if self.delay_ms > 0.0 || self.jitter_ms > 0.0 {
             args.extend(["delay".into(), ms("delay", self.delay_ms), ms("jitter", self.jitter_ms)]);
         }
@@ -166,16 +171,52 @@ impl Netem {
         if self.reorder_pct > 0.0 {
             args.extend(["reorder".into(), pct("reorder", self.reorder_pct)]);
         }
-        if let Some(rate) = self.rate_kbit {
-            args.extend(["rate".into(), format!("{rate}kbit")]);
-        }
         args
     }
 }
 
-/// Why impairments with netem cannot be used here (`None`: they can): probed once, by putting
-/// a netem qdisc on a veth in a namespace of its own.
+/// A rate limit: a burst of two full-size batches, and a queue of at most 100 ms at the rate.
+fn tbf(rate_kbit: u32) -> Vec<String> {
+    ["tbf", "rate", &format!("{rate_kbit}kbit"), "burst", "16kb", "latency", "100ms"]
+        .map(String::from)
+        .to_vec()
+}
+
+/// The lossy-link TCP profile of [`Lab::tune_tcp_for_loss`] (per network namespace).
+pub const LOSSY_LINK_SYSCTLS: [(&str, &str); 2] =
+    [("net.ipv4.tcp_rto_min_us", "20000"), ("net.ipv4.tcp_thin_linear_timeouts", "1")];
+
+/// How impairments are put on links here.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    /// The kernel's `netem` qdisc.
+    Qdisc,
+    /// `link-netem` behind NFQUEUE ([`super::queue_netem`]), where the kernel lacks `sch_netem`;
+    /// rate limits still use `tbf`.
+    Queue,
+}
+
+/// How impairments are put on here, or why they cannot be: netem where the kernel has it, else
+/// the user-space emulator.
+pub fn backend() -> Result<Backend, String> {
+    match sch_netem_unavailable() {
+        None => Ok(Backend::Qdisc),
+        Some(why) => match super::queue_netem::unavailable() {
+            None => Ok(Backend::Queue),
+            Some(queue) => Err(format!("{why}; and no user-space emulation: {queue}")),
+        },
+    }
+}
+
+/// Why impairments (delay, loss, duplication, reordering) cannot be used here (`None`: they
+/// can, through [`backend`]).
 pub fn netem_unavailable() -> Option<String> {
+    backend().err()
+}
+
+/// Why the kernel's netem qdisc cannot be used here (`None`: it can): probed once, by putting
+/// a netem qdisc on a veth in a namespace of its own.
+pub fn sch_netem_unavailable() -> Option<String> {
     static WHY: OnceLock<Option<String>> = OnceLock::new();
     WHY.get_or_init(|| {
         if let Some(why) = super::netns::unavailable() {
@@ -238,15 +279,58 @@ impl Lab {
     }
 
     /// Puts `netem` on `host`'s link in `direction` (replacing what was there); returns when it
-    /// took effect ([`wall_us`]). `Err` when the kernel cannot (see [`netem_unavailable`]).
+    /// took effect ([`wall_us`]). `Err` when it cannot be emulated here (see [`backend`]).
     pub fn impair(&self, host: &str, direction: Direction, netem: &Netem) -> Result<u64, String> {
         let args = netem.tc_args();
-        for (ns, dev) in self.devices(host, direction) {
-            let mut all = vec!["-n", &ns, "qdisc", "replace", "dev", &dev, "root"];
-            all.extend(args.iter().map(String::as_str));
-            tc(&all)?;
+        let words = netem.netem_words();
+        if words.is_empty() || backend()? == Backend::Qdisc {
+            for (ns, dev) in self.devices(host, direction) {
+                let mut all = vec!["-n", &ns, "qdisc", "replace", "dev", &dev, "root"];
+                all.extend(args.iter().map(String::as_str));
+                tc(&all)?;
+            }
+        } else {
+            let spec = words.join(" ");
+            let ingress = match direction {
+                Direction::FromHost => vec![false],
+                Direction::ToHost => vec![true],
+                Direction::Both => vec![false, true],
+            };
+            for &i in &ingress {
+                self.emulators.apply(self, host, i, &spec)?;
+            }
+            for (ns, dev) in self.devices(host, direction) {
+                match netem.rate_kbit {
+                    Some(rate) => {
+                        let mut all = vec!["-n", &ns, "qdisc", "replace", "dev", &dev, "root"];
+                        let tbf = tbf(rate);
+                        all.extend(tbf.iter().map(String::as_str));
+                        tc(&all)?;
+                    }
+                    None => drop(tc(&["-n", &ns, "qdisc", "del", "dev", &dev, "root"])),
+                }
+            }
         }
         Ok(self.record(FaultKind::Impair(args.join(" ")), host))
+    }
+
+    /// Puts `spec` (netem's words, as `tc qdisc ... netem` takes them; empty: none) on what
+    /// `host` sends, with the kernel's netem or the user-space emulator ([`backend`]).
+    pub fn netem_spec(&self, host: &str, spec: &str) -> Result<(), String> {
+        match backend()? {
+            Backend::Queue => self.emulators.apply(self, host, false, spec),
+            Backend::Qdisc => {
+                let ns = &self.host(host).netns;
+                let words: Vec<&str> = spec.split_whitespace().collect();
+                if words.is_empty() {
+                    let _ = tc(&["-n", ns, "qdisc", "del", "dev", "eth0", "root"]);
+                    return Ok(());
+                }
+                let mut args = vec!["-n", ns, "qdisc", "replace", "dev", "eth0", "root", "netem"];
+                args.extend(words);
+                tc(&args)
+            }
+        }
     }
 
     /// Takes every impairment off `host`'s link (both directions; none there is fine).
@@ -255,7 +339,27 @@ impl Lab {
             // "No such qdisc" when nothing was put on: the link is clear either way.
             let _ = tc(&["-n", &ns, "qdisc", "del", "dev", &dev, "root"]);
         }
+        self.emulators.clear(host);
         self.record(FaultKind::Clear, host)
+    }
+
+    /// Sets the kernel's TCP for lossy links in every namespace of the lab (the deployment's
+    /// lossy-link profile, `deploy/README.md`): a minimum retransmission timeout of 20 ms (200 ms
+    /// by default) and linear, not exponential, backoff while few segments are in flight
+    /// (`tcp_thin_linear_timeouts`), so that one lost segment of a 100 Hz state stream costs
+    /// tens of milliseconds, not a stall that outlasts the zenoh lease.
+    pub fn tune_tcp_for_loss(&self) {
+        for ns in std::iter::once(&self.hub.netns).chain(self.hosts.values().map(|h| &h.netns)) {
+            for (key, value) in LOSSY_LINK_SYSCTLS {
+                let out = Command::new("ip")
+                    .args(["netns", "exec", ns, "sysctl", "-qw", &format!("{key}={value}")])
+                    .output();
+                assert!(
+                    out.as_ref().is_ok_and(|o| o.status.success()),
+                    "sysctl {key}={value} in {ns}: {out:?}"
+                );
+            }
+        }
     }
 
     /// Brings `host`'s link up again after [`Lab::cut`]; returns when ([`wall_us`]).

@@ -8,15 +8,15 @@
 //! leader *sends* (`delay +- 20 %`, changed on the fly): the leader's states reach the followers
 //! late, while assignments and the `Running` event reach the leader at once, so the followers'
 //! and the leader's mission clocks start together and the delay a follower sees is the link's,
-//! as the offline runner's `delay_steps` is. (A relay because this kernel has no `sch_netem`;
-//! [`FleetLab::netem`] is for kernels that have it, e.g. for loss.)
+//! as the offline runner's `delay_steps` is. (A relay because it delays the byte stream as the
+//! offline runner delays samples, not packets; [`FleetLab::netem`] puts packet loss on a link,
+//! with netem or `link-netem`.)
 //!
 //! The formation error is computed as the offline metrics compute it (MODEL.md section 8): a
 //! follower's state at step `k` against the spot that the leader's state of the same step puts
 //! it at, so delay and loss show up as error; `swarm watch` prints positions to the millimetre.
 
 use std::collections::BTreeMap;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use control::{follower_target, Geometry, LeaderSample};
@@ -94,6 +94,70 @@ pub fn formation_rmse_after(
         }
     }
     worst
+}
+
+/// The formation RMSE with roles as flown (worst follower): at each step the leader is the
+/// agent flying as `Leader`, and the followers fill `slots` in id order, as the coordinator
+/// assigns them, also after a leader change. The first `transient_s` of the mission and the
+/// `settle_s` after each leader change are left out (the re-formed swarm's own transient);
+/// [`leader_changes`] says how many there were. `None` without pairs.
+pub fn formation_rmse_settled(
+    seen: &[Seen],
+    slots: &[Geometry],
+    transient_s: f64,
+    settle_s: f64,
+) -> Option<f64> {
+    let step = |t: f64| (t * 1000.0).round() as i64;
+    let mut by_step: BTreeMap<i64, Vec<&Seen>> = BTreeMap::new();
+    for s in seen {
+        by_step.entry(step(s.time_s)).or_default().push(s);
+    }
+    let (mut leader_id, mut settled_from) = (None, transient_s);
+    let mut sums: BTreeMap<u32, (f64, u64)> = BTreeMap::new();
+    for states in by_step.values() {
+        let Some(leader) =
+            states.iter().filter(|s| s.role == "Leader" && s.mode == "Flying").max_by_key(|s| s.epoch)
+        else {
+            continue;
+        };
+        if leader_id.is_some_and(|id| id != leader.agent) {
+            settled_from = settled_from.max(leader.time_s + settle_s);
+        }
+        leader_id = Some(leader.agent);
+        if leader.time_s < settled_from {
+            continue;
+        }
+        let mut followers: Vec<&&Seen> = states
+            .iter()
+            .filter(|s| s.role == "Follower" && (s.mode == "Flying" || s.mode == "Hold"))
+            .collect();
+        followers.sort_by_key(|s| s.agent);
+        let sample =
+            LeaderSample { p: Vector3::from(leader.p_m), psi_rad: leader.psi_rad, ..LeaderSample::default() };
+        for (f, g) in followers.iter().zip(slots) {
+            let e = (follower_target(g, &sample).p - Vector3::from(f.p_m)).norm();
+            let sum = sums.entry(f.agent).or_default();
+            *sum = (sum.0 + e * e, sum.1 + 1);
+        }
+    }
+    sums.values().map(|(sum, n)| (sum / *n as f64).sqrt()).reduce(f64::max)
+}
+
+/// How often the agent flying as leader changed during `seen`.
+pub fn leader_changes(seen: &[Seen]) -> usize {
+    let mut leaders: Vec<(f64, u32)> = seen
+        .iter()
+        .filter(|s| s.role == "Leader" && s.mode == "Flying")
+        .map(|s| (s.time_s, s.agent))
+        .collect();
+    leaders.sort_by(|a, b| a.0.total_cmp(&b.0));
+    leaders.dedup_by_key(|l| l.1);
+    leaders.len().saturating_sub(1)
+}
+
+/// The formation's slots of a path1 mission with `followers` followers, in assignment order.
+pub fn path1_slots(followers: usize) -> Vec<Geometry> {
+    path1_geometries(followers).into_values().collect()
 }
 
 /// The geometry of each follower id of a path1 mission with the scenario's formation: the
@@ -238,21 +302,12 @@ impl FleetLab {
         std::fs::write(&self.delay_file, format!("{delay_ms} {jitter_ms}")).expect("delay control file");
     }
 
-    /// Replaces the netem qdisc on `host`'s `eth0` (`spec` as `tc` takes it, e.g.
-    /// `delay 50ms 10ms` or `loss 10%`); an empty `spec` removes it.
+    /// Puts `spec` on what `host` sends (netem's words, e.g. `delay 50ms 10ms` or `loss 10%`;
+    /// empty: none), with the kernel's netem or `link-netem` ([`super::faults::backend`]).
     pub fn netem(&self, host: &str, spec: &str) {
-        let ns = &self.lab.host(host).netns;
-        let mut args = vec!["netns", "exec", ns, "tc", "qdisc"];
-        let words: Vec<&str> = spec.split_whitespace().collect();
-        if words.is_empty() {
-            args.extend(["del", "dev", "eth0", "root"]);
-            let _ = Command::new("ip").args(&args).output();
-            return;
+        if let Err(e) = self.lab.netem_spec(host, spec) {
+            panic!("impairing {host} with {spec:?}: {e}");
         }
-        args.extend(["replace", "dev", "eth0", "root", "netem"]);
-        args.extend(words);
-        let out = Command::new("ip").args(&args).output().expect("tc runs");
-        assert!(out.status.success(), "ip {}: {}", args.join(" "), String::from_utf8_lossy(&out.stderr));
     }
 
     /// Starts a path1 mission of `duration_s` with `controller` (agent 1 leading), retrying the
@@ -261,23 +316,34 @@ impl FleetLab {
         let followers = self.followers.to_string();
         let duration = duration_s.to_string();
         let leader = LEADER.to_string();
-        let out = self.swarm(
-            &[
-                "mission",
-                "start",
-                "--controller",
-                controller,
-                "--followers",
-                &followers,
-                "--leader",
-                &leader,
-                "--duration-s",
-                &duration,
-                "--timeout-ms",
-                "20000",
-            ],
-            Duration::from_secs(30),
-        );
+        // An agent lost to a bad link in the run before may still be rejoining: a refusal
+        // for want of live agents is asked again, for up to 30 s.
+        let deadline = Instant::now() + Duration::from_secs(30);
+        let out = loop {
+            let out = self.swarm(
+                &[
+                    "mission",
+                    "start",
+                    "--controller",
+                    controller,
+                    "--followers",
+                    &followers,
+                    "--leader",
+                    &leader,
+                    "--duration-s",
+                    &duration,
+                    "--timeout-ms",
+                    "20000",
+                ],
+                Duration::from_secs(30),
+            );
+            if Instant::now() > deadline
+                || !String::from_utf8_lossy(&out.stderr).contains("not enough agents")
+            {
+                break out;
+            }
+            std::thread::sleep(Duration::from_millis(500));
+        };
         let reply = String::from_utf8_lossy(&out.stdout).to_string();
         assert!(out.status.success(), "mission start: {reply}{}", String::from_utf8_lossy(&out.stderr));
         reply
@@ -332,22 +398,9 @@ pub fn unavailable() -> Option<String> {
     netns::unavailable()
 }
 
-/// Why `tc netem` cannot run here (no `tc`, or a kernel without `sch_netem`, as this one);
-/// `None` when it can. Tried on a scratch namespace's loopback.
-pub fn netem_unavailable() -> Option<String> {
-    let ns = format!("swnetem{}", std::process::id());
-    let ip = |args: &[&str]| Command::new("ip").args(args).output();
-    if !ip(&["netns", "add", &ns]).is_ok_and(|o| o.status.success()) {
-        return Some("cannot add a network namespace".into());
-    }
-    let out = ip(&["netns", "exec", &ns, "tc", "qdisc", "add", "dev", "lo", "root", "netem", "delay", "1ms"]);
-    let _ = ip(&["netns", "del", &ns]);
-    match out {
-        Ok(o) if o.status.success() => None,
-        Ok(o) => Some(format!("tc netem: {}", String::from_utf8_lossy(&o.stderr).trim())),
-        Err(e) => Some(format!("tc: {e}")),
-    }
-}
+/// Why loss, duplication and reordering cannot be put on a link here (`None`: they can, with
+/// the kernel's netem or, as on this machine, `link-netem`).
+pub use super::faults::netem_unavailable;
 
 /// The directory of this crate, for writing sweep results next to the docs.
 pub fn docs_figures() -> std::path::PathBuf {
@@ -394,5 +447,36 @@ mod tests {
         let off = vec![leader(10.0), follower(10.0, 1.0)];
         assert!((formation_rmse_after(&off, &g, 10.0).expect("pairs") - 1.0).abs() < 1e-12);
         assert_eq!(formation_rmse_after(&[follower(10.0, 0.0)], &g, 10.0), None, "no leader state, no pair");
+    }
+
+    #[test]
+    fn after_a_leader_change_the_new_roles_are_paired_and_the_re_forming_left_out() {
+        let slots = path1_slots(1);
+        let at = |agent: u32, role: &str, epoch: u64, t: f64, p: [f64; 3]| Seen {
+            time_s: t,
+            agent,
+            role: role.into(),
+            mode: "Flying".into(),
+            epoch,
+            p_m: p,
+            psi_rad: 0.0,
+        };
+        let spot = |p: [f64; 3]| {
+            let s = follower_target(&slots[0], &LeaderSample { p: Vector3::from(p), ..Default::default() }).p;
+            [s[0], s[1], s[2]]
+        };
+        let (l, far) = ([2.0, 0.0, 1.0], [9.0, 9.0, 1.0]);
+        let mut seen = vec![at(1, "Leader", 1, 10.0, l), at(2, "Follower", 1, 10.0, spot(l))];
+        // Agent 1 is lost at 11 s; agent 2 leads from then on, agent 1 follows: 1 m off while
+        // re-forming (left out for SETTLE), then on its spot.
+        seen.extend([at(2, "Leader", 2, 11.0, l), at(1, "Follower", 2, 11.0, far)]);
+        seen.extend([at(2, "Leader", 2, 12.0, l), at(1, "Follower", 2, 12.0, far)]);
+        seen.extend([at(2, "Leader", 3, 17.0, l), at(1, "Follower", 3, 17.0, spot(l))]);
+        assert_eq!(leader_changes(&seen), 1);
+        assert!(formation_rmse_settled(&seen, &slots, 10.0, 5.0).expect("pairs") < 1e-12);
+        let unsettled = formation_rmse_settled(&seen, &slots, 10.0, 0.5).expect("pairs");
+        assert!(unsettled > 1.0, "the re-forming counted without the settle time: {unsettled}");
+        // Fixed roles (agent 1 always the leader) pair the new leader with the old one's states.
+        assert!(formation_rmse_after(&seen, &path1_geometries(1), 10.0).expect("pairs") > 1.0);
     }
 }

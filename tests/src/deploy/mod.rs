@@ -5,6 +5,8 @@
 //! - [`deploy_dir`], [`gen_certs`]: the `deploy/` directory and its certificate script.
 //! - [`netns`]: network namespaces as hosts joined by veth links ([`netns::Lab`]).
 //! - [`faults`]: faults of a lab: netem impairments, cut and healed links, signals, restarts.
+//! - [`impair`], [`queue_netem`]: netem's impairments in user space (`link-netem` behind
+//!   NFQUEUE), for kernels without `sch_netem`.
 //! - [`record`], [`invariants`]: the run recorder's JSON lines and the checks and timings on them.
 //! - [`scenarios`]: the fault scenarios of RELIABILITY.md in a lab with the whole system.
 //! - [`fleet`]: a realtime fleet in a lab, faults on a link with netem, and the formation error
@@ -12,8 +14,10 @@
 
 pub mod faults;
 pub mod fleet;
+pub mod impair;
 pub mod invariants;
 pub mod netns;
+pub mod queue_netem;
 pub mod record;
 pub mod scenarios;
 

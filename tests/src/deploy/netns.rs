@@ -85,6 +85,8 @@ pub struct Lab {
     pub(crate) children: Vec<LabProcess>,
     /// Every fault injected, in order (see [`super::faults::Fault`]).
     pub(crate) faults: Mutex<Vec<super::faults::Fault>>,
+    /// The user-space impairments of the lab's links, where the kernel has no netem.
+    pub(crate) emulators: super::queue_netem::Emulators,
 }
 
 impl Lab {
@@ -99,6 +101,7 @@ impl Lab {
             namespaces: Vec::new(),
             children: Vec::new(),
             faults: Mutex::default(),
+            emulators: super::queue_netem::Emulators::default(),
         };
         ip(&["netns", "add", &hub.netns]);
         lab.namespaces.push(hub.netns.clone());
@@ -248,6 +251,7 @@ impl Lab {
 
 impl Drop for Lab {
     fn drop(&mut self) {
+        self.emulators.stop();
         for p in &mut self.children {
             // SIGKILL, which also ends a process left stopped by a fault.
             let _ = p.child.kill();
