@@ -19,15 +19,13 @@
 use std::time::Duration;
 
 use integration_tests::deploy::fleet::{
-    self, formation_rmse_settled, leader_changes, path1_slots, wait_for, FleetLab, LEADER,
+    self, formation_rmse_settled, leader_changes, path1_slots, wait_for, FleetLab, LEADER, SETTLE_S,
 };
 use integration_tests::deploy::netns::snapshot;
 use sim::sweep::{jitter, Setup};
 use sim::ControllerKind;
 
 const TRANSIENT_S: f64 = sim::metrics::TRANSIENT_S;
-/// Left out after a leader change: the re-formed swarm's transient.
-const SETTLE_S: f64 = 5.0;
 
 fn skip() -> bool {
     match fleet::unavailable() {

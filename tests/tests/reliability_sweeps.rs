@@ -100,15 +100,20 @@ fn realtime_delay_and_loss_sweeps() {
             )
             .collect();
         for (netem, x, is_delay, faults, delay_ms) in points {
-            let mut runs = Vec::new();
+            let (mut runs, mut changes) = (Vec::new(), Vec::new());
             for _ in 0..reps {
                 if !is_delay {
                     fleet.netem("lead", &netem);
                 }
-                let (rmse, _) = fleet.fly(&c.to_string(), duration_s, if is_delay { x } else { 0.0 });
+                let (rmse, flight) = fleet.fly(&c.to_string(), duration_s, if is_delay { x } else { 0.0 });
                 fleet.netem("lead", "");
                 runs.push(rmse.unwrap_or(f64::INFINITY));
-                eprintln!("{c} [{netem}]: {:?}", runs.last());
+                changes.push(fleet::leader_changes(&flight.seen));
+                eprintln!(
+                    "{c} [{netem}]: {:?}, {} leader change(s)",
+                    runs.last(),
+                    changes.last().unwrap_or(&0)
+                );
             }
             let offline: Vec<f64> = (0..reps.max(1))
                 .map(|seed| {
@@ -127,7 +132,7 @@ fn realtime_delay_and_loss_sweeps() {
                 rt.n
             );
             json.push(serde_json::json!({"controller": c.to_string(), "netem": netem, "x": x,
-                "realtime_m": runs, "offline_m": offline}));
+                "realtime_m": runs, "leader_changes": changes, "offline_m": offline}));
             if is_delay {
                 realtime_delay.push((x, rt));
                 offline_delay.push((x, off));

@@ -28,6 +28,9 @@ use super::{binary, strings};
 /// The leader's agent id.
 pub const LEADER: u32 = 1;
 
+/// Left out of the formation error after a leader change: the re-formed swarm's transient.
+pub const SETTLE_S: f64 = 5.0;
+
 /// One state line of `swarm watch`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Seen {
@@ -381,14 +384,20 @@ impl FleetLab {
     }
 
     /// One realtime mission with the leader's link delayed by `delay_ms +- 20 %`: the
-    /// after-transient formation RMSE (offline's definition), and the flight.
+    /// after-transient formation RMSE (offline's definition, with roles as flown:
+    /// [`formation_rmse_settled`]), and the flight.
     pub fn fly(&self, controller: &str, duration_s: f64, delay_ms: f64) -> (Option<f64>, Flight) {
         self.leader_delay(delay_ms, 0.2 * delay_ms);
         let mission = self.start(controller, duration_s);
         let flight = self.finish(mission, Duration::from_secs_f64(duration_s + 40.0));
         self.leader_delay(0.0, 0.0);
-        let rmse =
-            formation_rmse_after(&flight.seen, &path1_geometries(self.followers), sim::metrics::TRANSIENT_S);
+        // Roles as flown: a leader lost to a stalled link re-forms the swarm (its transient left out).
+        let rmse = formation_rmse_settled(
+            &flight.seen,
+            &path1_slots(self.followers),
+            sim::metrics::TRANSIENT_S,
+            SETTLE_S,
+        );
         (rmse, flight)
     }
 }
