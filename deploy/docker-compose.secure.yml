@@ -6,7 +6,7 @@
 #     docker compose -f deploy/docker-compose.yml -f deploy/docker-compose.secure.yml up --build
 #     ZENOH_CONFIG=deploy/certs/watcher.host.json5 swarm watch --connect tls/localhost:7447 --prefix fleet
 #
-# zenohd-secure.json5 is `swarm acl --prefix fleet --agents 1-4` (checked by a test). The
+# zenohd-secure.json5 is `swarm acl --prefix fleet --agents 1-4 --workers 1-2` (checked by a test). The
 # agents are four services with fixed ids 1-4, each with its own certificate: `--scale` does
 # not apply. For other ids: SWARM_AGENTS="1 2 3 4 5" deploy/gen-certs.sh, `swarm acl --prefix
 # fleet --agents 1-5 --out deploy/zenohd-secure.json5`, and one more agent service below.

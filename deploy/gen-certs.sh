@@ -19,8 +19,9 @@
 #   zenoh-client-tls.json5  deploy/zenoh-client-tls.json5 with that password filled in
 #   NAME.pem, NAME-key.pem  a client certificate (2 years) whose common name is NAME, the role
 #                           the router's access control grants (wire::acl, WIRE.md section 8):
-#                           coordinator, operator, web, watcher and agent-ID for each id of
-#                           SWARM_AGENTS (default "1 2 3 4")
+#                           coordinator, operator, web, watcher, agent-ID for each id of
+#                           SWARM_AGENTS (default "1 2 3 4") and worker-ID (campaign
+#                           workers) for each id of SWARM_WORKERS (default "1 2")
 #   NAME.json5              the zenoh client config of NAME inside the containers (certificates
 #                           under SWARM_CERTS_DIR, default /etc/swarm/certs)
 #   NAME.host.json5         the same with the paths of OUT_DIR, for clients on this machine
@@ -89,6 +90,12 @@ for id in $agents; do
         '' | *[!0-9]* | 0?*) echo "gen-certs.sh: agent id $id in SWARM_AGENTS is not a canonical u32" >&2; exit 1 ;;
     esac
     principals="$principals agent-$id"
+done
+for id in ${SWARM_WORKERS-1 2}; do
+    case "$id" in
+        '' | *[!0-9]* | 0?*) echo "gen-certs.sh: worker id $id in SWARM_WORKERS is not a canonical u32" >&2; exit 1 ;;
+    esac
+    principals="$principals worker-$id"
 done
 host_dir="$(pwd)"
 for name in $principals; do

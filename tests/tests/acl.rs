@@ -42,12 +42,13 @@ struct Secure {
     _router: Option<Session>,
 }
 
-/// Writes the router configuration with `swarm acl` for agents `1-3` into `certs`.
+/// Writes the router configuration with `swarm acl` for agents `1-3` and campaign worker 1
+/// into `certs`.
 fn write_router_config(certs: &Path, prefix: &Prefix, endpoint: &str) -> std::path::PathBuf {
     let out = certs.join("router.json5");
     let path = |p: &Path| p.to_str().expect("utf-8 path").to_owned();
     let status = Command::new(bin("swarm"))
-        .args(["acl", "--prefix", prefix.as_str(), "--agents", "1-3", "--listen", endpoint])
+        .args(["acl", "--prefix", prefix.as_str(), "--agents", "1-3", "--workers", "1", "--listen", endpoint])
         .args(["--tls-dir", &path(certs), "--out", &path(&out)])
         .status()
         .expect("swarm acl runs");
@@ -509,12 +510,101 @@ fn access_control_overhead_on_a_round_trip() {
     });
 }
 
+/// Who answered a query on `key` from `session` (the replies' payloads, as text).
+async fn answered_by(session: &Session, key: &str) -> Vec<String> {
+    let replies = session.get(key).timeout(Duration::from_millis(700)).await.expect("get");
+    let mut by = Vec::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            by.push(String::from_utf8_lossy(&sample.payload().to_bytes()).into_owned());
+        }
+    }
+    by
+}
+
+/// Campaign farming under the secure router: worker-1's queryable and token reach the operator;
+/// worker-1 cannot serve or announce worker 2's keys, an agent's credential cannot serve as a
+/// worker, and a watcher cannot farm.
+#[test]
+fn a_campaign_worker_serves_only_its_own_keys_and_only_operators_farm() {
+    let _serial = serial();
+    block_on(async {
+        let certs = TempDir::new("acl-worker");
+        gen_certs(&certs.0);
+        let prefix = unique_prefix("acl-worker");
+        let endpoint = format!("tls/127.0.0.1:{}", free_port());
+        let router =
+            Config::from_file(write_router_config(&certs.0, &prefix, &endpoint)).expect("router config");
+        let _router = open(router, "router").await;
+        let client = |name: &str| role_config(&certs.0, name, &endpoint);
+        let (worker1, agent2) =
+            (open(client("worker-1"), "worker-1").await, open(client("agent-2"), "agent-2").await);
+        let (operator, watcher) =
+            (open(client("operator"), "operator").await, open(client("watcher"), "watcher").await);
+        let key = |w: u32| wire::campaign::CampaignKey::Worker { prefix: prefix.clone(), worker: AgentId(w) };
+        let token =
+            |w: u32| wire::campaign::CampaignKey::Presence { prefix: prefix.clone(), worker: AgentId(w) };
+        let mut queryables = Vec::new();
+        for (session, w, name) in
+            [(&worker1, 1, "worker-1"), (&worker1, 2, "worker-1 as 2"), (&agent2, 2, "agent-2 as 2")]
+        {
+            let reply_key = key(w).to_string();
+            let queryable = session
+                .declare_queryable(key(w).to_string())
+                .callback(move |q| {
+                    let _ = zenoh::Wait::wait(q.reply(&reply_key, name.as_bytes().to_vec()));
+                })
+                .await
+                .expect("queryable");
+            queryables.push(queryable);
+        }
+        let _own = worker1.liveliness().declare_token(token(1).to_string()).await.expect("token");
+        let _forged = worker1.liveliness().declare_token(token(2).to_string()).await.expect("token");
+        // The operator's queries reach worker-1's own queryable; declarations take a moment.
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while answered_by(&operator, &key(1).to_string()).await.is_empty() {
+            assert!(Instant::now() < deadline, "worker-1 never answered the operator");
+        }
+        assert_eq!(answered_by(&operator, &key(1).to_string()).await, ["worker-1"]);
+        assert!(
+            answered_by(&operator, &key(2).to_string()).await.is_empty(),
+            "someone served worker 2's key"
+        );
+        assert!(answered_by(&watcher, &key(1).to_string()).await.is_empty(), "a watcher farmed");
+        let pattern = wire::campaign::CampaignKey::presence_pattern(&prefix);
+        let live = operator
+            .liveliness()
+            .get(&pattern)
+            .timeout(Duration::from_millis(700))
+            .await
+            .expect("liveliness");
+        let mut seen = Vec::new();
+        while let Ok(reply) = live.recv_async().await {
+            if let Ok(sample) = reply.result() {
+                seen.push(sample.key_expr().to_string());
+            }
+        }
+        assert_eq!(seen, [token(1).to_string()], "only worker-1's own token is visible");
+        drop(queryables);
+    });
+}
+
 #[test]
 fn the_committed_secure_router_is_what_swarm_acl_writes() {
     let dir = TempDir::new("acl-golden");
     let out = dir.0.join("zenohd-secure.json5");
     let status = Command::new(bin("swarm"))
-        .args(["acl", "--prefix", "fleet", "--agents", "1-4", "--out", out.to_str().expect("utf-8")])
+        .args([
+            "acl",
+            "--prefix",
+            "fleet",
+            "--agents",
+            "1-4",
+            "--workers",
+            "1-2",
+            "--out",
+            out.to_str().expect("utf-8"),
+        ])
         .status()
         .expect("swarm acl runs");
     assert!(status.success());
@@ -522,6 +612,6 @@ fn the_committed_secure_router_is_what_swarm_acl_writes() {
     assert_eq!(
         std::fs::read_to_string(&committed).expect("deploy/zenohd-secure.json5"),
         std::fs::read_to_string(&out).expect("generated"),
-        "deploy/zenohd-secure.json5 is stale: swarm acl --prefix fleet --agents 1-4 --out deploy/zenohd-secure.json5"
+        "deploy/zenohd-secure.json5 is stale: swarm acl --prefix fleet --agents 1-4 --workers 1-2 --out deploy/zenohd-secure.json5"
     );
 }

@@ -4,10 +4,11 @@
 //! a router enforces for them ([`access_control`]).
 //!
 //! A principal is named by the common name of its client certificate (mTLS) or by its
-//! user name (user/password): `coordinator`, `agent-3`, `operator`, `watcher`, `web`. The router
-//! denies everything not granted (`default_permission: deny`), in both directions: what a
-//! client sends (ingress) and what it is sent (egress). A session that matches no principal
-//! (another certificate of the same CA, a user not listed) may do nothing at all.
+//! user name (user/password): `coordinator`, `agent-3`, `operator`, `watcher`, `web`,
+//! `worker-1` (a campaign worker). The router denies everything not granted
+//! (`default_permission: deny`), in both directions: what a client sends (ingress) and what it
+//! is sent (egress). A session that matches no principal (another certificate of the same CA,
+//! a user not listed) may do nothing at all.
 //!
 //! Zenoh allows a message when one of the principal's key expressions *includes* the
 //! message's: a grant on `agent/*/state` admits a subscription to `agent/*/state` or
@@ -35,11 +36,14 @@ pub enum Principal {
     Watcher,
     /// The web service: an operator acting for its authenticated HTTP users.
     Web,
+    /// A campaign worker (`swarm worker --id N`): serves only its own campaign queryable and
+    /// holds only its own presence token; it sees no flight key.
+    Worker(AgentId),
 }
 
 /// Why a string names no principal.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{0:?} is not a role: coordinator, operator, watcher, web or agent-N")]
+#[error("{0:?} is not a role: coordinator, operator, watcher, web, agent-N or worker-N")]
 pub struct PrincipalError(pub String);
 
 impl fmt::Display for Principal {
@@ -50,6 +54,7 @@ impl fmt::Display for Principal {
             Self::Operator => f.write_str("operator"),
             Self::Watcher => f.write_str("watcher"),
             Self::Web => f.write_str("web"),
+            Self::Worker(id) => write!(f, "worker-{id}"),
         }
     }
 }
@@ -63,11 +68,14 @@ impl FromStr for Principal {
             "operator" => Self::Operator,
             "watcher" => Self::Watcher,
             "web" => Self::Web,
-            _ => Self::Agent(
-                s.strip_prefix("agent-")
-                    .and_then(|id| id.parse().ok())
-                    .ok_or_else(|| PrincipalError(s.to_owned()))?,
-            ),
+            _ => {
+                let id = |tag: &str| s.strip_prefix(tag).and_then(|id| id.parse::<AgentId>().ok());
+                match (id("agent-"), id("worker-")) {
+                    (Some(a), _) => Self::Agent(a),
+                    (_, Some(w)) => Self::Worker(w),
+                    _ => return Err(PrincipalError(s.to_owned())),
+                }
+            }
         })
     }
 }
@@ -175,13 +183,19 @@ const AGENT: &[Grant] = &[
     g(Token, "presence/agent/{id}"),
 ];
 
+// An operator (and the web service) may also farm a campaign (`swarm campaign --connect`):
+// query the workers and watch which are live.
 const OPERATOR: &[Grant] = &[
     g(Publish, "estop"),
     g(Subscribe, "**"),
     g(Query, "command"),
     g(Query, "agent/*/history"),
+    g(Query, "campaign/worker/*"),
     g(WatchPresence, "presence/**"),
+    g(WatchPresence, "campaign/presence/*"),
 ];
+
+const WORKER: &[Grant] = &[g(Serve, "campaign/worker/{id}"), g(Token, "campaign/presence/{id}")];
 
 const WATCHER: &[Grant] = &[g(Subscribe, "agent/*/state"), g(Subscribe, "**/event")];
 
@@ -193,6 +207,7 @@ pub fn grants(principal: Principal) -> &'static [Grant] {
         Principal::Agent(_) => AGENT,
         Principal::Operator | Principal::Web => OPERATOR,
         Principal::Watcher => WATCHER,
+        Principal::Worker(_) => WORKER,
     }
 }
 
@@ -200,7 +215,7 @@ pub fn grants(principal: Principal) -> &'static [Grant] {
 #[must_use]
 pub fn key_expr(prefix: &Prefix, principal: Principal, grant: &Grant) -> String {
     let key = match principal {
-        Principal::Agent(id) => grant.key.replace("{id}", &id.to_string()),
+        Principal::Agent(id) | Principal::Worker(id) => grant.key.replace("{id}", &id.to_string()),
         _ => grant.key.to_owned(),
     };
     format!("{ROOT}/{prefix}/{key}")
@@ -293,6 +308,7 @@ pub fn markdown_table() -> String {
         ("`agent-{id}`", Principal::Agent(AgentId(0))),
         ("`operator`, `web`", Principal::Operator),
         ("`watcher`", Principal::Watcher),
+        ("`worker-{id}`", Principal::Worker(AgentId(0))),
     ];
     let mut out = String::from("| role (certificate CN or user) |");
     let mut rule = String::from("|---|");

@@ -11,6 +11,7 @@ fn prefix() -> Prefix {
 fn everyone() -> Vec<Principal> {
     let mut all = vec![Principal::Coordinator, Principal::Operator, Principal::Watcher, Principal::Web];
     all.extend((1..=3).map(|id| Principal::Agent(AgentId(id))));
+    all.extend((1..=2).map(|id| Principal::Worker(AgentId(id))));
     all
 }
 
@@ -101,7 +102,7 @@ fn principals_read_back_what_they_print_and_nothing_else() {
     for principal in everyone().into_iter().chain([Principal::Agent(AgentId(u32::MAX))]) {
         assert_eq!(principal.to_string().parse::<Principal>(), Ok(principal));
     }
-    for bad in ["", "agent-", "agent-07", "agent-x", "Operator", "root"] {
+    for bad in ["", "agent-", "agent-07", "agent-x", "Operator", "root", "worker-", "worker-x", "workers-1"] {
         assert!(bad.parse::<Principal>().is_err(), "{bad:?}");
     }
 }
@@ -131,4 +132,31 @@ fn the_generated_section_is_a_valid_zenoh_access_control() {
             "swarm/fleet/agent/3/event"
         ])
     );
+}
+
+#[test]
+fn a_campaign_worker_serves_only_its_own_queryable_and_only_operators_farm() {
+    use crate::campaign::CampaignKey;
+    use Principal::{Operator, Web, Worker};
+    let p = prefix();
+    let (one, two) = (AgentId(1), AgentId(2));
+    let worker = |w| CampaignKey::Worker { prefix: p.clone(), worker: w }.to_string();
+    let presence = |w| CampaignKey::Presence { prefix: p.clone(), worker: w }.to_string();
+    let holders = |access, key: &str| -> Vec<Principal> {
+        everyone().into_iter().filter(|x| allows(&p, *x, access, key)).collect()
+    };
+    assert_eq!(holders(Access::Serve, &worker(one)), [Worker(one)]);
+    assert_eq!(holders(Access::Serve, &worker(two)), [Worker(two)]);
+    assert_eq!(holders(Access::Token, &presence(two)), [Worker(two)]);
+    assert_eq!(holders(Access::Query, &worker(two)), [Operator, Web], "who farms");
+    let pattern = CampaignKey::presence_pattern(&p);
+    assert_eq!(holders(Access::WatchPresence, &pattern), [Operator, Web]);
+    // A worker sees and writes no flight key, and no other worker's.
+    for key in ["swarm/fleet/agent/1/state", "swarm/fleet/command", "swarm/fleet/estop", "swarm/fleet/**"] {
+        for access in Access::ALL {
+            assert!(!allows(&p, Worker(one), access, key), "{access:?} on {key}");
+        }
+    }
+    assert!(!allows(&p, Worker(one), Access::Serve, "swarm/fleet/campaign/worker/*"));
+    assert!(!allows(&p, Worker(one), Access::Query, &worker(two)));
 }
