@@ -175,7 +175,11 @@ fn commands_get_through_a_slow_link_once_each_and_the_formation_holds_under_loss
     let lines = snapshot(&fleet.watch);
     let of = |what: &str| lines.iter().filter(|l| l.contains(" epoch ") && l.ends_with(what)).count();
     assert_eq!(of("mission Created"), 1, "one mission, however many copies of the start arrived");
-    let formation_changes = lines.iter().filter(|l| l.contains("formation changed")).count();
-    assert_eq!(formation_changes, 1, "one reform, one new epoch");
+    // A leader lost to the bad link re-forms the swarm once more when it is readmitted.
+    let mission_events: Vec<&String> =
+        lines.iter().filter(|l| l.starts_with(&format!("[event] mission {m} "))).collect();
+    let readmitted = mission_events.iter().filter(|l| l.ends_with(" joined")).count();
+    let formation_changes = mission_events.iter().filter(|l| l.contains("formation changed")).count();
+    assert_eq!(formation_changes, 1 + readmitted, "one reform, one new epoch ({readmitted} readmissions)");
     assert_eq!(of("mission Aborted"), 1, "stopped once");
 }

@@ -115,7 +115,7 @@ pub fn formation_rmse_settled(
     for s in seen {
         by_step.entry(step(s.time_s)).or_default().push(s);
     }
-    let (mut leader_id, mut settled_from) = (None, transient_s);
+    let (mut leader_id, mut settled_from, mut epoch_seen) = (None, transient_s, 0);
     let mut sums: BTreeMap<u32, (f64, u64)> = BTreeMap::new();
     for states in by_step.values() {
         let Some(leader) =
@@ -123,6 +123,11 @@ pub fn formation_rmse_settled(
         else {
             continue;
         };
+        // A state of an epoch older than one already seen is the old leader's, late: not a pair.
+        if leader.epoch < epoch_seen {
+            continue;
+        }
+        epoch_seen = leader.epoch;
         if leader_id.is_some_and(|id| id != leader.agent) {
             settled_from = settled_from.max(leader.time_s + settle_s);
         }
@@ -146,16 +151,16 @@ pub fn formation_rmse_settled(
     sums.values().map(|(sum, n)| (sum / *n as f64).sqrt()).reduce(f64::max)
 }
 
-/// How often the agent flying as leader changed during `seen`.
+/// How often the leader changed during `seen`: the agent leading each epoch, compared epoch
+/// to epoch (by epoch, not by arrival: an old leader's last states may arrive after the new
+/// one's first).
 pub fn leader_changes(seen: &[Seen]) -> usize {
-    let mut leaders: Vec<(f64, u32)> = seen
+    let by_epoch: BTreeMap<u64, u32> = seen
         .iter()
         .filter(|s| s.role == "Leader" && s.mode == "Flying")
-        .map(|s| (s.time_s, s.agent))
+        .map(|s| (s.epoch, s.agent))
         .collect();
-    leaders.sort_by(|a, b| a.0.total_cmp(&b.0));
-    leaders.dedup_by_key(|l| l.1);
-    leaders.len().saturating_sub(1)
+    by_epoch.values().collect::<Vec<_>>().windows(2).filter(|w| w[0] != w[1]).count()
 }
 
 /// The formation's slots of a path1 mission with `followers` followers, in assignment order.
@@ -480,6 +485,8 @@ mod tests {
         // re-forming (left out for SETTLE), then on its spot.
         seen.extend([at(2, "Leader", 2, 11.0, l), at(1, "Follower", 2, 11.0, far)]);
         seen.extend([at(2, "Leader", 2, 12.0, l), at(1, "Follower", 2, 12.0, far)]);
+        // The old leader's last state of epoch 1, arrived late: still one change.
+        seen.push(at(1, "Leader", 1, 11.5, l));
         seen.extend([at(2, "Leader", 3, 17.0, l), at(1, "Follower", 3, 17.0, spot(l))]);
         assert_eq!(leader_changes(&seen), 1);
         assert!(formation_rmse_settled(&seen, &slots, 10.0, 5.0).expect("pairs") < 1e-12);
