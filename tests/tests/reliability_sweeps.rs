@@ -59,6 +59,15 @@ fn realtime_delay_and_loss_sweeps() {
     // Loss needs netem or link-netem; the delay goes through `link-delay` either way.
     let netem_ok = fleet::netem_unavailable().is_none();
     let has = |k: &str| kinds.split(',').any(|x| x == k);
+    // `SWEEP_POINTS=300,450`: only these levels (ms or %), so that a sweep can be split over
+    // parallel runs (`SWEEP_TAG` names each part's files; `realtime_sweep_figures` merges).
+    let only: Option<Vec<f64>> = std::env::var("SWEEP_POINTS")
+        .ok()
+        .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect());
+    let wanted = |x: f64| only.as_ref().is_none_or(|o| o.iter().any(|p| (p - x).abs() < 1e-9));
+    if let Ok(tag) = std::env::var("SWEEP_TAG") {
+        suffix = format!("-part-{tag}");
+    }
     let setup = Setup { duration_s: Some(duration_s), ..Setup::default() };
     let mut json = Vec::new();
     let mut md = String::new();
@@ -99,7 +108,7 @@ fn realtime_delay_and_loss_sweeps() {
                     .map(|&l| (bursty(l), l * 100.0, false, loss(l, true, 0), 0)),
             )
             .collect();
-        for (netem, x, is_delay, faults, delay_ms) in points {
+        for (netem, x, is_delay, faults, delay_ms) in points.into_iter().filter(|p| wanted(p.1)) {
             let (mut runs, mut changes) = (Vec::new(), Vec::new());
             for _ in 0..reps {
                 if !is_delay {
@@ -132,7 +141,8 @@ fn realtime_delay_and_loss_sweeps() {
                 rt.n
             );
             json.push(serde_json::json!({"controller": c.to_string(), "netem": netem, "x": x,
-                "realtime_m": runs, "leader_changes": changes, "offline_m": offline}));
+                "realtime_m": runs, "leader_changes": changes, "offline_m": offline,
+                "tcp": if tuned { "tuned" } else { "default" }, "duration_s": duration_s}));
             if is_delay {
                 realtime_delay.push((x, rt));
                 offline_delay.push((x, off));
@@ -176,6 +186,105 @@ fn realtime_delay_and_loss_sweeps() {
             sweep::plot(&title, "loss [%]", &loss_lines, 0.10),
         )
         .expect("write");
+    }
+    print!("{md}");
+}
+
+/// Merges the parts of a split sweep (`docs/figures/sweeps-realtime-part-*.json`, one per
+/// `SWEEP_TAG`) into `sweeps-realtime.{json,md}`, `delay-realtime.svg` and `loss-realtime.svg`.
+#[test]
+#[ignore = "renders the figures of a split realtime sweep"]
+fn realtime_sweep_figures() {
+    let out = docs_figures();
+    let mut entries: Vec<serde_json::Value> = Vec::new();
+    let mut parts: Vec<_> = std::fs::read_dir(&out)
+        .expect("docs/figures")
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("sweeps-realtime-part-")))
+        .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        .collect();
+    parts.sort();
+    for part in &parts {
+        let text = std::fs::read_to_string(part).expect("part");
+        let v: Vec<serde_json::Value> = serde_json::from_str(&text).expect("part json");
+        entries.extend(v);
+    }
+    assert!(!entries.is_empty(), "no sweeps-realtime-part-*.json in {}", out.display());
+    let nums = |e: &serde_json::Value, k: &str| -> Vec<f64> {
+        e[k].as_array()
+            .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::INFINITY)).collect())
+            .unwrap_or_default()
+    };
+    let mut md = String::from(
+        "| controller | leader's link | realtime p50 [cm] | realtime p99 [cm] | offline p50 [cm] | runs | runs with a leader change |\n\
+         |---|---|---|---|---|---|---|\n",
+    );
+    let (mut delay_lines, mut loss_lines): (Vec<Line>, Vec<Line>) = (Vec::new(), Vec::new());
+    let line = |lines: &mut Vec<Line>, name: String, x: f64, p: sweep::Percentiles| match lines
+        .iter_mut()
+        .find(|l| l.name == name)
+    {
+        Some(l) => l.points.push((x, p)),
+        None => lines.push(Line { name, points: vec![(x, p)] }),
+    };
+    entries.sort_by(|a, b| {
+        let key = |e: &serde_json::Value| {
+            (
+                e["controller"].as_str().unwrap_or("").to_owned(),
+                e["netem"].as_str().unwrap_or("").contains("gemodel"),
+                e["netem"].as_str().unwrap_or("").starts_with("delay"),
+            )
+        };
+        key(a).cmp(&key(b)).then(a["x"].as_f64().unwrap_or(0.0).total_cmp(&b["x"].as_f64().unwrap_or(0.0)))
+    });
+    let (mut reps, mut duration_s) = (0, 0.0);
+    for e in &entries {
+        let (c, netem, x) = (
+            e["controller"].as_str().unwrap_or("?"),
+            e["netem"].as_str().unwrap_or("?"),
+            e["x"].as_f64().unwrap_or(0.0),
+        );
+        let (rt, off) =
+            (sweep::percentiles(&nums(e, "realtime_m")), sweep::percentiles(&nums(e, "offline_m")));
+        let changed = e["leader_changes"]
+            .as_array()
+            .map_or(0, |a| a.iter().filter(|n| n.as_u64().unwrap_or(0) > 0).count());
+        reps = reps.max(rt.n);
+        duration_s = e["duration_s"].as_f64().unwrap_or(duration_s);
+        let _ = writeln!(
+            md,
+            "| {c} | {netem} | {:.2} | {:.2} | {:.2} | {} | {changed} |",
+            rt.p50_m * 100.0,
+            rt.p99_m * 100.0,
+            off.p50_m * 100.0,
+            rt.n
+        );
+        if netem.starts_with("delay") {
+            line(&mut delay_lines, format!("{c} realtime"), x, rt);
+            line(&mut delay_lines, format!("{c} offline"), x, off);
+        } else if netem.contains("gemodel") {
+            line(&mut loss_lines, format!("{c} realtime, bursty"), x, rt);
+        } else {
+            line(&mut loss_lines, format!("{c} realtime, random"), x, rt);
+        }
+    }
+    std::fs::write(out.join("sweeps-realtime.json"), serde_json::to_string_pretty(&entries).expect("json"))
+        .expect("write");
+    std::fs::write(out.join("sweeps-realtime.md"), &md).expect("write");
+    let runs = format!("{reps} runs of {duration_s} s per point");
+    if !delay_lines.is_empty() {
+        let title = format!("Formation error against leader-link delay, realtime over netns ({runs})");
+        std::fs::write(
+            out.join("delay-realtime.svg"),
+            sweep::plot(&title, "delay [ms]", &delay_lines, sweep::MARGIN_RMSE_M),
+        )
+        .expect("write");
+    }
+    if !loss_lines.is_empty() {
+        let title = format!("Formation error against leader-link packet loss, realtime over netns ({runs})");
+        std::fs::write(out.join("loss-realtime.svg"), sweep::plot(&title, "loss [%]", &loss_lines, 0.10))
+            .expect("write");
     }
     print!("{md}");
 }
