@@ -211,6 +211,25 @@ fn realtime_sweep_figures() {
         entries.extend(v);
     }
     assert!(!entries.is_empty(), "no sweeps-realtime-part-*.json in {}", out.display());
+    // Parts that flew the same point (more repetitions run later) pool their runs.
+    let mut pooled: Vec<serde_json::Value> = Vec::new();
+    for e in entries {
+        let same =
+            |p: &&mut serde_json::Value| p["controller"] == e["controller"] && p["netem"] == e["netem"];
+        match pooled.iter_mut().find(same) {
+            Some(p) => {
+                // The offline runs are the same seeds in every part: kept once.
+                for k in ["realtime_m", "leader_changes"] {
+                    if let (Some(into), Some(from)) = (p[k].as_array().cloned(), e[k].as_array()) {
+                        p[k] =
+                            serde_json::Value::Array(into.into_iter().chain(from.iter().cloned()).collect());
+                    }
+                }
+            }
+            None => pooled.push(e),
+        }
+    }
+    let mut entries = pooled;
     let nums = |e: &serde_json::Value, k: &str| -> Vec<f64> {
         e[k].as_array()
             .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::INFINITY)).collect())
@@ -252,9 +271,11 @@ fn realtime_sweep_figures() {
             .map_or(0, |a| a.iter().filter(|n| n.as_u64().unwrap_or(0) > 0).count());
         reps = reps.max(rt.n);
         duration_s = e["duration_s"].as_f64().unwrap_or(duration_s);
+        let label =
+            if netem.contains("gemodel") { format!("bursty {x} % (`{netem}`)") } else { netem.to_owned() };
         let _ = writeln!(
             md,
-            "| {c} | {netem} | {:.2} | {:.2} | {:.2} | {} | {changed} |",
+            "| {c} | {label} | {:.2} | {:.2} | {:.2} | {} | {changed} |",
             rt.p50_m * 100.0,
             rt.p99_m * 100.0,
             off.p50_m * 100.0,
