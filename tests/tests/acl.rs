@@ -131,6 +131,15 @@ async fn open(config: Config, who: &str) -> Session {
         .unwrap_or_else(|e| panic!("{who}: {e}"))
 }
 
+/// The `swarm acl` router of `prefix` in this process, on a free loopback port, with its access
+/// control on or off; returns the session and the endpoint clients connect to.
+async fn in_process_router(certs: &Path, prefix: &Prefix, access_control: bool) -> (Session, String) {
+    let endpoint = format!("tls/127.0.0.1:{}", free_port());
+    let mut router = Config::from_file(write_router_config(certs, prefix, &endpoint)).expect("router config");
+    set(&mut router, "access_control/enabled", if access_control { "true" } else { "false" });
+    (open(router, "router").await, endpoint)
+}
+
 /// (key, payload) of every sample received, in order.
 type Samples = Arc<Mutex<Vec<(String, Vec<u8>)>>>;
 
@@ -469,11 +478,7 @@ fn access_control_overhead_on_a_round_trip() {
         gen_certs(&certs.0);
         let prefix = unique_prefix("overhead");
         for enabled in [false, true] {
-            let endpoint = format!("tls/127.0.0.1:{}", free_port());
-            let path = write_router_config(&certs.0, &prefix, &endpoint);
-            let mut router = Config::from_file(&path).expect("router config");
-            set(&mut router, "access_control/enabled", if enabled { "true" } else { "false" });
-            let _router = open(router, "router").await;
+            let (_router, endpoint) = in_process_router(&certs.0, &prefix, enabled).await;
             let client = |name: &str| role_config(&certs.0, name, &endpoint);
             let coordinator = open(client("coordinator"), "coordinator").await;
             let operator = open(client("operator"), "operator").await;
@@ -532,10 +537,7 @@ fn a_campaign_worker_serves_only_its_own_keys_and_only_operators_farm() {
         let certs = TempDir::new("acl-worker");
         gen_certs(&certs.0);
         let prefix = unique_prefix("acl-worker");
-        let endpoint = format!("tls/127.0.0.1:{}", free_port());
-        let router =
-            Config::from_file(write_router_config(&certs.0, &prefix, &endpoint)).expect("router config");
-        let _router = open(router, "router").await;
+        let (_router, endpoint) = in_process_router(&certs.0, &prefix, true).await;
         let client = |name: &str| role_config(&certs.0, name, &endpoint);
         let (worker1, agent2) =
             (open(client("worker-1"), "worker-1").await, open(client("agent-2"), "agent-2").await);

@@ -176,8 +176,8 @@ fn commands_get_through_a_slow_link_once_each_and_the_formation_holds_under_loss
     let of = |what: &str| lines.iter().filter(|l| l.contains(" epoch ") && l.ends_with(what)).count();
     assert_eq!(of("mission Created"), 1, "one mission, however many copies of the start arrived");
     // A leader lost to the bad link re-forms the swarm once more when it is readmitted.
-    let mission_events: Vec<&String> =
-        lines.iter().filter(|l| l.starts_with(&format!("[event] mission {m} "))).collect();
+    let tag = format!("[event] mission {m} ");
+    let mission_events: Vec<&String> = lines.iter().filter(|l| l.starts_with(&tag)).collect();
     let readmitted = mission_events.iter().filter(|l| l.ends_with(" joined")).count();
     let formation_changes = mission_events.iter().filter(|l| l.contains("formation changed")).count();
     assert_eq!(formation_changes, 1 + readmitted, "one reform, one new epoch ({readmitted} readmissions)");

@@ -19,7 +19,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
-use integration_tests::deploy::impair::SplitMix;
+use integration_tests::deploy::scenarios::Rng;
 
 /// The delay and jitter in force, in microseconds, packed as `delay << 32 | jitter`.
 type Setting = Arc<AtomicU64>;
@@ -36,7 +36,7 @@ fn read_control(path: &PathBuf) -> u64 {
 /// Copies `from` to `to`, each chunk released `delay +- jitter` after it was read, never
 /// before the one read earlier.
 fn delayed(mut from: TcpStream, mut to: TcpStream, setting: Setting, seed: u64) {
-    let mut rng = SplitMix::new(seed);
+    let mut rng = Rng::new(seed);
     let (tx, rx) = mpsc::channel::<(Instant, Vec<u8>)>();
     std::thread::spawn(move || {
         for (at, chunk) in rx {
@@ -57,7 +57,7 @@ fn delayed(mut from: TcpStream, mut to: TcpStream, setting: Setting, seed: u64) 
         }
         let s = setting.load(Ordering::Relaxed);
         let (delay_us, jitter_us) = ((s >> 32) as f64, (s & 0xFFFF_FFFF) as f64);
-        let us = (delay_us + jitter_us * (2.0 * rng.uniform() - 1.0)).max(0.0);
+        let us = (delay_us + jitter_us * rng.uniform(-1.0, 1.0)).max(0.0);
         last = last.max(Instant::now() + Duration::from_micros(us as u64));
         if tx.send((last, buf[..n].to_vec())).is_err() {
             break;

@@ -16,6 +16,8 @@
 use std::fmt;
 use std::str::FromStr;
 
+use super::scenarios::Rng;
+
 /// How packets are lost. Probabilities are fractions (0..=1).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PacketLoss {
@@ -158,30 +160,11 @@ pub enum Fate {
     },
 }
 
-/// splitmix64: a seeded stream of uniform draws in `[0, 1)`.
-#[derive(Debug, Clone)]
-pub struct SplitMix(u64);
-
-impl SplitMix {
-    #[must_use]
-    pub fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-
-    pub fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 /// A [`Spec`] in force, with its random stream and loss state.
 #[derive(Debug, Clone)]
 pub struct Impairment {
     spec: Spec,
-    rng: SplitMix,
+    rng: Rng,
     bad: bool,
     /// When the latest in-order packet leaves: no later packet leaves before it.
     last_us: u64,
@@ -190,7 +173,7 @@ pub struct Impairment {
 impl Impairment {
     #[must_use]
     pub fn new(spec: Spec, seed: u64) -> Self {
-        Self { spec, rng: SplitMix::new(seed), bad: false, last_us: 0 }
+        Self { spec, rng: Rng::new(seed), bad: false, last_us: 0 }
     }
 
     /// Puts `spec` in force for the packets from now on (the loss state starts good again).
@@ -207,13 +190,13 @@ impl Impairment {
     fn lost(&mut self) -> bool {
         match self.spec.loss {
             None => false,
-            Some(PacketLoss::Random { p }) => self.rng.uniform() < p,
+            Some(PacketLoss::Random { p }) => self.rng.uniform(0.0, 1.0) < p,
             Some(PacketLoss::GilbertElliott { p, r, bad_loss, good_loss }) => {
                 let (switch, loss) = if self.bad { (r, bad_loss) } else { (p, good_loss) };
-                if self.rng.uniform() < switch {
+                if self.rng.uniform(0.0, 1.0) < switch {
                     self.bad = !self.bad;
                 }
-                self.rng.uniform() < loss
+                self.rng.uniform(0.0, 1.0) < loss
             }
         }
     }
@@ -223,11 +206,11 @@ impl Impairment {
         if self.lost() {
             return Fate::Drop;
         }
-        let twice = self.spec.duplicate > 0.0 && self.rng.uniform() < self.spec.duplicate;
-        if self.spec.reorder > 0.0 && self.rng.uniform() < self.spec.reorder {
+        let twice = self.spec.duplicate > 0.0 && self.rng.uniform(0.0, 1.0) < self.spec.duplicate;
+        if self.spec.reorder > 0.0 && self.rng.uniform(0.0, 1.0) < self.spec.reorder {
             return Fate::Send { at_us: now_us, twice };
         }
-        let jitter = self.spec.jitter_us as f64 * (2.0 * self.rng.uniform() - 1.0);
+        let jitter = self.spec.jitter_us as f64 * self.rng.uniform(-1.0, 1.0);
         let delay = (self.spec.delay_us as f64 + jitter).max(0.0) as u64;
         self.last_us = self.last_us.max(now_us + delay);
         Fate::Send { at_us: self.last_us, twice }
