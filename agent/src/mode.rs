@@ -5,16 +5,17 @@
 //!
 //! The ladder (README, failsafe table):
 //! - **Hold**: the leader's state is too old (the stepper decides from `leader_timeout_ms`), a
-//!   neighbour is predicted closer than `min_separation_m`, the target would leave the
-//!   geofence (`on_breach = hold`), or the controller's command was not finite. Hover in place
-//!   (at the boundary, for the geofence; backed off from a neighbour nearer than the separation
+//!   realtime leader hears none of its members for as long (isolated), a neighbour is
+//!   predicted closer than `min_separation_m`, the target would leave the geofence
+//!   (`on_breach = hold`), or the controller's command was not finite. Hover in place (at the
+//!   boundary, for the geofence; backed off from a neighbour nearer than the separation
 //!   hysteresis, so that two holding agents part instead of holding for ever). A neighbour that
 //!   went silent is an obstacle where it was last seen for as long as it may be aloft
 //!   ([`Aloft`]).
-//! - **Land**: after `land_after_ms` in a hold for a stale leader or a fault, on an e-stop (or
-//!   land command), on a breach with `on_breach = land | abort`: descend at `land_speed_mps`
-//!   to the ground, then idle the rotors (`Landed`). An e-stop with `Cut` idles them at once
-//!   and the vehicle falls. Landing and Landed latch: only a newer mission lifts off again.
+//! - **Land**: after `land_after_ms` in a hold for a stale leader, isolation or a fault, on an
+//!   e-stop (or land command), on a breach with `on_breach = land | abort`: descend at
+//!   `land_speed_mps` to the ground, then idle the rotors (`Landed`). An e-stop with `Cut`
+//!   idles them at once and the vehicle falls. Landing and Landed latch: only a newer mission lifts off again.
 //!
 //! Mission time rather than a wall clock makes a lockstep run decide the same way every time.
 
@@ -43,7 +44,11 @@ pub const LAND_BELOW_M: f64 = 0.1;
 /// Why an agent holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum HoldReason {
+    /// A follower's newest leader state is older than `leader_timeout_ms`.
     LeaderStale,
+    /// A realtime leader heard no member of its mission for `leader_timeout_ms`: cut off, it
+    /// stops rather than fly a reference the coordinator, which lost it, gives a new leader.
+    Isolated,
     Separation {
         neighbour: AgentId,
     },
@@ -239,12 +244,24 @@ impl ModeMachine {
 
     /// The stepper's verdict on the leader's newest state (realtime followers, each wake).
     pub fn handle_leader(&mut self, now_s: f64, here: &State, stale: bool) {
+        self.handle_silence(now_s, here, HoldReason::LeaderStale, stale);
+    }
+
+    /// The stepper's verdict on a realtime leader's members (each wake): none heard for
+    /// `leader_timeout_ms`.
+    pub fn handle_isolation(&mut self, now_s: f64, here: &State, isolated: bool) {
+        self.handle_silence(now_s, here, HoldReason::Isolated, isolated);
+    }
+
+    /// A hold for `reason` while `silent`, ended when it is not; the wire event is the same
+    /// `Hold` for both reasons (a follower's leader, a leader's members).
+    fn handle_silence(&mut self, now_s: f64, here: &State, reason: HoldReason, silent: bool) {
         match self.phase {
-            Phase::Flying if stale => {
-                self.hold(now_s, HoldReason::LeaderStale, Target::hold(here.p, here.zeta[2]));
+            Phase::Flying if silent => {
+                self.hold(now_s, reason, Target::hold(here.p, here.zeta[2]));
                 self.events.push_back(EventKind::Hold(self.agent));
             }
-            Phase::Hold { reason: HoldReason::LeaderStale, .. } if !stale => self.resume(),
+            Phase::Hold { reason: held, .. } if held == reason && !silent => self.resume(),
             _ => {}
         }
     }
@@ -347,7 +364,8 @@ impl ModeMachine {
                 Guidance::Fly(at)
             }
             Phase::Hold { reason, since_s, at } => {
-                let timed = matches!(reason, HoldReason::LeaderStale | HoldReason::Fault);
+                let timed =
+                    matches!(reason, HoldReason::LeaderStale | HoldReason::Isolated | HoldReason::Fault);
                 if timed && (now_s - since_s) * 1e3 >= f64::from(self.params.land_after_ms) {
                     self.land(now_s, here, LandReason::HoldTimeout);
                     return self.guide(now_s, here, track);

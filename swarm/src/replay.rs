@@ -5,7 +5,10 @@
 //! Payloads are published byte for byte as recorded, reliably and blocking rather than dropped
 //! under congestion (a replay is judged by what arrives), one publisher per key. Before the
 //! first sample it waits up to `--wait-ms` for a subscriber to be known, so that a client that
-//! subscribed first sees the recording from its start.
+//! subscribed first sees the recording from its start. After the last sample it waits
+//! `--drain-ms` before closing the session: zenoh's close does not wait for the queue to reach
+//! the router, and its close message (sent at once) can overtake the last batch still being
+//! filled; a loaded CI machine lost the last 100 states of a replay that way.
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -38,10 +41,16 @@ pub struct ReplayArgs {
     /// Replay this many times faster than recorded (in (0, 10000]).
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
-    /// How long to wait for a subscriber before the first sample.
+    /// How long to wait for a subscriber before the first sample (at most 60000).
     #[arg(long, default_value_t = 3000)]
     wait_ms: u64,
+    /// How long to let the last samples drain before closing the session (at most 60000).
+    #[arg(long, default_value_t = 500)]
+    drain_ms: u64,
 }
+
+/// The longest `--wait-ms` and `--drain-ms` taken.
+pub const MAX_WAIT_MS: u64 = 60_000;
 
 /// The key a recorded raw topic is replayed on: states and events only, under `prefix`.
 fn replayed_key(topic: &str, prefix: &Prefix) -> Option<Key> {
@@ -102,6 +111,7 @@ async fn replay_async(args: ReplayArgs) -> anyhow::Result<()> {
         }
     }
     let wall = started.elapsed().as_secs_f64();
+    tokio::time::sleep(Duration::from_millis(args.drain_ms)).await;
     for (_, publisher) in publishers.drain() {
         let _ = publisher.undeclare().await;
     }
@@ -118,6 +128,11 @@ async fn replay_async(args: ReplayArgs) -> anyhow::Result<()> {
 pub fn replay(args: ReplayArgs) -> Result<(), Failure> {
     if !(args.speed.is_finite() && args.speed > 0.0 && args.speed <= MAX_SPEED) {
         return Err(Failure::Usage(format!("--speed must be in (0, {MAX_SPEED}], got {}", args.speed)));
+    }
+    for (flag, ms) in [("--wait-ms", args.wait_ms), ("--drain-ms", args.drain_ms)] {
+        if ms > MAX_WAIT_MS {
+            return Err(Failure::Usage(format!("{flag} must be at most {MAX_WAIT_MS}, got {ms}")));
+        }
     }
     let runtime = tokio::runtime::Runtime::new().context("async runtime")?;
     Ok(runtime.block_on(replay_async(args))?)

@@ -52,7 +52,9 @@ pub fn event_line(e: &Event) -> String {
         }
         EventKind::AgentJoined(a) => format!("agent {a} joined"),
         EventKind::AgentLost(a) => format!("agent {a} lost"),
-        EventKind::Hold(a) => format!("agent {a} holds (leader state too old)"),
+        EventKind::Hold(a) => {
+            format!("agent {a} holds (states too old: a follower's leader, a leader's members)")
+        }
         EventKind::Resumed(a) => format!("agent {a} resumed"),
         EventKind::Completed { metrics_json } => format!("completed: {metrics_json}"),
         EventKind::FormationChanged { leader, followers } => {

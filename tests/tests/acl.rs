@@ -140,6 +140,15 @@ async fn in_process_router(certs: &Path, prefix: &Prefix, access_control: bool) 
     (open(router, "router").await, endpoint)
 }
 
+/// Certificates, a prefix and the in-process secure router (access control on) of one test.
+async fn secure_router(tag: &str) -> (TempDir, Prefix, Session, String) {
+    let certs = TempDir::new(tag);
+    gen_certs(&certs.0);
+    let prefix = unique_prefix(tag);
+    let (router, endpoint) = in_process_router(&certs.0, &prefix, true).await;
+    (certs, prefix, router, endpoint)
+}
+
 /// (key, payload) of every sample received, in order.
 type Samples = Arc<Mutex<Vec<(String, Vec<u8>)>>>;
 
@@ -534,10 +543,7 @@ async fn answered_by(session: &Session, key: &str) -> Vec<String> {
 fn a_campaign_worker_serves_only_its_own_keys_and_only_operators_farm() {
     let _serial = serial();
     block_on(async {
-        let certs = TempDir::new("acl-worker");
-        gen_certs(&certs.0);
-        let prefix = unique_prefix("acl-worker");
-        let (_router, endpoint) = in_process_router(&certs.0, &prefix, true).await;
+        let (certs, prefix, _router, endpoint) = secure_router("acl-worker").await;
         let client = |name: &str| role_config(&certs.0, name, &endpoint);
         let (worker1, agent2) =
             (open(client("worker-1"), "worker-1").await, open(client("agent-2"), "agent-2").await);
@@ -616,4 +622,51 @@ fn the_committed_secure_router_is_what_swarm_acl_writes() {
         std::fs::read_to_string(&out).expect("generated"),
         "deploy/zenohd-secure.json5 is stale: swarm acl --prefix fleet --agents 1-4 --workers 1-2 --out deploy/zenohd-secure.json5"
     );
+}
+
+/// A farmed campaign through the secure router: `swarm worker` with worker-1's certificate
+/// serves, `swarm campaign --connect` with the operator's farms, and the merged result equals
+/// a local run's byte for byte (what the loopback farm test checks without TLS or ACL).
+#[test]
+fn a_campaign_farmed_through_the_secure_router_equals_a_local_run() {
+    let _serial = serial();
+    block_on(async {
+        let (certs, prefix, _router, endpoint) = secure_router("acl-farm").await;
+        let cfg = certs.0.join("c.toml");
+        let toml =
+            "samples = 6\nseed = 4\ncontrollers = [\"hinf\", \"ibs\"]\n[mission]\nscenario = \"path1\"\n\
+                    duration_s = 12.0\n[params]\nmass_factor = { uniform = [0.8, 1.2] }\n";
+        std::fs::write(&cfg, toml).expect("campaign config");
+        let s = |p: &Path| p.to_string_lossy().into_owned();
+        let campaign =
+            |out: &Path| ["campaign", "--config", &s(&cfg), "--out", &s(out)].map(String::from).to_vec();
+        let local = certs.0.join("local");
+        let status = Command::new(bin("swarm")).args(campaign(&local)).status().expect("local campaign");
+        assert!(status.success(), "local campaign");
+
+        let config = |name: &str| certs.0.join(format!("{name}.host.json5"));
+        let worker_args =
+            ["worker", "--connect", &endpoint, "--prefix", prefix.as_str(), "--id", "1", "--threads", "1"];
+        let worker1 = config("worker-1");
+        let _worker = Proc::spawn_with_env(
+            "swarm",
+            &worker_args.map(String::from),
+            &[("ZENOH_CONFIG", worker1.as_os_str())],
+        );
+        let farmed = certs.0.join("farmed");
+        let mut farm = campaign(&farmed);
+        farm.extend(
+            ["--connect", &endpoint, "--prefix", prefix.as_str(), "--task-samples", "2"].map(String::from),
+        );
+        let status = Command::new(bin("swarm"))
+            .args(farm)
+            .env("ZENOH_CONFIG", config("operator"))
+            .status()
+            .expect("farmed campaign");
+        assert!(status.success(), "farmed campaign through the secure router");
+        for file in ["samples.csv", "cdf.svg"] {
+            let read = |dir: &Path| std::fs::read(dir.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
+            assert!(read(&local) == read(&farmed), "{file} differs between the local and the farmed run");
+        }
+    });
 }

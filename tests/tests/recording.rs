@@ -238,22 +238,20 @@ fn a_recorded_lockstep_mission_reads_back_in_python_and_replays_byte_for_byte() 
         assert!(status.success(), "swarm replay: {status}");
         let recorded = raw_states(&file);
         let total: usize = recorded.values().map(Vec::len).sum();
-        within(Duration::from_secs(10), "every replayed state arrives", async {
-            loop {
-                let n: usize = received.lock().map(|r| r.values().map(Vec::len).sum()).unwrap_or(0);
-                if n >= total {
-                    return;
-                }
-                tokio::time::sleep(Duration::from_millis(10)).await;
-            }
-        })
-        .await;
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while received.lock().map(|r| r.values().map(Vec::len).sum::<usize>()).unwrap_or(0) < total
+            && Instant::now() < deadline
+        {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
         let got = received.lock().map(|r| r.clone()).unwrap_or_default();
         assert_eq!(got.keys().collect::<Vec<_>>(), recorded.keys().collect::<Vec<_>>());
         for (id, want) in &recorded {
+            // Where the first difference is says whether states were lost (and which) or changed.
+            let first = got[id].iter().zip(want).position(|(g, w)| g != w);
             assert!(
                 got[id] == *want,
-                "agent {id}: {} replayed, {} recorded, or different bytes",
+                "agent {id}: {} replayed, {} recorded; first difference at {first:?}",
                 got[id].len(),
                 want.len()
             );

@@ -66,7 +66,7 @@ fn a_delayed_leader_link_costs_what_offline_says_and_a_stale_leader_gives_hold()
         in_formation_at(TRANSIENT_S)
     });
     fleet.leader_delay(700.0, 0.0);
-    let hold = format!("agent {follower} holds (leader state too old)");
+    let hold = format!("agent {follower} holds (states too old: a follower's leader, a leader's members)");
     wait_for(Duration::from_secs(10), "the follower holds", || {
         fleet.flight(mission).events.iter().any(|e| e.ends_with(&hold)).then_some(())
     });

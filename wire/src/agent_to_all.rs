@@ -15,7 +15,8 @@ pub enum Mode {
     Waiting,
     /// 2: flying the assignment.
     Flying,
-    /// 3: holding position because its leader's state is too old.
+    /// 3: holding position: its leader's state is too old (a realtime leader: every member's),
+    /// a neighbour is too close, or it stopped at the geofence.
     Hold,
     /// 4: mission over for this agent.
     Done,

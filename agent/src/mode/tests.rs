@@ -85,6 +85,24 @@ fn hold_too_long_lands() {
 }
 
 #[test]
+fn an_isolated_leader_holds_for_its_own_reason_resumes_when_heard_and_lands_when_not() {
+    let mut m = flying(BreachAction::Hold);
+    let here = at(1.0, 1.0, 2.0);
+    m.handle_isolation(3.0, &here, true);
+    assert_eq!(m.hold_reason(), Some(HoldReason::Isolated));
+    assert_eq!(events(&mut m), [EventKind::Hold(ME)]);
+    m.handle_leader(3.1, &here, false);
+    assert_eq!(m.hold_reason(), Some(HoldReason::Isolated), "a fresh leader sample does not end isolation");
+    m.handle_isolation(3.2, &here, false);
+    assert_eq!((m.mode(), events(&mut m)), (Mode::Flying, vec![EventKind::Resumed(ME)]));
+    m.handle_isolation(5.0, &here, true);
+    events(&mut m);
+    m.guide(6.0, &here, target(0.0, 0.0, 0.0));
+    assert_eq!(m.mode(), Mode::Landing, "after land_after_ms, as for a stale leader");
+    assert_eq!(events(&mut m), [EventKind::Landing { agent: ME, reason: LandReason::HoldTimeout }]);
+}
+
+#[test]
 fn landing_descends_at_the_land_speed_to_below_the_ground() {
     let mut m = flying(BreachAction::Hold);
     m.handle_estop(10.0, &at(1.0, 2.0, 2.0), EStopAction::Land);

@@ -167,7 +167,7 @@ impl<S: Sink> Stepper<S> {
         let Some(heard) = self.neighbours.last_heard(f.plan.assignment.mission) else { return };
         let heard = self.awake_since.map_or(heard, |t| heard.max(t));
         let state = f.agent.vehicle.state;
-        f.machine.handle_leader(f.now_s(), &state, now.saturating_duration_since(heard) > timeout);
+        f.machine.handle_isolation(f.now_s(), &state, now.saturating_duration_since(heard) > timeout);
         self.events(f);
     }
 
