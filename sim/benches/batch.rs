@@ -9,8 +9,11 @@
 //!
 //! `BATCH_WORLDS` (default 512) and `BATCH_SECONDS` (flight length, default 20) size the
 //! batch; `BATCH_ONLY=nominal` (or `disturbed`) flies one case, `SCALAR=0` skips the scalar
-//! runner, `PEERS=0` the peers, `PEER_WORLDS=10000,100000` sets crazyflow's world counts.
+//! runner, `PEERS=0` the peers, `PEER_WORLDS=10000,100000` sets crazyflow's world counts;
+//! `BATCH_ISA=baseline` (or `avx2`, `avx512`) picks the block step's instruction set instead of
+//! the widest this CPU has.
 
+use sim::batch::Isa;
 use sim::metrics::RunMetrics;
 use sim::{Circumstance, ControllerKind, RunSpec, Scenario};
 use std::path::Path;
@@ -93,6 +96,15 @@ fn main() {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let n = env_or("BATCH_WORLDS", 512usize);
     let seconds = env_or("BATCH_SECONDS", 20.0f64);
+    let isa = match std::env::var("BATCH_ISA").as_deref() {
+        Ok("baseline") => Isa::Baseline,
+        Ok("avx2") => Isa::Avx2,
+        Ok("avx512") => Isa::Avx512,
+        _ => Isa::best(),
+    };
+    // A variant this CPU lacks runs the baseline's step: say which ran.
+    let isa = if isa.supported() { isa } else { Isa::Baseline };
+    println!("block step: {isa:?}");
     println!("load average before: {}", load());
     let mut rows: Vec<Row> = Vec::new();
     for (name, circumstance, gusts) in
@@ -104,7 +116,7 @@ fn main() {
         let specs = worlds(n, seconds, circumstance, gusts);
         let (main, all) = agent_steps(&specs);
         let (t, c) = (Instant::now(), cpu_s());
-        let batched = sim::batch::run(&specs, threads);
+        let batched = sim::batch::run_with(&specs, threads, isa);
         let (wall, cpu) = (t.elapsed().as_secs_f64(), cpu_s() - c);
         if env_or("SCALAR", 1u8) == 0 {
             println!("{name}: batch {wall:.2} s");

@@ -383,6 +383,7 @@ impl Slot {
     /// The disturbance of every lane: the force per lane (or copied from an equal model's
     /// lane), the attitude torque from `attitude`, the block's values of its distinct
     /// sinusoids at this step (`attitude_id` says which is whose).
+    #[inline(always)]
     fn sample(&self, k: u64, dt_s: f64, attitude: &[f64], out: &mut Outcomes) -> Dist {
         let mut d = Dist { force: Z3, torque: Z3 };
         for i in 0..LANES {

@@ -9,14 +9,18 @@
 //!   them) and each vehicle slot a [`lanes`] struct of arrays, the leader links and the
 //!   streaming metrics of every world.
 //! - `lanes`: the plant, the controller and the disturbance of one slot, lane by lane.
+//! - [`Isa`]: the block step compiled for AVX2 and AVX-512 too, picked at run time.
 //!
 //! A world the batch cannot represent (a vehicle or controller that does not start fresh, as
 //! [`RunSpec::agents`] builds them) is flown by the scalar runner instead: the result is the
 //! same either way.
 
+mod isa;
 mod lanes;
 #[cfg(test)]
 mod tests;
+
+pub use isa::Isa;
 
 use crate::fleet::{Agent, LeaderLink, Role, StepOutcome};
 use crate::metrics::{MetricsObserver, PerformanceInputs, RunMetrics, Signals};
@@ -26,7 +30,7 @@ use crate::runner::{Frame, Observer};
 use control::controller::hinf_i_leader_sample;
 use control::formation::follower_target_from;
 use control::{ControlOutput, Controller, Geometry, Law, LeaderSample, Target};
-use lanes::{Ctrl, LawKind, MixerLanes, Outcomes, Plant, Slot, Targets};
+use lanes::{Ctrl, LawKind, MixerLanes, Outcomes, Plant, Slot, Targets, L3};
 use nalgebra::Vector3;
 use plant::rotation::{thrust_direction, wrap_angle};
 use plant::{Actuation, Command, Disturbance, State, StateDot, StepRecord, Vehicle};
@@ -40,6 +44,12 @@ pub const LANES: usize = 8;
 /// Flies every spec and returns its metrics, in the order of `specs`, on `threads` threads.
 /// Each result equals `sim::runner::evaluate(spec, &mut [])`.
 pub fn run(specs: &[RunSpec], threads: usize) -> Vec<RunMetrics> {
+    run_with(specs, threads, Isa::best())
+}
+
+/// [`run`] with the block step of `isa` (the baseline's where this CPU lacks it): the same
+/// results, for measuring and testing each variant.
+pub fn run_with(specs: &[RunSpec], threads: usize, isa: Isa) -> Vec<RunMetrics> {
     let blocks = plan(specs);
     let next = AtomicUsize::new(0);
     let mut results: Vec<Option<RunMetrics>> = (0..specs.len()).map(|_| None).collect();
@@ -51,7 +61,7 @@ pub fn run(specs: &[RunSpec], threads: usize) -> Vec<RunMetrics> {
                     loop {
                         let b = next.fetch_add(1, Ordering::Relaxed);
                         let Some(members) = blocks.get(b) else { break };
-                        done.extend(run_members(specs, members));
+                        done.extend(run_members(specs, members, isa));
                     }
                     done
                 })
@@ -70,10 +80,11 @@ pub fn run(specs: &[RunSpec], threads: usize) -> Vec<RunMetrics> {
         .collect()
 }
 
-fn run_members(specs: &[RunSpec], members: &[usize]) -> Vec<(usize, RunMetrics)> {
+fn run_members(specs: &[RunSpec], members: &[usize], isa: Isa) -> Vec<(usize, RunMetrics)> {
     let worlds: Vec<&RunSpec> = members.iter().map(|&i| &specs[i]).collect();
     match Block::new(&worlds) {
         Some(mut block) => {
+            block.isa = isa;
             block.run();
             members.iter().copied().zip(block.finish()).collect()
         }
@@ -144,6 +155,9 @@ fn fresh(a: &Agent) -> bool {
 struct Fleet {
     slots: Vec<Slot>,
     links: Vec<Vec<LeaderLink>>,
+    /// Lanes whose link is ideal (no delay, every step, no faults): the follower holds this
+    /// step's sample, as the link would hand it over, so the link is not flown.
+    direct: [bool; LANES],
     geometry: Vec<[Option<Geometry>; LANES]>,
     /// `geometry.delta()` of every follower slot and lane, computed once.
     delta: Vec<[Vector3<f64>; LANES]>,
@@ -161,6 +175,8 @@ pub struct Block {
     steps: u64,
     dt_s: f64,
     references: Vec<Reference>,
+    /// The first lane whose reference equals lane `i`'s: its sample is lane `i`'s.
+    same_reference: [usize; LANES],
     fleets: Vec<Fleet>,
     metrics: Vec<MetricsObserver>,
     /// The distinct attitude sinusoids of the block's vehicles, and their values this step.
@@ -169,6 +185,8 @@ pub struct Block {
     /// Indices into `fleets` of the undisturbed and the pulse-free twin.
     twin: Option<usize>,
     pulse_free: Option<usize>,
+    /// What [`Block::step`] runs with: the widest this CPU has unless set otherwise.
+    isa: Isa,
 }
 
 fn lane_fn<T: Copy + Default>(f: impl Fn(usize) -> T) -> [T; LANES] {
@@ -259,6 +277,10 @@ impl Fleet {
                     .collect()
             })
             .collect();
+        let direct = core::array::from_fn(|i| {
+            let s = spec[at(i)];
+            s.delay_steps == 0 && s.exchange_every_steps <= 1 && s.link_faults.is_none()
+        });
         let geometry: Vec<[Option<Geometry>; LANES]> = (0..vehicles)
             .map(|v| {
                 core::array::from_fn(|i| match worlds[at(i)][v].role {
@@ -282,6 +304,7 @@ impl Fleet {
         Self {
             slots,
             links,
+            direct,
             geometry,
             delta,
             lead_psi: [(0.0, 1.0); LANES],
@@ -292,6 +315,7 @@ impl Fleet {
     }
 
     /// One step of every vehicle, leader first, as `sim::runner`'s fleet steps.
+    #[inline(always)]
     fn step(&mut self, k: u64, dt_s: f64, attitude: &[f64], lead: &Targets) {
         self.targets[0] = *lead;
         let (first, rest) = self.outcomes.split_at_mut(1);
@@ -305,15 +329,21 @@ impl Fleet {
             psi_rate_rad_s: o.x.eta[2][i],
             psi_acc_rad_s2: o.deta[2][i],
         });
-        self.lead_psi = core::array::from_fn(|i| o.x.zeta[2][i].sin_cos());
+        // The leader's heading is its `zeta[2]` at `t_k`, whose trig its step just computed.
+        self.lead_psi = core::array::from_fn(|i| (o.sin[2][i], o.cos[2][i]));
         for (f, out) in rest.iter_mut().enumerate() {
             let s = f + 1;
             let t = &mut self.targets[s];
             let hinf_i = self.slots[s].law == LawKind::HinfI;
             for (i, sample) in samples.iter().enumerate() {
-                let link = &mut self.links[f][i];
-                link.publish(k, *sample);
-                let target = match (&self.geometry[s][i], link.at(k)) {
+                let held = if self.direct[i] {
+                    Some(sample)
+                } else {
+                    let link = &mut self.links[f][i];
+                    link.publish(k, *sample);
+                    link.at(k)
+                };
+                let target = match (&self.geometry[s][i], held) {
                     (Some(_), Some(l)) => {
                         // `control::Law::leader_sample`: hinf-i bounds the yaw acceleration.
                         let l = &if hinf_i { hinf_i_leader_sample(l) } else { *l };
@@ -396,7 +426,9 @@ impl Block {
     /// not start fresh, or the worlds differ in shape.
     pub fn new(worlds: &[&RunSpec]) -> Option<Self> {
         let first = worlds.first()?;
-        if worlds.len() > LANES || worlds.iter().any(|w| shape(w) != shape(first)) {
+        // The lanes' links fly no faults (`LeaderLink::with_faults`): such worlds go to the runner.
+        let faulty = worlds.iter().any(|w| !w.link_faults.is_none());
+        if faulty || worlds.len() > LANES || worlds.iter().any(|w| shape(w) != shape(first)) {
             return None;
         }
         let per_world: Vec<Vec<Vec<Agent>>> = worlds.iter().map(|w| fleets(w)).collect();
@@ -428,12 +460,15 @@ impl Block {
                 MetricsObserver::new(&roles, &spec.hinf_design, &spec.params, &spec.pulses(), spec.duration_s)
             })
             .collect();
-        let references =
+        let references: Vec<Reference> =
             (0..LANES).map(|i| worlds[i.min(worlds.len() - 1)].scenario.reference.clone()).collect();
+        let same_reference = lane_fn(|i| (0..i).find(|&j| references[j] == references[i]).unwrap_or(i));
         let sh = shape(first);
         Some(Self {
+            same_reference,
             attitude: vec![0.0; sinusoids.len()],
             sinusoids,
+            isa: Isa::best(),
             twin: sh.twin.then_some(1),
             pulse_free: sh.pulse_free.then_some(1 + usize::from(sh.twin)),
             worlds: worlds.len(),
@@ -447,10 +482,27 @@ impl Block {
 
     /// Steps `k` of every fleet of every world and feeds the metrics.
     pub fn step(&mut self, k: u64) {
+        self.isa.step(self, k);
+    }
+
+    /// The block step with the instruction set of the caller, everything inlined into it
+    /// (the [`Isa`] variants compile it with their target features).
+    #[inline(always)]
+    fn step_here(&mut self, k: u64) {
         let t_s = k as f64 * self.dt_s;
         let mut lead = Targets::default();
         for (i, r) in self.references.iter().enumerate() {
-            set_target(&mut lead, i, &r.sample(t_s));
+            let j = self.same_reference[i];
+            if j < i {
+                for a in 0..3 {
+                    lead.p[a][i] = lead.p[a][j];
+                    lead.v[a][i] = lead.v[a][j];
+                    lead.a[a][i] = lead.a[a][j];
+                }
+                lead.psi[i] = lead.psi[j];
+            } else {
+                set_target(&mut lead, i, &r.sample(t_s));
+            }
         }
         // Every vehicle of the block feeling the same sinusoid feels the same torque now.
         for (value, s) in self.attitude.iter_mut().zip(&self.sinusoids) {
@@ -464,49 +516,63 @@ impl Block {
 
     /// Feeds step `t_s` of every world to its metrics: the signals `sim::metrics` computes
     /// from a frame, from the lanes (the trig of the step and of the leader's heading reused).
+    /// Per vehicle, the signals of every lane come first, in lane loops the compiler
+    /// vectorises (the same operations per lane as `MetricsObserver::observe`), then each
+    /// world's statistics take them.
+    #[inline(always)]
     fn observe(&mut self, t_s: f64) {
         let main = &self.fleets[0];
         let lead = &main.outcomes[0];
-        for i in 0..self.worlds {
-            let g = |x: &[[f64; LANES]; 3]| Vector3::new(x[0][i], x[1][i], x[2][i]);
-            let leader = LeaderSample {
-                p: g(&lead.x.p),
-                v: g(&lead.x.v),
-                a: g(&lead.dv),
-                psi_rad: lead.x.zeta[2][i],
-                psi_rate_rad_s: lead.x.eta[2][i],
-                psi_acc_rad_s2: lead.deta[2][i],
-            };
-            let metrics = &mut self.metrics[i];
-            for v in 0..main.slots.len() {
-                let (o, t) = (&main.outcomes[v], &main.targets[v]);
-                let (p, zeta, eta, vel) = (g(&o.x.p), g(&o.x.zeta), g(&o.x.eta), g(&o.x.v));
-                let (err, yaw_err, distance) = match &main.geometry[v][i] {
-                    None => ((g(&t.p) - p).norm(), wrap_angle(t.psi[i] - zeta[2]), None),
-                    Some(geometry) => {
-                        let want = follower_target_from(&main.delta[v][i], main.lead_psi[i], &leader);
-                        let d = ((leader.p - p).norm() - geometry.d_m).abs();
-                        ((want.p - p).norm(), wrap_angle(leader.psi_rad - zeta[2]), Some(d))
-                    }
+        let lane = |x: &L3, i: usize| Vector3::new(x[0][i], x[1][i], x[2][i]);
+        for v in 0..main.slots.len() {
+            let (o, t, geometry) = (&main.outcomes[v], &main.targets[v], &main.geometry[v]);
+            let pulse_free = self.pulse_free.map(|f| &self.fleets[f].outcomes[v].x.p);
+            let (mut err, mut yaw, mut distance, mut torque, mut response) =
+                ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
+            let mut finite = [false; LANES];
+            for i in 0..LANES {
+                let p = lane(&o.x.p, i);
+                let leader = LeaderSample {
+                    p: lane(&lead.x.p, i),
+                    v: lane(&lead.x.v, i),
+                    a: lane(&lead.dv, i),
+                    psi_rad: lead.x.zeta[2][i],
+                    psi_rate_rad_s: lead.x.eta[2][i],
+                    psi_acc_rad_s2: lead.deta[2][i],
                 };
-                let finite = [p, vel, zeta, eta].iter().all(|x| x.iter().all(|c| c.is_finite()));
-                let response = self.pulse_free.map(|f| (p - g(&self.fleets[f].outcomes[v].x.p)).norm());
+                // Both references computed, one kept: a select, not a branch, in every lane.
+                let formation = follower_target_from(&main.delta[v][i], main.lead_psi[i], &leader).p;
+                let (want, psi) = match geometry[i] {
+                    Some(_) => (formation, leader.psi_rad),
+                    None => (lane(&t.p, i), t.psi[i]),
+                };
+                err[i] = (want - p).norm();
+                yaw[i] = psi - o.x.zeta[2][i];
+                distance[i] = ((leader.p - p).norm() - geometry[i].map_or(0.0, |g| g.d_m)).abs();
+                finite[i] =
+                    [&o.x.p, &o.x.v, &o.x.zeta, &o.x.eta].iter().all(|x| x.iter().all(|a| a[i].is_finite()));
+                torque[i] = lane(&o.torque, i).norm();
+                response[i] = pulse_free.map_or(0.0, |f| (p - lane(f, i)).norm());
+            }
+            for (i, metrics) in self.metrics.iter_mut().enumerate() {
                 let l2 = self.twin.map(|f| {
-                    let dist = Disturbance { force_n: g(&o.force), torque_nm: g(&o.dist_torque) };
+                    let dist = Disturbance { force_n: lane(&o.force, i), torque_nm: lane(&o.dist_torque, i) };
                     metrics.l2_terms(&main.performance(v, i), &self.fleets[f].performance(v, i), &dist)
                 });
                 let signals = Signals {
-                    finite,
-                    err_m: err,
-                    distance_m: distance,
-                    yaw_err_rad: yaw_err,
+                    finite: finite[i],
+                    err_m: err[i],
+                    distance_m: geometry[i].map(|_| distance[i]),
+                    yaw_err_rad: wrap_angle(yaw[i]),
                     thrust_n: o.thrust[i],
-                    torque_nm: g(&o.torque).norm(),
-                    response_m: response,
+                    torque_nm: torque[i],
+                    response_m: pulse_free.map(|_| response[i]),
                     l2,
                 };
                 metrics.add(v, t_s, &signals);
             }
+        }
+        for metrics in &mut self.metrics {
             metrics.step_done();
         }
     }

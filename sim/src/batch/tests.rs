@@ -96,8 +96,19 @@ fn scalar_fleets(spec: &RunSpec) -> Vec<crate::runner::Fleet> {
     out
 }
 
+/// The instruction sets this CPU runs: each must give the scalar step's bits.
+fn isas() -> Vec<Isa> {
+    Isa::ALL.into_iter().filter(|isa| isa.supported()).collect()
+}
+
 #[test]
 fn every_outcome_of_random_worlds_equals_the_scalar_step_bit_for_bit() {
+    for isa in isas() {
+        every_outcome_equals_the_scalar_step(isa);
+    }
+}
+
+fn every_outcome_equals_the_scalar_step(isa: Isa) {
     let specs = worlds(1, 40, None, 4.0);
     let blocks = plan(&specs);
     assert!(blocks.iter().any(|b| b.len() > 1), "some blocks step several worlds at once");
@@ -105,6 +116,7 @@ fn every_outcome_of_random_worlds_equals_the_scalar_step_bit_for_bit() {
     for members in &blocks {
         let members_specs: Vec<&RunSpec> = members.iter().map(|&i| &specs[i]).collect();
         let mut block = Block::new(&members_specs).expect("fresh agents of one shape");
+        block.isa = isa;
         let mut scalar: Vec<Vec<crate::runner::Fleet>> =
             members_specs.iter().map(|s| scalar_fleets(s)).collect();
         for k in 0..block.steps {
@@ -116,7 +128,7 @@ fn every_outcome_of_random_worlds_equals_the_scalar_step_bit_for_bit() {
                         let got = block.outcome(f, v, i);
                         assert!(
                             bits(&got) == bits(want),
-                            "world {} fleet {f} vehicle {v} step {k}:\n{got:?}\n{want:?}",
+                            "{isa:?}: world {} fleet {f} vehicle {v} step {k}:\n{got:?}\n{want:?}",
                             members[i]
                         );
                         compared += 1;
@@ -138,10 +150,10 @@ fn metrics_equal_the_scalar_runner_on_any_thread_count() {
     specs.extend(worlds(3, 20, Some(ControllerKind::HinfI), 12.5));
     specs.extend(worlds(4, 5, None, 31.0));
     let want: Vec<String> = specs.iter().map(|s| json(&crate::runner::evaluate(s, &mut []))).collect();
-    for threads in [1, 3] {
-        let got: Vec<String> = run(&specs, threads).iter().map(json).collect();
+    for (threads, isa) in [1, 3].into_iter().flat_map(|t| isas().into_iter().map(move |isa| (t, isa))) {
+        let got: Vec<String> = run_with(&specs, threads, isa).iter().map(json).collect();
         for (i, (g, w)) in got.iter().zip(&want).enumerate() {
-            assert_eq!(g, w, "world {i} on {threads} threads");
+            assert_eq!(g, w, "world {i} on {threads} threads, {isa:?}");
         }
     }
 }
