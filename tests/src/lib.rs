@@ -12,9 +12,11 @@
 //! - [`lockstep`]: the offline run a lockstep run must equal, and the bit-for-bit comparison.
 //! - [`deploy`]: helpers of the deployment tests (`tests/tests/deploy_*.rs`): built binaries,
 //!   `deploy/` paths, network namespaces.
+//! - [`secure`]: the `swarm acl` router in the test process and each role's client config.
 
 pub mod deploy;
 pub mod lockstep;
+pub mod secure;
 
 use std::collections::BTreeMap;
 use std::future::Future;

@@ -16,13 +16,15 @@
 //! A denied message is dropped by the router without an answer, so "denied" is told from
 //! "slow" by a control: the same session, or the operator, gets through right after.
 
-use std::path::Path;
 use std::process::Command;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use integration_tests::deploy::{gen_certs, TempDir};
+use integration_tests::secure::{
+    in_process_router, open, role_config, secure_router, set, write_router_config,
+};
 use integration_tests::{bin, block_on, free_port, serial, spec, unique_prefix, within, Probe, Proc};
 use wire::keys::Key;
 use wire::session::SessionError;
@@ -40,32 +42,6 @@ struct Secure {
     _procs: Vec<Proc>,
     /// The router, when it is this process rather than the coordinator.
     _router: Option<Session>,
-}
-
-/// Writes the router configuration with `swarm acl` for agents `1-3` and campaign worker 1
-/// into `certs`.
-fn write_router_config(certs: &Path, prefix: &Prefix, endpoint: &str) -> std::path::PathBuf {
-    let out = certs.join("router.json5");
-    let path = |p: &Path| p.to_str().expect("utf-8 path").to_owned();
-    let status = Command::new(bin("swarm"))
-        .args(["acl", "--prefix", prefix.as_str(), "--agents", "1-3", "--workers", "1", "--listen", endpoint])
-        .args(["--tls-dir", &path(certs), "--out", &path(&out)])
-        .status()
-        .expect("swarm acl runs");
-    assert!(status.success(), "swarm acl failed");
-    out
-}
-
-/// The client configuration of `name` from the files gen-certs.sh wrote into `certs`,
-/// connecting to `endpoint`; it fails rather than retrying forever, so that a refused
-/// credential ends the test instead of hanging it.
-fn role_config(certs: &Path, name: &str, endpoint: &str) -> Config {
-    let path = certs.join(format!("{name}.host.json5"));
-    let file = Config::from_file(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut config = wire::session::client_config_from(file, &[endpoint.to_owned()]).expect("client config");
-    set(&mut config, "connect/timeout_ms", "20000");
-    set(&mut config, "connect/exit_on_failure", "true");
-    config
 }
 
 /// How the router of a test is run.
@@ -114,39 +90,11 @@ impl Secure {
     }
 }
 
-fn set(config: &mut Config, key: &str, json5: &str) {
-    config.insert_json5(key, json5).unwrap_or_else(|e| panic!("{key} = {json5}: {e}"));
-}
-
 /// `config` making a single connection attempt, so a refusal is an error rather than a wait.
 fn once(mut config: Config) -> Config {
     set(&mut config, "connect/timeout_ms", "0");
     set(&mut config, "connect/exit_on_failure", "true");
     config
-}
-
-async fn open(config: Config, who: &str) -> Session {
-    within(Duration::from_secs(15), &format!("{who} connects"), wire::session::open(config))
-        .await
-        .unwrap_or_else(|e| panic!("{who}: {e}"))
-}
-
-/// The `swarm acl` router of `prefix` in this process, on a free loopback port, with its access
-/// control on or off; returns the session and the endpoint clients connect to.
-async fn in_process_router(certs: &Path, prefix: &Prefix, access_control: bool) -> (Session, String) {
-    let endpoint = format!("tls/127.0.0.1:{}", free_port());
-    let mut router = Config::from_file(write_router_config(certs, prefix, &endpoint)).expect("router config");
-    set(&mut router, "access_control/enabled", if access_control { "true" } else { "false" });
-    (open(router, "router").await, endpoint)
-}
-
-/// Certificates, a prefix and the in-process secure router (access control on) of one test.
-async fn secure_router(tag: &str) -> (TempDir, Prefix, Session, String) {
-    let certs = TempDir::new(tag);
-    gen_certs(&certs.0);
-    let prefix = unique_prefix(tag);
-    let (router, endpoint) = in_process_router(&certs.0, &prefix, true).await;
-    (certs, prefix, router, endpoint)
 }
 
 /// (key, payload) of every sample received, in order.
@@ -622,51 +570,4 @@ fn the_committed_secure_router_is_what_swarm_acl_writes() {
         std::fs::read_to_string(&out).expect("generated"),
         "deploy/zenohd-secure.json5 is stale: swarm acl --prefix fleet --agents 1-4 --workers 1-2 --out deploy/zenohd-secure.json5"
     );
-}
-
-/// A farmed campaign through the secure router: `swarm worker` with worker-1's certificate
-/// serves, `swarm campaign --connect` with the operator's farms, and the merged result equals
-/// a local run's byte for byte (what the loopback farm test checks without TLS or ACL).
-#[test]
-fn a_campaign_farmed_through_the_secure_router_equals_a_local_run() {
-    let _serial = serial();
-    block_on(async {
-        let (certs, prefix, _router, endpoint) = secure_router("acl-farm").await;
-        let cfg = certs.0.join("c.toml");
-        let toml =
-            "samples = 6\nseed = 4\ncontrollers = [\"hinf\", \"ibs\"]\n[mission]\nscenario = \"path1\"\n\
-                    duration_s = 12.0\n[params]\nmass_factor = { uniform = [0.8, 1.2] }\n";
-        std::fs::write(&cfg, toml).expect("campaign config");
-        let s = |p: &Path| p.to_string_lossy().into_owned();
-        let campaign =
-            |out: &Path| ["campaign", "--config", &s(&cfg), "--out", &s(out)].map(String::from).to_vec();
-        let local = certs.0.join("local");
-        let status = Command::new(bin("swarm")).args(campaign(&local)).status().expect("local campaign");
-        assert!(status.success(), "local campaign");
-
-        let config = |name: &str| certs.0.join(format!("{name}.host.json5"));
-        let worker_args =
-            ["worker", "--connect", &endpoint, "--prefix", prefix.as_str(), "--id", "1", "--threads", "1"];
-        let worker1 = config("worker-1");
-        let _worker = Proc::spawn_with_env(
-            "swarm",
-            &worker_args.map(String::from),
-            &[("ZENOH_CONFIG", worker1.as_os_str())],
-        );
-        let farmed = certs.0.join("farmed");
-        let mut farm = campaign(&farmed);
-        farm.extend(
-            ["--connect", &endpoint, "--prefix", prefix.as_str(), "--task-samples", "2"].map(String::from),
-        );
-        let status = Command::new(bin("swarm"))
-            .args(farm)
-            .env("ZENOH_CONFIG", config("operator"))
-            .status()
-            .expect("farmed campaign");
-        assert!(status.success(), "farmed campaign through the secure router");
-        for file in ["samples.csv", "cdf.svg"] {
-            let read = |dir: &Path| std::fs::read(dir.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
-            assert!(read(&local) == read(&farmed), "{file} differs between the local and the farmed run");
-        }
-    });
 }

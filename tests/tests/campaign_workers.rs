@@ -1,12 +1,16 @@
 //! `swarm campaign --connect` over two `swarm worker`s on loopback, one killed mid-campaign:
-//! its range is queued again, and the merged files equal a local run's byte for byte.
+//! its range is queued again, and the merged files equal a local run's byte for byte; and a
+//! campaign farmed through the secure router (mTLS, access control) equals a local run too.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::{channel, Receiver};
 use std::time::Duration;
 
-use integration_tests::{bin, free_port, serial, unique_prefix, Proc, TempDir};
+use std::path::Path;
+
+use integration_tests::secure::secure_router;
+use integration_tests::{bin, block_on, free_port, serial, unique_prefix, Proc, TempDir};
 
 /// A child killed on drop whose stderr lines arrive on a channel.
 struct Watched {
@@ -137,4 +141,51 @@ fn a_killed_workers_range_is_flown_again_and_the_result_equals_a_local_run() {
     }
     let csv = std::fs::read_to_string(farmed.join("samples.csv")).expect("csv");
     assert_eq!(csv.lines().count(), 41);
+}
+
+/// A farmed campaign through the secure router: `swarm worker` with worker-1's certificate
+/// serves, `swarm campaign --connect` with the operator's farms, and the merged result equals
+/// a local run's byte for byte (what the loopback farm test checks without TLS or ACL).
+#[test]
+fn a_campaign_farmed_through_the_secure_router_equals_a_local_run() {
+    let _serial = serial();
+    block_on(async {
+        let (certs, prefix, _router, endpoint) = secure_router("acl-farm").await;
+        let cfg = certs.0.join("c.toml");
+        let toml =
+            "samples = 6\nseed = 4\ncontrollers = [\"hinf\", \"ibs\"]\n[mission]\nscenario = \"path1\"\n\
+                    duration_s = 12.0\n[params]\nmass_factor = { uniform = [0.8, 1.2] }\n";
+        std::fs::write(&cfg, toml).expect("campaign config");
+        let s = |p: &Path| p.to_string_lossy().into_owned();
+        let campaign =
+            |out: &Path| ["campaign", "--config", &s(&cfg), "--out", &s(out)].map(String::from).to_vec();
+        let local = certs.0.join("local");
+        let status = Command::new(bin("swarm")).args(campaign(&local)).status().expect("local campaign");
+        assert!(status.success(), "local campaign");
+
+        let config = |name: &str| certs.0.join(format!("{name}.host.json5"));
+        let worker_args =
+            ["worker", "--connect", &endpoint, "--prefix", prefix.as_str(), "--id", "1", "--threads", "1"];
+        let worker1 = config("worker-1");
+        let _worker = Proc::spawn_with_env(
+            "swarm",
+            &worker_args.map(String::from),
+            &[("ZENOH_CONFIG", worker1.as_os_str())],
+        );
+        let farmed = certs.0.join("farmed");
+        let mut farm = campaign(&farmed);
+        farm.extend(
+            ["--connect", &endpoint, "--prefix", prefix.as_str(), "--task-samples", "2"].map(String::from),
+        );
+        let status = Command::new(bin("swarm"))
+            .args(farm)
+            .env("ZENOH_CONFIG", config("operator"))
+            .status()
+            .expect("farmed campaign");
+        assert!(status.success(), "farmed campaign through the secure router");
+        for file in ["samples.csv", "cdf.svg"] {
+            let read = |dir: &Path| std::fs::read(dir.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
+            assert!(read(&local) == read(&farmed), "{file} differs between the local and the farmed run");
+        }
+    });
 }
