@@ -13,7 +13,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::LANES;
-use control::cascade::{thrust_and_tilt, Saturation};
+use control::cascade::{thrust_and_tilt, Saturation, MAX_TILT_RAD, MIN_TILT_COSINE};
 use control::controller::MIN_COMPENSATED_THRUST;
 use control::hinf_i::{
     adapt_thrust_to_mass, attitude_rate_feedforward, torque_within_rotors, MAX_ESTIMATE_MPS2,
@@ -269,6 +269,10 @@ fn stage(x: &St, sin: &L3, cos: &L3, d: [&L3; 4], h: f64, n: &mut St, s: &mut L3
     for i in 0..LANES {
         large[i] = amax[i] > SMALL_ANGLE_RAD;
     }
+    // Rare: one test of all lanes, then per lane only when some lane turns that fast.
+    if !large.contains(&true) {
+        return;
+    }
     for i in 0..LANES {
         if large[i] {
             let zeta = Vector3::new(
@@ -285,11 +289,11 @@ fn stage(x: &St, sin: &L3, cos: &L3, d: [&L3; 4], h: f64, n: &mut St, s: &mut L3
     }
 }
 
-/// The disturbance held over one step in every lane.
+/// The disturbance held over one step in every lane (`Outcomes::force`, `dist_torque`).
 #[derive(Clone, Copy)]
-struct Dist {
-    force: L3,
-    torque: L3,
+struct Dist<'a> {
+    force: &'a L3,
+    torque: &'a L3,
 }
 
 /// The controller of every lane: gains, nominal model and state.
@@ -348,7 +352,7 @@ impl Slot {
     /// One step at index `k` of every lane against `t`, written into `out`.
     #[inline(always)]
     pub fn step(&mut self, k: u64, dt_s: f64, attitude: &[f64], t: &Targets, out: &mut Outcomes) {
-        let dist = self.sample(k, dt_s, attitude, out);
+        self.sample(k, dt_s, attitude, out);
         for i in 0..LANES {
             for a in 0..3 {
                 let (s, c) = self.zeta[a][i].sin_cos();
@@ -372,7 +376,7 @@ impl Slot {
             }
         }
         let act = mix(&out.thrust_cmd, &out.torque_cmd, &self.plant.mixer);
-        self.integrate(&act, &dist, dt_s, out);
+        self.integrate(&act, dt_s, out);
         out.thrust = act.thrust;
         out.torque = act.torque;
         out.omega_r = act.omega_r;
@@ -384,8 +388,10 @@ impl Slot {
     /// lane), the attitude torque from `attitude`, the block's values of its distinct
     /// sinusoids at this step (`attitude_id` says which is whose).
     #[inline(always)]
-    fn sample(&self, k: u64, dt_s: f64, attitude: &[f64], out: &mut Outcomes) -> Dist {
-        let mut d = Dist { force: Z3, torque: Z3 };
+    /// Written into `out` where the derivatives read it (a copy would read the lanes' scalar
+    /// stores back as vectors at once, which the store buffer cannot forward).
+    fn sample(&self, k: u64, dt_s: f64, attitude: &[f64], out: &mut Outcomes) {
+        let d = &mut *out;
         for i in 0..LANES {
             let j = self.same[i];
             let f = if j < i {
@@ -396,12 +402,9 @@ impl Slot {
             let torque = self.attitude_id[i].map_or(0.0, |id| attitude[id]);
             for a in 0..3 {
                 d.force[a][i] = f[a];
-                d.torque[a][i] = torque;
+                d.dist_torque[a][i] = torque;
             }
         }
-        out.force = d.force;
-        out.dist_torque = d.torque;
-        d
     }
 
     /// `control::Controller::update_with` of every lane: the law, the cascade, the attitude
@@ -452,23 +455,47 @@ impl Slot {
             a[2][i] += c.gravity[i];
         }
         out.specific_thrust = a;
-        // The cascade with the measured attitude's trig: the scalar function itself, per lane
-        // (two `asin` calls and branches on the clips; nothing there to vectorise).
-        let mut sat = [Saturation::default(); LANES];
+        // The cascade with the measured attitude's trig. hinf-i's flies the estimated mass, the
+        // others the nominal one.
+        let mut mass = c.mass;
+        if self.law == LawKind::HinfI {
+            for i in 0..LANES {
+                mass[i] = c.mass[i] / c.thrust_to_mass[i];
+            }
+        }
+        let mut cos_tilt = Z;
         for i in 0..LANES {
-            let (sp, cp) = (out.sin[2][i], out.cos[2][i]);
-            let cos_tilt = out.cos[0][i] * out.cos[1][i];
-            let demand = Vector3::new(a[0][i], a[1][i], a[2][i]);
-            // hinf-i's cascade flies the estimated mass, the others the nominal one.
-            let mass = if self.law == LawKind::HinfI { c.mass[i] / c.thrust_to_mass[i] } else { c.mass[i] };
-            let tt = thrust_and_tilt(&demand, mass, c.gravity[i], cos_tilt, sp, cp);
-            sat[i] = tt.saturation;
-            out.thrust_cmd[i] = tt.thrust_n;
-            out.zeta_d[0][i] = tt.phi_d_rad;
-            out.zeta_d[1][i] = tt.theta_d_rad;
+            cos_tilt[i] = out.cos[0][i] * out.cos[1][i];
+        }
+        let mut sat = [Saturation::default(); LANES];
+        if matches!(self.law, LawKind::Ibs) {
+            // The protected IBS integrates by the saturation: the scalar function itself, per lane.
+            for i in 0..LANES {
+                let demand = Vector3::new(a[0][i], a[1][i], a[2][i]);
+                let tt = thrust_and_tilt(
+                    &demand,
+                    mass[i],
+                    c.gravity[i],
+                    cos_tilt[i],
+                    out.sin[2][i],
+                    out.cos[2][i],
+                );
+                sat[i] = tt.saturation;
+                out.thrust_cmd[i] = tt.thrust_n;
+                out.zeta_d[0][i] = tt.phi_d_rad;
+                out.zeta_d[1][i] = tt.theta_d_rad;
+            }
+        } else {
+            let [thrust, phi_d, theta_d] =
+                thrust_and_tilt_lanes(&a, &mass, &c.gravity, &cos_tilt, &out.sin[2], &out.cos[2]);
+            out.thrust_cmd = thrust;
+            out.zeta_d[0] = phi_d;
+            out.zeta_d[1] = theta_d;
+        }
+        for i in 0..LANES {
             out.zeta_d[2][i] = t.psi[i];
-            out.zeta_err[0][i] = tt.phi_d_rad - self.zeta[0][i];
-            out.zeta_err[1][i] = tt.theta_d_rad - self.zeta[1][i];
+            out.zeta_err[0][i] = out.zeta_d[0][i] - self.zeta[0][i];
+            out.zeta_err[1][i] = out.zeta_d[1][i] - self.zeta[1][i];
             out.zeta_err[2][i] = wrap_angle(t.psi[i] - self.zeta[2][i]);
         }
         // The attitude law (control::cascade::attitude_torque) with the gyroscopic term.
@@ -547,13 +574,14 @@ impl Slot {
     /// RK4 with the actuation and disturbance held, then the ground (`plant::ground::contact`).
     /// The state at `t_k` is `out`'s (copied there by [`Slot::step`]); the new one goes to `self`.
     #[inline(always)]
-    fn integrate(&mut self, act: &Applied, dist: &Dist, dt_s: f64, out: &mut Outcomes) {
+    fn integrate(&mut self, act: &Applied, dt_s: f64, out: &mut Outcomes) {
         let pl = &self.plant;
         let x = &out.x;
         let (sin, cos) = (&out.sin, &out.cos);
         let mut xs = [ST0; 3];
         let mut acc = [(Z3, Z3); 3];
         let mut trig = [(Z3, Z3); 3];
+        let dist = &Dist { force: &out.force, torque: &out.dist_torque };
         derivative(&x.eta, sin, cos, act, dist, pl, &mut out.dv, &mut out.deta);
         let (k1v, k1e) = (&out.dv, &out.deta);
         let [x2, x3, x4] = &mut xs;
@@ -593,6 +621,56 @@ impl Slot {
             }
         }
     }
+}
+
+/// `control::cascade::thrust_and_tilt` of every lane, operation for operation, without the
+/// saturation flags (only the protected IBS reads them): thrust, `phi_d`, `theta_d`. The
+/// divisions and clips run in lane loops, the two `asin` per lane as the scalar calls them. A
+/// lane whose roll demand passes the tilt limit (or is not a number), or whose thrust bounds are
+/// out of order (the scalar `clamp` panics), is the scalar function's, which it calls.
+#[inline(always)]
+pub(super) fn thrust_and_tilt_lanes(
+    a: &L3,
+    mass: &L,
+    gravity: &L,
+    cos_tilt: &L,
+    sin_psi: &L,
+    cos_psi: &L,
+) -> [L; 3] {
+    const THRUST_MIN_N: f64 = 1e-6;
+    let (mut thrust, mut u_x, mut u_y, mut s_phi) = (Z, Z, Z, Z);
+    let mut scalar = [false; LANES];
+    for i in 0..LANES {
+        let thrust_max = 4.0 * mass[i] * gravity[i];
+        let demand = mass[i] * a[2][i] / cos_tilt[i].max(MIN_TILT_COSINE);
+        // `clamp(THRUST_MIN_N, thrust_max)` where the bounds are in order.
+        scalar[i] = thrust_max < THRUST_MIN_N || thrust_max.is_nan();
+        let low = if demand < THRUST_MIN_N { THRUST_MIN_N } else { demand };
+        thrust[i] = if low > thrust_max { thrust_max } else { low };
+        u_x[i] = mass[i] * a[0][i] / thrust[i];
+        u_y[i] = mass[i] * a[1][i] / thrust[i];
+        s_phi[i] = (u_x[i] * sin_psi[i] - u_y[i] * cos_psi[i]).clamp(-1.0, 1.0);
+    }
+    let phi = s_phi.map(f64::asin);
+    let mut sin_theta = Z;
+    for i in 0..LANES {
+        scalar[i] |= phi[i].abs() > MAX_TILT_RAD || phi[i].is_nan();
+        let cos_phi_d = (1.0 - s_phi[i] * s_phi[i]).sqrt();
+        sin_theta[i] = ((u_x[i] * cos_psi[i] + u_y[i] * sin_psi[i]) / cos_phi_d).clamp(-1.0, 1.0);
+    }
+    let mut theta = sin_theta.map(f64::asin);
+    for i in 0..LANES {
+        theta[i] = theta[i].clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
+    }
+    let mut out = [thrust, phi, theta];
+    for i in (0..LANES).filter(|&i| scalar[i]) {
+        let demand = Vector3::new(a[0][i], a[1][i], a[2][i]);
+        let tt = thrust_and_tilt(&demand, mass[i], gravity[i], cos_tilt[i], sin_psi[i], cos_psi[i]);
+        out[0][i] = tt.thrust_n;
+        out[1][i] = tt.phi_d_rad;
+        out[2][i] = tt.theta_d_rad;
+    }
+    out
 }
 
 /// `control::hinf_i::DisturbanceObserver::update` of every lane, into `c.estimate`.

@@ -161,6 +161,8 @@ struct Fleet {
     geometry: Vec<[Option<Geometry>; LANES]>,
     /// `geometry.delta()` of every follower slot and lane, computed once.
     delta: Vec<[Vector3<f64>; LANES]>,
+    /// Follower slots whose every lane has a geometry and an ideal link.
+    ideal: Vec<bool>,
     /// `sin_cos` of the leader's heading at the current step, per lane.
     lead_psi: [(f64, f64); LANES],
     holds: Vec<[Target; LANES]>,
@@ -289,6 +291,8 @@ impl Fleet {
                 })
             })
             .collect();
+        let ideal =
+            geometry.iter().map(|g| g.iter().all(Option::is_some) && direct.iter().all(|&d| d)).collect();
         let delta = geometry
             .iter()
             .map(|g| core::array::from_fn(|i| g[i].map_or_else(Vector3::zeros, |g| g.delta())))
@@ -305,6 +309,7 @@ impl Fleet {
             slots,
             links,
             direct,
+            ideal,
             geometry,
             delta,
             lead_psi: [(0.0, 1.0); LANES],
@@ -321,21 +326,24 @@ impl Fleet {
         let (first, rest) = self.outcomes.split_at_mut(1);
         self.slots[0].step(k, dt_s, attitude, lead, &mut first[0]);
         let o = &first[0];
-        let samples: [LeaderSample; LANES] = core::array::from_fn(|i| LeaderSample {
-            p: Vector3::new(o.x.p[0][i], o.x.p[1][i], o.x.p[2][i]),
-            v: Vector3::new(o.x.v[0][i], o.x.v[1][i], o.x.v[2][i]),
-            a: Vector3::new(o.dv[0][i], o.dv[1][i], o.dv[2][i]),
-            psi_rad: o.x.zeta[2][i],
-            psi_rate_rad_s: o.x.eta[2][i],
-            psi_acc_rad_s2: o.deta[2][i],
-        });
         // The leader's heading is its `zeta[2]` at `t_k`, whose trig its step just computed.
         self.lead_psi = core::array::from_fn(|i| (o.sin[2][i], o.cos[2][i]));
         for (f, out) in rest.iter_mut().enumerate() {
             let s = f + 1;
             let t = &mut self.targets[s];
             let hinf_i = self.slots[s].law == LawKind::HinfI;
-            for (i, sample) in samples.iter().enumerate() {
+            if self.ideal[s] {
+                // Every lane follows this step's sample: a lane loop the compiler vectorises.
+                for i in 0..LANES {
+                    let sample = leader_sample(o, i);
+                    let l = if hinf_i { hinf_i_leader_sample(&sample) } else { sample };
+                    set_target(t, i, &follower_target_from(&self.delta[s][i], self.lead_psi[i], &l));
+                }
+                self.slots[s].step(k, dt_s, attitude, t, out);
+                continue;
+            }
+            for i in 0..LANES {
+                let sample = &leader_sample(o, i);
                 let held = if self.direct[i] {
                     Some(sample)
                 } else {
@@ -412,6 +420,21 @@ impl Fleet {
     }
 }
 
+/// The leader's sample of lane `i` from its outcome (`sim::fleet::StepOutcome::leader_sample`).
+#[inline(always)]
+fn leader_sample(o: &Outcomes, i: usize) -> LeaderSample {
+    let lane = |x: &L3| Vector3::new(x[0][i], x[1][i], x[2][i]);
+    LeaderSample {
+        p: lane(&o.x.p),
+        v: lane(&o.x.v),
+        a: lane(&o.dv),
+        psi_rad: o.x.zeta[2][i],
+        psi_rate_rad_s: o.x.eta[2][i],
+        psi_acc_rad_s2: o.deta[2][i],
+    }
+}
+
+#[inline(always)]
 fn set_target(t: &mut Targets, i: usize, x: &Target) {
     for a in 0..3 {
         t.p[a][i] = x.p[a];
@@ -532,14 +555,7 @@ impl Block {
             let mut finite = [false; LANES];
             for i in 0..LANES {
                 let p = lane(&o.x.p, i);
-                let leader = LeaderSample {
-                    p: lane(&lead.x.p, i),
-                    v: lane(&lead.x.v, i),
-                    a: lane(&lead.dv, i),
-                    psi_rad: lead.x.zeta[2][i],
-                    psi_rate_rad_s: lead.x.eta[2][i],
-                    psi_acc_rad_s2: lead.deta[2][i],
-                };
+                let leader = leader_sample(lead, i);
                 // Both references computed, one kept: a select, not a branch, in every lane.
                 let formation = follower_target_from(&main.delta[v][i], main.lead_psi[i], &leader).p;
                 let (want, psi) = match geometry[i] {

@@ -104,13 +104,70 @@ fn isas() -> Vec<Isa> {
 #[test]
 fn every_outcome_of_random_worlds_equals_the_scalar_step_bit_for_bit() {
     for isa in isas() {
-        every_outcome_equals_the_scalar_step(isa);
+        let compared = every_outcome_equals_the_scalar_step(&worlds(1, 40, None, 4.0), isa);
+        assert!(compared > 500_000, "{compared} outcomes compared");
     }
 }
 
-fn every_outcome_equals_the_scalar_step(isa: Isa) {
-    let specs = worlds(1, 40, None, 4.0);
-    let blocks = plan(&specs);
+#[test]
+fn blocks_of_ideal_links_equal_the_scalar_step_bit_for_bit() {
+    // Every lane of a block with no delay and no exchange period: the followers' targets come
+    // from this step's leader in one lane loop, without the link.
+    let mut specs = worlds(6, 24, None, 2.0);
+    for s in &mut specs {
+        s.delay_steps = 0;
+        s.exchange_every_steps = 1;
+    }
+    for isa in isas() {
+        let compared = every_outcome_equals_the_scalar_step(&specs, isa);
+        assert!(compared > 100_000, "{compared} outcomes compared");
+    }
+}
+
+#[test]
+fn the_lanes_cascade_equals_the_scalar_one_bit_for_bit() {
+    let mut rng = Rng(7);
+    let mut draw = |lo: f64, hi: f64| rng.uniform(lo, hi);
+    for n in 0..20_000 {
+        let mut lane =
+            |_| (draw(-40.0, 40.0), draw(-40.0, 40.0), draw(-20.0, 60.0), draw(0.2, 1.0), draw(-4.0, 4.0));
+        let draws: [(f64, f64, f64, f64, f64); LANES] = core::array::from_fn(&mut lane);
+        let mut a: L3 =
+            core::array::from_fn(|ax| core::array::from_fn(|i| [draws[i].0, draws[i].1, draws[i].2][ax]));
+        // Some lanes not a number, some past the tilt limit (the large draws), some in hover.
+        if n % 7 == 0 {
+            a[n % 3][n % LANES] = f64::NAN;
+        }
+        if n % 5 == 0 {
+            a = [[0.0; LANES], [0.0; LANES], [9.81; LANES]];
+        }
+        let mass: lanes::L = core::array::from_fn(|i| 0.5 + 0.1 * i as f64);
+        let gravity = [9.81; LANES];
+        let cos_tilt: lanes::L = core::array::from_fn(|i| draws[i].3);
+        let (sin_psi, cos_psi): (lanes::L, lanes::L) =
+            (core::array::from_fn(|i| draws[i].4.sin()), core::array::from_fn(|i| draws[i].4.cos()));
+        let got = lanes::thrust_and_tilt_lanes(&a, &mass, &gravity, &cos_tilt, &sin_psi, &cos_psi);
+        for i in 0..LANES {
+            let demand = Vector3::new(a[0][i], a[1][i], a[2][i]);
+            let want = control::cascade::thrust_and_tilt(
+                &demand,
+                mass[i],
+                gravity[i],
+                cos_tilt[i],
+                sin_psi[i],
+                cos_psi[i],
+            );
+            let want = [want.thrust_n, want.phi_d_rad, want.theta_d_rad];
+            for (g, w) in got.iter().zip(want) {
+                assert_eq!(g[i].to_bits(), w.to_bits(), "draw {n} lane {i}: {a:?}");
+            }
+        }
+    }
+}
+
+/// How many outcomes were compared.
+fn every_outcome_equals_the_scalar_step(specs: &[RunSpec], isa: Isa) -> u64 {
+    let blocks = plan(specs);
     assert!(blocks.iter().any(|b| b.len() > 1), "some blocks step several worlds at once");
     let mut compared = 0u64;
     for members in &blocks {
@@ -137,7 +194,7 @@ fn every_outcome_equals_the_scalar_step(isa: Isa) {
             }
         }
     }
-    assert!(compared > 500_000, "{compared} outcomes compared");
+    compared
 }
 
 fn json(m: &RunMetrics) -> String {
