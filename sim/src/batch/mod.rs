@@ -262,6 +262,7 @@ fn slot(agents: &[&Agent]) -> Slot {
         plant,
         ctrl,
         disturbance,
+        forcing: vec![lanes::Forcing::default(); LANES],
         same,
         attitude_id: [None; LANES],
     }
