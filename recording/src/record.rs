@@ -33,6 +33,16 @@ impl<W: Write> McapRecorder<W> {
     /// everything it decodes to.
     pub fn sample(&mut self, key: &str, payload: &[u8], receipt_ns: u64) -> Result<(), McapError> {
         self.decoder.sample(key, payload, receipt_ns, &mut self.scratch);
+        self.write_scratch()
+    }
+
+    /// [`Self::sample`] of a payload the caller owns: its raw message takes it without a copy.
+    pub fn sample_owned(&mut self, key: &str, payload: Vec<u8>, receipt_ns: u64) -> Result<(), McapError> {
+        self.decoder.sample_owned(key, payload, receipt_ns, &mut self.scratch);
+        self.write_scratch()
+    }
+
+    fn write_scratch(&mut self) -> Result<(), McapError> {
         for m in self.scratch.drain(..) {
             self.writer.write(&m)?;
         }

@@ -5,7 +5,8 @@
 //! Zenoh's callback stamps each sample with its receipt time and hands it over a queue bounded
 //! in bytes ([`MAX_QUEUED_BYTES`]; beyond it a sample is dropped and counted, the subscriber
 //! never waits: a recorder must not slow the swarm down) to a writer thread that owns the
-//! file. The bound is in bytes because a lockstep mission publishes in bursts: a whole
+//! file; each key recorded is declared to the session once, so that zenoh caches its route.
+//! The bound is in bytes because a lockstep mission publishes in bursts: a whole
 //! 160 s four-agent mission (13 MB of states) can arrive within seconds. Ctrl-C, SIGTERM or, with `--mission`, the end of that
 //! mission (its `Completed` event or `MissionState(Aborted)`, plus `--linger-ms` for the
 //! samples still in flight) stop it; the writer then closes the file with its summary. In
@@ -32,6 +33,7 @@ use recording::mcap::WriterOptions;
 use recording::{DecoderConfig, McapRecorder};
 use wire::keys::Key;
 use wire::{Event, EventKind, Lifecycle, Prefix};
+use zenoh::key_expr::KeyExpr;
 
 use crate::offline::Failure;
 
@@ -41,9 +43,11 @@ pub const MAX_QUEUED_BYTES: usize = 64 << 20;
 /// Once the queue is empty, the writer lets samples gather this long before it waits on the
 /// queue again: a writer blocked on the queue is woken (a futex call on each side and a
 /// context switch) by every sample, and at 100 agents x 100 Hz those wake-ups cost more CPU
-/// than compressing the file. Receipt times are stamped in the callback, so batching only
-/// delays the write.
-const GATHER: Duration = Duration::from_millis(10);
+/// than compressing the file. Each wake-up also starts on cold caches, so fewer, larger
+/// batches cost less (50 ms: 500 samples at that load, about 150 KB in the queue). Receipt
+/// times are stamped in the callback, so batching only delays the write (and a stop by at
+/// most this long).
+const GATHER: Duration = Duration::from_millis(50);
 
 /// What a queued sample counts against [`MAX_QUEUED_BYTES`].
 fn queued_bytes(key: &str, payload: &[u8]) -> usize {
@@ -88,9 +92,11 @@ fn parse_mission(s: &str) -> Result<Selected, String> {
     }
 }
 
-/// What the zenoh callback hands to the writer.
+/// What the zenoh callback hands to the writer. The key is zenoh's own (a declared key's is
+/// shared, so passing it costs no allocation); the payload is copied out of the receive batch,
+/// which a sample would otherwise keep alive whole.
 enum Item {
-    Sample { key: String, payload: Vec<u8>, receipt_ns: u64 },
+    Sample { key: KeyExpr<'static>, payload: Vec<u8>, receipt_ns: u64 },
     Stop,
 }
 
@@ -149,6 +155,7 @@ fn write_loop(
     mut recorder: McapRecorder<BufWriter<File>>,
     mut selected: Option<Selected>,
     linger: Duration,
+    mut on_new_channel: impl FnMut(String),
 ) -> anyhow::Result<Written> {
     let mut stop_at: Option<Instant> = None;
     let mut last_ns = 0u64;
@@ -162,9 +169,9 @@ fn write_loop(
             match next {
                 Ok(Item::Sample { key, payload, receipt_ns }) => {
                     handled = true;
-                    queued.fetch_sub(queued_bytes(&key, &payload), Ordering::Relaxed);
+                    queued.fetch_sub(queued_bytes(key.as_str(), &payload), Ordering::Relaxed);
                     // Parsed only to select a mission (the decoder parses the key itself).
-                    let parsed = selected.and_then(|_| key.parse::<Key>().ok());
+                    let parsed = selected.and_then(|_| key.as_str().parse::<Key>().ok());
                     if let (Some(Selected::Next), Some(k)) = (selected, parsed.as_ref()) {
                         selected = created(k, &payload).map(Selected::Number).or(selected);
                     }
@@ -177,7 +184,13 @@ fn write_loop(
                     }
                     if keep {
                         last_ns = last_ns.max(receipt_ns);
-                        recorder.sample(&key, &payload, last_ns).context("writing the recording")?;
+                        let known = recorder.decoder().channel_count();
+                        recorder
+                            .sample_owned(key.as_str(), payload, last_ns)
+                            .context("writing the recording")?;
+                        if recorder.decoder().channel_count() > known {
+                            on_new_channel(key.as_str().to_owned());
+                        }
                     }
                 }
                 Ok(Item::Stop) | Err(RecvTimeoutError::Disconnected) => break 'gather,
@@ -208,6 +221,25 @@ fn write_loop(
     Ok(Written { messages, channels, bytes, undecodable: counts, mission_ended: stop_at.is_some() })
 }
 
+/// Declares each recorded key to the session as a key expression. Without it zenoh's client
+/// computes every sample's route afresh (the key is no resource of its routing tables: matched
+/// against every subscription, then intersected once more with each subscriber of the
+/// session), which at 100 agents x 100 Hz was a fifth of the recorder's CPU (perf); a
+/// declared key's route is computed once and cached. Keys come from the writer, one per new
+/// channel (at most [`wire::bounds::MAX_AGENTS`] agents' keys: the decoder refuses more). A key
+/// that fails to declare is only routed the slow way.
+async fn declare_keys(session: zenoh::Session, mut keys: tokio::sync::mpsc::UnboundedReceiver<String>) {
+    let mut declared = std::collections::HashMap::new();
+    while let Some(key) = keys.recv().await {
+        if declared.contains_key(&key) {
+            continue;
+        }
+        if let Ok(expr) = session.declare_keyexpr(key.clone()).await {
+            declared.insert(key, expr);
+        }
+    }
+}
+
 async fn record_async(args: RecordArgs) -> anyhow::Result<()> {
     let file = File::create(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let recorder = McapRecorder::new(
@@ -225,12 +257,17 @@ async fn record_async(args: RecordArgs) -> anyhow::Result<()> {
     let queued = Arc::new(AtomicUsize::new(0));
     let in_queue = queued.clone();
     let (mission, linger) = (args.mission, Duration::from_millis(args.linger_ms));
-    let writer = std::thread::Builder::new()
-        .name("mcap-writer".into())
-        .spawn(move || write_loop(rx, &in_queue, recorder, mission, linger))
-        .context("starting the writer")?;
     let config = wire::session::client_config(&args.connect).context("zenoh configuration")?;
     let session = wire::session::open(config).await.context("zenoh session")?;
+    let (declare, keys) = tokio::sync::mpsc::unbounded_channel();
+    let declarer = tokio::spawn(declare_keys(session.clone(), keys));
+    let writer = std::thread::Builder::new()
+        .name("mcap-writer".into())
+        .spawn(move || {
+            // Fails only once the declarer is gone (shutting down).
+            write_loop(rx, &in_queue, recorder, mission, linger, |key| drop(declare.send(key)))
+        })
+        .context("starting the writer")?;
     let dropped = Arc::new(AtomicU64::new(0));
     let (sender, lost) = (tx.clone(), dropped.clone());
     let all = format!("{}/{}/**", wire::keys::ROOT, args.prefix);
@@ -238,14 +275,14 @@ async fn record_async(args: RecordArgs) -> anyhow::Result<()> {
         .declare_subscriber(all.clone())
         .callback(move |sample| {
             let receipt_ns = now_ns();
-            let (key, payload) = (sample.key_expr().as_str(), sample.payload().to_bytes());
-            let size = queued_bytes(key, &payload);
+            let (key, payload) = (sample.key_expr(), sample.payload().to_bytes());
+            let size = queued_bytes(key.as_str(), &payload);
             if queued.fetch_add(size, Ordering::Relaxed) + size > MAX_QUEUED_BYTES {
                 queued.fetch_sub(size, Ordering::Relaxed);
                 lost.fetch_add(1, Ordering::Relaxed);
                 return;
             }
-            let item = Item::Sample { key: key.to_owned(), payload: payload.into_owned(), receipt_ns };
+            let item = Item::Sample { key: key.clone(), payload: payload.into_owned(), receipt_ns };
             // Fails only once the writer is gone (shutting down).
             let _ = sender.send(item);
         })
@@ -271,6 +308,7 @@ async fn record_async(args: RecordArgs) -> anyhow::Result<()> {
         joined = &mut done => joined,
     };
     let _ = subscriber.undeclare().await;
+    declarer.abort();
     let _ = session.close().await;
     let written = match joined {
         Ok(Ok(result)) => result?,
@@ -316,8 +354,11 @@ mod tests {
         let recorder = McapRecorder::new(file, prefix, DecoderConfig::default(), WriterOptions::default())
             .expect("recorder");
         let (tx, rx) = channel();
-        let sample =
-            |key: &str, payload: Vec<u8>, receipt_ns| Item::Sample { key: key.into(), payload, receipt_ns };
+        let sample = |key: &str, payload: Vec<u8>, receipt_ns| Item::Sample {
+            key: KeyExpr::try_from(key.to_owned()).expect("key"),
+            payload,
+            receipt_ns,
+        };
         for item in [
             sample("swarm/p/agent/1/ack", ack(6, 1), 10),
             sample("swarm/p/event", event(7, EventKind::MissionState(Lifecycle::Created)), 20),
@@ -331,7 +372,7 @@ mod tests {
         }
         let queued = AtomicUsize::new(usize::MAX / 2);
         let written =
-            write_loop(rx, &queued, recorder, Some(Selected::Next), Duration::ZERO).expect("written");
+            write_loop(rx, &queued, recorder, Some(Selected::Next), Duration::ZERO, |_| {}).expect("written");
         assert!(written.mission_ended);
         let file = File::open(&path).expect("open");
         let raw: Vec<(String, u64, Vec<u8>)> = McapReader::new(std::io::BufReader::new(file))

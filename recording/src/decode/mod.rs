@@ -233,6 +233,12 @@ impl Decoder {
         all
     }
 
+    /// How many channels exist so far (cheap: [`Self::channels`] without building the list).
+    #[must_use]
+    pub fn channel_count(&self) -> usize {
+        self.channels.len()
+    }
+
     /// Payloads that did not decode or were out of bounds (raw channels still carry them).
     #[must_use]
     pub fn decode_counts(&self) -> DecodeCounts {
@@ -249,43 +255,75 @@ impl Decoder {
     /// then what it decodes to, appended to `out`. Keys outside the prefix or not recorded,
     /// oversized payloads and agents beyond the bound add nothing (counted in [`Self::refused`]).
     pub fn sample(&mut self, key: &str, payload: &[u8], receipt_ns: u64, out: &mut Vec<Message>) {
-        // A key seen before is not parsed again (this runs for every sample).
-        let known = self.channels.get(key).and_then(|open| open.raw);
-        let Some((kind, agent)) = known.or_else(|| {
-            let parsed = key.parse::<Key>().ok().filter(|k| *k.prefix() == self.prefix)?;
-            raw_kind(&parsed).map(|kind| (kind, parsed.agent()))
-        }) else {
-            self.refused.foreign_keys += 1;
-            return;
-        };
-        if payload.len() > MAX_PAYLOAD_BYTES {
-            self.refused.oversized += 1;
-            return;
+        if let Some(raw) = self.sample_in(key, payload, receipt_ns, out).and_then(|at| out.get_mut(at)) {
+            raw.data = payload.to_vec();
         }
-        if agent.is_some_and(|agent| !self.admit(agent)) {
-            return;
+    }
+
+    /// [`Self::sample`] of a payload the caller owns: the raw message takes it without a copy
+    /// (what a recorder does with every sample it has received).
+    pub fn sample_owned(&mut self, key: &str, payload: Vec<u8>, receipt_ns: u64, out: &mut Vec<Message>) {
+        if let Some(at) = self.sample_in(key, &payload, receipt_ns, out) {
+            if let Some(raw) = out.get_mut(at) {
+                raw.data = payload;
+            }
+        }
+    }
+
+    /// [`Self::sample`] with the raw message's data left empty, for the caller to fill in:
+    /// where in `out` it is, if the sample is recorded.
+    fn sample_in(
+        &mut self,
+        key: &str,
+        payload: &[u8],
+        receipt_ns: u64,
+        out: &mut Vec<Message>,
+    ) -> Option<usize> {
+        let raw_at = out.len();
+        // A key seen before is neither parsed nor looked up again (this runs for every sample:
+        // one hash lookup finds the route and appends the raw message).
+        if let Some(open) = self.channels.get_mut(key) {
+            if let Some((kind, agent)) = open.raw {
+                if refuses(&mut self.refused, &self.members, payload, agent) {
+                    return None;
+                }
+                append(open, receipt_ns, receipt_ns, Vec::new(), out);
+                self.decode_raw(kind, key, payload, receipt_ns, raw_at, out);
+                return Some(raw_at);
+            }
+        }
+        let Some((kind, agent)) = key
+            .parse::<Key>()
+            .ok()
+            .filter(|k| *k.prefix() == self.prefix)
+            .and_then(|parsed| raw_kind(&parsed).map(|kind| (kind, parsed.agent())))
+        else {
+            self.refused.foreign_keys += 1;
+            return None;
+        };
+        if refuses(&mut self.refused, &self.members, payload, agent) {
+            return None;
         }
         let schema = self.schemas.raw[&kind].clone();
-        // Built for a new channel only.
-        let metadata = if known.is_some() {
-            BTreeMap::new()
-        } else {
-            BTreeMap::from([("wire_schema_version".to_owned(), wire::SCHEMA_VERSION.to_string())])
-        };
-        let raw_at = out.len();
+        let metadata = BTreeMap::from([("wire_schema_version".to_owned(), wire::SCHEMA_VERSION.to_string())]);
         // A raw channel's message encoding is its schema's (`channels::raw_encoding`).
         let route = Some((kind, agent));
-        self.push(
-            key,
-            &schema,
-            &schema.encoding,
-            metadata,
-            route,
-            receipt_ns,
-            receipt_ns,
-            payload.to_vec(),
-            out,
-        );
+        self.push(key, &schema, &schema.encoding, metadata, route, receipt_ns, receipt_ns, Vec::new(), out);
+        self.decode_raw(kind, key, payload, receipt_ns, raw_at, out);
+        Some(raw_at)
+    }
+
+    /// What the raw message at `out[raw_at]` decodes to, appended to `out`; the raw message
+    /// gets the mission time as its publish time.
+    fn decode_raw(
+        &mut self,
+        kind: RawKind,
+        key: &str,
+        payload: &[u8],
+        receipt_ns: u64,
+        raw_at: usize,
+        out: &mut Vec<Message>,
+    ) {
         let mission_time = match kind {
             RawKind::AgentState => self.stats.accept::<AgentState>(key, payload).map(|s| {
                 let t = ns(s.time_s);
@@ -323,18 +361,19 @@ impl Decoder {
             self.leader = Some(s.agent);
         }
         let (tf_s, telemetry_s) = self.decoded_periods_s();
+        // One lookup of the member. Its newest state can be set before the telemetry: that
+        // reads only the leader's, and never for the leader itself.
         let member = self.members.entry(s.agent).or_default();
         let tf = due(s.time_s, &mut member.next_decoded_s, tf_s);
         let telemetry = due(s.time_s, &mut member.next_telemetry_s, telemetry_s);
+        member.last = Some(s.clone());
+        let redraw = member.drawn != Some(s.role);
         if tf {
             self.transform(s, log_ns, out);
         }
         if telemetry {
             self.telemetry(s, log_ns, out);
         }
-        let member = self.members.entry(s.agent).or_default();
-        member.last = Some(s.clone());
-        let redraw = member.drawn != Some(s.role);
         self.scene(s.time_s, redraw, log_ns, ns(s.time_s), out);
     }
 
@@ -445,11 +484,7 @@ impl Decoder {
 
     /// Whether `agent` is known or there is room for it.
     fn admit(&mut self, agent: AgentId) -> bool {
-        let ok = self.members.contains_key(&agent) || self.members.len() < wire::bounds::MAX_AGENTS;
-        if !ok {
-            self.refused.agents_over_bound += 1;
-        }
-        ok
+        admitted(&mut self.refused, &self.members, agent)
     }
 
     fn new_mission(&mut self, mission: u64) {
@@ -545,7 +580,12 @@ impl Decoder {
     ) {
         // Serialising these plain structs of finite numbers cannot fail; a non-finite float
         // (bounds keep them out of wire states) would be written as `null`.
-        let data = serde_json::to_vec(value).unwrap_or_default();
+        // Room for a telemetry message (about 600 bytes) at once: serde_json's own start of
+        // 128 bytes grows three times on the way.
+        let mut data = Vec::with_capacity(1024);
+        if serde_json::to_writer(&mut data, value).is_err() {
+            data.clear();
+        }
         self.push(topic, schema, channels::JSON, metadata, None, log_ns, publish_ns, data, out);
     }
 
@@ -564,32 +604,67 @@ impl Decoder {
         data: Vec<u8>,
         out: &mut Vec<Message>,
     ) {
-        if !self.channels.contains_key(topic) {
-            // At most MAX_AGENTS agents with four channels each plus the global ones: far below
-            // u16::MAX, so ids never run out.
-            let id = self.next_channel_id;
-            self.next_channel_id = self.next_channel_id.saturating_add(1);
-            let channel = Channel {
-                id,
-                topic: topic.to_owned(),
-                message_encoding: encoding.to_owned(),
-                schema: schema.clone(),
-                metadata,
-            };
-            let open = Open { channel: Arc::new(channel), next_sequence: 0, raw: route };
-            self.channels.insert(topic.to_owned(), open);
+        // One lookup for a channel that exists (nearly every message).
+        if let Some(open) = self.channels.get_mut(topic) {
+            append(open, log_ns, publish_ns, data, out);
+            return;
         }
-        let Some(open) = self.channels.get_mut(topic) else { return };
-        let sequence = open.next_sequence;
-        open.next_sequence = open.next_sequence.wrapping_add(1);
-        out.push(Message {
-            channel: open.channel.clone(),
-            sequence,
-            log_time_ns: log_ns,
-            publish_time_ns: publish_ns,
-            data,
+        // At most MAX_AGENTS agents with four channels each plus the global ones: far below
+        // u16::MAX, so ids never run out.
+        let id = self.next_channel_id;
+        self.next_channel_id = self.next_channel_id.saturating_add(1);
+        let channel = Channel {
+            id,
+            topic: topic.to_owned(),
+            message_encoding: encoding.to_owned(),
+            schema: schema.clone(),
+            metadata,
+        };
+        let open = self.channels.entry(topic.to_owned()).or_insert(Open {
+            channel: Arc::new(channel),
+            next_sequence: 0,
+            raw: route,
         });
+        append(open, log_ns, publish_ns, data, out);
     }
+}
+
+/// Whether `agent` is known or there is room for it (else counted in `refused`). A free
+/// function over the fields it reads, so that it runs while a channel is borrowed.
+fn admitted(refused: &mut Refused, members: &BTreeMap<AgentId, Member>, agent: AgentId) -> bool {
+    let ok = members.contains_key(&agent) || members.len() < wire::bounds::MAX_AGENTS;
+    if !ok {
+        refused.agents_over_bound += 1;
+    }
+    ok
+}
+
+/// Whether a sample is not recorded: an oversized payload, or an agent beyond the bound
+/// (counted in `refused`).
+fn refuses(
+    refused: &mut Refused,
+    members: &BTreeMap<AgentId, Member>,
+    payload: &[u8],
+    agent: Option<AgentId>,
+) -> bool {
+    if payload.len() > MAX_PAYLOAD_BYTES {
+        refused.oversized += 1;
+        return true;
+    }
+    agent.is_some_and(|agent| !admitted(refused, members, agent))
+}
+
+/// The next message on `open`'s channel, appended to `out`.
+fn append(open: &mut Open, log_ns: u64, publish_ns: u64, data: Vec<u8>, out: &mut Vec<Message>) {
+    let sequence = open.next_sequence;
+    open.next_sequence = open.next_sequence.wrapping_add(1);
+    out.push(Message {
+        channel: open.channel.clone(),
+        sequence,
+        log_time_ns: log_ns,
+        publish_time_ns: publish_ns,
+        data,
+    });
 }
 
 #[cfg(test)]

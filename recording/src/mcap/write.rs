@@ -51,7 +51,10 @@ struct ChunkIndex {
 struct OpenChunk {
     records: Vec<u8>,
     times: Option<(u64, u64)>,
-    index: BTreeMap<u16, Vec<(u64, u64)>>,
+    /// Indexed by channel id (ids are small and dense: a decoder numbers them from 1), empty
+    /// for a channel without a message in this chunk; the lists keep their capacity from chunk
+    /// to chunk. A vector rather than a map: this is touched for every message.
+    index: Vec<Vec<(u64, u64)>>,
 }
 
 /// Writes an MCAP file to `W` (a `BufWriter<File>`, a `Vec<u8>`, ...). Call [`finish`](Self::finish)
@@ -67,8 +70,11 @@ pub struct McapWriter<W: Write> {
     chunk: OpenChunk,
     schemas: BTreeMap<u16, Arc<Schema>>,
     channels: BTreeMap<u16, Arc<Channel>>,
+    /// Whether a channel (by id) is in `channels`: the check every message makes.
+    recorded: Vec<bool>,
     chunk_indexes: Vec<ChunkIndex>,
-    message_counts: BTreeMap<u16, u64>,
+    /// Messages per channel id (0: none yet), for the Statistics record.
+    message_counts: Vec<u64>,
     times: Option<(u64, u64)>,
     scratch: Vec<u8>,
     /// zstd's context, kept from chunk to chunk (made by the first zstd chunk).
@@ -86,8 +92,9 @@ impl<W: Write> McapWriter<W> {
             chunk: OpenChunk::default(),
             schemas: BTreeMap::new(),
             channels: BTreeMap::new(),
+            recorded: Vec::new(),
             chunk_indexes: Vec::new(),
-            message_counts: BTreeMap::new(),
+            message_counts: Vec::new(),
             times: None,
             scratch: Vec::new(),
             zstd: None,
@@ -105,13 +112,16 @@ impl<W: Write> McapWriter<W> {
     /// Appends `message`; its channel (and the channel's schema) is recorded the first time.
     pub fn write(&mut self, message: &Message) -> Result<(), McapError> {
         let channel = &message.channel;
-        if !self.channels.contains_key(&channel.id) {
+        let id = usize::from(channel.id);
+        if !self.recorded.get(id).copied().unwrap_or(false) {
             if !self.schemas.contains_key(&channel.schema.id) {
                 schema_record(&mut self.chunk.records, &channel.schema)?;
                 self.schemas.insert(channel.schema.id, channel.schema.clone());
             }
             channel_record(&mut self.chunk.records, channel)?;
             self.channels.insert(channel.id, channel.clone());
+            grow(&mut self.recorded, id);
+            self.recorded[id] = true;
         }
         let offset = self.chunk.records.len() as u64;
         record(&mut self.chunk.records, op::MESSAGE, |f| {
@@ -120,9 +130,11 @@ impl<W: Write> McapWriter<W> {
             Ok(())
         })?;
         let t = message.log_time_ns;
-        self.chunk.index.entry(channel.id).or_default().push((t, offset));
+        grow(&mut self.chunk.index, id);
+        self.chunk.index[id].push((t, offset));
         self.chunk.times = Some(self.chunk.times.map_or((t, t), |(a, b)| (a.min(t), b.max(t))));
-        *self.message_counts.entry(channel.id).or_insert(0) += 1;
+        grow(&mut self.message_counts, id);
+        self.message_counts[id] += 1;
         if self.chunk.records.len() >= self.options.chunk_size {
             self.close_chunk()?;
         }
@@ -132,7 +144,7 @@ impl<W: Write> McapWriter<W> {
     /// Messages written so far.
     #[must_use]
     pub fn message_count(&self) -> u64 {
-        self.message_counts.values().sum()
+        self.message_counts.iter().sum()
     }
 
     /// Bytes written to `W` so far (the open chunk is not among them).
@@ -194,7 +206,7 @@ impl<W: Write> McapWriter<W> {
         let start = summary.len();
         let (first, last) = self.times.unwrap_or((0, 0));
         record(&mut summary, op::STATISTICS, |f| {
-            f.u64(self.message_counts.values().sum())
+            f.u64(self.message_counts.iter().sum())
                 .u16(self.schemas.len() as u16)
                 .u32(self.channels.len() as u32)
                 .u32(0) // attachments
@@ -203,8 +215,8 @@ impl<W: Write> McapWriter<W> {
                 .u64(first)
                 .u64(last);
             f.group(|m| {
-                for (channel, n) in &self.message_counts {
-                    m.u16(*channel).u64(*n);
+                for (channel, n) in by_id(&self.message_counts, |n| *n > 0) {
+                    m.u16(channel).u64(*n);
                 }
             })?;
             Ok(())
@@ -235,7 +247,7 @@ impl<W: Write> McapWriter<W> {
             // Channel records without a message wait for the next chunk.
             return Ok(());
         };
-        let chunk = std::mem::take(&mut self.chunk);
+        let mut chunk = std::mem::take(&mut self.chunk);
         let uncompressed_crc = crc32fast::hash(&chunk.records);
         let compressed = match self.options.compression {
             Compression::Zstd => {
@@ -264,10 +276,10 @@ impl<W: Write> McapWriter<W> {
         let offset = self.position;
         let length = out.len() as u64;
         let mut index_offsets = BTreeMap::new();
-        for (channel, entries) in &chunk.index {
-            index_offsets.insert(*channel, offset + out.len() as u64);
+        for (channel, entries) in by_id(&chunk.index, |e| !e.is_empty()) {
+            index_offsets.insert(channel, offset + out.len() as u64);
             record(&mut out, op::MESSAGE_INDEX, |f| {
-                f.u16(*channel);
+                f.u16(channel);
                 f.group(|a| {
                     for (t, at) in entries {
                         a.u64(*t).u64(*at);
@@ -290,9 +302,13 @@ impl<W: Write> McapWriter<W> {
             uncompressed_size: chunk.records.len() as u64,
         });
         self.times = Some(self.times.map_or((start_ns, end_ns), |(a, b)| (a.min(start_ns), b.max(end_ns))));
-        // Keep the buffer's capacity for the next chunk.
+        // Keep the buffers' capacity for the next chunk.
         self.chunk.records = chunk.records;
         self.chunk.records.clear();
+        for entries in &mut chunk.index {
+            entries.clear();
+        }
+        self.chunk.index = chunk.index;
         Ok(())
     }
 
@@ -304,6 +320,20 @@ impl<W: Write> McapWriter<W> {
         self.position += bytes.len() as u64;
         Ok(())
     }
+}
+
+/// Makes `slots[id]` exist.
+fn grow<T: Default>(slots: &mut Vec<T>, id: usize) {
+    if slots.len() <= id {
+        slots.resize_with(id + 1, T::default);
+    }
+}
+
+/// The entries of a vector indexed by channel id that `has` something, in id order: what a
+/// map by id holding only those would iterate.
+fn by_id<T>(slots: &[T], has: impl Fn(&T) -> bool) -> impl Iterator<Item = (u16, &T)> {
+    // The slots are indexed by u16 channel ids, so every index fits.
+    slots.iter().enumerate().filter(move |(_, v)| has(v)).map(|(id, v)| (id as u16, v))
 }
 
 fn schema_record(out: &mut Vec<u8>, schema: &Schema) -> Result<(), McapError> {
