@@ -19,7 +19,8 @@
 use std::time::Duration;
 
 use integration_tests::deploy::fleet::{
-    self, formation_rmse_settled, leader_changes, path1_slots, wait_for, FleetLab, LEADER, SETTLE_S,
+    self, formation_rmse_settled, last_leader_change_s, leader_changes, path1_slots, wait_for, FleetLab,
+    LEADER, SETTLE_S,
 };
 use integration_tests::deploy::netns::snapshot;
 use sim::sweep::{jitter, Setup};
@@ -131,7 +132,7 @@ fn commands_get_through_a_slow_link_once_each_and_the_formation_holds_under_loss
         all.extend(["--timeout-ms", "30000", "--attempt-ms", "400"]);
         fleet.swarm_delayed(&all, 500.0, 200.0, long)
     };
-    let start = slow(&["mission", "start", "--followers", "1", "--leader", "1", "--duration-s", "60"]);
+    let start = slow(&["mission", "start", "--followers", "1", "--leader", "1", "--duration-s", "120"]);
     assert!(start.status.success(), "start: {}", text(&start));
     let mission: u64 = text(&start)
         .split("mission ")
@@ -144,14 +145,29 @@ fn commands_get_through_a_slow_link_once_each_and_the_formation_holds_under_loss
         fleet.flight(mission).seen.iter().any(|s| s.agent == LEADER && s.time_s >= 16.0).then_some(())
     });
     if netem.is_none() {
-        let f = fleet.flight(mission);
-        let before: Vec<_> = f.seen.iter().filter(|s| s.time_s <= 16.0).cloned().collect();
         // Over TCP a lost packet is a retransmission: a stall that outlasts the lease (1 s) loses
-        // the leader, and the swarm re-elects and re-forms (about 1 run in 7 at 10 % here).
-        // The bound holds for the formation as flown, its re-forming transient left out.
-        let rmse = formation_rmse_settled(&before, &path1_slots(1), TRANSIENT_S, SETTLE_S).expect("pairs");
+        // the leader, and the swarm re-elects and re-forms (about 1 run in 7 at 10 % here). The
+        // bound holds for the formation as flown, its re-forming transient left out: with the
+        // roles swapped the two vehicles pass each other, and separation holds stretched that
+        // past 5 s in CI (both resumed 5.0 s after the change). So after a change the error is
+        // taken over REFORM_WINDOW_S once REFORM_SETTLE_S have passed (well within the 120 s mission).
+        const REFORM_SETTLE_S: f64 = 12.0;
+        const REFORM_WINDOW_S: f64 = 4.0;
+        let mut end_s = 16.0;
+        let f = wait_for(Duration::from_secs(60), "a settled window after the last leader change", || {
+            let f = fleet.flight(mission);
+            let change = last_leader_change_s(&f.seen).filter(|&t| t < 16.0 + REFORM_SETTLE_S);
+            end_s = change.map_or(16.0, |t| t + REFORM_SETTLE_S + REFORM_WINDOW_S);
+            f.seen.iter().any(|s| s.time_s >= end_s).then_some(f)
+        });
+        let before: Vec<_> = f.seen.iter().filter(|s| s.time_s <= end_s).cloned().collect();
+        let settle = if leader_changes(&before) > 0 { REFORM_SETTLE_S } else { SETTLE_S };
+        let rmse = formation_rmse_settled(&before, &path1_slots(1), TRANSIENT_S, settle).expect("pairs");
         let changes = leader_changes(&before);
-        eprintln!("10 % loss: formation RMSE {rmse} m, {changes} leader change(s); events {:#?}", f.events);
+        eprintln!(
+            "10 % loss: formation RMSE {rmse} m to {end_s} s, {changes} leader change(s); events {:#?}",
+            f.events
+        );
         assert!(rmse <= 0.10, "formation RMSE {rmse} m at 10 % loss ({changes} leader changes)");
     }
     let m = mission.to_string();

@@ -163,6 +163,18 @@ pub fn leader_changes(seen: &[Seen]) -> usize {
     by_epoch.values().collect::<Vec<_>>().windows(2).filter(|w| w[0] != w[1]).count()
 }
 
+/// When the leader last changed: the first state of the newest epoch's leader, if that epoch's
+/// leader is not the one before it (by epoch, as [`leader_changes`]); `None` without a change.
+pub fn last_leader_change_s(seen: &[Seen]) -> Option<f64> {
+    let mut by_epoch: BTreeMap<u64, (u32, f64)> = BTreeMap::new();
+    for s in seen.iter().filter(|s| s.role == "Leader" && s.mode == "Flying") {
+        let first = by_epoch.entry(s.epoch).or_insert((s.agent, s.time_s));
+        first.1 = first.1.min(s.time_s);
+    }
+    let leaders: Vec<(u32, f64)> = by_epoch.into_values().collect();
+    leaders.windows(2).filter(|w| w[0].0 != w[1].0).map(|w| w[1].1).next_back()
+}
+
 /// The formation's slots of a path1 mission with `followers` followers, in assignment order.
 pub fn path1_slots(followers: usize) -> Vec<Geometry> {
     path1_geometries(followers).into_values().collect()
@@ -489,6 +501,8 @@ mod tests {
         seen.push(at(1, "Leader", 1, 11.5, l));
         seen.extend([at(2, "Leader", 3, 17.0, l), at(1, "Follower", 3, 17.0, spot(l))]);
         assert_eq!(leader_changes(&seen), 1);
+        assert_eq!(last_leader_change_s(&seen), Some(11.0), "epoch 3 keeps epoch 2's leader");
+        assert_eq!(last_leader_change_s(&seen[..2]), None);
         assert!(formation_rmse_settled(&seen, &slots, 10.0, 5.0).expect("pairs") < 1e-12);
         let unsettled = formation_rmse_settled(&seen, &slots, 10.0, 0.5).expect("pairs");
         assert!(unsettled > 1.0, "the re-forming counted without the settle time: {unsettled}");
