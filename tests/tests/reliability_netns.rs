@@ -161,9 +161,9 @@ fn commands_get_through_a_slow_link_once_each_and_the_formation_holds_under_loss
             f.seen.iter().any(|s| s.time_s >= end_s).then_some(f)
         });
         let before: Vec<_> = f.seen.iter().filter(|s| s.time_s <= end_s).cloned().collect();
-        let settle = if leader_changes(&before) > 0 { REFORM_SETTLE_S } else { SETTLE_S };
-        let rmse = formation_rmse_settled(&before, &path1_slots(1), TRANSIENT_S, settle).expect("pairs");
         let changes = leader_changes(&before);
+        let settle = if changes > 0 { REFORM_SETTLE_S } else { SETTLE_S };
+        let rmse = formation_rmse_settled(&before, &path1_slots(1), TRANSIENT_S, settle).expect("pairs");
         eprintln!(
             "10 % loss: formation RMSE {rmse} m to {end_s} s, {changes} leader change(s); events {:#?}",
             f.events

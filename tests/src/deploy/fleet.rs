@@ -151,28 +151,27 @@ pub fn formation_rmse_settled(
     sums.values().map(|(sum, n)| (sum / *n as f64).sqrt()).reduce(f64::max)
 }
 
-/// How often the leader changed during `seen`: the agent leading each epoch, compared epoch
-/// to epoch (by epoch, not by arrival: an old leader's last states may arrive after the new
-/// one's first).
-pub fn leader_changes(seen: &[Seen]) -> usize {
-    let by_epoch: BTreeMap<u64, u32> = seen
-        .iter()
-        .filter(|s| s.role == "Leader" && s.mode == "Flying")
-        .map(|s| (s.epoch, s.agent))
-        .collect();
-    by_epoch.values().collect::<Vec<_>>().windows(2).filter(|w| w[0] != w[1]).count()
-}
-
-/// When the leader last changed: the first state of the newest epoch's leader, if that epoch's
-/// leader is not the one before it (by epoch, as [`leader_changes`]); `None` without a change.
-pub fn last_leader_change_s(seen: &[Seen]) -> Option<f64> {
+/// The agent leading each epoch and its first state's time, in epoch order (by epoch, not by
+/// arrival: an old leader's last states may arrive after the new one's first).
+fn epoch_leaders(seen: &[Seen]) -> Vec<(u32, f64)> {
     let mut by_epoch: BTreeMap<u64, (u32, f64)> = BTreeMap::new();
     for s in seen.iter().filter(|s| s.role == "Leader" && s.mode == "Flying") {
         let first = by_epoch.entry(s.epoch).or_insert((s.agent, s.time_s));
         first.1 = first.1.min(s.time_s);
     }
-    let leaders: Vec<(u32, f64)> = by_epoch.into_values().collect();
-    leaders.windows(2).filter(|w| w[0].0 != w[1].0).map(|w| w[1].1).next_back()
+    by_epoch.into_values().collect()
+}
+
+/// How often the leader changed during `seen`: the agent leading each epoch, compared epoch
+/// to epoch ([`epoch_leaders`]).
+pub fn leader_changes(seen: &[Seen]) -> usize {
+    epoch_leaders(seen).windows(2).filter(|w| w[0].0 != w[1].0).count()
+}
+
+/// When the leader last changed: the first state of the newest epoch's leader, if that epoch's
+/// leader is not the one before it (by epoch, as [`leader_changes`]); `None` without a change.
+pub fn last_leader_change_s(seen: &[Seen]) -> Option<f64> {
+    epoch_leaders(seen).windows(2).filter(|w| w[0].0 != w[1].0).map(|w| w[1].1).next_back()
 }
 
 /// The formation's slots of a path1 mission with `followers` followers, in assignment order.
