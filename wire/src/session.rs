@@ -356,9 +356,12 @@ pub async fn estop(session: &Session, prefix: &Prefix, estop: &crate::EStop) -> 
 /// [`estop`], re-published every 250 ms until each agent it is for has acknowledged it by a
 /// state that shows it no longer flies a mission (`Landing`, `Landed`, `Done` or `Idle`), or
 /// `total` has passed: an e-stop has no reply, so its agents' states are its acknowledgement.
+/// It is published once before anything else, so a slow presence query never delays it.
 /// An e-stop for the whole prefix is for every agent present (its liveliness token) when it is
-/// first sent. Returns the agents that did not acknowledge (none: all did). Agents latch an
-/// e-stop, so a repeated one changes nothing for an agent that already has it.
+/// first sent and for every agent whose state shows it flying meanwhile: an empty or late
+/// presence answer must not read as "all stopped". Returns the agents that did not acknowledge
+/// (none: all did). Agents latch an e-stop, so a repeated one changes nothing for an agent that
+/// already has it.
 pub async fn estop_until_acknowledged(
     session: &Session,
     prefix: &Prefix,
@@ -366,13 +369,16 @@ pub async fn estop_until_acknowledged(
     total: Duration,
 ) -> Result<Vec<crate::AgentId>, SessionError> {
     use crate::keys::Pattern;
-    use crate::Mode;
     let z = |e: zenoh::Error| SessionError::Zenoh(e.to_string());
     let deadline = tokio::time::Instant::now() + total;
+    estop(session, prefix, stop).await?;
+    // The latest states only: agents keep publishing, so a dropped old sample is replaced.
     let states = session
         .declare_subscriber(Pattern::States { prefix: prefix.clone() }.to_keyexpr()?)
+        .with(zenoh::handlers::RingChannel::new(4096))
         .await
         .map_err(z)?;
+    let everyone = stop.agents.is_none();
     let mut pending: std::collections::BTreeSet<crate::AgentId> = match &stop.agents {
         Some(ids) => ids.iter().copied().collect(),
         None => {
@@ -391,8 +397,7 @@ pub async fn estop_until_acknowledged(
         }
     };
     let stats = DecodeStats::new();
-    while !pending.is_empty() {
-        estop(session, prefix, stop).await?;
+    loop {
         let round = (tokio::time::Instant::now() + Duration::from_millis(250)).min(deadline);
         while let Ok(Ok(sample)) = tokio::time::timeout_at(round, states.recv_async()).await {
             let Some(state) =
@@ -400,15 +405,33 @@ pub async fn estop_until_acknowledged(
             else {
                 continue;
             };
-            if !matches!(state.mode, Mode::Waiting | Mode::Flying | Mode::Hold) {
-                pending.remove(&state.agent);
+            acknowledge(&mut pending, everyone, state.agent, state.mode);
+            if pending.is_empty() && !everyone {
+                break;
             }
         }
-        if tokio::time::Instant::now() >= deadline {
+        if pending.is_empty() || tokio::time::Instant::now() >= deadline {
             break;
         }
+        estop(session, prefix, stop).await?;
     }
     Ok(pending.into_iter().collect())
+}
+
+/// One state seen while an e-stop waits for acknowledgements: a mode that no longer flies
+/// acknowledges; under an e-stop for `everyone`, a flying agent is one more to wait for.
+fn acknowledge(
+    pending: &mut std::collections::BTreeSet<crate::AgentId>,
+    everyone: bool,
+    agent: crate::AgentId,
+    mode: crate::Mode,
+) {
+    use crate::Mode;
+    if !matches!(mode, Mode::Waiting | Mode::Flying | Mode::Hold) {
+        pending.remove(&agent);
+    } else if everyone {
+        pending.insert(agent);
+    }
 }
 
 /// A loopback TCP port that was free a moment ago (bound to port 0, then released): for a
@@ -558,6 +581,76 @@ mod tests {
         let err = request_until_answered(&client, &nobody, &stop, short).await.expect_err("no one answers");
         assert!(matches!(err, SessionError::NoReply { timeout_ms: 450, .. }), "{err}");
         assert!(started.elapsed() >= Duration::from_millis(400), "{:?}", started.elapsed());
+    }
+
+    #[test]
+    fn a_state_acknowledges_an_estop_only_once_it_no_longer_flies() {
+        use crate::{AgentId, Mode};
+        let mut pending = std::collections::BTreeSet::from([AgentId(1)]);
+        acknowledge(&mut pending, false, AgentId(1), Mode::Hold);
+        acknowledge(&mut pending, false, AgentId(2), Mode::Flying);
+        assert_eq!(pending, [AgentId(1)].into(), "a listed e-stop waits only for its agents");
+        acknowledge(&mut pending, true, AgentId(3), Mode::Waiting);
+        assert_eq!(pending, [AgentId(1), AgentId(3)].into(), "one for everyone waits for any flying agent");
+        for mode in [Mode::Landing, Mode::Landed, Mode::Done, Mode::Idle] {
+            let mut one = std::collections::BTreeSet::from([AgentId(1)]);
+            acknowledge(&mut one, true, AgentId(1), mode);
+            assert!(one.is_empty(), "{mode:?} no longer flies");
+        }
+    }
+
+    /// CI once saw "acknowledged by all" while every agent flew on: an e-stop for the whole
+    /// prefix found no presence token and returned before publishing anything. An agent with no
+    /// token (or a presence answer that comes back empty) must still get it, and be waited for.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn an_estop_for_everyone_reaches_a_flying_agent_the_presence_query_missed() {
+        use crate::{AgentId, AgentState, EStop, EStopAction, Mode};
+        use std::sync::atomic::{AtomicBool, Ordering};
+        use std::sync::Arc;
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port().expect("port"));
+        let router = open(router_config(std::slice::from_ref(&endpoint), &[]).expect("router"))
+            .await
+            .expect("router session");
+        let prefix = Prefix::new(format!("estop-unseen-{}", std::process::id())).expect("prefix");
+        let stopped = Arc::new(AtomicBool::new(false));
+        let latch = stopped.clone();
+        let _estops = router
+            .declare_subscriber(Key::estop(&prefix).to_keyexpr().expect("key"))
+            .callback(move |_| latch.store(true, Ordering::SeqCst))
+            .await
+            .expect("estop subscriber");
+        // The agent: states at 50 Hz, flying until it has the e-stop, and no liveliness token.
+        let (agent, key) = (router.clone(), Key::state(&prefix, AgentId(4)).to_keyexpr().expect("key"));
+        let flag = stopped.clone();
+        let publisher = tokio::spawn(async move {
+            for seq in 0..500u64 {
+                let mode = if flag.load(Ordering::SeqCst) { Mode::Landing } else { Mode::Flying };
+                let state = AgentState { seq, mode, ..AgentState::at_rest(AgentId(4), 1, seq) };
+                let _ = agent.put(key.clone(), crate::encode(&state)).await;
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        });
+        let client = open(client_config(&[endpoint]).expect("client")).await.expect("client session");
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let stop = EStop { agents: None, action: EStopAction::Land };
+        let missing =
+            estop_until_acknowledged(&client, &prefix, &stop, Duration::from_secs(5)).await.expect("sent");
+        assert!(stopped.load(Ordering::SeqCst), "the e-stop was never published");
+        assert!(missing.is_empty(), "the agent showed Landing, yet {missing:?} unacknowledged");
+        // One that flies on regardless is waited for, and named, though no token announced it.
+        let (agent, key) = (router.clone(), Key::state(&prefix, AgentId(5)).to_keyexpr().expect("key"));
+        let stubborn = tokio::spawn(async move {
+            for seq in 0..500u64 {
+                let state = AgentState { seq, mode: Mode::Flying, ..AgentState::at_rest(AgentId(5), 1, seq) };
+                let _ = agent.put(key.clone(), crate::encode(&state)).await;
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        });
+        let missing =
+            estop_until_acknowledged(&client, &prefix, &stop, Duration::from_secs(1)).await.expect("sent");
+        assert_eq!(missing, [AgentId(5)]);
+        publisher.abort();
+        stubborn.abort();
     }
 
     #[test]
