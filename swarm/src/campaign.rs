@@ -20,7 +20,7 @@ pub struct CampaignArgs {
     /// Seed of the counter-based sampler (sample i is the same on any machine).
     #[arg(long)]
     seed: Option<u64>,
-    /// Output directory: samples.csv, CAMPAIGN.md, SVG figures.
+    /// Output directory: samples.csv, samples.arrow, CAMPAIGN.md, SVG figures.
     #[arg(long, default_value = "out/campaign")]
     out: PathBuf,
     /// Worker threads on this machine (default: every core).
@@ -88,5 +88,8 @@ pub fn report(summary: &sim::campaign::summary::Summary, out: &Path) {
             e.p99 * 1000.0
         );
     }
-    println!("wrote {}/{{samples.csv, CAMPAIGN.md, cdf.svg, sensitivity.svg, vs_*.svg}}", out.display());
+    println!(
+        "wrote {}/{{samples.csv, samples.arrow, CAMPAIGN.md, cdf.svg, sensitivity.svg, vs_*.svg}}",
+        out.display()
+    );
 }

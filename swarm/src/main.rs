@@ -47,7 +47,7 @@ enum Command {
     /// Run the paper's whole study (both controllers, every case) and write REPORT.md.
     Reproduce(offline::ReproduceArgs),
     /// Fly every controller through thousands of sampled worlds (campaign.toml) and write
-    /// samples.csv, CAMPAIGN.md and SVG figures.
+    /// samples.csv, samples.arrow, CAMPAIGN.md and SVG figures.
     Campaign(campaign::CampaignArgs),
     /// Serve campaign sample ranges over Zenoh to `swarm campaign --connect`.
     Worker(farm::WorkerArgs),

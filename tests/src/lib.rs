@@ -20,7 +20,7 @@ pub mod secure;
 
 use std::collections::BTreeMap;
 use std::future::Future;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
@@ -39,6 +39,19 @@ fn target_dir() -> PathBuf {
     let dir = exe.parent().expect("target/debug");
     if dir.file_name().is_some_and(|n| n == "deps") { dir.parent().expect("target/debug") } else { dir }
         .to_path_buf()
+}
+
+/// A python that can `import module`: CI's virtual environment (`target/ci-venv`, first on
+/// its PATH), else the one on PATH.
+pub fn python_with(module: &str) -> Option<PathBuf> {
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/ci-venv/bin/python3");
+    [venv, PathBuf::from("python3")].into_iter().find(|python| {
+        Command::new(python)
+            .args(["-c", &format!("import {module}")])
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    })
 }
 
 /// The path of a binary of the workspace, built (once per test binary) with the cargo that

@@ -134,7 +134,7 @@ fn a_killed_workers_range_is_flown_again_and_the_result_equals_a_local_run() {
     assert!(status.success(), "farmed campaign failed");
     let served: Vec<String> = survivor.lines.try_iter().filter(|l| l.contains("served samples")).collect();
     assert!(!served.is_empty(), "the survivor served ranges");
-    for file in ["samples.csv", "cdf.svg", "sensitivity.svg", "vs_mass_factor.svg"] {
+    for file in ["samples.csv", "samples.arrow", "cdf.svg", "sensitivity.svg", "vs_mass_factor.svg"] {
         let a = std::fs::read(local.join(file)).expect("local file");
         let b = std::fs::read(farmed.join(file)).expect("farmed file");
         assert!(a == b, "{file} differs between the local and the farmed run");
@@ -183,7 +183,7 @@ fn a_campaign_farmed_through_the_secure_router_equals_a_local_run() {
             .status()
             .expect("farmed campaign");
         assert!(status.success(), "farmed campaign through the secure router");
-        for file in ["samples.csv", "cdf.svg"] {
+        for file in ["samples.csv", "samples.arrow", "cdf.svg"] {
             let read = |dir: &Path| std::fs::read(dir.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
             assert!(read(&local) == read(&farmed), "{file} differs between the local and the farmed run");
         }

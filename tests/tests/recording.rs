@@ -19,19 +19,6 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// A python with the `mcap` package: CI's virtual environment (`target/ci-venv`, first on its
-/// PATH), else the one on PATH.
-fn python_with_mcap() -> Option<PathBuf> {
-    let venv = root().join("target/ci-venv/bin/python3");
-    [venv, PathBuf::from("python3")].into_iter().find(|python| {
-        Command::new(python)
-            .args(["-c", "import mcap"])
-            .stderr(Stdio::null())
-            .status()
-            .is_ok_and(|s| s.success())
-    })
-}
-
 /// Runs `swarm args..` to its end (at most `limit`).
 async fn swarm(args: Vec<String>, limit: Duration) -> ExitStatus {
     let mut child = tokio::process::Command::new(bin("swarm"))
@@ -102,7 +89,7 @@ fn check_channels(report: &Value) {
 
 #[test]
 fn a_recorded_lockstep_mission_reads_back_in_python_and_replays_byte_for_byte() {
-    let Some(python) = python_with_mcap() else {
+    let Some(python) = integration_tests::python_with("mcap") else {
         integration_tests::skip("needs the PyPI package mcap (pip install mcap)");
         return;
     };

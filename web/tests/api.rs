@@ -331,6 +331,7 @@ async fn the_openapi_document_matches_the_routes() {
         ("GET", "/api/campaigns/{id}/CAMPAIGN.md"),
         ("GET", "/api/campaigns/{id}/figures/{name}"),
         ("GET", "/api/campaigns/{id}/progress"),
+        ("GET", "/api/campaigns/{id}/samples.arrow"),
         ("GET", "/api/campaigns/{id}/samples.csv"),
         ("POST", "/api/estop"),
         ("GET", "/api/missions"),

@@ -75,7 +75,7 @@ async fn progress(addr: SocketAddr, id: u64) -> Vec<Value> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_small_campaign_streams_progress_and_serves_what_the_cli_writes() {
-    let (addr, _t) = serve().await;
+    let (addr, t) = serve().await;
     let config = CampaignConfig::from_toml(SMALL).unwrap();
     let body = serde_json::to_string(&config).unwrap();
     let (status, created) = http(addr, "POST", "/api/campaigns", &body).await;
@@ -119,7 +119,11 @@ async fn a_small_campaign_streams_progress_and_serves_what_the_cli_writes() {
     sim::campaign::run::run_local(&campaign, &dir, "cli", 1, &mut |_, _, _| {}).unwrap();
     let cli_csv = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
     let cli_cdf = std::fs::read_to_string(dir.join("cdf.svg")).unwrap();
+    let cli_arrow = std::fs::read(dir.join("samples.arrow")).unwrap();
     std::fs::remove_dir_all(&dir).unwrap();
+    let (status, kind, arrow) = call_bytes(&t.app, get(&format!("/api/campaigns/{id}/samples.arrow"))).await;
+    assert_eq!((status, kind.as_str()), (StatusCode::OK, "application/vnd.apache.arrow.file"));
+    assert!(arrow == cli_arrow, "the served Arrow file is the CLI's byte for byte");
     let (status, csv) = text(addr, &format!("/api/campaigns/{id}/samples.csv")).await;
     assert_eq!(status, 200, "{csv}");
     assert_eq!(csv, cli_csv, "the served CSV is the CLI's byte for byte");

@@ -10,8 +10,10 @@
 //! - [`eval`]: flying runs ([`eval::evaluate`]) and samples ([`eval::outcomes`]).
 //! - [`summary`]: quantiles, success and paired win rates, sensitivity.
 //! - [`report`]: CAMPAIGN.md and the SVG figures.
-//! - [`run`]: the chunked driver that streams `samples.csv` in sample order.
+//! - [`run`]: the chunked driver that streams `samples.csv` (and `samples.arrow`) in sample order.
+//! - [`arrow`]: the Arrow IPC file writer behind `samples.arrow`.
 
+pub mod arrow;
 pub mod config;
 pub mod dist;
 pub mod eval;

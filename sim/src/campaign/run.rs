@@ -1,7 +1,9 @@
 //! Running a campaign into a directory: samples in chunks, in sample order whatever computes
-//! them (threads here, or workers over Zenoh), each row streamed to `samples.csv` as its
-//! chunk completes; then the figures and CAMPAIGN.md.
+//! them (threads here, or workers over Zenoh), each row streamed to `samples.csv` and each
+//! chunk to `samples.arrow` (one Arrow record batch) as it completes; then the figures and
+//! CAMPAIGN.md.
 
+use super::arrow::{ArrowWriter, Column, ColumnType};
 use super::config::{Campaign, CampaignError};
 use super::eval::{FlightMetrics, SampleOutcome};
 use super::report;
@@ -36,7 +38,7 @@ pub fn csv_header(c: &Campaign) -> String {
         let _ = write!(h, ",{n}");
     }
     for k in &c.controllers {
-        for m in ["rmse_after_m", "peak_after_m", "recovery_s", "min_separation_m", "finite", "success"] {
+        for m in METRICS {
             let _ = write!(h, ",{k}.{m}");
         }
     }
@@ -57,8 +59,43 @@ pub fn csv_row(o: &SampleOutcome, summary: &Summary) -> String {
     r
 }
 
+/// The metrics of each controller, in the CSV's order (the last two are booleans).
+const METRICS: [&str; 6] =
+    ["rmse_after_m", "peak_after_m", "recovery_s", "min_separation_m", "finite", "success"];
+
+/// The Arrow schema: the CSV's columns and names, `sample` as UInt64, the drawn values and
+/// the float metrics as Float64, `finite` and `success` as Bool.
+pub fn arrow_fields(c: &Campaign) -> Vec<(String, ColumnType)> {
+    let mut f = vec![("sample".to_string(), ColumnType::UInt64)];
+    f.extend(c.param_names().into_iter().map(|n| (n.to_string(), ColumnType::Float64)));
+    for k in &c.controllers {
+        for (i, m) in METRICS.iter().enumerate() {
+            f.push((format!("{k}.{m}"), if i < 4 { ColumnType::Float64 } else { ColumnType::Bool }));
+        }
+    }
+    f
+}
+
+/// One chunk as Arrow columns, in [`arrow_fields`]' order.
+pub fn arrow_columns(outcomes: &[SampleOutcome], summary: &Summary) -> Vec<Column> {
+    let params = outcomes.first().map_or(0, |o| o.values.len());
+    let controllers = outcomes.first().map_or(0, |o| o.flights.len());
+    let mut cols = vec![Column::UInt64(outcomes.iter().map(|o| o.sample).collect())];
+    cols.extend((0..params).map(|p| Column::Float64(outcomes.iter().map(|o| o.values[p]).collect())));
+    for k in 0..controllers {
+        let f = |get: fn(&FlightMetrics) -> f64| {
+            Column::Float64(outcomes.iter().map(|o| get(&o.flights[k])).collect())
+        };
+        cols.extend([f(|m| m.rmse_m), f(|m| m.peak_m), f(|m| m.recovery_s), f(|m| m.min_separation_m)]);
+        cols.push(Column::Bool(outcomes.iter().map(|o| o.flights[k].finite).collect()));
+        cols.push(Column::Bool(outcomes.iter().map(|o| summary.succeeded(&o.flights[k])).collect()));
+    }
+    cols
+}
+
 /// Runs the campaign: `evaluate(first, count)` flies samples `first .. first + count` and
-/// returns them in order. Writes `samples.csv`, the figures and CAMPAIGN.md into `out`.
+/// returns them in order. Writes `samples.csv`, `samples.arrow`, the figures and CAMPAIGN.md
+/// into `out`.
 pub fn run(
     campaign: &Campaign,
     out: &Path,
@@ -74,6 +111,9 @@ pub fn run(
     let csv_path = out.join("samples.csv");
     let mut csv = BufWriter::new(fs::File::create(&csv_path).map_err(io_at(&csv_path))?);
     writeln!(csv, "{}", csv_header(campaign)).map_err(io_at(&csv_path))?;
+    let arrow_path = out.join("samples.arrow");
+    let arrow_file = BufWriter::new(fs::File::create(&arrow_path).map_err(io_at(&arrow_path))?);
+    let mut arrow = ArrowWriter::new(arrow_file, arrow_fields(campaign)).map_err(io_at(&arrow_path))?;
     let mut summary = Summary::new(campaign);
     let started = Instant::now();
     let mut first = 0;
@@ -94,12 +134,16 @@ pub fn run(
         }
         for o in &outcomes {
             writeln!(csv, "{}", csv_row(o, &summary)).map_err(io_at(&csv_path))?;
+        }
+        arrow.batch(&arrow_columns(&outcomes, &summary)).map_err(io_at(&arrow_path))?;
+        for o in &outcomes {
             summary.add(o);
         }
         first += count;
         progress(first, campaign.samples, started.elapsed().as_secs_f64());
     }
     csv.flush().map_err(io_at(&csv_path))?;
+    arrow.finish().map_err(io_at(&arrow_path))?;
     for (name, svg) in report::figures(&summary) {
         let p = out.join(name);
         fs::write(&p, svg).map_err(io_at(&p))?;

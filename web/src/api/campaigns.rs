@@ -1,6 +1,6 @@
 //! `/api/campaigns...`: start a robustness campaign (the body is the campaign file's content as
 //! JSON, `sim::campaign::CampaignConfig`), list them, read one's status and summary, its
-//! `samples.csv`, CAMPAIGN.md and figures. Progress streams over the WebSocket of
+//! `samples.csv`, `samples.arrow`, CAMPAIGN.md and figures. Progress streams over the WebSocket of
 //! [`crate::ws::campaign_progress`].
 //!
 //! Validation is `sim`'s own ([`CampaignConfig::validate`], what `swarm campaign` runs); this
@@ -230,6 +230,29 @@ pub async fn samples_csv(
     Path(id): Path<String>,
 ) -> Result<Response, AppError> {
     file(&app, &id, "text/csv; charset=utf-8", |r| r.csv.clone())
+}
+
+/// The same table as `samples.csv`, as an Arrow IPC file (pyarrow `ipc.open_file`, polars
+/// `read_ipc`, pandas `read_feather`): one record batch per 256 samples, `sample` UInt64,
+/// the drawn values and float metrics Float64, `.finite` and `.success` Bool, no nulls.
+#[utoipa::path(get, path = "/api/campaigns/{id}/samples.arrow", tag = "campaigns",
+    params(("id" = u64, Path, description = "Campaign number")),
+    responses(
+        (status = 200, description = "samples.arrow: the columns of samples.csv, typed",
+            body = Vec<u8>, content_type = "application/vnd.apache.arrow.file"),
+        (status = 400, description = "Not a campaign number", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The campaign is running or failed", body = Problem, content_type = "application/problem+json"),
+    ),
+    security((), ("bearer" = [])))]
+pub async fn samples_arrow(
+    _auth: Authorized,
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, AppError> {
+    let results = finished(&app, campaign_id(&id)?)?;
+    Ok(([(header::CONTENT_TYPE, "application/vnd.apache.arrow.file")], results.arrow.clone()).into_response())
 }
 
 /// CAMPAIGN.md: what the numbers say, as `swarm campaign` writes it.

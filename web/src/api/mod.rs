@@ -161,6 +161,7 @@ pub fn api_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .routes(routes!(campaigns::list, campaigns::create))
         .routes(routes!(campaigns::get_one))
         .routes(routes!(campaigns::samples_csv))
+        .routes(routes!(campaigns::samples_arrow))
         .routes(routes!(campaigns::markdown))
         .routes(routes!(campaigns::figure))
         .routes(routes!(ws::campaign_progress))

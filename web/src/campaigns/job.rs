@@ -94,6 +94,10 @@ fn outputs(
     Ok(CampaignResults {
         summary: CampaignSummary::new(&summary, figures.iter().map(|(n, _)| n.clone()).collect()),
         csv: read("samples.csv")?,
+        arrow: {
+            let path = dir.join("samples.arrow");
+            std::fs::read(&path).map_err(|source| RunError::Io { path, source })?
+        },
         figures,
         markdown: read("CAMPAIGN.md")?,
     })

@@ -42,6 +42,8 @@ pub struct CampaignResults {
     pub summary: CampaignSummary,
     /// `samples.csv`, byte for byte.
     pub csv: String,
+    /// `samples.arrow` (the same table as an Arrow IPC file), byte for byte.
+    pub arrow: Vec<u8>,
     /// `(file name, svg)`, from `sim::campaign::report::figures`.
     pub figures: Vec<(String, String)>,
     /// `CAMPAIGN.md`.

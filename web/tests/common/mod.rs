@@ -150,6 +150,14 @@ pub async fn call(
     (status, headers, serde_json::from_slice(&bytes).unwrap_or(serde_json::Value::Null))
 }
 
+/// A request's status, content type and raw body (for the binary answers).
+pub async fn call_bytes(app: &Router, req: Request<Body>) -> (StatusCode, String, Vec<u8>) {
+    let resp = app.clone().oneshot(req).await.unwrap();
+    let status = resp.status();
+    let kind = resp.headers().get("content-type").and_then(|v| v.to_str().ok()).unwrap_or("").to_string();
+    (status, kind, resp.into_body().collect().await.unwrap().to_bytes().to_vec())
+}
+
 pub fn post(uri: &str, body: &str) -> Request<Body> {
     Request::post(uri).header("content-type", "application/json").body(Body::from(body.to_string())).unwrap()
 }
