@@ -5,6 +5,7 @@
 use crate::AttitudeGains;
 use nalgebra::Vector3;
 use plant::rotation::wrap_angle;
+use plant::trig::asin;
 
 /// Tilt angles are clipped to this many radians.
 pub const MAX_TILT_RAD: f64 = 0.7;
@@ -51,7 +52,8 @@ impl Saturation {
 /// phi_d   = asin(clip(u_x s psi - u_y c psi))
 /// theta_d = asin(clip((u_x c psi + u_y s psi) / c phi_d))
 /// ```
-/// `cos_phi_cos_theta`, `sin_psi`, `cos_psi` are of the vehicle's own measured attitude.
+/// `cos_phi_cos_theta`, `sin_psi`, `cos_psi` are of the vehicle's own measured attitude; the
+/// arcsines are [`plant::trig::asin`] (the batched core's lanes compute the same bits).
 #[inline]
 pub fn thrust_and_tilt(
     a: &Vector3<f64>,
@@ -67,7 +69,7 @@ pub fn thrust_and_tilt(
     let u_x = mass_kg * a[0] / thrust_n;
     let u_y = mass_kg * a[1] / thrust_n;
     let s_phi = (u_x * sin_psi - u_y * cos_psi).clamp(-1.0, 1.0);
-    let phi_d = s_phi.asin();
+    let phi_d = asin(s_phi);
     // cos(asin(s)) = sqrt(1 - s^2), cheaper than a cosine; past the tilt limit use the limit's.
     let phi_clipped = phi_d.abs() > MAX_TILT_RAD;
     let (phi_d, cos_phi_d) = if phi_d.abs() <= MAX_TILT_RAD {
@@ -76,7 +78,7 @@ pub fn thrust_and_tilt(
         (phi_d.signum() * MAX_TILT_RAD, MAX_TILT_RAD.cos())
     };
     let theta_raw = (u_x * cos_psi + u_y * sin_psi) / cos_phi_d;
-    let theta_d = theta_raw.clamp(-1.0, 1.0).asin().clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
+    let theta_d = asin(theta_raw.clamp(-1.0, 1.0)).clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
     let saturation = Saturation {
         thrust_high: demand_n > thrust_max_n,
         thrust_low: demand_n < thrust_min_n,

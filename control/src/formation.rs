@@ -82,10 +82,11 @@ pub struct LeaderSample {
 /// The follower's target for `geometry` given the leader's sample.
 #[inline]
 pub fn follower_target(geometry: &Geometry, leader: &LeaderSample) -> Target {
-    follower_target_from(&geometry.delta(), leader.psi_rad.sin_cos(), leader)
+    follower_target_from(&geometry.delta(), plant::trig::sin_cos(leader.psi_rad), leader)
 }
 
-/// [`follower_target`] from the geometry's `delta` and `(sin, cos)` of the leader's heading,
+/// [`follower_target`] from the geometry's `delta` and `(sin, cos)` of the leader's heading
+/// ([`plant::trig::sin_cos`], as `follower_target` computes them),
 /// for callers that keep them (the batched core computes each once, not once per use).
 #[inline]
 pub fn follower_target_from(delta: &Vector3<f64>, psi_sin_cos: (f64, f64), leader: &LeaderSample) -> Target {

@@ -25,7 +25,7 @@ pub struct EulerTrig {
     pub cos: Vector3<f64>,
 }
 
-/// Above this shift the stage falls back to `sin_cos`; below it the series below are exact to
+/// Above this shift the stage falls back to [`crate::trig::sin_cos`]; below it the series below are exact to
 /// well under one ulp (the first omitted term is `x^9/9!` resp. `x^10/10!`).
 const SMALL_ANGLE_RAD: f64 = 0.05;
 
@@ -53,10 +53,8 @@ fn small_sin_cos(x: f64) -> (f64, f64) {
 impl EulerTrig {
     #[inline]
     pub fn of(zeta: &Vector3<f64>) -> Self {
-        let (s0, c0) = zeta[0].sin_cos();
-        let (s1, c1) = zeta[1].sin_cos();
-        let (s2, c2) = zeta[2].sin_cos();
-        Self { sin: Vector3::new(s0, s1, s2), cos: Vector3::new(c0, c1, c2) }
+        let (s, c) = crate::trig::sin_cos_lanes(&[zeta[0], zeta[1], zeta[2]]);
+        Self { sin: Vector3::from(s), cos: Vector3::from(c) }
     }
 
     /// The trig of `zeta + delta` from the trig of `zeta`.
@@ -228,7 +226,7 @@ mod tests {
     }
 
     #[test]
-    fn shifted_trig_matches_libm_to_an_ulp() {
+    fn shifted_trig_matches_the_trig_of_the_sum_to_an_ulp() {
         let zeta = Vector3::new(0.3, -1.2, 2.9);
         let base = EulerTrig::of(&zeta);
         for d in [1e-9, -3e-4, 1.9e-3, 2e-3, -0.049, 0.049, 0.2] {

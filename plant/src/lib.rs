@@ -3,6 +3,8 @@
 //! # Layout
 //! - [`params`]: Table I parameters and the rotor coefficients of MODEL.md section 1.
 //! - [`state`]: the 12-float vehicle state and its derivative.
+//! - [`trig`]: `sin_cos` and `asin` in pure Rust, branch-free: the flight core's trig, the same
+//!   bits in the scalar step and in the batched core's vectorised lanes.
 //! - [`rotation`]: `R(zeta)` (ZYX, body to world) and the heading frame `Rz(psi)` with derivatives.
 //! - [`mixer`]: plus-configuration rotor mixer; turns a thrust/torque command into what the
 //!   rotors can actually apply, and the rotor residual `Omega_r`.
@@ -20,6 +22,7 @@ pub mod mixer;
 pub mod params;
 pub mod rotation;
 pub mod state;
+pub mod trig;
 pub mod vehicle;
 
 pub use disturbance::{Axis, Disturbance, DisturbanceModel, ForcePulse, Gusts, Sinusoid, Wind};

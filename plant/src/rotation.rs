@@ -1,12 +1,14 @@
 //! Rotations. `R(zeta) = Rz(psi) Ry(theta) Rx(phi)` maps body to world (MODEL.md section 1).
+//! Sines and cosines are [`crate::trig`]'s, as everywhere in the flight core.
 
+use crate::trig::sin_cos;
 use nalgebra::{Matrix3, Vector3};
 
 /// The full rotation matrix printed in the paper.
 pub fn rotation(zeta: &Vector3<f64>) -> Matrix3<f64> {
-    let (sf, cf) = zeta[0].sin_cos();
-    let (st, ct) = zeta[1].sin_cos();
-    let (sp, cp) = zeta[2].sin_cos();
+    let (sf, cf) = sin_cos(zeta[0]);
+    let (st, ct) = sin_cos(zeta[1]);
+    let (sp, cp) = sin_cos(zeta[2]);
     Matrix3::new(
         cp * ct,
         cp * st * sf - sp * cf,
@@ -29,19 +31,19 @@ pub fn thrust_direction(sf: f64, cf: f64, st: f64, ct: f64, sp: f64, cp: f64) ->
 
 /// Heading frame `Rz(psi)`.
 pub fn rz(psi_rad: f64) -> Matrix3<f64> {
-    let (s, c) = psi_rad.sin_cos();
+    let (s, c) = sin_cos(psi_rad);
     Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 }
 
 /// `d Rz / d psi`.
 pub fn rz_prime(psi_rad: f64) -> Matrix3<f64> {
-    let (s, c) = psi_rad.sin_cos();
+    let (s, c) = sin_cos(psi_rad);
     Matrix3::new(-s, -c, 0.0, c, -s, 0.0, 0.0, 0.0, 0.0)
 }
 
 /// `d^2 Rz / d psi^2`.
 pub fn rz_second(psi_rad: f64) -> Matrix3<f64> {
-    let (s, c) = psi_rad.sin_cos();
+    let (s, c) = sin_cos(psi_rad);
     Matrix3::new(-c, s, 0.0, -s, -c, 0.0, 0.0, 0.0, 0.0)
 }
 
@@ -82,9 +84,9 @@ mod tests {
         #[test]
         fn third_column_is_thrust_direction(phi in -1.5f64..1.5, theta in -1.5f64..1.5, psi in -3.0f64..3.0) {
             let r = rotation(&Vector3::new(phi, theta, psi));
-            let (sf, cf) = phi.sin_cos();
-            let (st, ct) = theta.sin_cos();
-            let (sp, cp) = psi.sin_cos();
+            let (sf, cf) = sin_cos(phi);
+            let (st, ct) = sin_cos(theta);
+            let (sp, cp) = sin_cos(psi);
             let col = thrust_direction(sf, cf, st, ct, sp, cp);
             prop_assert!((r.column(2) - col).norm() < 1e-15);
         }

@@ -3,35 +3,43 @@
 //!
 //! Every expression repeats the scalar one of `plant` and `control` operation for operation and
 //! in the same order (no FMA: Rust never contracts `a * b + c`), so each lane computes the bits
-//! `sim::fleet::Agent::step` computes. The attitude's `sin_cos` is the same libm call per lane,
-//! and the cascade (two `asin`, the clips) is `control::cascade::thrust_and_tilt` itself per
-//! lane; everything else is a loop over lanes that the compiler vectorises. Rare branches (a
-//! large RK4 attitude shift, ground contact, a non-finite command) run per lane.
+//! `sim::fleet::Agent::step` computes. The attitude's `sin_cos` and the cascade's two `asin` are
+//! `plant::trig`'s lane forms, branch-free and the scalar step's own functions, so they too are
+//! lane loops the compiler vectorises, like everything else. Rare branches (a large RK4 attitude
+//! shift, ground contact, a non-finite command, a cascade lane past the tilt limit) run per lane.
+//!
+//! # Layout
+//! - `rk4`: the derivative and the RK4 stage with its series trig shift.
+//! - `cascade`: `thrust_and_tilt` and hinf-i's disturbance observer of every lane.
+//! - `forcing`: the disturbance force with what does not change from step to step kept.
 
 // Lane loops index several arrays with the same lane (and axis) index: iterators over zipped
 // arrays would hide the struct-of-arrays shape the vectoriser needs to see.
 #![allow(clippy::needless_range_loop)]
 
+mod cascade;
+mod forcing;
+mod rk4;
+
 use super::LANES;
-use control::cascade::{thrust_and_tilt, Saturation, MAX_TILT_RAD, MIN_TILT_COSINE};
+use cascade::observer_update;
+pub(super) use cascade::thrust_and_tilt_lanes;
+use control::cascade::{thrust_and_tilt, Saturation};
 use control::controller::MIN_COMPENSATED_THRUST;
-use control::hinf_i::{
-    adapt_thrust_to_mass, attitude_rate_feedforward, torque_within_rotors, MAX_ESTIMATE_MPS2,
-};
+use control::hinf_i::{attitude_rate_feedforward, torque_within_rotors};
 use control::Law;
+pub(crate) use forcing::Forcing;
 use nalgebra::Vector3;
 use plant::rotation::wrap_angle;
-use plant::{DisturbanceModel, EulerTrig};
+use plant::trig::sin_cos_lanes;
+use plant::DisturbanceModel;
+use rk4::{derivative, stage, Dist};
 
 pub(crate) type L = [f64; LANES];
 pub(crate) type L3 = [L; 3];
 
 const Z: L = [0.0; LANES];
 const Z3: L3 = [Z; 3];
-
-/// Below this attitude shift an RK4 stage moves the trig by a series (`plant::dynamics`).
-const SMALL_ANGLE_RAD: f64 = 0.05;
-const TINY_ANGLE_RAD: f64 = 2e-3;
 
 /// Which translational law a slot flies (the same in every lane of a block).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -169,25 +177,6 @@ fn mix(thrust_cmd: &L, torque_cmd: &L3, m: &MixerLanes) -> Applied {
     out
 }
 
-/// `plant::dynamics::small_sin_cos`, both branches evaluated and the scalar one's chosen.
-#[inline(always)]
-fn small_sin_cos(x: f64) -> (f64, f64) {
-    let x2 = x * x;
-    let s_tiny = x * (1.0 - x2 * (1.0 / 6.0) * (1.0 - x2 * (1.0 / 20.0)));
-    let c_tiny = 1.0 - x2 * 0.5 * (1.0 - x2 * (1.0 / 12.0));
-    let s = x
-        * (1.0
-            - x2 * (1.0 / 6.0)
-                * (1.0 - x2 * (1.0 / 20.0) * (1.0 - x2 * (1.0 / 42.0) * (1.0 - x2 * (1.0 / 72.0)))));
-    let c =
-        1.0 - x2 * 0.5 * (1.0 - x2 * (1.0 / 12.0) * (1.0 - x2 * (1.0 / 30.0) * (1.0 - x2 * (1.0 / 56.0))));
-    if x.abs() < TINY_ANGLE_RAD {
-        (s_tiny, c_tiny)
-    } else {
-        (s, c)
-    }
-}
-
 /// A state of every lane.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct St {
@@ -209,91 +198,6 @@ pub(crate) struct Plant {
     pub rotor_inertia: L,
     pub hover_thrust: L,
     pub mixer: MixerLanes,
-}
-
-/// `plant::dynamics::derivative_fast`, lane by lane: `v'` and `eta'` into `dv`, `deta` (the
-/// other halves, `p' = v` and `zeta' = eta`, are the state's own).
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn derivative(
-    eta: &L3,
-    sin: &L3,
-    cos: &L3,
-    act: &Applied,
-    dist: &Dist,
-    pl: &Plant,
-    dv: &mut L3,
-    deta: &mut L3,
-) {
-    for i in 0..LANES {
-        let (sf, cf, st, ct, sp, cp) = (sin[0][i], cos[0][i], sin[1][i], cos[1][i], sin[2][i], cos[2][i]);
-        let dir = [cp * st * cf + sp * sf, sp * st * cf - cp * sf, ct * cf];
-        for a in 0..3 {
-            dv[a][i] = (dir[a] * act.thrust[i] + dist.force[a][i]) * pl.inv_mass[i];
-        }
-        dv[2][i] -= pl.gravity[i];
-        let e = [eta[0][i], eta[1][i], eta[2][i]];
-        let je = [pl.inertia[0][i] * e[0], pl.inertia[1][i] * e[1], pl.inertia[2][i] * e[2]];
-        let cross = [e[1] * je[2] - e[2] * je[1], e[2] * je[0] - e[0] * je[2], e[0] * je[1] - e[1] * je[0]];
-        let k = pl.rotor_inertia[i] * act.omega_r[i];
-        let gyro = [k * e[1], -k * e[0], 0.0];
-        for a in 0..3 {
-            let rhs = act.torque[a][i] - cross[a] - gyro[a] + dist.torque[a][i];
-            deta[a][i] = rhs * pl.inv_inertia[a][i];
-        }
-    }
-}
-
-/// An RK4 stage into `n`, `s`, `c`: `x + h d` with `d = (d_p, d_v, d_zeta, d_eta)`, and the
-/// trig of its attitude shifted from `x`'s (`plant::EulerTrig::shifted`).
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn stage(x: &St, sin: &L3, cos: &L3, d: [&L3; 4], h: f64, n: &mut St, s: &mut L3, c: &mut L3) {
-    let [d_p, d_v, d_zeta, d_eta] = d;
-    let mut large = [false; LANES];
-    let mut amax = [0.0f64; LANES];
-    for a in 0..3 {
-        for i in 0..LANES {
-            n.p[a][i] = x.p[a][i] + d_p[a][i] * h;
-            n.v[a][i] = x.v[a][i] + d_v[a][i] * h;
-            n.zeta[a][i] = x.zeta[a][i] + d_zeta[a][i] * h;
-            n.eta[a][i] = x.eta[a][i] + d_eta[a][i] * h;
-            let delta = d_zeta[a][i] * h;
-            // nalgebra's amax: |d0| max |d1| max |d2| (NaN-ignoring `max`).
-            amax[i] = if a == 0 { delta.abs() } else { amax[i].max(delta.abs()) };
-            let (sd, cd) = small_sin_cos(delta);
-            s[a][i] = sin[a][i] * cd + cos[a][i] * sd;
-            c[a][i] = cos[a][i] * cd - sin[a][i] * sd;
-        }
-    }
-    for i in 0..LANES {
-        large[i] = amax[i] > SMALL_ANGLE_RAD;
-    }
-    // Rare: one test of all lanes, then per lane only when some lane turns that fast.
-    if !large.contains(&true) {
-        return;
-    }
-    for i in 0..LANES {
-        if large[i] {
-            let zeta = Vector3::new(
-                x.zeta[0][i] + d_zeta[0][i] * h,
-                x.zeta[1][i] + d_zeta[1][i] * h,
-                x.zeta[2][i] + d_zeta[2][i] * h,
-            );
-            let t = EulerTrig::of(&zeta);
-            for a in 0..3 {
-                s[a][i] = t.sin[a];
-                c[a][i] = t.cos[a];
-            }
-        }
-    }
-}
-
-/// The disturbance held over one step in every lane (`Outcomes::force`, `dist_torque`).
-#[derive(Clone, Copy)]
-struct Dist<'a> {
-    force: &'a L3,
-    torque: &'a L3,
 }
 
 /// The controller of every lane: gains, nominal model and state.
@@ -356,12 +260,8 @@ impl Slot {
     #[inline(always)]
     pub fn step(&mut self, k: u64, dt_s: f64, attitude: &[f64], t: &Targets, out: &mut Outcomes) {
         self.sample(k, dt_s, attitude, out);
-        for i in 0..LANES {
-            for a in 0..3 {
-                let (s, c) = self.zeta[a][i].sin_cos();
-                out.sin[a][i] = s;
-                out.cos[a][i] = c;
-            }
+        for a in 0..3 {
+            (out.sin[a], out.cos[a]) = sin_cos_lanes(&self.zeta[a]);
         }
         out.x = St { p: self.p, v: self.v, zeta: self.zeta, eta: self.eta };
         self.control(t, out);
@@ -628,134 +528,5 @@ impl Slot {
                 }
             }
         }
-    }
-}
-
-/// `control::cascade::thrust_and_tilt` of every lane, operation for operation, without the
-/// saturation flags (only the protected IBS reads them): thrust, `phi_d`, `theta_d`. The
-/// divisions and clips run in lane loops, the two `asin` per lane as the scalar calls them. A
-/// lane whose roll demand passes the tilt limit (or is not a number), or whose thrust bounds are
-/// out of order (the scalar `clamp` panics), is the scalar function's, which it calls.
-#[inline(always)]
-pub(super) fn thrust_and_tilt_lanes(
-    a: &L3,
-    mass: &L,
-    gravity: &L,
-    cos_tilt: &L,
-    sin_psi: &L,
-    cos_psi: &L,
-) -> [L; 3] {
-    const THRUST_MIN_N: f64 = 1e-6;
-    let (mut thrust, mut u_x, mut u_y, mut s_phi) = (Z, Z, Z, Z);
-    let mut scalar = [false; LANES];
-    for i in 0..LANES {
-        let thrust_max = 4.0 * mass[i] * gravity[i];
-        let demand = mass[i] * a[2][i] / cos_tilt[i].max(MIN_TILT_COSINE);
-        // `clamp(THRUST_MIN_N, thrust_max)` where the bounds are in order.
-        scalar[i] = thrust_max < THRUST_MIN_N || thrust_max.is_nan();
-        let low = if demand < THRUST_MIN_N { THRUST_MIN_N } else { demand };
-        thrust[i] = if low > thrust_max { thrust_max } else { low };
-        u_x[i] = mass[i] * a[0][i] / thrust[i];
-        u_y[i] = mass[i] * a[1][i] / thrust[i];
-        s_phi[i] = (u_x[i] * sin_psi[i] - u_y[i] * cos_psi[i]).clamp(-1.0, 1.0);
-    }
-    let phi = s_phi.map(f64::asin);
-    let mut sin_theta = Z;
-    for i in 0..LANES {
-        scalar[i] |= phi[i].abs() > MAX_TILT_RAD || phi[i].is_nan();
-        let cos_phi_d = (1.0 - s_phi[i] * s_phi[i]).sqrt();
-        sin_theta[i] = ((u_x[i] * cos_psi[i] + u_y[i] * sin_psi[i]) / cos_phi_d).clamp(-1.0, 1.0);
-    }
-    let mut theta = sin_theta.map(f64::asin);
-    for i in 0..LANES {
-        theta[i] = theta[i].clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
-    }
-    let mut out = [thrust, phi, theta];
-    for i in (0..LANES).filter(|&i| scalar[i]) {
-        let demand = Vector3::new(a[0][i], a[1][i], a[2][i]);
-        let tt = thrust_and_tilt(&demand, mass[i], gravity[i], cos_tilt[i], sin_psi[i], cos_psi[i]);
-        out[0][i] = tt.thrust_n;
-        out[1][i] = tt.phi_d_rad;
-        out[2][i] = tt.theta_d_rad;
-    }
-    out
-}
-
-/// What `plant::DisturbanceModel::force_at` recomputes at every step, kept: the pulses' step
-/// ranges and the gusts' knot spacing (fixed for a `dt`), the two gust knots around the step
-/// (fixed for a knot period; a pure function of seed, knot and axis). The same values, so the
-/// same force, bit for bit.
-#[derive(Debug, Clone, Default)]
-pub(crate) struct Forcing {
-    dt_bits: Option<u64>,
-    /// `(on, off, axis, force_n)` of every pulse, in the model's order.
-    pulses: Vec<(u64, u64, usize, f64)>,
-    knot_steps: u64,
-    /// The knot index `j` and the knots `j`, `j + 1` of every axis.
-    knots: Option<(u64, [f64; 3], [f64; 3])>,
-}
-
-impl Forcing {
-    fn new(model: &DisturbanceModel, dt_s: f64) -> Self {
-        let pulses = model
-            .pulses
-            .iter()
-            .map(|p| {
-                let (on, off) = p.steps(dt_s);
-                (on, off, p.axis.index(), p.force_n)
-            })
-            .collect();
-        let knot_steps = model.gusts.as_ref().map_or(1, |g| g.knot_steps(dt_s));
-        Self { dt_bits: Some(dt_s.to_bits()), pulses, knot_steps, knots: None }
-    }
-
-    /// `model.force_at(k, dt_s)`, operation for operation (`plant::Gusts::at_step` with the
-    /// knots kept).
-    fn force_at(&mut self, model: &DisturbanceModel, k: u64, dt_s: f64) -> Vector3<f64> {
-        let t = k as f64 * dt_s;
-        let mut force = model.wind.as_ref().map_or_else(Vector3::zeros, |w| w.at(t));
-        if let Some(g) = &model.gusts {
-            let knot_steps = self.knot_steps;
-            let (j, r) = (k / knot_steps, k % knot_steps);
-            let (_, a, b) = match self.knots {
-                Some(held) if held.0 == j => held,
-                _ => *self.knots.insert(knots(g, j)),
-            };
-            let u = r as f64 / knot_steps as f64;
-            let s = u * u * (3.0 - 2.0 * u);
-            force += Vector3::from_fn(|i, _| g.amplitude_n[i] * (a[i] + (b[i] - a[i]) * s));
-        }
-        for &(on, off, axis, force_n) in &self.pulses {
-            if (on..off).contains(&k) {
-                force[axis] += force_n;
-            }
-        }
-        force
-    }
-}
-
-/// Gust knots `j` and `j + 1` of every axis.
-fn knots(g: &plant::Gusts, j: u64) -> (u64, [f64; 3], [f64; 3]) {
-    (j, core::array::from_fn(|i| g.knot(j, i)), core::array::from_fn(|i| g.knot(j + 1, i)))
-}
-
-/// `control::hinf_i::DisturbanceObserver::update` of every lane, into `c.estimate`.
-#[inline(always)]
-fn observer_update(c: &mut Ctrl, v: &L3) {
-    for i in 0..LANES {
-        if !c.observed[i] {
-            continue;
-        }
-        for ax in 0..3 {
-            let e3g = if ax == 2 { 1.0 * c.gravity[i] } else { 0.0 * c.gravity[i] };
-            let measured =
-                (v[ax][i] - c.v_prev[ax][i]) / c.dt[i] - c.applied[ax][i] * c.thrust_to_mass[i] + e3g;
-            let est = c.estimate[ax][i] + c.alpha[ax][i] * (measured - c.estimate[ax][i]);
-            c.estimate[ax][i] = est.clamp(-MAX_ESTIMATE_MPS2, MAX_ESTIMATE_MPS2);
-        }
-        let lane = |x: &L3| Vector3::new(x[0][i], x[1][i], x[2][i]);
-        let (phi, estimate) = (lane(&c.applied), lane(&c.estimate));
-        c.thrust_to_mass[i] =
-            adapt_thrust_to_mass(c.thrust_to_mass[i], &phi, &estimate, c.gravity[i], c.dt[i]);
     }
 }

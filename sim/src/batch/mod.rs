@@ -360,7 +360,7 @@ impl Fleet {
                         let trig = if l.psi_rad.to_bits() == sample.psi_rad.to_bits() {
                             self.lead_psi[i]
                         } else {
-                            l.psi_rad.sin_cos()
+                            plant::trig::sin_cos(l.psi_rad)
                         };
                         follower_target_from(&self.delta[s][i], trig, l)
                     }
