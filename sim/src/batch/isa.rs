@@ -4,9 +4,11 @@
 //!
 //! Wider registers change no result: every lane still computes the scalar step operation for
 //! operation (Rust never contracts `a * b + c` into an FMA, whatever the target features), and
-//! libm's `sin_cos` and `asin` are the same calls. `tests.rs` checks each variant bit for bit.
+//! the trig is `plant::trig`'s pure-Rust `sin_cos` and `asin`, inlined into the variant and
+//! vectorised with it (no libm call). `tests.rs` checks each variant bit for bit.
 
 use super::Block;
+use std::sync::OnceLock;
 
 /// The instruction set a block's step runs with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -23,15 +25,22 @@ impl Isa {
     /// Every variant, widest first.
     pub const ALL: [Isa; 3] = [Isa::Avx512, Isa::Avx2, Isa::Baseline];
 
-    /// Whether this CPU can run the variant.
+    /// Whether this CPU can run the variant: detected once per process, then read.
     pub fn supported(self) -> bool {
+        static DETECTED: OnceLock<[bool; 3]> = OnceLock::new();
+        let detected = DETECTED.get_or_init(|| Isa::ALL.map(Isa::detect));
+        Isa::ALL.iter().zip(detected).any(|(&isa, &yes)| isa == self && yes)
+    }
+
+    /// What the CPU says about the variant's features (`is_x86_feature_detected!`).
+    fn detect(self) -> bool {
         match self {
             Isa::Baseline => true,
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
             #[cfg(target_arch = "x86_64")]
             Isa::Avx512 => {
-                Isa::Avx2.supported()
+                Isa::Avx2.detect()
                     && is_x86_feature_detected!("avx512f")
                     && is_x86_feature_detected!("avx512dq")
                     && is_x86_feature_detected!("avx512vl")
@@ -47,13 +56,15 @@ impl Isa {
     }
 
     /// `Block::step_here(k)` compiled for `self`, or for the baseline when this CPU lacks
-    /// `self`'s features.
+    /// `self`'s features (one load of the detection cached by [`Isa::supported`]).
     #[allow(unsafe_code)]
     pub(super) fn step(self, block: &mut Block, k: u64) {
         #[cfg(target_arch = "x86_64")]
         if self != Isa::Baseline && self.supported() {
-            // SAFETY: the variant's target features were detected on this CPU just above
-            // (`supported`), which is all a `#[target_feature]` function requires of its caller.
+            // SAFETY: `supported` is true only if `is_x86_feature_detected!` found every target
+            // feature of the variant on this CPU (detected once, cached in a `OnceLock`, and a
+            // CPU's features do not change while the process runs), which is all a
+            // `#[target_feature]` function requires of its caller.
             unsafe {
                 match self {
                     Isa::Avx512 => step_avx512(block, k),
