@@ -138,6 +138,7 @@ async fn a_mission_flown_over_rest_streams_telemetry_and_reports() {
             "/api/campaigns/{id}/CAMPAIGN.md",
             "/api/campaigns/{id}/figures/{name}",
             "/api/campaigns/{id}/progress",
+            "/api/campaigns/{id}/samples.arrow",
             "/api/campaigns/{id}/samples.csv",
             "/api/estop",
             "/api/missions",
