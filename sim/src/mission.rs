@@ -93,6 +93,10 @@ pub struct RunSpec {
     /// A world that replaces the circumstance's vehicle conditions (campaigns sample one per
     /// run); `None` flies the circumstance.
     pub world: Option<World>,
+    /// Whether the metrics include the empirical L2 gain, for which the undisturbed twin flies
+    /// alongside ([`RunSpec::flies_twin`]). True unless a caller that never reads `l2_gain`
+    /// turns it off (campaigns): every other metric is the same either way, bit for bit.
+    pub l2_gain: bool,
 }
 
 /// One vehicle's true parameters, disturbances and start offset, chosen outside the named
@@ -144,13 +148,38 @@ impl RunSpec {
             wind: None,
             gusts: None,
             world: None,
+            l2_gain: true,
         })
     }
 
-    /// Whether the run has disturbance signals (the circumstance's, wind or gusts): then the
-    /// undisturbed twin runs alongside for the empirical L2 gain.
+    /// Whether the run has disturbance signals (the circumstance's, wind or gusts).
     pub fn has_disturbance_signal(&self) -> bool {
         self.circumstance.has_disturbance_signal() || self.wind.is_some() || self.gusts.is_some()
+    }
+
+    /// Whether the undisturbed twin flies alongside: for the empirical L2 gain, when it is
+    /// asked for ([`RunSpec::l2_gain`]) and there is a disturbance signal to measure it against.
+    pub fn flies_twin(&self) -> bool {
+        self.l2_gain && self.has_disturbance_signal()
+    }
+
+    /// Whether the pulse-free twin flies (for the pulse response): when the run has pulses.
+    pub fn flies_pulse_free(&self) -> bool {
+        !self.pulses().is_empty()
+    }
+
+    /// The step the pulse-free twin forks from the flown fleet: the first step any vehicle's
+    /// force pulse covers. Up to it the two fleets are the same bit for bit: a pulse adds
+    /// nothing to the force before its onset step (`plant::DisturbanceModel::force_at` skips
+    /// it, not even `+ 0.0`), and nothing else in a step reads the pulses. So the twin is a
+    /// copy of the flown fleet at this step, minus the pulses, and is not flown before it.
+    /// `u64::MAX` when no vehicle has a pulse.
+    pub fn pulse_fork_step(&self) -> u64 {
+        self.agents(true)
+            .iter()
+            .flat_map(|a| a.disturbance.pulses.iter().map(|p| p.steps(self.dt_s).0))
+            .min()
+            .unwrap_or(u64::MAX)
     }
 
     /// The force pulses of this run (the leader's: every pulsed circumstance pulses the

@@ -8,6 +8,8 @@
 //! - [`Block`]: one block: for each fleet (the disturbed run and its twins, as the runner flies
 //!   them) and each vehicle slot a [`lanes`] struct of arrays, the leader links and the
 //!   streaming metrics of every world.
+//! - `twins`: which fleets fly ([`plan`], the shapes) and the pulse-free twin's fork from the
+//!   disturbed fleet at the block's first pulse onset.
 //! - `lanes`: the plant, the controller and the disturbance of one slot, lane by lane.
 //! - [`Isa`]: the block step compiled for AVX2 and AVX-512 too, picked at run time.
 //!
@@ -19,8 +21,10 @@ mod isa;
 mod lanes;
 #[cfg(test)]
 mod tests;
+mod twins;
 
 pub use isa::Isa;
+pub use twins::plan;
 
 use crate::fleet::{Agent, LeaderLink, Role, StepOutcome};
 use crate::metrics::{MetricsObserver, PerformanceInputs, RunMetrics, Signals};
@@ -29,13 +33,13 @@ use crate::reference::Reference;
 use crate::runner::{Frame, Observer};
 use control::controller::hinf_i_leader_sample;
 use control::formation::follower_target_from;
-use control::{ControlOutput, Controller, Geometry, Law, LeaderSample, Target};
+use control::{ControlOutput, Geometry, Law, LeaderSample, Target};
 use lanes::{Ctrl, LawKind, MixerLanes, Outcomes, Plant, Slot, Targets, L3};
 use nalgebra::Vector3;
 use plant::rotation::{thrust_direction, wrap_angle};
-use plant::{Actuation, Command, Disturbance, State, StateDot, StepRecord, Vehicle};
-use std::collections::HashMap;
+use plant::{Actuation, Command, Disturbance, State, StateDot, StepRecord};
 use std::sync::atomic::{AtomicUsize, Ordering};
+use twins::{fleets, fresh, shape};
 
 /// Worlds stepped together in one block: 8 doubles fill an AVX-512 register, or four SSE2
 /// ones, which keeps the lane loops free of remainders.
@@ -92,67 +96,9 @@ fn run_members(specs: &[RunSpec], members: &[usize], isa: Isa) -> Vec<(usize, Ru
     }
 }
 
-/// What worlds must share to be stepped in one block.
-#[derive(Debug, Clone, PartialEq, Eq, Hash)]
-struct Shape {
-    steps: u64,
-    dt_bits: u64,
-    laws: Vec<LawKind>,
-    twin: bool,
-    pulse_free: bool,
-}
-
-fn shape(spec: &RunSpec) -> Shape {
-    Shape {
-        steps: spec.steps(),
-        dt_bits: spec.dt_s.to_bits(),
-        laws: spec.controllers.iter().map(|k| LawKind::of(&spec.law(*k))).collect(),
-        twin: spec.has_disturbance_signal(),
-        pulse_free: !spec.pulses().is_empty(),
-    }
-}
-
-/// Blocks of at most [`LANES`] indices into `specs`, each of one shape, in first-seen order.
-pub fn plan(specs: &[RunSpec]) -> Vec<Vec<usize>> {
-    let mut groups: Vec<Vec<usize>> = Vec::new();
-    let mut index: HashMap<Shape, usize> = HashMap::new();
-    for (i, spec) in specs.iter().enumerate() {
-        let g = *index.entry(shape(spec)).or_insert_with(|| {
-            groups.push(Vec::new());
-            groups.len() - 1
-        });
-        groups[g].push(i);
-    }
-    groups.into_iter().flat_map(|g| g.chunks(LANES).map(<[usize]>::to_vec).collect::<Vec<_>>()).collect()
-}
-
-/// The agents of the three fleets the runner flies for `spec`: disturbed, undisturbed twin,
-/// pulse-free twin (the twins when they fly).
-fn fleets(spec: &RunSpec) -> Vec<Vec<Agent>> {
-    let mut out = vec![spec.agents(true)];
-    if spec.has_disturbance_signal() {
-        out.push(spec.agents(false));
-    }
-    if !spec.pulses().is_empty() {
-        let mut agents = spec.agents(true);
-        for a in &mut agents {
-            a.disturbance.pulses.clear();
-        }
-        out.push(agents);
-    }
-    out
-}
-
-/// Whether an agent starts as the lanes assume: a fresh vehicle and controller.
-fn fresh(a: &Agent) -> bool {
-    let c = &a.controller;
-    a.vehicle == Vehicle::new(a.vehicle.params, a.vehicle.state)
-        && *c == Controller::new(c.law, c.attitude, c.model, c.dt_s)
-}
-
 /// One fleet of a block: a slot per vehicle, and per follower slot the leader links and the
 /// geometry of every lane.
-struct Fleet {
+pub(crate) struct Fleet {
     slots: Vec<Slot>,
     links: Vec<Vec<LeaderLink>>,
     /// Lanes whose link is ideal (no delay, every step, no faults): the follower holds this
@@ -187,6 +133,12 @@ pub struct Block {
     /// Indices into `fleets` of the undisturbed and the pulse-free twin.
     twin: Option<usize>,
     pulse_free: Option<usize>,
+    /// The first step of any pulse of any world of the block ([`RunSpec::pulse_fork_step`]):
+    /// the pulse-free twin is forked from the disturbed fleet then, and flies from then on.
+    /// Before it, the disturbed fleet stands for it (the same bits).
+    fork_step: u64,
+    /// Whether the pulse-free twin has been forked and flies.
+    forked: bool,
     /// What [`Block::step`] runs with: the widest this CPU has unless set otherwise.
     isa: Isa,
 }
@@ -495,6 +447,8 @@ impl Block {
             isa: Isa::best(),
             twin: sh.twin.then_some(1),
             pulse_free: sh.pulse_free.then_some(1 + usize::from(sh.twin)),
+            fork_step: worlds.iter().map(|w| w.pulse_fork_step()).min().unwrap_or(u64::MAX),
+            forked: false,
             worlds: worlds.len(),
             steps: first.steps(),
             dt_s: first.dt_s,
@@ -532,10 +486,27 @@ impl Block {
         for (value, s) in self.attitude.iter_mut().zip(&self.sinusoids) {
             *value = s.at(t_s);
         }
-        for fleet in &mut self.fleets {
-            fleet.step(k, self.dt_s, &self.attitude, &lead);
+        if let Some(f) = self.pulse_free.filter(|_| !self.forked && k >= self.fork_step) {
+            let (main, twins) = self.fleets.split_at_mut(1);
+            twins[f - 1].fork_from(&main[0]);
+            self.forked = true;
+        }
+        for f in 0..self.fleets.len() {
+            if self.flying(f) == f {
+                self.fleets[f].step(k, self.dt_s, &self.attitude, &lead);
+            }
         }
         self.observe(t_s);
+    }
+
+    /// The fleet that stands for fleet `f` now: the disturbed one for the pulse-free twin
+    /// before its fork (the same outcomes, bit for bit), `f` itself otherwise.
+    fn flying(&self, f: usize) -> usize {
+        if self.pulse_free == Some(f) && !self.forked {
+            0
+        } else {
+            f
+        }
     }
 
     /// Feeds step `t_s` of every world to its metrics: the signals `sim::metrics` computes
@@ -548,9 +519,10 @@ impl Block {
         let main = &self.fleets[0];
         let lead = &main.outcomes[0];
         let lane = |x: &L3, i: usize| Vector3::new(x[0][i], x[1][i], x[2][i]);
+        let pulse_free = self.pulse_free.map(|f| self.flying(f)).map(|f| &self.fleets[f]);
         for v in 0..main.slots.len() {
             let (o, t, geometry) = (&main.outcomes[v], &main.targets[v], &main.geometry[v]);
-            let pulse_free = self.pulse_free.map(|f| &self.fleets[f].outcomes[v].x.p);
+            let pulse_free = pulse_free.map(|f| &f.outcomes[v].x.p);
             let (mut err, mut yaw, mut distance, mut torque, mut response) =
                 ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
             let mut finite = [false; LANES];
@@ -597,7 +569,7 @@ impl Block {
     /// The outcome of step `k` (the last stepped) of vehicle `v` of fleet `f` (0: disturbed,
     /// then the undisturbed and the pulse-free twin when they fly) in world `i`.
     pub fn outcome(&self, f: usize, v: usize, i: usize) -> StepOutcome {
-        self.fleets[f].outcome(v, i)
+        self.fleets[self.flying(f)].outcome(v, i)
     }
 
     /// Every step to the end.
@@ -618,9 +590,10 @@ impl Block {
                 if world.is_empty() {
                     continue;
                 }
-                for (f, fleet) in self.fleets.iter().enumerate() {
-                    frames[f].clear();
-                    frames[f].extend((0..fleet.slots.len()).map(|v| fleet.outcome(v, i)));
+                for (f, frame) in frames.iter_mut().enumerate().take(self.fleets.len()) {
+                    let fleet = &self.fleets[self.flying(f)];
+                    frame.clear();
+                    frame.extend((0..fleet.slots.len()).map(|v| fleet.outcome(v, i)));
                 }
                 let frame = Frame {
                     k,

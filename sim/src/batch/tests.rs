@@ -80,10 +80,11 @@ fn bits(o: &StepOutcome) -> Vec<u64> {
     out
 }
 
-/// The scalar fleets of `spec`, built as `sim::runner::run` builds them.
+/// The scalar fleets of `spec`, every twin flown from the start (the pulse-free one too, as
+/// `sim::runner::run` flew it before it was forked at the first pulse).
 fn scalar_fleets(spec: &RunSpec) -> Vec<crate::runner::Fleet> {
     let mut out = vec![crate::runner::Fleet::new(spec.agents(true), spec)];
-    if spec.has_disturbance_signal() {
+    if spec.flies_twin() {
         out.push(crate::runner::Fleet::new(spec.agents(false), spec));
     }
     if !spec.pulses().is_empty() {
@@ -228,4 +229,37 @@ fn worlds_of_different_shapes_go_to_different_blocks_with_the_same_results() {
     let got: Vec<String> = run(&mixed, 2).iter().map(json).collect();
     let want: Vec<String> = mixed.iter().map(|s| json(&crate::runner::evaluate(s, &mut []))).collect();
     assert_eq!(got, want);
+}
+
+/// Disturbed worlds long enough for their pulses to begin (path1's at 10 s, path2's at 20 s),
+/// half of them without the undisturbed twin (`l2_gain` off, as campaigns fly).
+fn pulsed_worlds(seed: u64, n: usize) -> Vec<RunSpec> {
+    let mut specs = worlds(seed, n, None, 21.0);
+    for (i, s) in specs.iter_mut().enumerate() {
+        s.circumstance = Circumstance::Disturbed;
+        s.l2_gain = i % 2 == 0;
+    }
+    specs
+}
+
+#[test]
+fn the_forked_pulse_free_twin_equals_the_scalar_one_flown_from_the_start_bit_for_bit() {
+    // The block forks its pulse-free twin at its first pulse onset; the scalar fleets here fly
+    // it from step 0, so every outcome before and after the fork is compared with the old way.
+    let specs = pulsed_worlds(9, 12);
+    assert!(specs.iter().all(|s| s.pulse_fork_step() < s.steps()));
+    for isa in isas() {
+        let compared = every_outcome_equals_the_scalar_step(&specs, isa);
+        assert!(compared > 1_000_000, "{compared} outcomes compared");
+    }
+}
+
+#[test]
+fn metrics_without_the_undisturbed_twin_equal_the_scalar_runner() {
+    let specs = pulsed_worlds(10, 10);
+    let want: Vec<String> = specs.iter().map(|s| json(&crate::runner::evaluate(s, &mut []))).collect();
+    let got: Vec<String> = run(&specs, 2).iter().map(json).collect();
+    assert_eq!(got, want);
+    let l2 = |s: &str| s.contains("\"l2_gain\":null");
+    assert!(specs.iter().zip(&got).all(|(s, g)| l2(g) == !s.l2_gain), "no L2 gain without its twin");
 }

@@ -307,6 +307,9 @@ impl Campaign {
                     self.pulses_on,
                     gusts,
                 ));
+                // A campaign reports no L2 gain (`eval::FlightMetrics`): the undisturbed twin
+                // would fly for nothing.
+                spec.l2_gain = false;
                 Ok(spec)
             })
             .collect()

@@ -106,7 +106,8 @@ fn fly_block(worlds: &[&RunSpec]) -> Option<Vec<FlightMetrics>> {
 
 /// Flies every run on the batched core on `threads` threads; results in the order of `specs`,
 /// whatever the thread count. Runs of one controller line (same laws, steps and twins) share
-/// blocks; a block the batch cannot take flies on the scalar runner.
+/// blocks, in the order of their first pulse onset; a block the batch cannot take flies on the
+/// scalar runner.
 pub fn evaluate(specs: &[RunSpec], threads: usize) -> Vec<FlightMetrics> {
     let mut groups: Vec<(Vec<ControllerKind>, bool, Vec<usize>)> = Vec::new();
     for (i, s) in specs.iter().enumerate() {
@@ -115,6 +116,12 @@ pub fn evaluate(specs: &[RunSpec], threads: usize) -> Vec<FlightMetrics> {
             Some(g) => g.2.push(i),
             None => groups.push((key.0, key.1, vec![i])),
         }
+    }
+    // A block forks its pulse-free twin at its earliest pulse onset: worlds with close onsets
+    // share blocks, so that each flies its twin from about its own onset. A world's result
+    // does not depend on its block.
+    for g in &mut groups {
+        g.2.sort_by_cached_key(|&i| specs[i].pulse_fork_step());
     }
     let blocks: Vec<Vec<usize>> =
         groups.iter().flat_map(|g| g.2.chunks(LANES).map(<[usize]>::to_vec)).collect();
