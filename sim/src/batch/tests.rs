@@ -261,5 +261,5 @@ fn metrics_without_the_undisturbed_twin_equal_the_scalar_runner() {
     let got: Vec<String> = run(&specs, 2).iter().map(json).collect();
     assert_eq!(got, want);
     let l2 = |s: &str| s.contains("\"l2_gain\":null");
-    assert!(specs.iter().zip(&got).all(|(s, g)| l2(g) == !s.l2_gain), "no L2 gain without its twin");
+    assert!(specs.iter().zip(&got).all(|(s, g)| l2(g) != s.l2_gain), "no L2 gain without its twin");
 }
