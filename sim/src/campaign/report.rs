@@ -336,8 +336,8 @@ pub fn markdown(s: &Summary, title: &str, wall_s: f64, config_toml: &str) -> Str
     let _ = writeln!(
         r,
         "\n## Files\n\n`samples.csv` (one row per sample: drawn values, then every controller's \
-        metrics), `samples.arrow` (the same table as an Arrow IPC file), [CDF](cdf.svg), [sensitivity](sensitivity.svg), and the error against each \
-        parameter: {}.\n",
+        metrics), `samples.arrow` (the same table as an Arrow IPC file), [CDF](cdf.svg), \
+        [sensitivity](sensitivity.svg), and the error against each parameter: {}.\n",
         s.param_names.iter().map(|n| format!("[{n}](vs_{n}.svg)")).collect::<Vec<_>>().join(", ")
     );
     let _ = writeln!(r, "## Configuration\n\n```toml\n{}```", config_toml);
