@@ -132,11 +132,9 @@ pub fn run(
                 reason: "samples missing or out of order".into(),
             });
         }
-        for o in &outcomes {
-            writeln!(csv, "{}", csv_row(o, &summary)).map_err(io_at(&csv_path))?;
-        }
         arrow.batch(&arrow_columns(&outcomes, &summary)).map_err(io_at(&arrow_path))?;
         for o in &outcomes {
+            writeln!(csv, "{}", csv_row(o, &summary)).map_err(io_at(&csv_path))?;
             summary.add(o);
         }
         first += count;

@@ -201,14 +201,15 @@ fn text(content_type: &'static str, body: String) -> Response {
 }
 
 /// One file of a finished campaign (`id` from the path), picked from its results.
-fn file(
+fn file<B: Into<axum::body::Body>>(
     app: &AppState,
     id: &str,
     content_type: &'static str,
-    pick: fn(&CampaignResults) -> String,
+    pick: fn(&CampaignResults) -> B,
 ) -> Result<Response, AppError> {
     let results = finished(app, campaign_id(id)?)?;
-    Ok(text(content_type, pick(&results)))
+    let body: axum::body::Body = pick(&results).into();
+    Ok(([(header::CONTENT_TYPE, content_type)], body).into_response())
 }
 
 /// Every sample's drawn values and every controller's metrics, as `swarm campaign` writes them.
@@ -251,8 +252,7 @@ pub async fn samples_arrow(
     State(app): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Response, AppError> {
-    let results = finished(&app, campaign_id(&id)?)?;
-    Ok(([(header::CONTENT_TYPE, "application/vnd.apache.arrow.file")], results.arrow.clone()).into_response())
+    file(&app, &id, "application/vnd.apache.arrow.file", |r| r.arrow.clone())
 }
 
 /// CAMPAIGN.md: what the numbers say, as `swarm campaign` writes it.
