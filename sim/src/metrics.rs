@@ -82,7 +82,8 @@ pub struct PulseMetrics {
     pub start_s: f64,
     /// Largest tracked error from the onset to the next pulse.
     pub peak_m: f64,
-    /// Largest distance to the pulse-free twin in the same window.
+    /// Largest distance to the pulse-free twin from the onset until the recovery (or, when
+    /// it never recovers, the next pulse or the end).
     pub response_peak_m: f64,
     /// From the pulse onset; None if the error never settled before the next pulse or the end.
     pub recovery_s: Option<f64>,
@@ -106,9 +107,13 @@ impl PulseTracker {
             return;
         }
         self.peak = self.peak.max(e);
+        // The response matters until the recovery: after it, no twin needs to fly for it.
+        if self.recovered_at.is_some() {
+            return;
+        }
         self.response_peak = self.response_peak.max(response);
         let e = response;
-        if self.recovered_at.is_some() || t < self.end_s {
+        if t < self.end_s {
             return;
         }
         if e <= RECOVERY_BAND_M {
@@ -385,6 +390,12 @@ impl MetricsObserver {
             track.l2_num += num;
             track.l2_den += den;
         }
+    }
+
+    /// Whether any pulse response is still read at `t_s` or later: some pulse has neither
+    /// recovered nor reached the end of its window. Once not, the pulse-free twin may stop.
+    pub(crate) fn needs_response(&self, t_s: f64) -> bool {
+        self.tracks.iter().flat_map(|t| &t.pulses).any(|p| p.recovered_at.is_none() && t_s < p.window_end_s)
     }
 
     /// Counts a step whose vehicles have all been added.

@@ -182,6 +182,16 @@ impl RunSpec {
             .unwrap_or(u64::MAX)
     }
 
+    /// The onset step of the last force pulse of any vehicle (0 when there is none): the
+    /// pulse-free twin flies at least until that pulse has recovered.
+    pub fn last_pulse_step(&self) -> u64 {
+        self.agents(true)
+            .iter()
+            .flat_map(|a| a.disturbance.pulses.iter().map(|p| p.steps(self.dt_s).0))
+            .max()
+            .unwrap_or(0)
+    }
+
     /// The force pulses of this run (the leader's: every pulsed circumstance pulses the
     /// leader), empty when there are none.
     pub fn pulses(&self) -> Vec<plant::ForcePulse> {

@@ -45,6 +45,9 @@ use twins::{fleets, fresh, shape};
 /// ones, which keeps the lane loops free of remainders.
 pub const LANES: usize = 8;
 
+/// Steps between two looks at whether the pulse-free twin is still needed.
+const RETIRE_EVERY: u64 = 64;
+
 /// Flies every spec and returns its metrics, in the order of `specs`, on `threads` threads.
 /// Each result equals `sim::runner::evaluate(spec, &mut [])`.
 pub fn run(specs: &[RunSpec], threads: usize) -> Vec<RunMetrics> {
@@ -139,6 +142,11 @@ pub struct Block {
     fork_step: u64,
     /// Whether the pulse-free twin has been forked and flies.
     forked: bool,
+    /// Whether the pulse-free twin has stopped: no world reads a pulse response any more
+    /// (`MetricsObserver::needs_response`), so its outcomes stay those of its last step.
+    retired: bool,
+    /// Fly the pulse-free twin to the end anyway (observers are handed its frames).
+    keep_twins: bool,
     /// What [`Block::step`] runs with: the widest this CPU has unless set otherwise.
     isa: Isa,
 }
@@ -449,6 +457,8 @@ impl Block {
             pulse_free: sh.pulse_free.then_some(1 + usize::from(sh.twin)),
             fork_step: worlds.iter().map(|w| w.pulse_fork_step()).min().unwrap_or(u64::MAX),
             forked: false,
+            retired: false,
+            keep_twins: false,
             worlds: worlds.len(),
             steps: first.steps(),
             dt_s: first.dt_s,
@@ -491,8 +501,12 @@ impl Block {
             twins[f - 1].fork_from(&main[0]);
             self.forked = true;
         }
+        // Looked at now and then: the step it stops at changes no result, only the work.
+        if self.forked && !self.retired && !self.keep_twins && k.is_multiple_of(RETIRE_EVERY) {
+            self.retired = !self.metrics.iter().any(|m| m.needs_response(t_s));
+        }
         for f in 0..self.fleets.len() {
-            if self.flying(f) == f {
+            if self.flying(f) == f && !(self.retired && self.pulse_free == Some(f)) {
                 self.fleets[f].step(k, self.dt_s, &self.attitude, &lead);
             }
         }
@@ -567,7 +581,8 @@ impl Block {
     }
 
     /// The outcome of step `k` (the last stepped) of vehicle `v` of fleet `f` (0: disturbed,
-    /// then the undisturbed and the pulse-free twin when they fly) in world `i`.
+    /// then the undisturbed and the pulse-free twin when they fly) in world `i`; the
+    /// pulse-free twin's last step once it has stopped (not under [`Block::run_observed`]).
     pub fn outcome(&self, f: usize, v: usize, i: usize) -> StepOutcome {
         self.fleets[self.flying(f)].outcome(v, i)
     }
@@ -583,6 +598,7 @@ impl Block {
     /// figures) as the frame `sim::runner::run` would give them.
     pub fn run_observed(&mut self, observers: &mut [Vec<&mut dyn Observer>]) {
         let mut frames: [Vec<StepOutcome>; 3] = Default::default();
+        self.keep_twins = true;
         for k in 0..self.steps {
             self.step(k);
             let t_s = k as f64 * self.dt_s;

@@ -175,6 +175,8 @@ fn every_outcome_equals_the_scalar_step(specs: &[RunSpec], isa: Isa) -> u64 {
         let members_specs: Vec<&RunSpec> = members.iter().map(|&i| &specs[i]).collect();
         let mut block = Block::new(&members_specs).expect("fresh agents of one shape");
         block.isa = isa;
+        // Every fleet's every step is compared, the pulse-free twin's after its pulses too.
+        block.keep_twins = true;
         let mut scalar: Vec<Vec<crate::runner::Fleet>> =
             members_specs.iter().map(|s| scalar_fleets(s)).collect();
         for k in 0..block.steps {
@@ -262,4 +264,33 @@ fn metrics_without_the_undisturbed_twin_equal_the_scalar_runner() {
     assert_eq!(got, want);
     let l2 = |s: &str| s.contains("\"l2_gain\":null");
     assert!(specs.iter().zip(&got).all(|(s, g)| l2(g) != s.l2_gain), "no L2 gain without its twin");
+}
+
+#[test]
+fn the_pulse_free_twin_stops_once_every_pulse_has_recovered_and_the_metrics_stay_the_same() {
+    // Pulses at 4, 6 and 9 s that recover well before the end: the block stops the twin
+    // then, and no metric tells.
+    let mut specs = worlds(11, 8, Some(ControllerKind::Hinf), 30.0);
+    for s in &mut specs {
+        s.circumstance = Circumstance::Disturbed;
+        s.scenario.pulse_times_s = [4.0, 6.0, 9.0];
+        s.l2_gain = false;
+    }
+    let want: Vec<String> = specs.iter().map(|s| json(&crate::runner::evaluate(s, &mut []))).collect();
+    for members in plan(&specs) {
+        let worlds: Vec<&RunSpec> = members.iter().map(|&i| &specs[i]).collect();
+        let mut block = Block::new(&worlds).expect("fresh agents of one shape");
+        let mut retired_at = None;
+        for k in 0..block.steps {
+            block.step(k);
+            if block.retired && retired_at.is_none() {
+                retired_at = Some(k);
+            }
+        }
+        let k = retired_at.expect("every pulse recovers before the end");
+        assert!(k + 5_000 < block.steps, "the twin stopped at step {k} of {}", block.steps);
+        for (i, m) in members.iter().zip(block.finish()) {
+            assert_eq!(json(&m), want[*i], "world {i}");
+        }
+    }
 }

@@ -59,6 +59,11 @@ pub struct SampleOutcome {
     pub flights: Vec<FlightMetrics>,
 }
 
+/// Worlds whose first pulse onsets fall in one window of this length are ordered by their
+/// last onset (`evaluate`). 20 s gave the shortest twin flights of the windows tried on
+/// `campaign.toml`'s onsets, 256 samples at a time (5-30 s).
+const ONSET_WINDOW_S: f64 = 20.0;
+
 /// Steps between two looks at the minimum separation.
 pub const SEPARATION_EVERY: u64 = 10;
 
@@ -117,11 +122,16 @@ pub fn evaluate(specs: &[RunSpec], threads: usize) -> Vec<FlightMetrics> {
             None => groups.push((key.0, key.1, vec![i])),
         }
     }
-    // A block forks its pulse-free twin at its earliest pulse onset: worlds with close onsets
-    // share blocks, so that each flies its twin from about its own onset. A world's result
-    // does not depend on its block.
+    // A block flies its pulse-free twin from its earliest pulse onset until its last pulse has
+    // recovered: worlds whose first onsets fall in the same window, and then whose last
+    // onsets are close, share blocks, so that each flies its twin about as long as it needs
+    // it. A world's result does not depend on its block.
     for g in &mut groups {
-        g.2.sort_by_cached_key(|&i| specs[i].pulse_fork_step());
+        g.2.sort_by_cached_key(|&i| {
+            let s = &specs[i];
+            let window = (ONSET_WINDOW_S / s.dt_s).max(1.0) as u64;
+            (s.pulse_fork_step() / window, s.last_pulse_step())
+        });
     }
     let blocks: Vec<Vec<usize>> =
         groups.iter().flat_map(|g| g.2.chunks(LANES).map(<[usize]>::to_vec)).collect();
