@@ -11,7 +11,7 @@
 //! # Layout
 //! - `rk4`: the derivative and the RK4 stage with its series trig shift.
 //! - `cascade`: `thrust_and_tilt` and hinf-i's disturbance observer of every lane.
-//! - `forcing`: the disturbance force with what does not change from step to step kept.
+//! - `forcing`: the disturbance force of every lane, with what does not change from step to step kept.
 
 // Lane loops index several arrays with the same lane (and axis) index: iterators over zipped
 // arrays would hide the struct-of-arrays shape the vectoriser needs to see.
@@ -28,7 +28,7 @@ use control::cascade::{thrust_and_tilt, Saturation};
 use control::controller::MIN_COMPENSATED_THRUST;
 use control::hinf_i::{attitude_rate_feedforward, torque_within_rotors};
 use control::Law;
-pub(crate) use forcing::Forcing;
+pub(crate) use forcing::ForceLanes;
 use nalgebra::Vector3;
 use plant::rotation::wrap_angle;
 use plant::trig::sin_cos_lanes;
@@ -246,11 +246,9 @@ pub(crate) struct Slot {
     pub plant: Plant,
     pub ctrl: Ctrl,
     pub disturbance: Vec<DisturbanceModel>,
-    /// Per lane, what `disturbance[i].force_at` derives from its model and `dt` (built at the
-    /// first step, again if `dt` changes).
-    pub forcing: Vec<Forcing>,
-    /// The first lane whose disturbance model equals lane `i`'s: its force is lane `i`'s.
-    pub same: [usize; LANES],
+    /// What `disturbance[i].force_at` derives from the models and `dt` (built at the first
+    /// step, again if `dt` changes).
+    pub forcing: ForceLanes,
     /// Which of the block's distinct attitude sinusoids lane `i` feels, if any.
     pub attitude_id: [Option<usize>; LANES],
 }
@@ -287,30 +285,18 @@ impl Slot {
         self.omega_r = act.omega_r;
     }
 
-    /// The disturbance of every lane: the force per lane (or copied from an equal model's
-    /// lane), the attitude torque from `attitude`, the block's values of its distinct
-    /// sinusoids at this step (`attitude_id` says which is whose).
+    /// The disturbance of every lane: the force of every lane's model, the attitude torque
+    /// from `attitude`, the block's values of its distinct sinusoids at this step
+    /// (`attitude_id` says which is whose). Written into `out` where the derivatives read it
+    /// (a copy would read the lanes' scalar stores back as vectors at once, which the store
+    /// buffer cannot forward).
     #[inline(always)]
-    /// Written into `out` where the derivatives read it (a copy would read the lanes' scalar
-    /// stores back as vectors at once, which the store buffer cannot forward).
     fn sample(&mut self, k: u64, dt_s: f64, attitude: &[f64], out: &mut Outcomes) {
-        let d = &mut *out;
+        self.forcing.force_at(&self.disturbance, k, dt_s, &mut out.force);
         for i in 0..LANES {
-            let j = self.same[i];
-            let f = if j < i {
-                [d.force[0][j], d.force[1][j], d.force[2][j]]
-            } else {
-                let model = &self.disturbance[i];
-                let forcing = &mut self.forcing[i];
-                if forcing.dt_bits != Some(dt_s.to_bits()) {
-                    *forcing = Forcing::new(model, dt_s);
-                }
-                forcing.force_at(model, k, dt_s).into()
-            };
             let torque = self.attitude_id[i].map_or(0.0, |id| attitude[id]);
             for a in 0..3 {
-                d.force[a][i] = f[a];
-                d.dist_torque[a][i] = torque;
+                out.dist_torque[a][i] = torque;
             }
         }
     }

@@ -11,12 +11,14 @@
 //! - `twins`: which fleets fly ([`plan`], the shapes) and the pulse-free twin's fork from the
 //!   disturbed fleet at the block's first pulse onset.
 //! - `lanes`: the plant, the controller and the disturbance of one slot, lane by lane.
+//! - `attitude`: the block's attitude sinusoids, one sine per distinct frequency per step.
 //! - [`Isa`]: the block step compiled for AVX2 and AVX-512 too, picked at run time.
 //!
 //! A world the batch cannot represent (a vehicle or controller that does not start fresh, as
 //! [`RunSpec::agents`] builds them) is flown by the scalar runner instead: the result is the
 //! same either way.
 
+mod attitude;
 mod isa;
 mod lanes;
 #[cfg(test)]
@@ -31,6 +33,7 @@ use crate::metrics::{MetricsObserver, PerformanceInputs, RunMetrics, Signals};
 use crate::mission::RunSpec;
 use crate::reference::Reference;
 use crate::runner::{Frame, Observer};
+use attitude::AttitudeSines;
 use control::controller::hinf_i_leader_sample;
 use control::formation::follower_target_from;
 use control::{ControlOutput, Geometry, Law, LeaderSample, Target};
@@ -131,8 +134,7 @@ pub struct Block {
     fleets: Vec<Fleet>,
     metrics: Vec<MetricsObserver>,
     /// The distinct attitude sinusoids of the block's vehicles, and their values this step.
-    sinusoids: Vec<plant::Sinusoid>,
-    attitude: Vec<f64>,
+    attitude: AttitudeSines,
     /// Indices into `fleets` of the undisturbed and the pulse-free twin.
     twin: Option<usize>,
     pulse_free: Option<usize>,
@@ -210,7 +212,6 @@ fn slot(agents: &[&Agent]) -> Slot {
         ..Ctrl::default()
     };
     let disturbance: Vec<_> = (0..LANES).map(|i| a(i).disturbance.clone()).collect();
-    let same = lane_fn(|i| (0..i).find(|&j| disturbance[j] == disturbance[i]).unwrap_or(i));
     let state = |i: usize| a(i).vehicle.state;
     Slot {
         law,
@@ -222,8 +223,7 @@ fn slot(agents: &[&Agent]) -> Slot {
         plant,
         ctrl,
         disturbance,
-        forcing: vec![lanes::Forcing::default(); LANES],
-        same,
+        forcing: lanes::ForceLanes::default(),
         attitude_id: [None; LANES],
     }
 }
@@ -425,15 +425,11 @@ impl Block {
                 Fleet::new(&agents, worlds)
             })
             .collect();
-        let mut sinusoids: Vec<plant::Sinusoid> = Vec::new();
+        let mut attitude = AttitudeSines::default();
         for slot in fleets.iter_mut().flat_map(|f| f.slots.iter_mut()) {
             for i in 0..LANES {
                 if let Some(s) = &slot.disturbance[i].attitude {
-                    let id = sinusoids.iter().position(|x| x == s).unwrap_or_else(|| {
-                        sinusoids.push(s.clone());
-                        sinusoids.len() - 1
-                    });
-                    slot.attitude_id[i] = Some(id);
+                    slot.attitude_id[i] = Some(attitude.add(s));
                 }
             }
         }
@@ -450,8 +446,7 @@ impl Block {
         let sh = shape(first);
         Some(Self {
             same_reference,
-            attitude: vec![0.0; sinusoids.len()],
-            sinusoids,
+            attitude,
             isa: Isa::best(),
             twin: sh.twin.then_some(1),
             pulse_free: sh.pulse_free.then_some(1 + usize::from(sh.twin)),
@@ -493,9 +488,7 @@ impl Block {
             }
         }
         // Every vehicle of the block feeling the same sinusoid feels the same torque now.
-        for (value, s) in self.attitude.iter_mut().zip(&self.sinusoids) {
-            *value = s.at(t_s);
-        }
+        self.attitude.at(t_s);
         if let Some(f) = self.pulse_free.filter(|_| !self.forked && k >= self.fork_step) {
             let (main, twins) = self.fleets.split_at_mut(1);
             twins[f - 1].fork_from(&main[0]);
@@ -507,7 +500,7 @@ impl Block {
         }
         for f in 0..self.fleets.len() {
             if self.flying(f) == f && !(self.retired && self.pulse_free == Some(f)) {
-                self.fleets[f].step(k, self.dt_s, &self.attitude, &lead);
+                self.fleets[f].step(k, self.dt_s, self.attitude.values(), &lead);
             }
         }
         self.observe(t_s);

@@ -5,6 +5,8 @@
 //! The pulse-free twin is not flown before the block's first pulse onset
 //! ([`RunSpec::pulse_fork_step`] of every world): until then it is the disturbed fleet bit for
 //! bit, so at that step it becomes a copy of it, with its own (pulse-free) disturbance models.
+//! Nor is it flown once no world reads a pulse response any more (every pulse recovered or
+//! past its window: `MetricsObserver::needs_response`), unless observers are handed its frames.
 
 use super::lanes::{LawKind, Slot};
 use super::Fleet;
@@ -98,7 +100,6 @@ impl Fleet {
                 ctrl,
                 disturbance: _,
                 forcing: _,
-                same: _,
                 attitude_id: _,
             } = theirs;
             mine.law = *law;
