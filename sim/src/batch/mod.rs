@@ -12,6 +12,7 @@
 //!   disturbed fleet at the block's first pulse onset.
 //! - `lanes`: the plant, the controller and the disturbance of one slot, lane by lane.
 //! - `attitude`: the block's attitude sinusoids, one sine per distinct frequency per step.
+//! - `ring`: the leader's last samples, which delayed and periodic links read lane by lane.
 //! - [`Isa`]: the block step compiled for AVX2 and AVX-512 too, picked at run time.
 //!
 //! A world the batch cannot represent (a vehicle or controller that does not start fresh, as
@@ -21,6 +22,7 @@
 mod attitude;
 mod isa;
 mod lanes;
+mod ring;
 #[cfg(test)]
 mod tests;
 mod twins;
@@ -41,6 +43,7 @@ use lanes::{Ctrl, LawKind, MixerLanes, Outcomes, Plant, Slot, Targets, L3};
 use nalgebra::Vector3;
 use plant::rotation::{thrust_direction, wrap_angle};
 use plant::{Actuation, Command, Disturbance, State, StateDot, StepRecord};
+use ring::{LeadLanes, LeaderRing};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use twins::{fleets, fresh, shape};
 
@@ -115,6 +118,9 @@ pub(crate) struct Fleet {
     delta: Vec<[Vector3<f64>; LANES]>,
     /// Follower slots whose every lane has a geometry and an ideal link.
     ideal: Vec<bool>,
+    /// The leader's last samples, when every lane's link is short enough to read from them
+    /// (else the links fly).
+    ring: Option<LeaderRing>,
     /// `sin_cos` of the leader's heading at the current step, per lane.
     lead_psi: [(f64, f64); LANES],
     holds: Vec<[Target; LANES]>,
@@ -240,6 +246,10 @@ impl Fleet {
                     .collect()
             })
             .collect();
+        let ring = LeaderRing::new(
+            core::array::from_fn(|i| spec[at(i)].delay_steps),
+            core::array::from_fn(|i| spec[at(i)].exchange_every_steps),
+        );
         let direct = core::array::from_fn(|i| {
             let s = spec[at(i)];
             s.delay_steps == 0 && s.exchange_every_steps <= 1 && s.link_faults.is_none()
@@ -271,6 +281,7 @@ impl Fleet {
             links,
             direct,
             ideal,
+            ring,
             geometry,
             delta,
             lead_psi: [(0.0, 1.0); LANES],
@@ -289,6 +300,13 @@ impl Fleet {
         let o = &first[0];
         // The leader's heading is its `zeta[2]` at `t_k`, whose trig its step just computed.
         self.lead_psi = core::array::from_fn(|i| (o.sin[2][i], o.cos[2][i]));
+        let held =
+            self.ring.as_mut().filter(|_| !rest.is_empty() && !self.ideal.iter().skip(1).all(|&x| x)).map(
+                |r| {
+                    r.push(k, o);
+                    r.held(k)
+                },
+            );
         for (f, out) in rest.iter_mut().enumerate() {
             let s = f + 1;
             let t = &mut self.targets[s];
@@ -299,6 +317,20 @@ impl Fleet {
                     let sample = leader_sample(o, i);
                     let l = if hinf_i { hinf_i_leader_sample(&sample) } else { sample };
                     set_target(t, i, &follower_target_from(&self.delta[s][i], self.lead_psi[i], &l));
+                }
+                self.slots[s].step(k, dt_s, attitude, t, out);
+                continue;
+            }
+            if let Some((lead, some)) = &held {
+                // The same for every lane: a lane loop too, then the lanes without a sample
+                // (or a geometry) keep their hold.
+                for i in 0..LANES {
+                    let sample = held_sample(lead, i);
+                    let l = if hinf_i { hinf_i_leader_sample(&sample) } else { sample };
+                    let trig = (lead.sin_psi[i], lead.cos_psi[i]);
+                    let target = follower_target_from(&self.delta[s][i], trig, &l);
+                    let keep = some[i] && self.geometry[s][i].is_some();
+                    set_target(t, i, if keep { &target } else { &self.holds[s][i] });
                 }
                 self.slots[s].step(k, dt_s, attitude, t, out);
                 continue;
@@ -392,6 +424,20 @@ fn leader_sample(o: &Outcomes, i: usize) -> LeaderSample {
         psi_rad: o.x.zeta[2][i],
         psi_rate_rad_s: o.x.eta[2][i],
         psi_acc_rad_s2: o.deta[2][i],
+    }
+}
+
+/// Lane `i` of a held leader sample.
+#[inline(always)]
+fn held_sample(l: &LeadLanes, i: usize) -> LeaderSample {
+    let lane = |x: &L3| Vector3::new(x[0][i], x[1][i], x[2][i]);
+    LeaderSample {
+        p: lane(&l.p),
+        v: lane(&l.v),
+        a: lane(&l.a),
+        psi_rad: l.psi[i],
+        psi_rate_rad_s: l.psi_rate[i],
+        psi_acc_rad_s2: l.psi_acc[i],
     }
 }
 

@@ -111,6 +111,19 @@ fn every_outcome_of_random_worlds_equals_the_scalar_step_bit_for_bit() {
 }
 
 #[test]
+fn links_too_long_for_the_ring_fly_as_leader_links_with_the_same_bits() {
+    // A delay of 1.1 s at 1 kHz needs more steps than `ring` keeps: every lane's link flies.
+    let mut specs = worlds(7, 16, None, 2.5);
+    for s in &mut specs {
+        s.delay_steps = 1_100 + s.delay_steps;
+    }
+    for isa in isas() {
+        let compared = every_outcome_equals_the_scalar_step(&specs, isa);
+        assert!(compared > 100_000, "{compared} outcomes compared");
+    }
+}
+
+#[test]
 fn blocks_of_ideal_links_equal_the_scalar_step_bit_for_bit() {
     // Every lane of a block with no delay and no exchange period: the followers' targets come
     // from this step's leader in one lane loop, without the link.

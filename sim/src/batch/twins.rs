@@ -107,9 +107,21 @@ impl Fleet {
             mine.plant = *plant;
             mine.ctrl.clone_from(ctrl);
         }
-        let Fleet { slots: _, links, direct, geometry, delta, ideal, lead_psi, holds, targets, outcomes } =
-            main;
+        let Fleet {
+            slots: _,
+            links,
+            direct,
+            geometry,
+            delta,
+            ideal,
+            ring,
+            lead_psi,
+            holds,
+            targets,
+            outcomes,
+        } = main;
         self.links.clone_from(links);
+        self.ring.clone_from(ring);
         self.direct = *direct;
         self.geometry.clone_from(geometry);
         self.delta.clone_from(delta);
