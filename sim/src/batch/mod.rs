@@ -121,6 +121,10 @@ pub(crate) struct Fleet {
     /// The leader's last samples, when every lane's link is short enough to read from them
     /// (else the links fly).
     ring: Option<LeaderRing>,
+    /// Whether some follower slot reads the ring, and what it read this step.
+    ringed: bool,
+    held: LeadLanes,
+    held_some: [bool; LANES],
     /// `sin_cos` of the leader's heading at the current step, per lane.
     lead_psi: [(f64, f64); LANES],
     holds: Vec<[Target; LANES]>,
@@ -262,7 +266,7 @@ impl Fleet {
                 })
             })
             .collect();
-        let ideal =
+        let ideal: Vec<bool> =
             geometry.iter().map(|g| g.iter().all(Option::is_some) && direct.iter().all(|&d| d)).collect();
         let delta = geometry
             .iter()
@@ -280,8 +284,11 @@ impl Fleet {
             slots,
             links,
             direct,
+            ringed: ring.is_some() && vehicles > 1 && !ideal.iter().skip(1).all(|&x| x),
             ideal,
             ring,
+            held: LeadLanes::default(),
+            held_some: [false; LANES],
             geometry,
             delta,
             lead_psi: [(0.0, 1.0); LANES],
@@ -300,13 +307,10 @@ impl Fleet {
         let o = &first[0];
         // The leader's heading is its `zeta[2]` at `t_k`, whose trig its step just computed.
         self.lead_psi = core::array::from_fn(|i| (o.sin[2][i], o.cos[2][i]));
-        let held =
-            self.ring.as_mut().filter(|_| !rest.is_empty() && !self.ideal.iter().skip(1).all(|&x| x)).map(
-                |r| {
-                    r.push(k, o);
-                    r.held(k)
-                },
-            );
+        if let Some(ring) = self.ring.as_mut().filter(|_| self.ringed) {
+            ring.push(k, o);
+            ring.held(k, &mut self.held, &mut self.held_some);
+        }
         for (f, out) in rest.iter_mut().enumerate() {
             let s = f + 1;
             let t = &mut self.targets[s];
@@ -321,7 +325,8 @@ impl Fleet {
                 self.slots[s].step(k, dt_s, attitude, t, out);
                 continue;
             }
-            if let Some((lead, some)) = &held {
+            if self.ringed {
+                let (lead, some) = (&self.held, &self.held_some);
                 // The same for every lane: a lane loop too, then the lanes without a sample
                 // (or a geometry) keep their hold.
                 for i in 0..LANES {
@@ -617,6 +622,13 @@ impl Block {
         for metrics in &mut self.metrics {
             metrics.step_done();
         }
+    }
+
+    /// The position of vehicle `v` of the disturbed fleet in world `i` after step `k` began
+    /// (its state at `t_k`, as [`Block::outcome`] gives it).
+    pub fn position(&self, v: usize, i: usize) -> Vector3<f64> {
+        let p = &self.fleets[0].outcomes[v].x.p;
+        Vector3::new(p[0][i], p[1][i], p[2][i])
     }
 
     /// The outcome of step `k` (the last stepped) of vehicle `v` of fleet `f` (0: disturbed,

@@ -74,12 +74,10 @@ impl LeaderRing {
         self.steps[(k & self.mask) as usize] = LeadLanes::of(o);
     }
 
-    /// The sample each lane's follower holds at step `k` (after [`LeaderRing::push`] of `k`),
-    /// and which lanes hold one yet.
+    /// The sample each lane's follower holds at step `k` (after [`LeaderRing::push`] of `k`)
+    /// into `out`, and which lanes hold one yet into `some`.
     #[inline(always)]
-    pub(super) fn held(&self, k: u64) -> (LeadLanes, [bool; LANES]) {
-        let mut out = LeadLanes::default();
-        let mut some = [false; LANES];
+    pub(super) fn held(&self, k: u64, out: &mut LeadLanes, some: &mut [bool; LANES]) {
         for i in 0..LANES {
             some[i] = k >= self.delay[i];
             let m = k.saturating_sub(self.delay[i]);
@@ -96,7 +94,6 @@ impl LeaderRing {
             out.sin_psi[i] = s.sin_psi[i];
             out.cos_psi[i] = s.cos_psi[i];
         }
-        (out, some)
     }
 }
 
@@ -132,7 +129,8 @@ mod tests {
         for k in 0..400 {
             let o = outcomes(k);
             ring.push(k, &o);
-            let (held, some) = ring.held(k);
+            let (mut held, mut some) = (LeadLanes::default(), [false; LANES]);
+            ring.held(k, &mut held, &mut some);
             for i in 0..LANES {
                 let lane = |x: &L3| Vector3::new(x[0][i], x[1][i], x[2][i]);
                 let sample = LeaderSample {

@@ -115,6 +115,9 @@ impl Fleet {
             delta,
             ideal,
             ring,
+            ringed,
+            held,
+            held_some,
             lead_psi,
             holds,
             targets,
@@ -122,6 +125,7 @@ impl Fleet {
         } = main;
         self.links.clone_from(links);
         self.ring.clone_from(ring);
+        (self.ringed, self.held, self.held_some) = (*ringed, *held, *held_some);
         self.direct = *direct;
         self.geometry.clone_from(geometry);
         self.delta.clone_from(delta);

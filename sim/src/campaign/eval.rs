@@ -101,7 +101,7 @@ fn fly_block(worlds: &[&RunSpec]) -> Option<Vec<FlightMetrics>> {
         if k.is_multiple_of(SEPARATION_EVERY) {
             for (i, s) in sep.iter_mut().enumerate() {
                 p.clear();
-                p.extend((0..vehicles).map(|v| block.outcome(0, v, i).state.p));
+                p.extend((0..vehicles).map(|v| block.position(v, i)));
                 *s = s.min(closest(&p));
             }
         }
