@@ -345,6 +345,32 @@ impl MetricsObserver {
     }
 }
 
+/// One tracked error's sums over a run, as [`ErrorStats`] keeps them.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ErrorSums {
+    pub all_sq: f64,
+    pub after_sq: f64,
+    pub peak_after: f64,
+    /// The first error (read only when some step was summed).
+    pub initial: f64,
+    /// The largest error of the transient after it first fell under 10 % of the initial one.
+    pub overshoot: Option<f64>,
+}
+
+/// One vehicle's sums over a run but its pulses and L2 terms ([`MetricsObserver::absorb`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct TrackSums {
+    pub err: ErrorSums,
+    /// A follower's `||p_L - p_F| - d|`.
+    pub dist: Option<ErrorSums>,
+    pub yaw_all_sq: f64,
+    pub yaw_after_sq: f64,
+    /// Of `f - m^ g` ([`MetricsObserver::hover_n`]).
+    pub thrust_sq: f64,
+    pub torque_sq: f64,
+    pub finite: bool,
+}
+
 /// What one step adds to one vehicle's metrics ([`MetricsObserver::add`]), computed by the
 /// caller: [`MetricsObserver::observe`] from a frame, the batched core from its lanes.
 #[derive(Debug, Clone, Copy)]
@@ -368,7 +394,7 @@ pub(crate) struct Signals {
 impl MetricsObserver {
     /// Folds one vehicle's signals of the step at `t_s` into its statistics.
     pub(crate) fn add(&mut self, vehicle: usize, t_s: f64, s: &Signals) {
-        let hover = self.model.mass_kg * self.model.gravity_mps2;
+        let hover = self.hover_n();
         let track = &mut self.tracks[vehicle];
         self.finite &= s.finite;
         if let Some(d) = s.distance_m {
@@ -382,14 +408,57 @@ impl MetricsObserver {
         track.thrust.add(s.thrust_n - hover);
         track.torque.add(s.torque_nm);
         if let Some(response) = s.response_m {
-            for p in &mut track.pulses {
-                p.add(t_s, s.err_m, response);
-            }
+            self.add_response(vehicle, t_s, s.err_m, response);
         }
-        if let Some((num, den)) = s.l2 {
-            track.l2_num += num;
-            track.l2_den += den;
+        if let Some(l2) = s.l2 {
+            self.add_l2(vehicle, l2);
         }
+    }
+
+    /// Folds one vehicle's tracked error and pulse response at `t_s` into its pulses.
+    pub(crate) fn add_response(&mut self, vehicle: usize, t_s: f64, err_m: f64, response_m: f64) {
+        for p in &mut self.tracks[vehicle].pulses {
+            p.add(t_s, err_m, response_m);
+        }
+    }
+
+    /// Adds one vehicle's `(|z - z_twin|^2, |d|^2)` of one step ([`MetricsObserver::l2_terms`]).
+    pub(crate) fn add_l2(&mut self, vehicle: usize, (num, den): (f64, f64)) {
+        let track = &mut self.tracks[vehicle];
+        track.l2_num += num;
+        track.l2_den += den;
+    }
+
+    /// The thrust the effort is measured from: the nominal model's hover thrust.
+    pub(crate) fn hover_n(&self) -> f64 {
+        self.model.mass_kg * self.model.gravity_mps2
+    }
+
+    /// Takes over what [`MetricsObserver::add`] would have summed for `vehicle` over a whole
+    /// run of `steps` steps, `steps_after` of them after the transient, summed elsewhere (the
+    /// batched core, lane by lane) with the same operations in the same order; the pulses
+    /// and the L2 sums still come step by step.
+    pub(crate) fn absorb(&mut self, vehicle: usize, steps: u64, steps_after: u64, sums: &TrackSums) {
+        let rms = |sum_sq: f64, n: u64| Rms { sum_sq, n };
+        let errors = |e: &ErrorSums| ErrorStats {
+            all: rms(e.all_sq, steps),
+            after: rms(e.after_sq, steps_after),
+            peak_after: e.peak_after,
+            initial: (steps > 0).then_some(e.initial),
+            settled: e.overshoot.is_some(),
+            overshoot: e.overshoot,
+        };
+        let track = &mut self.tracks[vehicle];
+        track.err = errors(&sums.err);
+        if let Some(d) = &sums.dist {
+            track.dist = errors(d);
+        }
+        track.yaw_all = rms(sums.yaw_all_sq, steps);
+        track.yaw_after = rms(sums.yaw_after_sq, steps_after);
+        track.thrust = rms(sums.thrust_sq, steps);
+        track.torque = rms(sums.torque_sq, steps);
+        self.finite &= sums.finite;
+        self.steps = steps;
     }
 
     /// Whether any pulse response is still read at `t_s` or later: some pulse has neither

@@ -13,16 +13,21 @@
 //! - `lanes`: the plant, the controller and the disturbance of one slot, lane by lane.
 //! - `attitude`: the block's attitude sinusoids, one sine per distinct frequency per step.
 //! - `ring`: the leader's last samples, which delayed and periodic links read lane by lane.
+//! - `stats`: the streaming metrics of every world, summed lane by lane.
 //! - [`Isa`]: the block step compiled for AVX2 and AVX-512 too, picked at run time.
 //!
 //! A world the batch cannot represent (a vehicle or controller that does not start fresh, as
 //! [`RunSpec::agents`] builds them) is flown by the scalar runner instead: the result is the
 //! same either way.
 
+// Lane loops index several arrays with the same lane index (see `lanes`).
+#![allow(clippy::needless_range_loop)]
+
 mod attitude;
 mod isa;
 mod lanes;
 mod ring;
+mod stats;
 #[cfg(test)]
 mod tests;
 mod twins;
@@ -31,7 +36,7 @@ pub use isa::Isa;
 pub use twins::plan;
 
 use crate::fleet::{Agent, LeaderLink, Role, StepOutcome};
-use crate::metrics::{MetricsObserver, PerformanceInputs, RunMetrics, Signals};
+use crate::metrics::{MetricsObserver, PerformanceInputs, RunMetrics};
 use crate::mission::RunSpec;
 use crate::reference::Reference;
 use crate::runner::{Frame, Observer};
@@ -41,7 +46,7 @@ use control::formation::follower_target_from;
 use control::{ControlOutput, Geometry, Law, LeaderSample, Target};
 use lanes::{Ctrl, LawKind, MixerLanes, Outcomes, Plant, Slot, Targets, L3};
 use nalgebra::Vector3;
-use plant::rotation::{thrust_direction, wrap_angle};
+use plant::rotation::thrust_direction;
 use plant::{Actuation, Command, Disturbance, State, StateDot, StepRecord};
 use ring::{LeadLanes, LeaderRing};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -143,6 +148,8 @@ pub struct Block {
     same_reference: [usize; LANES],
     fleets: Vec<Fleet>,
     metrics: Vec<MetricsObserver>,
+    /// The metrics' sums of every lane, handed to `metrics` at the end.
+    stats: stats::BlockStats,
     /// The distinct attitude sinusoids of the block's vehicles, and their values this step.
     attitude: AttitudeSines,
     /// Indices into `fleets` of the undisturbed and the pulse-free twin.
@@ -484,13 +491,14 @@ impl Block {
                 }
             }
         }
-        let metrics = worlds
+        let metrics: Vec<MetricsObserver> = worlds
             .iter()
             .map(|spec| {
                 let roles: Vec<Role> = spec.agents(false).iter().map(|a| a.role).collect();
                 MetricsObserver::new(&roles, &spec.hinf_design, &spec.params, &spec.pulses(), spec.duration_s)
             })
             .collect();
+        let stats = stats::BlockStats::new(fleets[0].slots.len(), &metrics);
         let references: Vec<Reference> =
             (0..LANES).map(|i| worlds[i.min(worlds.len() - 1)].scenario.reference.clone()).collect();
         let same_reference = lane_fn(|i| (0..i).find(|&j| references[j] == references[i]).unwrap_or(i));
@@ -511,6 +519,7 @@ impl Block {
             references,
             fleets,
             metrics,
+            stats,
         })
     }
 
@@ -567,63 +576,6 @@ impl Block {
         }
     }
 
-    /// Feeds step `t_s` of every world to its metrics: the signals `sim::metrics` computes
-    /// from a frame, from the lanes (the trig of the step and of the leader's heading reused).
-    /// Per vehicle, the signals of every lane come first, in lane loops the compiler
-    /// vectorises (the same operations per lane as `MetricsObserver::observe`), then each
-    /// world's statistics take them.
-    #[inline(always)]
-    fn observe(&mut self, t_s: f64) {
-        let main = &self.fleets[0];
-        let lead = &main.outcomes[0];
-        let lane = |x: &L3, i: usize| Vector3::new(x[0][i], x[1][i], x[2][i]);
-        let pulse_free = self.pulse_free.map(|f| self.flying(f)).map(|f| &self.fleets[f]);
-        for v in 0..main.slots.len() {
-            let (o, t, geometry) = (&main.outcomes[v], &main.targets[v], &main.geometry[v]);
-            let pulse_free = pulse_free.map(|f| &f.outcomes[v].x.p);
-            let (mut err, mut yaw, mut distance, mut torque, mut response) =
-                ([0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES], [0.0; LANES]);
-            let mut finite = [false; LANES];
-            for i in 0..LANES {
-                let p = lane(&o.x.p, i);
-                let leader = leader_sample(lead, i);
-                // Both references computed, one kept: a select, not a branch, in every lane.
-                let formation = follower_target_from(&main.delta[v][i], main.lead_psi[i], &leader).p;
-                let (want, psi) = match geometry[i] {
-                    Some(_) => (formation, leader.psi_rad),
-                    None => (lane(&t.p, i), t.psi[i]),
-                };
-                err[i] = (want - p).norm();
-                yaw[i] = psi - o.x.zeta[2][i];
-                distance[i] = ((leader.p - p).norm() - geometry[i].map_or(0.0, |g| g.d_m)).abs();
-                finite[i] =
-                    [&o.x.p, &o.x.v, &o.x.zeta, &o.x.eta].iter().all(|x| x.iter().all(|a| a[i].is_finite()));
-                torque[i] = lane(&o.torque, i).norm();
-                response[i] = pulse_free.map_or(0.0, |f| (p - lane(f, i)).norm());
-            }
-            for (i, metrics) in self.metrics.iter_mut().enumerate() {
-                let l2 = self.twin.map(|f| {
-                    let dist = Disturbance { force_n: lane(&o.force, i), torque_nm: lane(&o.dist_torque, i) };
-                    metrics.l2_terms(&main.performance(v, i), &self.fleets[f].performance(v, i), &dist)
-                });
-                let signals = Signals {
-                    finite: finite[i],
-                    err_m: err[i],
-                    distance_m: geometry[i].map(|_| distance[i]),
-                    yaw_err_rad: wrap_angle(yaw[i]),
-                    thrust_n: o.thrust[i],
-                    torque_nm: torque[i],
-                    response_m: pulse_free.map(|_| response[i]),
-                    l2,
-                };
-                metrics.add(v, t_s, &signals);
-            }
-        }
-        for metrics in &mut self.metrics {
-            metrics.step_done();
-        }
-    }
-
     /// The position of vehicle `v` of the disturbed fleet in world `i` after step `k` began
     /// (its state at `t_k`, as [`Block::outcome`] gives it).
     pub fn position(&self, v: usize, i: usize) -> Vector3<f64> {
@@ -677,7 +629,8 @@ impl Block {
     }
 
     /// The metrics of every world of the block, in order.
-    pub fn finish(self) -> Vec<RunMetrics> {
+    pub fn finish(mut self) -> Vec<RunMetrics> {
+        self.absorb_stats();
         self.metrics.into_iter().map(MetricsObserver::finish).collect()
     }
 }

@@ -115,7 +115,7 @@ fn links_too_long_for_the_ring_fly_as_leader_links_with_the_same_bits() {
     // A delay of 1.1 s at 1 kHz needs more steps than `ring` keeps: every lane's link flies.
     let mut specs = worlds(7, 16, None, 2.5);
     for s in &mut specs {
-        s.delay_steps = 1_100 + s.delay_steps;
+        s.delay_steps += 1_100;
     }
     for isa in isas() {
         let compared = every_outcome_equals_the_scalar_step(&specs, isa);

@@ -172,7 +172,7 @@ mod tests {
                 }),
                 _ => Some(Wind::Constant { force_n: [-0.0, 0.0, 0.3] }),
             },
-            gusts: (i % 5 != 0).then(|| Gusts {
+            gusts: (!i.is_multiple_of(5)).then_some(Gusts {
                 amplitude_n: [0.3, 0.2, 0.1],
                 period_s: 0.05 + 0.1 * i as f64,
                 seed: i as u64,
