@@ -129,13 +129,20 @@ impl Default for Outcomes {
     }
 }
 
-/// The applied actuation of every lane.
+/// The applied actuation of every lane, read where [`mix`] wrote it (`Outcomes`' fields).
 #[derive(Clone, Copy)]
-struct Applied {
-    thrust: L,
-    torque: L3,
-    omega_r: L,
-    rotor: [L; 4],
+struct Applied<'a> {
+    thrust: &'a L,
+    torque: &'a L3,
+    omega_r: &'a L,
+}
+
+/// Where [`mix`] writes: a temporary to return would be zeroed and copied on every step.
+struct Mixed<'a> {
+    thrust: &'a mut L,
+    torque: &'a mut L3,
+    omega_r: &'a mut L,
+    rotor: &'a mut [L; 4],
 }
 
 /// Mixer coefficients of every lane.
@@ -149,8 +156,7 @@ pub(crate) struct MixerLanes {
 
 /// `plant::mix`, lane by lane.
 #[inline(always)]
-fn mix(thrust_cmd: &L, torque_cmd: &L3, m: &MixerLanes) -> Applied {
-    let mut out = Applied { thrust: Z, torque: Z3, omega_r: Z, rotor: [Z; 4] };
+fn mix(thrust_cmd: &L, torque_cmd: &L3, m: &MixerLanes, out: Mixed<'_>) {
     for i in 0..LANES {
         let (kf, kd, lkf) = (m.kf[i], m.kd[i], m.lkf[i]);
         let s = thrust_cmd[i] / kf;
@@ -174,7 +180,6 @@ fn mix(thrust_cmd: &L, torque_cmd: &L3, m: &MixerLanes) -> Applied {
         out.rotor[2][i] = r2;
         out.rotor[3][i] = r3;
     }
-    out
 }
 
 /// A state of every lane.
@@ -276,13 +281,15 @@ impl Slot {
                 }
             }
         }
-        let act = mix(&out.thrust_cmd, &out.torque_cmd, &self.plant.mixer);
-        self.integrate(&act, dt_s, out);
-        out.thrust = act.thrust;
-        out.torque = act.torque;
-        out.omega_r = act.omega_r;
-        out.rotor = act.rotor;
-        self.omega_r = act.omega_r;
+        let mixed = Mixed {
+            thrust: &mut out.thrust,
+            torque: &mut out.torque,
+            omega_r: &mut out.omega_r,
+            rotor: &mut out.rotor,
+        };
+        mix(&out.thrust_cmd, &out.torque_cmd, &self.plant.mixer, mixed);
+        self.integrate(dt_s, out);
+        self.omega_r = out.omega_r;
     }
 
     /// The disturbance of every lane: the force of every lane's model, the attitude torque
@@ -449,12 +456,19 @@ impl Slot {
                         out.torque_cmd[ax][i] = t[ax];
                     }
                 }
-                let rotors = mix(&out.thrust_cmd, &out.torque_cmd, &c.nominal_mixer);
+                let (mut thrust, mut torque, mut omega_r, mut rotor) = (Z, Z3, Z, [Z; 4]);
+                let rotors = Mixed {
+                    thrust: &mut thrust,
+                    torque: &mut torque,
+                    omega_r: &mut omega_r,
+                    rotor: &mut rotor,
+                };
+                mix(&out.thrust_cmd, &out.torque_cmd, &c.nominal_mixer, rotors);
                 for i in 0..LANES {
                     let (s, co) = ([out.sin[0][i], out.sin[1][i]], [out.cos[0][i], out.cos[1][i]]);
                     let (sp, cp) = (out.sin[2][i], out.cos[2][i]);
                     let dir = [cp * s[1] * co[0] + sp * s[0], sp * s[1] * co[0] - cp * s[0], co[1] * co[0]];
-                    let f = rotors.thrust[i] / c.mass[i];
+                    let f = thrust[i] / c.mass[i];
                     c.observed[i] = true;
                     for ax in 0..3 {
                         c.v_prev[ax][i] = self.v[ax][i];
@@ -468,8 +482,9 @@ impl Slot {
     /// RK4 with the actuation and disturbance held, then the ground (`plant::ground::contact`).
     /// The state at `t_k` is `out`'s (copied there by [`Slot::step`]); the new one goes to `self`.
     #[inline(always)]
-    fn integrate(&mut self, act: &Applied, dt_s: f64, out: &mut Outcomes) {
+    fn integrate(&mut self, dt_s: f64, out: &mut Outcomes) {
         let pl = &self.plant;
+        let act = &Applied { thrust: &out.thrust, torque: &out.torque, omega_r: &out.omega_r };
         let x = &out.x;
         let (sin, cos) = (&out.sin, &out.cos);
         let mut xs = [ST0; 3];

@@ -146,6 +146,8 @@ pub struct Block {
     references: Vec<Reference>,
     /// The first lane whose reference equals lane `i`'s: its sample is lane `i`'s.
     same_reference: [usize; LANES],
+    /// The leader's target of every lane at the current step (kept, not rebuilt every step).
+    lead: Targets,
     fleets: Vec<Fleet>,
     metrics: Vec<MetricsObserver>,
     /// The metrics' sums of every lane, handed to `metrics` at the end.
@@ -505,6 +507,7 @@ impl Block {
         let sh = shape(first);
         Some(Self {
             same_reference,
+            lead: Targets::default(),
             attitude,
             isa: Isa::best(),
             twin: sh.twin.then_some(1),
@@ -533,7 +536,7 @@ impl Block {
     #[inline(always)]
     fn step_here(&mut self, k: u64) {
         let t_s = k as f64 * self.dt_s;
-        let mut lead = Targets::default();
+        let lead = &mut self.lead;
         for (i, r) in self.references.iter().enumerate() {
             let j = self.same_reference[i];
             if j < i {
@@ -544,7 +547,7 @@ impl Block {
                 }
                 lead.psi[i] = lead.psi[j];
             } else {
-                set_target(&mut lead, i, &r.sample(t_s));
+                set_target(lead, i, &r.sample(t_s));
             }
         }
         // Every vehicle of the block feeling the same sinusoid feels the same torque now.
@@ -560,7 +563,7 @@ impl Block {
         }
         for f in 0..self.fleets.len() {
             if self.flying(f) == f && !(self.retired && self.pulse_free == Some(f)) {
-                self.fleets[f].step(k, self.dt_s, self.attitude.values(), &lead);
+                self.fleets[f].step(k, self.dt_s, self.attitude.values(), &self.lead);
             }
         }
         self.observe(t_s);

@@ -39,7 +39,7 @@ pub(super) fn derivative(
     eta: &L3,
     sin: &L3,
     cos: &L3,
-    act: &Applied,
+    act: &Applied<'_>,
     dist: &Dist,
     pl: &Plant,
     dv: &mut L3,
