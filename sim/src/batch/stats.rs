@@ -106,6 +106,60 @@ impl BlockStats {
             steps_after: 0,
         }
     }
+
+    /// Adds one step's signals of vehicle slot `v` in every lane (`after`: past the transient).
+    #[inline(always)]
+    fn add(&mut self, v: usize, after: bool, x: &LaneSignals<'_>, finite: &[bool; LANES]) {
+        let first = self.steps == 0;
+        let s = &mut self.tracks[v];
+        s.err.add(first, after, x.err);
+        // A leader's lanes sum a distance too, which no world reads.
+        s.dist.add(first, after, x.distance);
+        for i in 0..LANES {
+            s.yaw_all[i] += x.yaw[i] * x.yaw[i];
+            let f = x.thrust[i] - self.hover[i];
+            s.thrust[i] += f * f;
+            s.torque[i] += x.torque[i] * x.torque[i];
+            self.finite[i] &= finite[i];
+        }
+        if after {
+            for i in 0..LANES {
+                s.yaw_after[i] += x.yaw[i] * x.yaw[i];
+            }
+        }
+    }
+
+    /// Counts a step whose vehicle slots have all been added.
+    fn step_done(&mut self, after: bool) {
+        self.steps += 1;
+        self.steps_after += u64::from(after);
+    }
+
+    /// Hands lane `i`'s sums to its world's observer; `followers[v]`: slot `v` is a follower.
+    fn absorb_into(&self, i: usize, followers: &[bool], metrics: &mut MetricsObserver) {
+        for (v, s) in self.tracks.iter().enumerate() {
+            let sums = TrackSums {
+                err: s.err.lane(i),
+                dist: followers[v].then(|| s.dist.lane(i)),
+                yaw_all_sq: s.yaw_all[i],
+                yaw_after_sq: s.yaw_after[i],
+                thrust_sq: s.thrust[i],
+                torque_sq: s.torque[i],
+                finite: self.finite[i],
+            };
+            metrics.absorb(v, self.steps, self.steps_after, &sums);
+        }
+    }
+}
+
+/// One step's signals of one vehicle slot in every lane, as `sim::metrics::Signals` has them
+/// per world (the yaw error wrapped, the torque a norm).
+struct LaneSignals<'a> {
+    err: &'a L,
+    distance: &'a L,
+    yaw: &'a L,
+    thrust: &'a L,
+    torque: &'a L,
 }
 
 impl Block {
@@ -119,7 +173,7 @@ impl Block {
         let lead = &main.outcomes[0];
         let lane = |x: &L3, i: usize| Vector3::new(x[0][i], x[1][i], x[2][i]);
         let pulse_free = self.pulse_free.map(|f| self.flying(f)).map(|f| &self.fleets[f]);
-        let (first, after) = (self.stats.steps == 0, t_s >= TRANSIENT_S);
+        let after = t_s >= TRANSIENT_S;
         for v in 0..main.slots.len() {
             let (o, t, geometry) = (&main.outcomes[v], &main.targets[v], &main.geometry[v]);
             let pulse_free = pulse_free.map(|f| &f.outcomes[v].x.p);
@@ -146,24 +200,9 @@ impl Block {
             for y in &mut yaw {
                 *y = wrap_angle(*y);
             }
-            let hover = self.stats.hover;
-            let stats = &mut self.stats;
-            let s = &mut stats.tracks[v];
-            s.err.add(first, after, &err);
-            // A leader's lanes sum a distance too, which no world reads.
-            s.dist.add(first, after, &distance);
-            for i in 0..LANES {
-                s.yaw_all[i] += yaw[i] * yaw[i];
-                let x = o.thrust[i] - hover[i];
-                s.thrust[i] += x * x;
-                s.torque[i] += torque[i] * torque[i];
-                stats.finite[i] &= finite[i];
-            }
-            if after {
-                for i in 0..LANES {
-                    s.yaw_after[i] += yaw[i] * yaw[i];
-                }
-            }
+            let signals =
+                LaneSignals { err: &err, distance: &distance, yaw: &yaw, thrust: &o.thrust, torque: &torque };
+            self.stats.add(v, after, &signals, &finite);
             if pulse_free.is_some() {
                 for (i, metrics) in self.metrics.iter_mut().enumerate() {
                     metrics.add_response(v, t_s, err[i], response[i]);
@@ -178,26 +217,99 @@ impl Block {
                 }
             }
         }
-        self.stats.steps += 1;
-        self.stats.steps_after += u64::from(after);
+        self.stats.step_done(after);
     }
 
     /// Hands every world's sums to its observer (once, at the end).
     pub(super) fn absorb_stats(&mut self) {
-        let (stats, geometry) = (&self.stats, &self.fleets[0].geometry);
+        let geometry = &self.fleets[0].geometry;
         for (i, metrics) in self.metrics.iter_mut().enumerate() {
-            for (v, s) in stats.tracks.iter().enumerate() {
-                let sums = TrackSums {
-                    err: s.err.lane(i),
-                    dist: geometry[v][i].map(|_| s.dist.lane(i)),
-                    yaw_all_sq: s.yaw_all[i],
-                    yaw_after_sq: s.yaw_after[i],
-                    thrust_sq: s.thrust[i],
-                    torque_sq: s.torque[i],
-                    finite: stats.finite[i],
+            let followers: Vec<bool> = geometry.iter().map(|g| g[i].is_some()).collect();
+            self.stats.absorb_into(i, &followers, metrics);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fleet::Role;
+    use crate::metrics::Signals;
+    use control::{Geometry, HinfDesign};
+
+    fn observer() -> MetricsObserver {
+        let g = Geometry { d_m: 1.5, rho_rad: 0.3, sigma_rad: 0.2 };
+        MetricsObserver::new(
+            &[Role::Leader, Role::Follower(g)],
+            &HinfDesign::default(),
+            &Default::default(),
+            &[],
+            30.0,
+        )
+    }
+
+    /// A signal of every lane at step `k`: settling errors that overshoot, with NaN and
+    /// infinities in some lanes, wrapped yaw errors, thrust and torque around hover.
+    fn signal(k: u64, v: usize, i: usize, salt: f64) -> f64 {
+        let t = k as f64 * 0.01;
+        let decay = (-(t * (0.3 + 0.1 * i as f64))).exp();
+        let x = decay * (1.0 + salt) + 0.05 * (t * (1.0 + i as f64 + v as f64)).sin().abs();
+        match (i, k) {
+            (3, 500..=510) => f64::NAN,
+            (5, 2000) => f64::INFINITY,
+            _ => x,
+        }
+    }
+
+    #[test]
+    fn lane_sums_give_each_world_the_metrics_its_own_observer_gives() {
+        // The same signals through MetricsObserver::add (world by world, as the scalar runner
+        // feeds them) and through the lanes' sums: every world's metrics to the bit.
+        let mut scalar: Vec<MetricsObserver> = (0..LANES).map(|_| observer()).collect();
+        let mut stats = BlockStats::new(2, &scalar);
+        let dt_s = 0.01;
+        for k in 0..3_000u64 {
+            let t_s = k as f64 * dt_s;
+            let after = t_s >= TRANSIENT_S;
+            for v in 0..2 {
+                let lanes = |salt: f64| -> L { core::array::from_fn(|i| signal(k, v, i, salt)) };
+                let (err, distance) = (lanes(0.0), lanes(0.5));
+                let yaw: L = core::array::from_fn(|i| wrap_angle(4.0 * signal(k, v, i, 1.0) - 1.0));
+                let thrust: L = core::array::from_fn(|i| 12.0 + signal(k, v, i, 2.0));
+                let torque = lanes(3.0);
+                let finite: [bool; LANES] = core::array::from_fn(|i| err[i].is_finite());
+                let x = LaneSignals {
+                    err: &err,
+                    distance: &distance,
+                    yaw: &yaw,
+                    thrust: &thrust,
+                    torque: &torque,
                 };
-                metrics.absorb(v, stats.steps, stats.steps_after, &sums);
+                stats.add(v, after, &x, &finite);
+                for (i, m) in scalar.iter_mut().enumerate() {
+                    let s = Signals {
+                        finite: finite[i],
+                        err_m: err[i],
+                        distance_m: (v == 1).then_some(distance[i]),
+                        yaw_err_rad: yaw[i],
+                        thrust_n: thrust[i],
+                        torque_nm: torque[i],
+                        response_m: None,
+                        l2: None,
+                    };
+                    m.add(v, t_s, &s);
+                }
             }
+            stats.step_done(after);
+            scalar.iter_mut().for_each(MetricsObserver::step_done);
+        }
+        for (i, want) in scalar.into_iter().enumerate() {
+            let mut got = observer();
+            stats.absorb_into(i, &[false, true], &mut got);
+            let (got, want) = (got.finish(), want.finish());
+            let json = |m: &crate::metrics::RunMetrics| serde_json::to_string(m).expect("metrics serialise");
+            assert_eq!(json(&got), json(&want), "lane {i}");
+            assert!(want.vehicles[0].overshoot_m.is_some(), "lane {i} settles and overshoots");
         }
     }
 }
