@@ -12,6 +12,7 @@
 //!   disturbed fleet at the block's first pulse onset.
 //! - `lanes`: the plant, the controller and the disturbance of one slot, lane by lane.
 //! - `attitude`: the block's attitude sinusoids, one sine per distinct frequency per step.
+//! - `slot`: a vehicle slot's lanes built from the agents of its worlds.
 //! - `ring`: the leader's last samples, which delayed and periodic links read lane by lane.
 //! - `stats`: the streaming metrics of every world, summed lane by lane.
 //! - [`Isa`]: the block step compiled for AVX2 and AVX-512 too, picked at run time.
@@ -27,6 +28,7 @@ mod attitude;
 mod isa;
 mod lanes;
 mod ring;
+mod slot;
 mod stats;
 #[cfg(test)]
 mod tests;
@@ -43,12 +45,13 @@ use crate::runner::{Frame, Observer};
 use attitude::AttitudeSines;
 use control::controller::hinf_i_leader_sample;
 use control::formation::follower_target_from;
-use control::{ControlOutput, Geometry, Law, LeaderSample, Target};
-use lanes::{Ctrl, LawKind, MixerLanes, Outcomes, Plant, Slot, Targets, L3};
+use control::{ControlOutput, Geometry, LeaderSample, Target};
+use lanes::{LawKind, Outcomes, Slot, Targets, L3};
 use nalgebra::Vector3;
 use plant::rotation::thrust_direction;
 use plant::{Actuation, Command, Disturbance, State, StateDot, StepRecord};
 use ring::{LeadLanes, LeaderRing};
+use slot::slot;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use twins::{fleets, fresh, shape};
 
@@ -146,7 +149,8 @@ pub struct Block {
     references: Vec<Reference>,
     /// The first lane whose reference equals lane `i`'s: its sample is lane `i`'s.
     same_reference: [usize; LANES],
-    /// The leader's target of every lane at the current step (kept, not rebuilt every step).
+    /// The leader's target of every lane at the current step, overwritten every step (a
+    /// field rather than a local, which would be zeroed first).
     lead: Targets,
     fleets: Vec<Fleet>,
     metrics: Vec<MetricsObserver>,
@@ -172,79 +176,8 @@ pub struct Block {
     isa: Isa,
 }
 
-fn lane_fn<T: Copy + Default>(f: impl Fn(usize) -> T) -> [T; LANES] {
+pub(super) fn lane_fn<T: Copy + Default>(f: impl Fn(usize) -> T) -> [T; LANES] {
     core::array::from_fn(f)
-}
-
-fn v3(f: impl Fn(usize) -> Vector3<f64>) -> [[f64; LANES]; 3] {
-    let vs: [Vector3<f64>; LANES] = core::array::from_fn(f);
-    core::array::from_fn(|a| core::array::from_fn(|i| vs[i][a]))
-}
-
-fn slot(agents: &[&Agent]) -> Slot {
-    let a = |i: usize| agents[i.min(agents.len() - 1)];
-    let law = LawKind::of(&a(0).controller.law);
-    let gains = |i: usize| -> (Vector3<f64>, Vector3<f64>, [Vector3<f64>; 3], Vector3<f64>) {
-        let z = Vector3::zeros();
-        match a(i).controller.law {
-            Law::Hinf(k) => (k.k_p, k.k_v, [z; 3], z),
-            Law::Ibs(k) | Law::IbsUnprotected(k) => (z, z, [k.b, k.c, k.k], z),
-            Law::HinfI(k) => {
-                let dt = a(i).controller.dt_s;
-                (k.hinf.k_p, k.hinf.k_v, [z; 3], k.observer_rad_s.map(|l| -(-l * dt).exp_m1()))
-            }
-        }
-    };
-    let mixer = |p: &dyn Fn(usize) -> plant::VehicleParams| MixerLanes {
-        kf: lane_fn(|i| p(i).kf_n_s2),
-        kd: lane_fn(|i| p(i).kd_nm_s2),
-        lkf: lane_fn(|i| p(i).arm_m * p(i).kf_n_s2),
-    };
-    let truth = |i: usize| a(i).vehicle.params;
-    let model = |i: usize| a(i).controller.model;
-    let inv_mass = lane_fn(|i| 1.0 / truth(i).mass_kg);
-    let plant = Plant {
-        gravity: lane_fn(|i| truth(i).gravity_mps2),
-        inertia: v3(|i| truth(i).inertia_kg_m2),
-        inv_mass,
-        inv_inertia: v3(|i| truth(i).inertia_kg_m2.map(|j| 1.0 / j)),
-        rotor_inertia: lane_fn(|i| truth(i).rotor_inertia_kg_m2),
-        hover_thrust: lane_fn(|i| truth(i).hover_thrust_n()),
-        mixer: mixer(&|i| truth(i)),
-    };
-    let ctrl = Ctrl {
-        k_p: v3(|i| gains(i).0),
-        k_v: v3(|i| gains(i).1),
-        ibs_b: v3(|i| gains(i).2[0]),
-        ibs_c: v3(|i| gains(i).2[1]),
-        ibs_k: v3(|i| gains(i).2[2]),
-        k_zeta: v3(|i| a(i).controller.attitude.k_zeta),
-        k_eta: v3(|i| a(i).controller.attitude.k_eta),
-        alpha: v3(|i| gains(i).3),
-        dt: lane_fn(|i| a(i).controller.dt_s),
-        mass: lane_fn(|i| model(i).mass_kg),
-        gravity: lane_fn(|i| model(i).gravity_mps2),
-        rotor_inertia: lane_fn(|i| model(i).rotor_inertia_kg_m2),
-        nominal_mixer: mixer(&|i| model(i).mixer),
-        hover: lane_fn(|i| model(i).mass_kg * model(i).gravity_mps2),
-        thrust_to_mass: lane_fn(|_| 1.0),
-        ..Ctrl::default()
-    };
-    let disturbance: Vec<_> = (0..LANES).map(|i| a(i).disturbance.clone()).collect();
-    let state = |i: usize| a(i).vehicle.state;
-    Slot {
-        law,
-        p: v3(|i| state(i).p),
-        v: v3(|i| state(i).v),
-        zeta: v3(|i| state(i).zeta),
-        eta: v3(|i| state(i).eta),
-        omega_r: lane_fn(|i| a(i).vehicle.last.omega_r_rad_s),
-        plant,
-        ctrl,
-        disturbance,
-        forcing: lanes::ForceLanes::default(),
-        attitude_id: [None; LANES],
-    }
 }
 
 impl Fleet {

@@ -113,8 +113,9 @@ impl BlockStats {
         let first = self.steps == 0;
         let s = &mut self.tracks[v];
         s.err.add(first, after, x.err);
-        // A leader's lanes sum a distance too, which no world reads.
-        s.dist.add(first, after, x.distance);
+        if let Some(distance) = x.distance {
+            s.dist.add(first, after, distance);
+        }
         for i in 0..LANES {
             s.yaw_all[i] += x.yaw[i] * x.yaw[i];
             let f = x.thrust[i] - self.hover[i];
@@ -156,7 +157,8 @@ impl BlockStats {
 /// per world (the yaw error wrapped, the torque a norm).
 struct LaneSignals<'a> {
     err: &'a L,
-    distance: &'a L,
+    /// None for a slot with no follower lane (the leader's): no world reads its distance.
+    distance: Option<&'a L>,
     yaw: &'a L,
     thrust: &'a L,
     torque: &'a L,
@@ -200,8 +202,14 @@ impl Block {
             for y in &mut yaw {
                 *y = wrap_angle(*y);
             }
-            let signals =
-                LaneSignals { err: &err, distance: &distance, yaw: &yaw, thrust: &o.thrust, torque: &torque };
+            let follower = geometry.iter().any(Option::is_some);
+            let signals = LaneSignals {
+                err: &err,
+                distance: follower.then_some(&distance),
+                yaw: &yaw,
+                thrust: &o.thrust,
+                torque: &torque,
+            };
             self.stats.add(v, after, &signals, &finite);
             if pulse_free.is_some() {
                 for (i, metrics) in self.metrics.iter_mut().enumerate() {
@@ -280,7 +288,7 @@ mod tests {
                 let finite: [bool; LANES] = core::array::from_fn(|i| err[i].is_finite());
                 let x = LaneSignals {
                     err: &err,
-                    distance: &distance,
+                    distance: (v == 1).then_some(&distance),
                     yaw: &yaw,
                     thrust: &thrust,
                     torque: &torque,
